@@ -1,0 +1,1 @@
+//! maple-agents (under construction).

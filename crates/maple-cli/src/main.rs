@@ -1,0 +1,4 @@
+//! The `maple` command-line tool.
+fn main() {
+    println!("maple: under construction");
+}

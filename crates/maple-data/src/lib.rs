@@ -1,0 +1,1 @@
+//! maple-data (under construction).

@@ -1,0 +1,1 @@
+//! maple-env (under construction).

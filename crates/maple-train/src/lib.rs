@@ -1,0 +1,1 @@
+//! maple-train (under construction).
