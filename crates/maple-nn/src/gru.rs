@@ -1,0 +1,324 @@
+//! `Gru`: a single-layer gated recurrent unit in the PyTorch/cuDNN formulation
+//!
+//! ```text
+//! r_t = σ(W_ir x_t + b_ir + W_hr h_{t−1} + b_hr)
+//! z_t = σ(W_iz x_t + b_iz + W_hz h_{t−1} + b_hz)
+//! n_t = tanh(W_in x_t + b_in + r_t ⊙ (W_hn h_{t−1} + b_hn))
+//! h_t = (1 − z_t) ⊙ n_t + z_t ⊙ h_{t−1}
+//! ```
+//!
+//! with `W_ih = [W_ir; W_iz; W_in]` stored `[3H, in]` and `W_hh` `[3H, H]` (PyTorch's
+//! `weight_ih_l0` / `weight_hh_l0` layout and gate order r, z, n).
+//!
+//! Sequences are batch-major (`x[B, T, in]`, like `batch_first=True`) with a per-step validity
+//! mask `m[B, T]`: where `m = 0` the hidden state is carried over unchanged
+//! (`h_t = h_{t−1}`), which is how rows of different lengths share one batch. The input
+//! projection for all steps is one matrix product; each step adds one `[B,H]·[H,3H]` product.
+//! Backward is full BPTT over the window, optionally from a given initial state (whose gradient
+//! is returned) and with a gradient on the final state.
+
+use crate::activation::sigmoid;
+use crate::arena::{ParamArena, Slot, two_mut};
+use crate::init::Init;
+use crate::matmul::{Trans, matmul};
+use maple_core::Rng;
+
+/// A GRU layer definition.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Gru {
+    /// Input features.
+    pub in_dim: usize,
+    /// Hidden units `H`.
+    pub hidden: usize,
+    /// `[3H, in]`.
+    pub w_ih: Slot,
+    /// `[3H, H]`.
+    pub w_hh: Slot,
+    /// `[3H]`.
+    pub b_ih: Slot,
+    /// `[3H]`.
+    pub b_hh: Slot,
+}
+
+/// What [`Gru::forward`] keeps for [`Gru::backward`], sized for `max_batch × max_steps`.
+#[derive(Clone, Debug)]
+pub struct GruCache {
+    max_batch: usize,
+    max_steps: usize,
+    batch: usize,
+    steps: usize,
+    /// `[B·T, 3H]`: input projections (+ b_ih), later reused for their gradients.
+    gi: Vec<f32>,
+    /// `[T+1, B, H]`: hidden states, time-major; `hs[0] = h0`.
+    hs: Vec<f32>,
+    /// `[T, B, H]` each: gates and `W_hn h + b_hn`.
+    r: Vec<f32>,
+    z: Vec<f32>,
+    n: Vec<f32>,
+    ghn: Vec<f32>,
+    /// `[B, 3H]` scratch for the recurrent projection of one step.
+    gh: Vec<f32>,
+    /// `[T, B, 3H]`: gradients of the recurrent pre-activations.
+    dgh: Vec<f32>,
+    /// `[B, H]` scratch for the running hidden-state gradient.
+    dh: Vec<f32>,
+    dh_next: Vec<f32>,
+    /// `[B, T]` copy of the mask.
+    mask: Vec<f32>,
+}
+
+impl GruCache {
+    /// Rows of the last forward pass.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+    /// Steps of the last forward pass.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    /// The hidden state after the last step of the last forward pass, `[B, H]`.
+    pub fn final_hidden(&self) -> &[f32] {
+        let bh = self.batch * self.hidden();
+        &self.hs[self.steps * bh..(self.steps + 1) * bh]
+    }
+    fn hidden(&self) -> usize {
+        self.dh.len() / self.max_batch.max(1)
+    }
+}
+
+impl Gru {
+    /// Allocates `name.weight_ih`, `name.weight_hh`, `name.bias_ih`, `name.bias_hh`.
+    pub fn new(arena: &mut ParamArena, name: &str, in_dim: usize, hidden: usize) -> Self {
+        let w_ih = arena.alloc(format!("{name}.weight_ih"), &[3 * hidden, in_dim]);
+        let w_hh = arena.alloc(format!("{name}.weight_hh"), &[3 * hidden, hidden]);
+        let b_ih = arena.alloc(format!("{name}.bias_ih"), &[3 * hidden]);
+        let b_hh = arena.alloc(format!("{name}.bias_hh"), &[3 * hidden]);
+        Gru { in_dim, hidden, w_ih, w_hh, b_ih, b_hh }
+    }
+
+    /// PyTorch's default: every weight and bias `U(−1/√H, 1/√H)`.
+    pub fn init_torch_default(&self, data: &mut [f32], rng: &mut Rng) {
+        let bound = 1.0 / (self.hidden as f32).sqrt();
+        self.init(data, Init::Uniform { bound }, rng);
+    }
+
+    /// Initialises both weight matrices and biases with `init` (fan-in of each matrix).
+    pub fn init(&self, data: &mut [f32], init: Init, rng: &mut Rng) {
+        let (w, b) = two_mut(data, self.w_ih, self.b_ih);
+        init.fill(w, b, self.in_dim, rng);
+        let (w, b) = two_mut(data, self.w_hh, self.b_hh);
+        init.fill(w, b, self.hidden, rng);
+    }
+
+    /// A cache for sequences of up to `max_batch` rows and `max_steps` steps.
+    pub fn cache(&self, max_batch: usize, max_steps: usize) -> GruCache {
+        let (b, t, h) = (max_batch, max_steps, self.hidden);
+        GruCache {
+            max_batch: b,
+            max_steps: t,
+            batch: 0,
+            steps: 0,
+            gi: vec![0.0; b * t * 3 * h],
+            hs: vec![0.0; (t + 1) * b * h],
+            r: vec![0.0; t * b * h],
+            z: vec![0.0; t * b * h],
+            n: vec![0.0; t * b * h],
+            ghn: vec![0.0; t * b * h],
+            gh: vec![0.0; b * 3 * h],
+            dgh: vec![0.0; t * b * 3 * h],
+            dh: vec![0.0; b * h],
+            dh_next: vec![0.0; b * h],
+            mask: vec![0.0; b * t],
+        }
+    }
+
+    /// Runs the GRU over `x[B, T, in]` from `h0[B, H]` (`None` = zeros) with validity mask
+    /// `mask[B, T]` (`None` = all valid). Writes `y[B, T, H]`, the hidden state after each step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward(
+        &self,
+        p: &[f32],
+        x: &[f32],
+        h0: Option<&[f32]>,
+        mask: Option<&[f32]>,
+        batch: usize,
+        steps: usize,
+        y: &mut [f32],
+        c: &mut GruCache,
+    ) {
+        assert!(batch <= c.max_batch && steps <= c.max_steps, "Gru::forward: cache too small");
+        let h = self.hidden;
+        let bh = batch * h;
+        c.batch = batch;
+        c.steps = steps;
+        match mask {
+            Some(m) => c.mask[..batch * steps].copy_from_slice(&m[..batch * steps]),
+            None => c.mask[..batch * steps].fill(1.0),
+        }
+        // Input projection for every (row, step) at once: gi = X · W_ihᵀ + b_ih.
+        let gi = &mut c.gi[..batch * steps * 3 * h];
+        let bih = self.b_ih.of(p);
+        for row in gi.chunks_exact_mut(3 * h) {
+            row.copy_from_slice(bih);
+        }
+        matmul(gi, x, Trans::N, self.w_ih.of(p), Trans::T, batch * steps, self.in_dim, 3 * h, true);
+        match h0 {
+            Some(h0) => c.hs[..bh].copy_from_slice(&h0[..bh]),
+            None => c.hs[..bh].fill(0.0),
+        }
+        let (whh, bhh) = (self.w_hh.of(p), self.b_hh.of(p));
+        for t in 0..steps {
+            let (prev_all, next_all) = c.hs.split_at_mut((t + 1) * bh);
+            let hprev = &prev_all[t * bh..];
+            let hnext = &mut next_all[..bh];
+            let gh = &mut c.gh[..batch * 3 * h];
+            for row in gh.chunks_exact_mut(3 * h) {
+                row.copy_from_slice(bhh);
+            }
+            matmul(gh, hprev, Trans::N, whh, Trans::T, batch, h, 3 * h, true);
+            let o = t * bh;
+            for b in 0..batch {
+                let m = c.mask[b * steps + t];
+                let gib = &c.gi[(b * steps + t) * 3 * h..(b * steps + t + 1) * 3 * h];
+                let ghb = &gh[b * 3 * h..(b + 1) * 3 * h];
+                for j in 0..h {
+                    let r = sigmoid(gib[j] + ghb[j]);
+                    let z = sigmoid(gib[h + j] + ghb[h + j]);
+                    let ghn = ghb[2 * h + j];
+                    let n = (gib[2 * h + j] + r * ghn).tanh();
+                    let hp = hprev[b * h + j];
+                    let hn = (1.0 - z) * n + z * hp;
+                    let k = o + b * h + j;
+                    c.r[k] = r;
+                    c.z[k] = z;
+                    c.n[k] = n;
+                    c.ghn[k] = ghn;
+                    hnext[b * h + j] = if m > 0.0 { hn } else { hp };
+                }
+            }
+        }
+        // y[b, t] = hs[t + 1][b]
+        for b in 0..batch {
+            for t in 0..steps {
+                let src = &c.hs[(t + 1) * bh + b * h..(t + 1) * bh + (b + 1) * h];
+                y[(b * steps + t) * h..(b * steps + t + 1) * h].copy_from_slice(src);
+            }
+        }
+    }
+
+    /// BPTT for the last [`Gru::forward`]: given `dy[B, T, H]` (gradient on every output) and
+    /// optionally `dh_last[B, H]` (gradient on the final hidden state), accumulates parameter
+    /// gradients into `g`, and writes `dx[B, T, in]` and `dh0[B, H]` when asked.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward(
+        &self,
+        p: &[f32],
+        g: &mut [f32],
+        x: &[f32],
+        dy: &[f32],
+        dh_last: Option<&[f32]>,
+        c: &mut GruCache,
+        dx: Option<&mut [f32]>,
+        dh0: Option<&mut [f32]>,
+    ) {
+        let (batch, steps, h) = (c.batch, c.steps, self.hidden);
+        let bh = batch * h;
+        let whh = self.w_hh.of(p);
+        match dh_last {
+            Some(d) => c.dh[..bh].copy_from_slice(&d[..bh]),
+            None => c.dh[..bh].fill(0.0),
+        }
+        // The forward pass's input projections are no longer needed: reuse gi for dGI.
+        for t in (0..steps).rev() {
+            let o = t * bh;
+            let hprev = &c.hs[t * bh..(t + 1) * bh];
+            let dgh_t = &mut c.dgh[t * batch * 3 * h..(t + 1) * batch * 3 * h];
+            for b in 0..batch {
+                let m = c.mask[b * steps + t];
+                let gi_row = (b * steps + t) * 3 * h;
+                let dyb = &dy[(b * steps + t) * h..(b * steps + t + 1) * h];
+                for j in 0..h {
+                    let k = o + b * h + j;
+                    let dh = c.dh[b * h + j] + dyb[j];
+                    let (r, z, n, ghn) = (c.r[k], c.z[k], c.n[k], c.ghn[k]);
+                    let hp = hprev[b * h + j];
+                    let dh_new = m * dh;
+                    let dn = dh_new * (1.0 - z);
+                    let dz = dh_new * (hp - n);
+                    let dan = dn * (1.0 - n * n);
+                    let dr = dan * ghn;
+                    let dar = dr * r * (1.0 - r);
+                    let daz = dz * z * (1.0 - z);
+                    c.gi[gi_row + j] = dar;
+                    c.gi[gi_row + h + j] = daz;
+                    c.gi[gi_row + 2 * h + j] = dan;
+                    dgh_t[b * 3 * h + j] = dar;
+                    dgh_t[b * 3 * h + h + j] = daz;
+                    dgh_t[b * 3 * h + 2 * h + j] = dan * r;
+                    // Direct paths to h_{t−1}: the carried state (masked) and z ⊙ h_{t−1}.
+                    c.dh_next[b * h + j] = (1.0 - m) * dh + dh_new * z;
+                }
+            }
+            // Through the recurrent product: dh_{t−1} += dGH_t · W_hh.
+            matmul(&mut c.dh_next[..bh], dgh_t, Trans::N, whh, Trans::N, batch, 3 * h, h, true);
+            std::mem::swap(&mut c.dh, &mut c.dh_next);
+        }
+        // Parameter gradients, one product each over all steps.
+        {
+            let (gw, gb) = two_mut(g, self.w_hh, self.b_hh);
+            // dW_hh += Σ_t dGH_tᵀ · h_{t−1}; hs[0..T] is [T·B, H] time-major like dgh.
+            matmul(
+                gw,
+                &c.dgh[..steps * batch * 3 * h],
+                Trans::T,
+                &c.hs[..steps * bh],
+                Trans::N,
+                3 * h,
+                steps * batch,
+                h,
+                true,
+            );
+            for row in c.dgh[..steps * batch * 3 * h].chunks_exact(3 * h) {
+                gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
+            }
+        }
+        {
+            let dgi = &c.gi[..batch * steps * 3 * h];
+            let (gw, gb) = two_mut(g, self.w_ih, self.b_ih);
+            matmul(gw, dgi, Trans::T, x, Trans::N, 3 * h, batch * steps, self.in_dim, true);
+            for row in dgi.chunks_exact(3 * h) {
+                gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
+            }
+            if let Some(dx) = dx {
+                matmul(
+                    dx,
+                    dgi,
+                    Trans::N,
+                    self.w_ih.of(p),
+                    Trans::N,
+                    batch * steps,
+                    3 * h,
+                    self.in_dim,
+                    false,
+                );
+            }
+        }
+        if let Some(dh0) = dh0 {
+            dh0[..bh].copy_from_slice(&c.dh[..bh]);
+        }
+    }
+
+    /// One step from an explicit hidden state, forward only (acting): `h_out = GRU(x, h)`.
+    /// Uses `c` as scratch (needs capacity for `batch` rows and one step).
+    pub fn step(
+        &self,
+        p: &[f32],
+        x: &[f32],
+        h: &[f32],
+        batch: usize,
+        h_out: &mut [f32],
+        c: &mut GruCache,
+    ) {
+        self.forward(p, x, Some(h), None, batch, 1, h_out, c);
+    }
+}

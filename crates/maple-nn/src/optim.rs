@@ -1,0 +1,158 @@
+//! Optimisers and parameter-space utilities: Adam/AdamW (PyTorch's update rule, every constant
+//! explicit), global gradient-norm clipping, Polyak averaging.
+
+/// Adam hyper-parameters. No field has a hidden default: build one with every value, or with
+/// [`AdamConfig::torch_adam`] whose values are spelled out in its doc.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdamConfig {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay β₁.
+    pub beta1: f32,
+    /// Second-moment decay β₂.
+    pub beta2: f32,
+    /// Denominator term ε (added to `√v̂`).
+    pub eps: f32,
+    /// Weight decay coefficient (0 = none).
+    pub weight_decay: f32,
+    /// `true`: AdamW's decoupled decay `p ← p·(1 − lr·wd)`; `false`: classic L2, `g ← g + wd·p`.
+    pub decoupled: bool,
+}
+
+impl AdamConfig {
+    /// `torch.optim.Adam(lr)` : β = (0.9, 0.999), ε = 1e−8, no weight decay.
+    pub fn torch_adam(lr: f32) -> Self {
+        AdamConfig { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0, decoupled: false }
+    }
+    /// `torch.optim.AdamW(lr, weight_decay=wd)`: β = (0.9, 0.999), ε = 1e−8, decoupled decay.
+    pub fn torch_adamw(lr: f32, wd: f32) -> Self {
+        AdamConfig { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: wd, decoupled: true }
+    }
+}
+
+/// Adam state over one contiguous parameter buffer (usually a whole arena or one slot range).
+#[derive(Clone, Debug)]
+pub struct Adam {
+    /// Hyper-parameters.
+    pub cfg: AdamConfig,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+    /// Steps taken.
+    pub t: u64,
+}
+
+impl Adam {
+    /// Zero moments for `n` parameters.
+    pub fn new(cfg: AdamConfig, n: usize) -> Self {
+        Adam { cfg, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+
+    /// One update of `params` from `grads` (same length as the state).
+    pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
+        assert_eq!(params.len(), self.m.len(), "Adam: parameter count changed");
+        assert_eq!(grads.len(), self.m.len(), "Adam: gradient count mismatch");
+        self.t += 1;
+        let c = self.cfg;
+        let bc1 = 1.0 - (c.beta1 as f64).powi(self.t as i32);
+        let bc2 = 1.0 - (c.beta2 as f64).powi(self.t as i32);
+        let step_size = (c.lr as f64 / bc1) as f32;
+        let bc2_sqrt = bc2.sqrt() as f32;
+        let decay = if c.decoupled { 1.0 - c.lr * c.weight_decay } else { 1.0 };
+        let l2 = if c.decoupled { 0.0 } else { c.weight_decay };
+        for i in 0..params.len() {
+            let g = grads[i] + l2 * params[i];
+            let m = c.beta1 * self.m[i] + (1.0 - c.beta1) * g;
+            let v = c.beta2 * self.v[i] + (1.0 - c.beta2) * g * g;
+            self.m[i] = m;
+            self.v[i] = v;
+            let denom = v.sqrt() / bc2_sqrt + c.eps;
+            params[i] = params[i] * decay - step_size * m / denom;
+        }
+    }
+}
+
+/// The global L2 norm of `grads`.
+pub fn grad_norm(grads: &[f32]) -> f32 {
+    grads.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt() as f32
+}
+
+/// Rescales `grads` so its global L2 norm is at most `max_norm` (PyTorch's `clip_grad_norm_`,
+/// factor `max_norm / (norm + 1e−6)`). Returns the norm before clipping.
+pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
+    let norm = grad_norm(grads);
+    if norm > max_norm {
+        let s = max_norm / (norm + 1e-6);
+        grads.iter_mut().for_each(|g| *g *= s);
+    }
+    norm
+}
+
+/// Polyak averaging `target ← (1 − τ)·target + τ·source`.
+pub fn polyak(target: &mut [f32], source: &[f32], tau: f32) {
+    assert_eq!(target.len(), source.len(), "polyak: length mismatch");
+    for (t, &s) in target.iter_mut().zip(source) {
+        *t += tau * (s - *t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adam_first_step_is_lr_times_sign() {
+        // After one step m̂ = g, v̂ = g², so Δ = −lr·g/(|g| + ε) ≈ −lr·sign(g).
+        let mut p = vec![1.0f32, -2.0, 0.5];
+        let g = vec![0.3f32, -4.0, 1e-3];
+        let mut opt = Adam::new(AdamConfig::torch_adam(0.1), 3);
+        opt.step(&mut p, &g);
+        assert!((p[0] - 0.9).abs() < 1e-6);
+        assert!((p[1] + 1.9).abs() < 1e-6);
+        assert!((p[2] - (0.5 - 0.1 * 1e-3 / (1e-3 + 1e-8))).abs() < 1e-6);
+    }
+
+    #[test]
+    fn adam_matches_hand_computed_second_step() {
+        let (b1, b2, lr, eps) = (0.9f64, 0.999f64, 0.01f64, 1e-8f64);
+        let mut p = vec![0.0f32];
+        let mut opt = Adam::new(AdamConfig::torch_adam(lr as f32), 1);
+        opt.step(&mut p, &[1.0]);
+        opt.step(&mut p, &[-0.5]);
+        let m1 = (1.0 - b1) * 1.0;
+        let v1 = (1.0 - b2) * 1.0;
+        let p1 = -lr * (m1 / (1.0 - b1)) / ((v1 / (1.0 - b2)).sqrt() + eps);
+        let m2 = b1 * m1 + (1.0 - b1) * -0.5;
+        let v2 = b2 * v1 + (1.0 - b2) * 0.25;
+        let p2 = p1 - lr * (m2 / (1.0 - b1 * b1)) / ((v2 / (1.0 - b2 * b2)).sqrt() + eps);
+        assert!((p[0] as f64 - p2).abs() < 1e-6, "{} vs {p2}", p[0]);
+    }
+
+    #[test]
+    fn adamw_decays_and_l2_adds_to_gradient() {
+        let mut p = vec![2.0f32];
+        let mut w = Adam::new(AdamConfig::torch_adamw(0.1, 0.5), 1);
+        w.step(&mut p, &[0.0]);
+        // Zero gradient: only the decoupled decay acts (m = 0 so the Adam term is 0).
+        assert!((p[0] - 2.0 * (1.0 - 0.05)).abs() < 1e-6);
+        let mut q = vec![2.0f32];
+        let mut cfg = AdamConfig::torch_adam(0.1);
+        cfg.weight_decay = 0.5;
+        let mut a = Adam::new(cfg, 1);
+        a.step(&mut q, &[0.0]);
+        // L2: g = 1.0, first step moves by lr.
+        assert!((q[0] - 1.9).abs() < 1e-6);
+    }
+
+    #[test]
+    fn clipping_and_polyak() {
+        let mut g = vec![3.0f32, 4.0];
+        let n = clip_grad_norm(&mut g, 1.0);
+        assert!((n - 5.0).abs() < 1e-6);
+        assert!((grad_norm(&g) - 1.0).abs() < 1e-5);
+        let mut t = vec![0.0f32, 1.0];
+        polyak(&mut t, &[1.0, 1.0], 0.005);
+        assert_eq!(t, vec![0.005, 1.0]);
+    }
+}
