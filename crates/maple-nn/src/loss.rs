@@ -72,7 +72,9 @@ pub fn ensemble_nll(
 }
 
 /// Soft clamp of raw log-variances between learned bounds (per output dimension, shared by all
-/// rows): `lv = min + softplus(max − softplus(max − raw) − min)`.
+/// rows): `lv = min + softplus(max − softplus(max − raw) − min)`, as the reference ensembles do.
+/// The result lies in `(min, max + softplus(min − max))`: the outer softplus can lift it above
+/// `max` by at most `ln(1 + e^{min − max})` (≈ 4.5e−5 for the default bounds −10 and 0.5).
 pub fn soft_clamp(raw: &[f32], max: &[f32], min: &[f32], out: &mut [f32]) {
     let d = max.len();
     for (i, (o, &x)) in out.iter_mut().zip(raw).enumerate() {
