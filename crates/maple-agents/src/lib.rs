@@ -1,1 +1,34 @@
-//! maple-agents (under construction).
+//! `maple-agents`: the learning agents — their networks, acting, and update rules.
+//!
+//! | piece | what |
+//! |---|---|
+//! | [`ppo`] | PPO: [`ppo::gae`], the clipped surrogate, the clipped value loss, the entropy bonus, minibatch epochs over whole episodes ([`ppo::update`]) |
+//! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
+//!
+//! Policies keep no hidden state of their own: the recurrent state is an explicit
+//! [`RecurrentState`] the caller owns, reset per episode. Every random draw takes an explicit
+//! [`maple_core::Rng`].
+//!
+//! ```
+//! use maple_agents::{ActScratch, ActorCritic, ActorCriticConfig, Arch};
+//! use maple_core::Rng;
+//!
+//! let cfg = ActorCriticConfig { arch: Arch::Gru { hidden: 8 }, ..ActorCriticConfig::new(3, 2) };
+//! let mut rng = Rng::new(0);
+//! let ac = ActorCritic::new(cfg, &mut rng).unwrap();
+//! let mut state = ac.initial_state(4);
+//! let mut scratch = ac.act_scratch(4);
+//! let obs = vec![0.5f32; 4 * 3];
+//! ac.act(&obs, 4, &mut state, &mut scratch);
+//! let a = scratch.head.sample(0, &mut rng);
+//! assert!(a < 2);
+//! assert_eq!(scratch.values().len(), 4);
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+mod policy;
+pub mod ppo;
+
+pub use error::AgentError;
+pub use policy::{ActScratch, ActorCritic, ActorCriticConfig, Arch, RecurrentState, SeqWorkspace};

@@ -1,0 +1,519 @@
+//! PPO (Schulman et al., 2017) for categorical policies, in the order of CleanRL's
+//! `ppo.py`: GAE advantages ([`gae`]), then `epochs` passes of shuffled minibatches of whole
+//! episodes, each minimising
+//!
+//! ```text
+//! L = L_clip(θ) + c_v · L_V(θ) − c_e · H[π_θ]
+//! L_clip = mean_t max(−Â_t r_t, −Â_t clip(r_t, 1 − ε, 1 + ε)),  r_t = π_θ(a_t|·) / π_old(a_t|·)
+//! L_V    = ½ mean_t max((V_t − R_t)², (V_old,t + clip(V_t − V_old,t, −ε_V, ε_V) − R_t)²)
+//! ```
+//!
+//! with one Adam over all parameters and global gradient-norm clipping. Minibatches are made of
+//! whole episodes so a recurrent policy is trained with full BPTT from a zero state, exactly as
+//! it acted.
+
+use crate::{ActorCritic, AgentError, SeqWorkspace};
+use maple_core::Rng;
+use maple_nn::{Adam, AdamConfig, clip_grad_norm};
+
+/// PPO hyper-parameters. Defaults are the ones the Treasure-Explorer experiment uses
+/// (`maple treasure`); each is the usual PPO value unless its line says otherwise.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PpoConfig {
+    /// Adam settings; default `torch.optim.Adam(lr = 1e-3)` (β = 0.9, 0.999; ε = 1e−8), a larger
+    /// rate than PPO's usual 3e−4 because the networks and the task are tiny.
+    pub adam: AdamConfig,
+    /// Discount γ. Default 1.0: the task's objective is the undiscounted 5-step return.
+    pub gamma: f32,
+    /// GAE λ. Default 0.95.
+    pub gae_lambda: f32,
+    /// Surrogate clip ε. Default 0.2.
+    pub clip_eps: f32,
+    /// Value clip ε_V around the old value (same units as returns); `None` = unclipped value
+    /// loss. Default `Some(1.0)`.
+    pub value_clip: Option<f32>,
+    /// Value-loss coefficient c_v. Default 0.5.
+    pub vf_coef: f32,
+    /// Entropy-bonus coefficient c_e. Default 0.01.
+    pub ent_coef: f32,
+    /// Passes over each batch. Default 4.
+    pub epochs: usize,
+    /// Minibatches per pass (the batch's episodes are split evenly). Default 4.
+    pub minibatches: usize,
+    /// Global gradient-norm clip. Default 0.5.
+    pub max_grad_norm: f32,
+    /// Normalise advantages to zero mean, unit variance within each minibatch. Default true.
+    pub normalize_advantages: bool,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            adam: AdamConfig::torch_adam(1e-3),
+            gamma: 1.0,
+            gae_lambda: 0.95,
+            clip_eps: 0.2,
+            value_clip: Some(1.0),
+            vf_coef: 0.5,
+            ent_coef: 0.01,
+            epochs: 4,
+            minibatches: 4,
+            max_grad_norm: 0.5,
+            normalize_advantages: true,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Errors on any value that cannot work, naming the field.
+    pub fn validate(&self) -> Result<(), AgentError> {
+        let err = |field, value: String, why| Err(AgentError::Config { field, value, why });
+        if !positive(self.adam.lr) {
+            return err("ppo.adam.lr", self.adam.lr.to_string(), "must be > 0");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return err("ppo.gamma", self.gamma.to_string(), "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return err("ppo.gae_lambda", self.gae_lambda.to_string(), "must be in [0, 1]");
+        }
+        if !positive(self.clip_eps) {
+            return err("ppo.clip_eps", self.clip_eps.to_string(), "must be > 0");
+        }
+        if let Some(c) = self.value_clip
+            && !positive(c)
+        {
+            return err("ppo.value_clip", c.to_string(), "must be > 0 (or absent)");
+        }
+        if self.epochs == 0 {
+            return err("ppo.epochs", "0".into(), "must be at least 1");
+        }
+        if self.minibatches == 0 {
+            return err("ppo.minibatches", "0".into(), "must be at least 1");
+        }
+        if !positive(self.max_grad_norm) {
+            return err("ppo.max_grad_norm", self.max_grad_norm.to_string(), "must be > 0");
+        }
+        if self.vf_coef < 0.0 || self.ent_coef < 0.0 {
+            return err(
+                "ppo.vf_coef/ent_coef",
+                format!("{}/{}", self.vf_coef, self.ent_coef),
+                "must be ≥ 0",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// `x > 0` and not NaN.
+fn positive(x: f32) -> bool {
+    x.partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater)
+}
+
+/// Generalised advantage estimation (Schulman et al., 2016) over a sequence of steps, possibly
+/// spanning several episodes:
+///
+/// ```text
+/// δ_t = r_t + γ (1 − term_t) V'_t − V_t
+/// Â_t = δ_t + γ λ (1 − term_t)(1 − trunc_t) Â_{t+1},   Â_T = 0
+/// ```
+///
+/// where `next_values[t]` = V'_t is the critic's value of the observation after step `t`
+/// (ignored where `terminated[t]`), and `truncated[t]` cuts the recursion without dropping the
+/// bootstrap (a time limit). Returns `(advantages, returns = Â + V)`.
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    next_values: &[f32],
+    terminated: &[bool],
+    truncated: &[bool],
+    gamma: f32,
+    lambda: f32,
+) -> Result<(Vec<f32>, Vec<f32>), AgentError> {
+    let n = rewards.len();
+    for (what, len) in [
+        ("gae values", values.len()),
+        ("gae next_values", next_values.len()),
+        ("gae terminated", terminated.len()),
+        ("gae truncated", truncated.len()),
+    ] {
+        if len != n {
+            return Err(AgentError::Shape { what, expected: n, actual: len });
+        }
+    }
+    let mut adv = vec![0.0f32; n];
+    let mut next_adv = 0.0f32;
+    for t in (0..n).rev() {
+        let live = if terminated[t] { 0.0 } else { 1.0 };
+        let cont = if terminated[t] || truncated[t] { 0.0 } else { 1.0 };
+        let delta = rewards[t] + gamma * live * next_values[t] - values[t];
+        next_adv = delta + gamma * lambda * cont * next_adv;
+        adv[t] = next_adv;
+    }
+    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    Ok((adv, ret))
+}
+
+/// What one minibatch's clipped surrogate gives.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Surrogate {
+    /// `mean max(−Â r, −Â clip(r, 1−ε, 1+ε))`.
+    pub loss: f32,
+    /// ∂loss/∂log π_new per sample: `−Â r / n` where the unclipped term is the active one
+    /// (inside the trust region, or outside on the side that makes things worse), else 0.
+    pub dlogp: Vec<f32>,
+    /// Fraction of samples whose gradient was clipped to zero.
+    pub clip_frac: f32,
+    /// The `(r − 1) − log r` estimator of KL(π_old ‖ π_new), averaged.
+    pub approx_kl: f32,
+}
+
+/// PPO's clipped surrogate objective (as a loss to minimise) and its gradient with respect to
+/// the new log-probabilities. `logp_new`, `logp_old`, `adv` are `[n]`.
+pub fn clipped_surrogate(
+    logp_new: &[f32],
+    logp_old: &[f32],
+    adv: &[f32],
+    clip_eps: f32,
+) -> Surrogate {
+    let n = logp_new.len();
+    let inv = 1.0 / n.max(1) as f32;
+    let (mut loss, mut clipped, mut kl) = (0.0f64, 0usize, 0.0f64);
+    let mut dlogp = vec![0.0; n];
+    for i in 0..n {
+        let log_ratio = logp_new[i] - logp_old[i];
+        let r = log_ratio.exp();
+        let rc = r.clamp(1.0 - clip_eps, 1.0 + clip_eps);
+        let a = adv[i];
+        let (l1, l2) = (-a * r, -a * rc);
+        loss += l1.max(l2) as f64;
+        // The clipped term's gradient is zero outside [1−ε, 1+ε]; the max selects it exactly
+        // when r has left the region on the side the advantage pushes towards.
+        let zero_grad = (a > 0.0 && r > 1.0 + clip_eps) || (a < 0.0 && r < 1.0 - clip_eps);
+        if zero_grad {
+            clipped += 1;
+        } else {
+            dlogp[i] = -a * r * inv;
+        }
+        kl += ((r - 1.0) - log_ratio) as f64;
+    }
+    Surrogate {
+        loss: (loss * inv as f64) as f32,
+        dlogp,
+        clip_frac: clipped as f32 * inv,
+        approx_kl: (kl * inv as f64) as f32,
+    }
+}
+
+/// The (optionally clipped) value loss `½ mean max((V − R)², (V_old + clip(V − V_old) − R)²)`
+/// and its gradient with respect to `v_new`. All slices `[n]`.
+pub fn clipped_value_loss(
+    v_new: &[f32],
+    v_old: &[f32],
+    returns: &[f32],
+    clip: Option<f32>,
+) -> (f32, Vec<f32>) {
+    let n = v_new.len();
+    let inv = 1.0 / n.max(1) as f32;
+    let mut loss = 0.0f64;
+    let mut dv = vec![0.0; n];
+    for i in 0..n {
+        let e1 = v_new[i] - returns[i];
+        match clip {
+            None => {
+                loss += 0.5 * (e1 * e1) as f64;
+                dv[i] = e1 * inv;
+            }
+            Some(c) => {
+                let d = v_new[i] - v_old[i];
+                let vc = v_old[i] + d.clamp(-c, c);
+                let e2 = vc - returns[i];
+                if e1 * e1 >= e2 * e2 {
+                    loss += 0.5 * (e1 * e1) as f64;
+                    dv[i] = e1 * inv;
+                } else {
+                    loss += 0.5 * (e2 * e2) as f64;
+                    // The clipped branch depends on V only inside the clip range.
+                    dv[i] = if d.abs() < c { e2 * inv } else { 0.0 };
+                }
+            }
+        }
+    }
+    ((loss * inv as f64) as f32, dv)
+}
+
+/// A batch of whole episodes collected with the current policy, rows = episodes padded to
+/// `steps`. Every buffer is `[batch, steps]` (or `[batch, steps, obs_dim]` for `obs`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeBatch {
+    /// Episodes.
+    pub batch: usize,
+    /// Steps per row (the longest episode).
+    pub steps: usize,
+    /// Observations `[batch, steps, obs_dim]`.
+    pub obs: Vec<f32>,
+    /// Actions taken.
+    pub actions: Vec<usize>,
+    /// 1 for a real step, 0 for padding.
+    pub mask: Vec<f32>,
+    /// `log π_old(a_t | history)` at collection time.
+    pub logp: Vec<f32>,
+    /// `V_old` at collection time.
+    pub values: Vec<f32>,
+    /// GAE advantages (see [`gae`]).
+    pub advantages: Vec<f32>,
+    /// Value targets `Â + V_old`.
+    pub returns: Vec<f32>,
+}
+
+/// Statistics of one [`update`], averaged over its minibatches.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct UpdateStats {
+    /// Clipped surrogate loss.
+    pub policy_loss: f32,
+    /// Value loss.
+    pub value_loss: f32,
+    /// Mean policy entropy (nats).
+    pub entropy: f32,
+    /// Approximate KL(old ‖ new).
+    pub approx_kl: f32,
+    /// Fraction of clipped samples.
+    pub clip_frac: f32,
+    /// Gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// PPO's optimisation phase: `cfg.epochs` passes, each over `cfg.minibatches` shuffled
+/// minibatches of whole episodes (one `rng.shuffle` per pass), one Adam step each.
+pub fn update(
+    ac: &mut ActorCritic,
+    opt: &mut Adam,
+    data: &EpisodeBatch,
+    cfg: &PpoConfig,
+    rng: &mut Rng,
+) -> Result<UpdateStats, AgentError> {
+    let (b, t, o) = (data.batch, data.steps, ac.cfg.obs_dim);
+    let rows = b * t;
+    for (what, expected, actual) in [
+        ("batch.obs", rows * o, data.obs.len()),
+        ("batch.actions", rows, data.actions.len()),
+        ("batch.mask", rows, data.mask.len()),
+        ("batch.logp", rows, data.logp.len()),
+        ("batch.values", rows, data.values.len()),
+        ("batch.advantages", rows, data.advantages.len()),
+        ("batch.returns", rows, data.returns.len()),
+        ("adam state", ac.arena.len(), opt.m.len()),
+    ] {
+        if expected != actual {
+            return Err(AgentError::Shape { what, expected, actual });
+        }
+    }
+    let mb_eps = b.div_ceil(cfg.minibatches);
+    let mut ws: SeqWorkspace = ac.seq_workspace(mb_eps, t);
+    let mut order: Vec<usize> = (0..b).collect();
+    let mut stats = UpdateStats::default();
+    let mut count = 0usize;
+    // Gathered minibatch buffers, reused.
+    let (mut obs, mut act, mut mask) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..cfg.epochs {
+        rng.shuffle(&mut order);
+        for chunk in order.chunks(mb_eps) {
+            let nb = chunk.len();
+            obs.clear();
+            act.clear();
+            mask.clear();
+            for &e in chunk {
+                obs.extend_from_slice(&data.obs[e * t * o..(e + 1) * t * o]);
+                act.extend_from_slice(&data.actions[e * t..(e + 1) * t]);
+                mask.extend_from_slice(&data.mask[e * t..(e + 1) * t]);
+            }
+            // The valid rows of the minibatch, as indices into the gathered [nb·t] layout and
+            // into the full batch.
+            let valid: Vec<(usize, usize)> = chunk
+                .iter()
+                .enumerate()
+                .flat_map(|(j, &e)| (0..t).map(move |s| (j * t + s, e * t + s)))
+                .filter(|&(_, full)| data.mask[full] > 0.0)
+                .collect();
+            if valid.is_empty() {
+                continue;
+            }
+            ac.forward_seq(&obs, Some(&mask), nb, t, &mut ws);
+            let logp_new: Vec<f32> =
+                valid.iter().map(|&(r, _)| ws.head.log_prob(r, act[r])).collect();
+            let logp_old: Vec<f32> = valid.iter().map(|&(_, f)| data.logp[f]).collect();
+            let mut adv: Vec<f32> = valid.iter().map(|&(_, f)| data.advantages[f]).collect();
+            if cfg.normalize_advantages && adv.len() > 1 {
+                let n = adv.len() as f32;
+                let mean = adv.iter().sum::<f32>() / n;
+                // Unbiased std, as `torch.Tensor.std`.
+                let var = adv.iter().map(|a| (a - mean) * (a - mean)).sum::<f32>() / (n - 1.0);
+                let sd = var.sqrt() + 1e-8;
+                adv.iter_mut().for_each(|a| *a = (*a - mean) / sd);
+            }
+            let sur = clipped_surrogate(&logp_new, &logp_old, &adv, cfg.clip_eps);
+            let v_new: Vec<f32> = valid.iter().map(|&(r, _)| ws.values()[r]).collect();
+            let v_old: Vec<f32> = valid.iter().map(|&(_, f)| data.values[f]).collect();
+            let ret: Vec<f32> = valid.iter().map(|&(_, f)| data.returns[f]).collect();
+            let (vloss, dv) = clipped_value_loss(&v_new, &v_old, &ret, cfg.value_clip);
+            let n = valid.len() as f32;
+            let entropy = valid.iter().map(|&(r, _)| ws.head.entropy(r)).sum::<f32>() / n;
+            // Scatter gradients back to the [nb·t] rows (zero on padding).
+            let (mut dlogp, mut dent, mut dval) =
+                (vec![0.0; nb * t], vec![0.0; nb * t], vec![0.0; nb * t]);
+            for (k, &(r, _)) in valid.iter().enumerate() {
+                dlogp[r] = sur.dlogp[k];
+                dent[r] = -cfg.ent_coef / n;
+                dval[r] = cfg.vf_coef * dv[k];
+            }
+            ac.arena.zero_grad();
+            ac.backward_seq(&obs, &act, &dlogp, &dent, &dval, &mut ws);
+            let gn = clip_grad_norm(&mut ac.arena.grad, cfg.max_grad_norm);
+            let maple_nn::ParamArena { data: params, grad, .. } = &mut ac.arena;
+            opt.step(params, grad);
+            stats.policy_loss += sur.loss;
+            stats.value_loss += vloss;
+            stats.entropy += entropy;
+            stats.approx_kl += sur.approx_kl;
+            stats.clip_frac += sur.clip_frac;
+            stats.grad_norm += gn;
+            count += 1;
+        }
+    }
+    let c = count.max(1) as f32;
+    for s in [
+        &mut stats.policy_loss,
+        &mut stats.value_loss,
+        &mut stats.entropy,
+        &mut stats.approx_kl,
+        &mut stats.clip_frac,
+        &mut stats.grad_norm,
+    ] {
+        *s /= c;
+    }
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: f32, b: f32) -> bool {
+        (a - b).abs() < 1e-5
+    }
+
+    /// Two episodes in one sequence: the first ends by termination after 2 steps, the second
+    /// is cut by a time limit after 1 step (bootstrapped from V' = 4).
+    /// γ = 0.9, λ = 0.5:
+    /// δ_0 = 1 + 0.9·2 − 1 = 1.8;  δ_1 = 2 + 0 − 2 = 0;  δ_2 = 3 + 0.9·4 − 0.5 = 6.1
+    /// Â_2 = 6.1;  Â_1 = 0 (terminated: no carry);  Â_0 = 1.8 + 0.45·0 = 1.8
+    #[test]
+    fn gae_hand_computed() {
+        let (adv, ret) = gae(
+            &[1.0, 2.0, 3.0],
+            &[1.0, 2.0, 0.5],
+            &[2.0, 99.0, 4.0],
+            &[false, true, false],
+            &[false, false, true],
+            0.9,
+            0.5,
+        )
+        .unwrap();
+        assert!(close(adv[0], 1.8) && close(adv[1], 0.0) && close(adv[2], 6.1), "{adv:?}");
+        assert!(close(ret[0], 2.8) && close(ret[1], 2.0) && close(ret[2], 6.6), "{ret:?}");
+    }
+
+    /// A 3-step episode with a live chain: γ = 1, λ = 0.5, V = [0, 1, 2], r = [1, 1, 1],
+    /// terminated at the end. δ = [1+1−0, 1+2−1, 1+0−2] = [2, 2, −1];
+    /// Â_2 = −1, Â_1 = 2 + 0.5·(−1) = 1.5, Â_0 = 2 + 0.5·1.5 = 2.75.
+    /// With λ = 1 it is the Monte-Carlo return minus V: [3, 2−1, 1−2] = [3, 1, −1].
+    #[test]
+    fn gae_hand_computed_chain_and_monte_carlo_limit() {
+        let (adv, _) = gae(
+            &[1.0; 3],
+            &[0.0, 1.0, 2.0],
+            &[1.0, 2.0, 0.0],
+            &[false, false, true],
+            &[false; 3],
+            1.0,
+            0.5,
+        )
+        .unwrap();
+        assert!(close(adv[0], 2.75) && close(adv[1], 1.5) && close(adv[2], -1.0), "{adv:?}");
+        let (adv, _) = gae(
+            &[1.0; 3],
+            &[0.0, 1.0, 2.0],
+            &[1.0, 2.0, 0.0],
+            &[false, false, true],
+            &[false; 3],
+            1.0,
+            1.0,
+        )
+        .unwrap();
+        assert!(close(adv[0], 3.0) && close(adv[1], 1.0) && close(adv[2], -1.0), "{adv:?}");
+        assert!(gae(&[1.0], &[], &[0.0], &[true], &[false], 1.0, 1.0).is_err());
+    }
+
+    /// ε = 0.2, four samples, ratios r = e^{Δlogp}:
+    /// 0: A = +1, r = 1.1 (inside):            loss −1.1,  grad −A·r/n = −1.1/4
+    /// 1: A = +1, r = 1.5 (> 1+ε, clipped):    loss −1.2,  grad 0
+    /// 2: A = −2, r = 0.5 (< 1−ε, clipped):    loss +1.6 (= −(−2)·0.8), grad 0
+    /// 3: A = −2, r = 1.5 (> 1+ε, unclipped):  loss +3.0 (= max(3.0, 2.4)), grad −A·r/n = 3/4
+    #[test]
+    fn clipped_surrogate_hand_computed() {
+        let r = [1.1f32, 1.5, 0.5, 1.5];
+        let logp_old = [-0.7f32, -1.2, -0.3, -2.0];
+        let logp_new: Vec<f32> = r.iter().zip(&logp_old).map(|(r, o)| o + r.ln()).collect();
+        let adv = [1.0, 1.0, -2.0, -2.0];
+        let s = clipped_surrogate(&logp_new, &logp_old, &adv, 0.2);
+        let want_loss = (-1.1 - 1.2 + 1.6 + 3.0) / 4.0;
+        assert!(close(s.loss, want_loss), "{} vs {want_loss}", s.loss);
+        let want = [-1.1 / 4.0, 0.0, 0.0, 3.0 / 4.0];
+        for (g, w) in s.dlogp.iter().zip(want) {
+            assert!(close(*g, w), "{:?}", s.dlogp);
+        }
+        assert!(close(s.clip_frac, 0.5));
+        // The analytic gradient matches finite differences of the loss away from the kinks.
+        for i in 0..4 {
+            let h = 1e-3;
+            let mut p = logp_new.clone();
+            p[i] += h;
+            let up = clipped_surrogate(&p, &logp_old, &adv, 0.2).loss;
+            p[i] -= 2.0 * h;
+            let dn = clipped_surrogate(&p, &logp_old, &adv, 0.2).loss;
+            assert!(((up - dn) / (2.0 * h) - s.dlogp[i]).abs() < 1e-3, "sample {i}");
+        }
+        // At r = 1 (first epoch) the loss is −mean(A) and the gradient −A/n.
+        let s = clipped_surrogate(&logp_old, &logp_old, &adv, 0.2);
+        assert!(close(s.loss, 0.5) && close(s.dlogp[2], 0.5) && close(s.approx_kl, 0.0));
+    }
+
+    /// Clip 0.5 around V_old: sample 0 moves inside the range (unclipped), sample 1 moves past it
+    /// towards the target (the clipped error is larger: it is kept, with zero gradient), sample 2
+    /// past it away from the target (the unclipped error is larger: full gradient).
+    #[test]
+    fn clipped_value_loss_hand_computed() {
+        let v_new = [1.2f32, 3.0, -1.0];
+        let v_old = [1.0f32, 1.0, 0.0];
+        let ret = [2.0f32, 4.0, 1.0];
+        let (l, dv) = clipped_value_loss(&v_new, &v_old, &ret, Some(0.5));
+        // 0: (1.2−2)² = 0.64 vs same → 0.64, grad −0.8/3
+        // 1: (3−4)² = 1 vs (1.5−4)² = 6.25 → 6.25, grad 0
+        // 2: (−1−1)² = 4 vs (−0.5−1)² = 2.25 → 4, grad −2/3
+        assert!(close(l, 0.5 * (0.64 + 6.25 + 4.0) / 3.0), "{l}");
+        assert!(
+            close(dv[0], -0.8 / 3.0) && close(dv[1], 0.0) && close(dv[2], -2.0 / 3.0),
+            "{dv:?}"
+        );
+        let (l, dv) = clipped_value_loss(&v_new, &v_old, &ret, None);
+        assert!(close(l, 0.5 * (0.64 + 1.0 + 4.0) / 3.0) && close(dv[1], -1.0 / 3.0));
+    }
+
+    #[test]
+    fn config_validation_names_the_field() {
+        let bad = PpoConfig { clip_eps: 0.0, ..Default::default() };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("ppo.clip_eps"), "{e}");
+        assert!(PpoConfig::default().validate().is_ok());
+    }
+}
