@@ -115,6 +115,17 @@ pub fn read_d4rl(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset> 
     let p = &h5.path;
     let mut arrays = Vec::new();
 
+    if !h5.has("observations")
+        && h5.group_names("").is_ok_and(|g| g.iter().any(|n| n.starts_with("episode_")))
+    {
+        return Err(DataError::MissingKey {
+            path: p.clone(),
+            key: "observations".into(),
+            hint: "this file holds episode_* groups: it is a Minari main_data.hdf5, read it \
+                   with read_minari (or read_dataset on its folder)"
+                .into(),
+        });
+    }
     let (observations, shape, _) =
         h5.read_f32("observations", "every D4RL file has `observations` [N, S]")?;
     let (n, obs_dim) = matrix_shape(p, "observations", &shape, None, None)?;

@@ -193,3 +193,10 @@ fn corrupted_files_never_panic() {
     assert!(cases > 500);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_minari_file_given_to_the_d4rl_reader_says_so() {
+    let err = read("minari/pointy/toy-v0/data/main_data.hdf5");
+    assert!(matches!(&err, DataError::MissingKey { key, .. } if key == "observations"));
+    assert!(err.to_string().contains("read_minari"), "{err}");
+}
