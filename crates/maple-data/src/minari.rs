@@ -185,7 +185,6 @@ pub fn read_minari(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset
             for k in ["observations", "actions", "rewards", "terminations", "truncations"] {
                 let mut info = h5.array_info(&key(k))?;
                 info.key = format!("episode_*/{k}");
-                info.shape[0] = 0;
                 arrays.push(info);
             }
         }
@@ -206,7 +205,9 @@ pub fn read_minari(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset
     let total = cols.rewards.len();
     for info in &mut arrays {
         // The listing shows the flattened sizes: sum of T over episodes.
-        info.shape[0] = total;
+        if let Some(rows) = info.shape.first_mut() {
+            *rows = total;
+        }
     }
     if total == 0 {
         return Err(DataError::Empty { path: p, detail: "every episode has 0 steps".into() });
