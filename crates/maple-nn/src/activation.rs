@@ -3,6 +3,8 @@
 //! `forward` maps pre-activations `x` to outputs `y`; `backward` turns `dy` into `dx` given both
 //! (each activation uses whichever is cheaper: relu/tanh/sigmoid read `y`, swish reads `x`).
 
+use crate::fastmath;
+
 /// The activations MAPLE's networks use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -19,15 +21,10 @@ pub enum Activation {
     Swish,
 }
 
-/// Numerically safe logistic function.
-#[inline]
+/// The logistic function (branch-free, vectorisable; see [`crate::fastmath`]).
+#[inline(always)]
 pub fn sigmoid(x: f32) -> f32 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
+    fastmath::sigmoid(x)
 }
 
 /// `ln(1 + e^x)` without overflow.
@@ -49,7 +46,7 @@ impl Activation {
         match self {
             Activation::Identity => y.copy_from_slice(x),
             Activation::Relu => y.iter_mut().zip(x).for_each(|(y, &x)| *y = x.max(0.0)),
-            Activation::Tanh => y.iter_mut().zip(x).for_each(|(y, &x)| *y = x.tanh()),
+            Activation::Tanh => y.iter_mut().zip(x).for_each(|(y, &x)| *y = fastmath::tanh(x)),
             Activation::Sigmoid => y.iter_mut().zip(x).for_each(|(y, &x)| *y = sigmoid(x)),
             Activation::Swish => y.iter_mut().zip(x).for_each(|(y, &x)| *y = x * sigmoid(x)),
         }
@@ -60,7 +57,7 @@ impl Activation {
         match self {
             Activation::Identity => {}
             Activation::Relu => xy.iter_mut().for_each(|v| *v = v.max(0.0)),
-            Activation::Tanh => xy.iter_mut().for_each(|v| *v = v.tanh()),
+            Activation::Tanh => xy.iter_mut().for_each(|v| *v = fastmath::tanh(*v)),
             Activation::Sigmoid => xy.iter_mut().for_each(|v| *v = sigmoid(*v)),
             Activation::Swish => xy.iter_mut().for_each(|v| *v *= sigmoid(*v)),
         }

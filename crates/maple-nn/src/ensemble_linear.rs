@@ -5,6 +5,7 @@
 
 use crate::arena::{ParamArena, Slot, two_mut};
 use crate::init::Init;
+use crate::linear::Linear;
 use crate::matmul::{Trans, matmul};
 use maple_core::Rng;
 use rayon::prelude::*;
@@ -54,6 +55,18 @@ impl EnsembleLinear {
             init.fill(we, be, self.in_dim, &mut r);
         }
         rng.next_u64();
+    }
+
+    /// Member `e` as a plain [`Linear`] whose slots point into this layer's tensors, for code
+    /// that runs one member at a time (e.g. blocked inference over many rows).
+    pub fn member(&self, e: usize) -> Linear {
+        assert!(e < self.members, "member {e} of {}", self.members);
+        Linear {
+            in_dim: self.in_dim,
+            out_dim: self.out_dim,
+            weight: Slot { offset: self.weight.offset + e * self.wlen(), len: self.wlen() },
+            bias: Slot { offset: self.bias.offset + e * self.out_dim, len: self.out_dim },
+        }
     }
 
     fn wlen(&self) -> usize {

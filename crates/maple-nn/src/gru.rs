@@ -185,7 +185,7 @@ impl Gru {
                     let r = sigmoid(gib[j] + ghb[j]);
                     let z = sigmoid(gib[h + j] + ghb[h + j]);
                     let ghn = ghb[2 * h + j];
-                    let n = (gib[2 * h + j] + r * ghn).tanh();
+                    let n = crate::fastmath::tanh(gib[2 * h + j] + r * ghn);
                     let hp = hprev[b * h + j];
                     let hn = (1.0 - z) * n + z * hp;
                     let k = o + b * h + j;

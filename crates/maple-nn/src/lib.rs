@@ -56,6 +56,7 @@ mod arena;
 mod checkpoint;
 mod ensemble_linear;
 mod error;
+pub mod fastmath;
 mod fdcheck;
 mod gru;
 mod heads;

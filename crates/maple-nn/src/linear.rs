@@ -43,6 +43,22 @@ impl Linear {
         matmul(y, x, Trans::N, self.weight.of(p), Trans::T, batch, self.in_dim, self.out_dim, true);
     }
 
+    /// Writes only the input gradient `dx = dy · W` (no parameter gradients), e.g. to push an
+    /// actor's gradient through a critic whose own parameters are not being updated.
+    pub fn backward_input(&self, p: &[f32], dy: &[f32], batch: usize, dx: &mut [f32]) {
+        matmul(
+            dx,
+            dy,
+            Trans::N,
+            self.weight.of(p),
+            Trans::N,
+            batch,
+            self.out_dim,
+            self.in_dim,
+            false,
+        );
+    }
+
     /// Accumulates `dW += dyᵀ·x` and `db += Σ_rows dy` into `g`, and writes (overwrites)
     /// `dx = dy · W` when asked.
     pub fn backward(

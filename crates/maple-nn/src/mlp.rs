@@ -156,6 +156,24 @@ impl Mlp {
         cache: &mut MlpCache,
         dx: Option<&mut [f32]>,
     ) {
+        self.backward_impl(p, Some(g), x, dy, cache, dx)
+    }
+
+    /// Backpropagates to the input only: writes `dx` and computes no parameter gradient (a
+    /// third less work than [`Mlp::backward`]).
+    pub fn backward_input_only(&self, p: &[f32], dy: &[f32], cache: &mut MlpCache, dx: &mut [f32]) {
+        self.backward_impl(p, None, &[], dy, cache, Some(dx))
+    }
+
+    fn backward_impl(
+        &self,
+        p: &[f32],
+        mut g: Option<&mut [f32]>,
+        x: &[f32],
+        dy: &[f32],
+        cache: &mut MlpCache,
+        dx: Option<&mut [f32]>,
+    ) {
         let batch = cache.batch;
         let nl = self.layers.len();
         let mut dx = dx;
@@ -173,10 +191,12 @@ impl Mlp {
                 act.backward_inplace(&post[i][..n], &mut grad_a[..n]);
             }
             let input: &[f32] = if i == 0 { x } else { &post[i - 1][..batch * l.in_dim] };
-            if i > 0 {
-                l.backward(p, g, input, &grad_a[..n], batch, Some(&mut grad_b[..batch * l.in_dim]));
-            } else {
-                l.backward(p, g, input, &grad_a[..n], batch, dx.as_deref_mut());
+            let target: Option<&mut [f32]> =
+                if i > 0 { Some(&mut grad_b[..batch * l.in_dim]) } else { dx.as_deref_mut() };
+            match (g.as_deref_mut(), target) {
+                (Some(g), t) => l.backward(p, g, input, &grad_a[..n], batch, t),
+                (None, Some(t)) => l.backward_input(p, &grad_a[..n], batch, t),
+                (None, None) => {}
             }
         }
     }

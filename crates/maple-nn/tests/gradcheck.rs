@@ -7,14 +7,17 @@
 use maple_core::Rng;
 use maple_nn::*;
 
-const H: f32 = 2e-2;
+const H: f32 = 3e-2;
 /// A smaller step where a relu kink could be crossed.
 const H_KINK: f32 = 2e-3;
 /// Per coordinate: |analytic − numeric| ≤ ATOL + RTOL·max(|analytic|, |numeric|). ATOL is the
-/// f32 rounding floor of the forward passes at these step sizes (measured 1e-5 … 8e-5); a wrong
-/// term in a backward pass shows up as errors of order 1e-2 … 1.
+/// f32 rounding floor of the forward passes: a loss of ~100 summed f32 terms carries rounding
+/// noise ~1e-6, divided by the step 2h. Measured worst errors are 1e-5 … 1.2e-4 at H and up to
+/// 3e-4 at H_KINK; a wrong term in a backward pass shows up as errors of order 1e-2 … 1.
 const RTOL: f64 = 2e-3;
-const ATOL: f64 = 1e-4;
+const ATOL: f64 = 2e-4;
+/// The rounding floor at the small step used where a relu kink could be crossed.
+const ATOL_KINK: f64 = 6e-4;
 
 fn randn(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
     (0..n).map(|_| rng.normal() * scale).collect()
@@ -25,12 +28,16 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
 }
 
 fn assert_check(what: &str, c: GradCheck) {
+    assert_check_tol(what, c, ATOL)
+}
+
+fn assert_check_tol(what: &str, c: GradCheck, atol: f64) {
     eprintln!(
         "{what}: max abs {:.2e}, max rel {:.2e} over {}",
         c.max_abs_err, c.max_rel_err, c.checked
     );
     assert!(c.checked > 0);
-    assert!(c.passes(ATOL, RTOL), "{what}: gradient check failed: {c:?}");
+    assert!(c.passes(atol, RTOL), "{what}: gradient check failed: {c:?}");
 }
 
 #[test]
@@ -155,6 +162,11 @@ fn mlp_backward_matches_finite_differences_for_every_activation() {
         let (p, g) = arena.split();
         net.backward(p, g, &x, &w, &mut cache, Some(&mut dx));
         let analytic = arena.grad.clone();
+        // The input-only backward gives the same input gradient.
+        let mut dx_only = vec![0.0; b * i];
+        net.forward(&arena.data, &x, b, &mut cache);
+        net.backward_input_only(&arena.data, &w, &mut cache, &mut dx_only);
+        assert_eq!(dx_only, dx);
         let xs = x.clone();
         let mut data = arena.data.clone();
         let mut c2 = net.cache(b);
@@ -167,11 +179,12 @@ fn mlp_backward_matches_finite_differences_for_every_activation() {
             None,
             1e-2,
         );
-        assert_check(&format!("mlp {act:?} params"), c);
+        let atol = if act == Activation::Relu { ATOL_KINK } else { ATOL };
+        assert_check_tol(&format!("mlp {act:?} params"), c, atol);
         let d = arena.data.clone();
         let c =
             check_gradient(&mut x, &dx, |x| dot(net.forward(&d, x, b, &mut c2), &w), h, None, 1e-2);
-        assert_check(&format!("mlp {act:?} input"), c);
+        assert_check_tol(&format!("mlp {act:?} input"), c, atol);
     }
 }
 
