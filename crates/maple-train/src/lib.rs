@@ -1,1 +1,24 @@
-//! maple-train (under construction).
+//! `maple-train`: the experiments' training loops, built from `maple-env` environments and
+//! `maple-agents` update rules.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
+//!
+//! ```
+//! use maple_env::treasure::{Dynamics, TreasureConfig};
+//! use maple_train::treasure::exact;
+//!
+//! let cfg = TreasureConfig::default(); // ghost −1
+//! let r = exact::References::compute(&cfg);
+//! assert_eq!(r.optimal.mean, 20.0);
+//! assert_eq!(r.probe_reduce.mean, 19.0);
+//! assert_eq!(r.conservative.mean, 5.0);
+//! assert_eq!(exact::probe_reduce_actions(&cfg, Dynamics::Ghost).len(), 5);
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+pub mod treasure;
+
+pub use error::TrainError;
