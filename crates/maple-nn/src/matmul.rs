@@ -1,6 +1,11 @@
 //! Row-major single-precision matrix products through the `gemm` crate (runtime-dispatched AVX2 /
-//! AVX-512 kernels). Always called single-threaded: parallelism lives one level up, across
-//! members, critics and row blocks, where it is coarse and deterministic.
+//! AVX-512 kernels).
+//!
+//! Parallelism: a product runs on the rayon pool only when it is large (at least
+//! [`PAR_MIN_MACS`] multiply-adds) and the caller is not already a rayon task (coarse
+//! parallelism across members or critics comes first). `gemm` splits the *output* between
+//! threads, never the inner dimension, so each output element is the same sequence of
+//! operations whatever the thread count: results stay bitwise identical.
 
 /// Whether an operand is used as stored or transposed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -9,6 +14,23 @@ pub enum Trans {
     N,
     /// Use transposed.
     T,
+}
+
+/// Products with fewer multiply-adds than this run single-threaded (below it, thread start-up
+/// costs more than it saves; measured on 2 cores).
+pub const PAR_MIN_MACS: usize = 1 << 22;
+
+fn parallelism(m: usize, k: usize, n: usize) -> gemm::Parallelism {
+    #[cfg(test)]
+    if FORCE_SERIAL.with(|f| f.get()) {
+        return gemm::Parallelism::None;
+    }
+    let threads = rayon::current_num_threads();
+    if threads > 1 && m * k * n >= PAR_MIN_MACS && rayon::current_thread_index().is_none() {
+        gemm::Parallelism::Rayon(threads)
+    } else {
+        gemm::Parallelism::None
+    }
 }
 
 /// `c[m,n] = (accumulate ? c : 0) + op(a)[m,k] · op(b)[k,n]`, all row-major.
@@ -69,9 +91,14 @@ pub fn matmul(
             false,
             false,
             false,
-            gemm::Parallelism::None,
+            parallelism(m, k, n),
         );
     }
+}
+
+#[cfg(test)]
+thread_local! {
+    static FORCE_SERIAL: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// The obvious triple loop, kept as the reference that the fast path is tested against.
@@ -111,6 +138,25 @@ pub fn matmul_reference(
 mod tests {
     use super::*;
     use maple_core::Rng;
+
+    #[test]
+    fn parallel_products_are_bitwise_equal_to_serial_ones() {
+        let mut rng = Rng::new(1);
+        let (m, k, n) = (512, 256, 384);
+        assert!(m * k * n >= PAR_MIN_MACS);
+        let a: Vec<f32> = (0..m * k).map(|_| rng.normal()).collect();
+        let b: Vec<f32> = (0..k * n).map(|_| rng.normal()).collect();
+        // Outside any rayon task, with the global pool (one thread per core), a product this large
+        // takes the parallel path (on a 1-core machine both paths are serial and trivially equal).
+        let mut par = vec![0.0; m * n];
+        assert!(rayon::current_thread_index().is_none());
+        matmul(&mut par, &a, Trans::N, &b, Trans::T, m, k, n, false);
+        let mut ser = vec![0.0; m * n];
+        FORCE_SERIAL.with(|f| f.set(true));
+        matmul(&mut ser, &a, Trans::N, &b, Trans::T, m, k, n, false);
+        FORCE_SERIAL.with(|f| f.set(false));
+        assert!(par.iter().zip(&ser).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
 
     #[test]
     fn matches_reference_for_all_transposes() {
