@@ -2,6 +2,9 @@
 //!
 //! Errors are printed with their cause chain and the process exits with status 2.
 
+mod bench;
+mod cmd_bench;
+mod cmd_inspect;
 mod cmd_treasure;
 mod plot;
 
@@ -20,14 +23,20 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Engine micro-benchmarks at MAPLE's shapes, optionally side by side with PyTorch.
+    Bench(cmd_bench::BenchArgs),
+    /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
+    Inspect(cmd_inspect::InspectArgs),
     /// Appendix B: Treasure Explorer, adaptable vs conservative PPO policies, Theorem 1.
     Treasure(cmd_treasure::TreasureArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
-    maple_nn::parallel::set_threads(cli.threads);
+    let threads = maple_nn::parallel::set_threads(cli.threads);
     let result = match &cli.command {
+        Command::Bench(a) => cmd_bench::run(a, threads),
+        Command::Inspect(a) => cmd_inspect::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
     };
     if let Err(e) = result {

@@ -21,7 +21,7 @@ pub fn exp(x: f32) -> f32 {
     let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
         + 1.666_666_5e-1)
         * r
-        + 5.000_000_1e-1;
+        + 0.5;
     let er = p * z + r + 1.0;
     // 2^n by building the exponent bits; n ∈ [−126, 128] after the clamp. Split as 2^(n/2)·2^(n−n/2)
     // so n = 128 does not overflow the exponent field.

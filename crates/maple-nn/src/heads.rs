@@ -2,6 +2,9 @@
 //! categorical distribution (PPO on discrete actions). Each has explicit forward and backward;
 //! sampling takes the noise (`eps`) or an [`Rng`] explicitly.
 
+// Rows and action dimensions are indexed together with the flat `[batch, dim]` layout.
+#![allow(clippy::needless_range_loop)]
+
 use crate::activation::softplus;
 use maple_core::Rng;
 

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# The project's whole test suite: formatting, lints, then every crate's tests (optimised test
+# profile). Installs nothing beyond the Rust toolchain and crates.io dependencies; idempotent.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo fmt --all -- --check
+cargo clippy --workspace --all-targets --locked -- -D warnings
+cargo test --workspace --locked
