@@ -3,6 +3,7 @@
 # profile). Installs nothing beyond the Rust toolchain and crates.io dependencies; idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wheels; idempotent)
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo test --workspace --locked

@@ -4,6 +4,10 @@
 //! |---|---|
 //! | [`Env`], [`StepResult`], [`Space`], [`Action`] | the interface every environment implements |
 //! | [`treasure`] | Treasure Explorer, the paper's Appendix B toy task (discrete actions) |
+//! | [`mujoco`] (feature `mujoco`, on by default) | Hopper, HalfCheetah, Walker2d on MuJoCo 3.17.0, bitwise equal to Gymnasium 1.4.0 v4 / v5; perturbed dynamics; [`mujoco::VecEnv`] for parallel evaluation |
+//! | [`Task`], [`Version`] | the locomotion tasks' fixed facts (no MuJoCo needed) |
+//! | [`termination`] | termination functions for model rollouts (MOPO / MAPLE / polixir variants) |
+//! | [`probe`] | probe environments with analytic values, for testing agents |
 //!
 //! The trait is deliberately general: discrete environments (the toy task) and continuous
 //! ones (MuJoCo locomotion, added later) share it through the borrowed [`Action`] enum, and each
@@ -31,7 +35,14 @@
 //! ```
 #![deny(missing_docs)]
 
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
+pub mod probe;
+mod task;
+pub mod termination;
 pub mod treasure;
+
+pub use task::{Task, Version};
 
 use maple_core::Rng;
 
