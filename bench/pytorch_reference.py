@@ -1,0 +1,586 @@
+#!/usr/bin/env python3
+"""PyTorch (CPU) reference timings for the four fixed MAPLE engine workloads.
+
+The Rust engine is benchmarked against these numbers; see bench/README.md for
+the measured table and the exact commands. Everything here is plain PyTorch:
+nn.Linear / nn.GRU / batched parameter tensors with torch.baddbmm, and
+torch.optim.Adam(betas=(0.9, 0.999), eps=1e-8). float32, fixed seeds.
+
+Workloads (default set):
+  sac_update       one full SAC update (critic, actor, alpha, Polyak)
+  gru_bptt         GRU(40->128) over T=10 + MLP head, full BPTT, Adam
+  ensemble_train   7-member probabilistic ensemble, one train step
+  ensemble_infer   7-member ensemble forward on 50,000 rows (inference_mode)
+Extra workloads (only with --only NAME):
+  ensemble20_infer 20-member Hopper-sized ensemble forward on 50,000 rows
+  ensemble20_epoch 20-member Hopper-sized ensemble, one epoch over 200,000 rows
+
+Timing: W warm-up steps, then K steps each timed with time.perf_counter; the
+median (and min) milliseconds per step are reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+DTYPE = torch.float32
+LOG2 = math.log(2.0)
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+# Per-workload defaults for (steps, warmup); --steps / --warmup override them.
+DEFAULT_STEPS = {
+    "sac_update": (200, 20),
+    "gru_bptt": (200, 20),
+    "ensemble_train": (200, 20),
+    "ensemble_infer": (20, 3),
+    "ensemble20_infer": (10, 2),
+    "ensemble20_epoch": (100, 10),
+}
+MAIN_WORKLOADS = ["sac_update", "gru_bptt", "ensemble_train", "ensemble_infer"]
+EXTRA_WORKLOADS = ["ensemble20_infer", "ensemble20_epoch"]
+ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS
+
+
+def make_adam(params, lr, impl):
+    kw = dict(lr=lr, betas=(0.9, 0.999), eps=1e-8)
+    if impl == "foreach":
+        kw["foreach"] = True
+    elif impl == "fused":
+        kw["fused"] = True
+    # impl == "default": let torch pick (on CPU that is the per-tensor loop).
+    return torch.optim.Adam(params, **kw)
+
+
+# ---------------------------------------------------------------------------
+# 1. SAC update
+# ---------------------------------------------------------------------------
+class Actor(nn.Module):
+    def __init__(self, obs_dim, act_dim, hidden=256):
+        super().__init__()
+        self.trunk = nn.Sequential(
+            nn.Linear(obs_dim, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(),
+        )
+        self.mean = nn.Linear(hidden, act_dim)
+        self.log_std = nn.Linear(hidden, act_dim)
+
+    def sample(self, obs):
+        """Reparameterised tanh-Gaussian sample and its log-prob ([B,1])."""
+        h = self.trunk(obs)
+        mean = self.mean(h)
+        log_std = self.log_std(h).clamp(-5.0, 2.0)
+        std = log_std.exp()
+        eps = torch.randn_like(mean)
+        u = mean + std * eps
+        a = torch.tanh(u)
+        # Normal(mean, std).log_prob(u) with (u - mean) / std == eps.
+        logp_u = -0.5 * eps.pow(2) - log_std - HALF_LOG_2PI
+        # log |d tanh(u)/du| = 2 * (log 2 - u - softplus(-2u)).
+        corr = 2.0 * (LOG2 - u - F.softplus(-2.0 * u))
+        logp = (logp_u - corr).sum(-1, keepdim=True)
+        return a, logp
+
+
+def make_critic(obs_dim, act_dim, hidden=256):
+    return nn.Sequential(
+        nn.Linear(obs_dim + act_dim, hidden), nn.ReLU(),
+        nn.Linear(hidden, hidden), nn.ReLU(),
+        nn.Linear(hidden, 1),
+    )
+
+
+class SacWorkload:
+    """One update = (a) target, (b) critic step, (c) actor step, (d) alpha step,
+    (e) Polyak update.
+
+    actor_critic_grads:
+      "freeze": critic params get requires_grad_(False) during the actor pass,
+                so autograd skips critic weight gradients (SpinningUp style).
+      "zero":   the actor pass also fills critic .grad, which the next
+                critic zero_grad(set_to_none=True) discards.
+    polyak: "foreach" (torch._foreach_mul_/_foreach_add_) or "loop"
+            (per-tensor mul_/add_), both under no_grad.
+    """
+
+    def __init__(self, adam_impl="default", actor_critic_grads="freeze",
+                 polyak="foreach", seed=0):
+        torch.manual_seed(seed)
+        obs_dim, act_dim, batch = 17, 6, 256
+        self.gamma, self.tau = 0.99, 0.005
+        self.target_entropy = -float(act_dim)
+        self.actor = Actor(obs_dim, act_dim)
+        self.q1 = make_critic(obs_dim, act_dim)
+        self.q2 = make_critic(obs_dim, act_dim)
+        self.q1_t = make_critic(obs_dim, act_dim)
+        self.q2_t = make_critic(obs_dim, act_dim)
+        self.q1_t.load_state_dict(self.q1.state_dict())
+        self.q2_t.load_state_dict(self.q2.state_dict())
+        for p in list(self.q1_t.parameters()) + list(self.q2_t.parameters()):
+            p.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros((), dtype=DTYPE))
+        self.critic_params = list(self.q1.parameters()) + list(self.q2.parameters())
+        self.target_params = list(self.q1_t.parameters()) + list(self.q2_t.parameters())
+        self.critic_opt = make_adam(self.critic_params, 3e-4, adam_impl)
+        self.actor_opt = make_adam(self.actor.parameters(), 3e-4, adam_impl)
+        self.alpha_opt = make_adam([self.log_alpha], 3e-4, adam_impl)
+        self.actor_critic_grads = actor_critic_grads
+        self.polyak_mode = polyak
+
+        g = torch.Generator().manual_seed(seed + 1)
+        self.obs = torch.randn(batch, obs_dim, generator=g)
+        self.act = torch.rand(batch, act_dim, generator=g) * 2.0 - 1.0
+        self.rew = torch.randn(batch, 1, generator=g)
+        self.done = (torch.rand(batch, 1, generator=g) < 0.05).to(DTYPE)
+        self.next_obs = torch.randn(batch, obs_dim, generator=g)
+        self.obs_act = torch.cat([self.obs, self.act], dim=-1)
+
+    def _set_critic_requires_grad(self, flag):
+        for p in self.critic_params:
+            p.requires_grad_(flag)
+
+    def _polyak(self):
+        tau = self.tau
+        with torch.no_grad():
+            if self.polyak_mode == "foreach":
+                torch._foreach_mul_(self.target_params, 1.0 - tau)
+                torch._foreach_add_(self.target_params, self.critic_params, alpha=tau)
+            else:
+                for pt, p in zip(self.target_params, self.critic_params):
+                    pt.mul_(1.0 - tau).add_(p, alpha=tau)
+
+    def step(self):
+        alpha = self.log_alpha.detach().exp()
+        # (a) target
+        with torch.no_grad():
+            a2, logp2 = self.actor.sample(self.next_obs)
+            sa2 = torch.cat([self.next_obs, a2], dim=-1)
+            q_t = torch.min(self.q1_t(sa2), self.q2_t(sa2)) - alpha * logp2
+            y = self.rew + self.gamma * (1.0 - self.done) * q_t
+        # (b) critics
+        critic_loss = F.mse_loss(self.q1(self.obs_act), y) + F.mse_loss(self.q2(self.obs_act), y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        # (c) actor
+        freeze = self.actor_critic_grads == "freeze"
+        if freeze:
+            self._set_critic_requires_grad(False)
+        a_new, logp = self.actor.sample(self.obs)
+        sa = torch.cat([self.obs, a_new], dim=-1)
+        q_new = torch.min(self.q1(sa), self.q2(sa))
+        actor_loss = (alpha * logp - q_new).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        if freeze:
+            self._set_critic_requires_grad(True)
+        # "zero" mode: critic .grad from this pass is dropped by the next
+        # critic_opt.zero_grad(set_to_none=True) before the critic backward.
+        # (d) alpha
+        alpha_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+        # (e) Polyak
+        self._polyak()
+        return {
+            "critic_loss": critic_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "alpha": alpha.item(),
+        } if self._want_losses else None
+
+    _want_losses = False
+
+
+# ---------------------------------------------------------------------------
+# 2. GRU BPTT
+# ---------------------------------------------------------------------------
+class GruModel(nn.Module):
+    def __init__(self, inp=40, hidden=128, ctx=16, head=256):
+        super().__init__()
+        self.gru = nn.GRU(inp, hidden, batch_first=True)
+        self.proj = nn.Sequential(nn.Linear(hidden, ctx), nn.Tanh())
+        self.head = nn.Sequential(
+            nn.Linear(ctx, head), nn.ReLU(),
+            nn.Linear(head, head), nn.ReLU(),
+            nn.Linear(head, 1),
+        )
+
+    def forward(self, x, h0):
+        out, _ = self.gru(x, h0)          # [B,T,H]
+        return self.head(self.proj(out))  # [B,T,1]
+
+
+class GruWorkload:
+    def __init__(self, adam_impl="default", seed=0):
+        torch.manual_seed(seed)
+        batch, t, inp, hidden = 256, 10, 40, 128
+        self.model = GruModel(inp, hidden)
+        self.opt = make_adam(self.model.parameters(), 3e-4, adam_impl)
+        g = torch.Generator().manual_seed(seed + 1)
+        self.x = torch.randn(batch, t, inp, generator=g)
+        self.y = torch.randn(batch, t, 1, generator=g)
+        self.h0 = torch.zeros(1, batch, hidden)
+
+    def step(self):
+        self.opt.zero_grad(set_to_none=True)
+        loss = F.mse_loss(self.model(self.x, self.h0), self.y)
+        loss.backward()
+        self.opt.step()
+        return {"loss": loss.item()} if self._want_losses else None
+
+    _want_losses = False
+
+
+# ---------------------------------------------------------------------------
+# 3/4. Probabilistic ensemble (batched weights, baddbmm)
+# ---------------------------------------------------------------------------
+class Ensemble(nn.Module):
+    """E members, 4 hidden layers (swish), mean head and log-variance head,
+    weights [E,in,out] and biases [E,1,out]. Init: truncated normal with
+    std 1/(2*sqrt(in)) (MBPO/MOPO style), zero biases."""
+
+    HIDDEN_WD = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5)
+    HEAD_WD = 1e-4
+
+    def __init__(self, members, inp, out, hidden=200, n_hidden=4):
+        super().__init__()
+        dims = [inp] + [hidden] * n_hidden
+        self.hidden_w = nn.ParameterList()
+        self.hidden_b = nn.ParameterList()
+        for i in range(n_hidden):
+            self.hidden_w.append(nn.Parameter(self._init_w(members, dims[i], dims[i + 1])))
+            self.hidden_b.append(nn.Parameter(torch.zeros(members, 1, dims[i + 1])))
+        self.mean_w = nn.Parameter(self._init_w(members, hidden, out))
+        self.mean_b = nn.Parameter(torch.zeros(members, 1, out))
+        self.lv_w = nn.Parameter(self._init_w(members, hidden, out))
+        self.lv_b = nn.Parameter(torch.zeros(members, 1, out))
+        self.max_logvar = nn.Parameter(torch.full((1, out), 0.5))
+        self.min_logvar = nn.Parameter(torch.full((1, out), -10.0))
+
+    @staticmethod
+    def _init_w(e, fan_in, fan_out):
+        w = torch.empty(e, fan_in, fan_out)
+        std = 1.0 / (2.0 * math.sqrt(fan_in))
+        nn.init.trunc_normal_(w, std=std, a=-2.0 * std, b=2.0 * std)
+        return w
+
+    def forward(self, x, inplace_act=False):
+        """x: [E,N,in] -> (mean [E,N,out], bounded logvar [E,N,out]).
+        inplace_act=True applies swish in place (inference only: saves one
+        [E,N,200] temporary per layer; identical results)."""
+        h = x
+        for w, b in zip(self.hidden_w, self.hidden_b):
+            # silu(x) == x * sigmoid(x) (swish)
+            h = F.silu(torch.baddbmm(b, h, w), inplace=inplace_act)
+        mu = torch.baddbmm(self.mean_b, h, self.mean_w)
+        raw = torch.baddbmm(self.lv_b, h, self.lv_w)
+        lv = self.max_logvar - F.softplus(self.max_logvar - raw)
+        lv = self.min_logvar + F.softplus(lv - self.min_logvar)
+        return mu, lv
+
+    def decay_loss(self):
+        loss = 0.0
+        for wd, w in zip(self.HIDDEN_WD, self.hidden_w):
+            loss = loss + wd * 0.5 * w.pow(2).sum()
+        loss = loss + self.HEAD_WD * 0.5 * self.mean_w.pow(2).sum()
+        loss = loss + self.HEAD_WD * 0.5 * self.lv_w.pow(2).sum()
+        return loss
+
+    def loss(self, x, y):
+        mu, lv = self(x)
+        inv_var = torch.exp(-lv)
+        # per member: mean over (rows, dims); summed over members
+        mse_term = ((mu - y).pow(2) * inv_var).mean(dim=(1, 2)).sum()
+        var_term = lv.mean(dim=(1, 2)).sum()
+        loss = mse_term + var_term
+        loss = loss + 0.01 * self.max_logvar.sum() - 0.01 * self.min_logvar.sum()
+        return loss + self.decay_loss()
+
+
+class EnsembleTrainWorkload:
+    def __init__(self, adam_impl="default", seed=0, members=7, inp=23, out=18, batch=256):
+        torch.manual_seed(seed)
+        self.model = Ensemble(members, inp, out)
+        self.opt = make_adam(self.model.parameters(), 1e-3, adam_impl)
+        g = torch.Generator().manual_seed(seed + 1)
+        self.x = torch.randn(members, batch, inp, generator=g)
+        self.y = torch.randn(members, batch, out, generator=g)
+
+    def step(self):
+        self.opt.zero_grad(set_to_none=True)
+        loss = self.model.loss(self.x, self.y)
+        loss.backward()
+        self.opt.step()
+        return {"loss": loss.item()} if self._want_losses else None
+
+    _want_losses = False
+
+
+class EnsembleInferWorkload:
+    def __init__(self, seed=0, members=7, inp=23, out=18, rows=50_000):
+        torch.manual_seed(seed)
+        self.model = Ensemble(members, inp, out)
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        g = torch.Generator().manual_seed(seed + 1)
+        base = torch.randn(rows, inp, generator=g)
+        # Every member sees the same rows: a stride-0 expand, no copy.
+        self.x = base.unsqueeze(0).expand(members, rows, inp)
+        self.members, self.rows, self.out = members, rows, out
+
+    def step(self):
+        with torch.inference_mode():
+            mu, lv = self.model(self.x, inplace_act=True)
+        assert mu.shape == (self.members, self.rows, self.out)
+        return None
+
+
+class EnsembleEpochWorkload:
+    """20-member Hopper ensemble (14 -> 12), 200,000 training rows, batch 256
+    per member. Each member draws its own random permutation of the rows per
+    epoch; a step gathers [E,256,14] / [E,256,12] and does one train step.
+    The gather is part of the timed step."""
+
+    def __init__(self, adam_impl="default", seed=0, members=20, inp=14, out=12,
+                 rows=200_000, batch=256):
+        torch.manual_seed(seed)
+        self.model = Ensemble(members, inp, out)
+        self.opt = make_adam(self.model.parameters(), 1e-3, adam_impl)
+        g = torch.Generator().manual_seed(seed + 1)
+        self.x_all = torch.randn(rows, inp, generator=g)
+        self.y_all = torch.randn(rows, out, generator=g)
+        self.members, self.rows, self.batch = members, rows, batch
+        self.steps_per_epoch = math.ceil(rows / batch)
+        self._new_epoch()
+
+    def _new_epoch(self):
+        self.perm = torch.argsort(torch.rand(self.members, self.rows), dim=1)
+        self.cursor = 0
+
+    def step(self):
+        if self.cursor >= self.rows:
+            self._new_epoch()
+        idx = self.perm[:, self.cursor:self.cursor + self.batch]  # [E,b] (last batch shorter)
+        self.cursor += self.batch
+        x = self.x_all[idx]
+        y = self.y_all[idx]
+        self.opt.zero_grad(set_to_none=True)
+        loss = self.model.loss(x, y)
+        loss.backward()
+        self.opt.step()
+        return None
+
+
+# ---------------------------------------------------------------------------
+# Driver
+# ---------------------------------------------------------------------------
+def build(name, args):
+    if name == "sac_update":
+        return SacWorkload(args.adam, args.sac_actor_critic_grads, args.polyak, args.seed)
+    if name == "gru_bptt":
+        return GruWorkload(args.adam, args.seed)
+    if name == "ensemble_train":
+        return EnsembleTrainWorkload(args.adam, args.seed)
+    if name == "ensemble_infer":
+        return EnsembleInferWorkload(args.seed)
+    if name == "ensemble20_infer":
+        return EnsembleInferWorkload(args.seed, members=20, inp=14, out=12, rows=50_000)
+    if name == "ensemble20_epoch":
+        return EnsembleEpochWorkload(args.adam, args.seed)
+    raise ValueError(name)
+
+
+def _system_busy_seconds():
+    """Busy CPU seconds of the whole machine (Linux /proc/stat), or None."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()[1:]
+        vals = [int(v) for v in fields[:8]]
+        busy = sum(vals) - vals[3] - vals[4]  # minus idle, iowait
+        return busy / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+class ForeignLoad:
+    """Measures how many CPU cores *other* processes kept busy while timing
+    (system busy time minus this process's own CPU time, per wall second).
+    Anything well above ~0.05 means the numbers are contaminated."""
+
+    def __enter__(self):
+        self.sys0 = _system_busy_seconds()
+        t = os.times()
+        self.own0 = t.user + t.system
+        self.wall0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc):
+        sys1 = _system_busy_seconds()
+        t = os.times()
+        wall = time.perf_counter() - self.wall0
+        if self.sys0 is None or sys1 is None or wall <= 0:
+            self.cores = None
+        else:
+            own = t.user + t.system - self.own0
+            self.cores = max(0.0, (sys1 - self.sys0 - own) / wall)
+        return False
+
+
+def time_workload(wl, steps, warmup):
+    for _ in range(warmup):
+        wl.step()
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        wl.step()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times
+
+
+def selfcheck(args):
+    """Train workloads 1-3 for N steps; print first/last losses (mean of the
+    first and last 10 steps) and fail if they did not decrease."""
+    n = args.selfcheck_steps
+    ok = True
+    checks = [
+        ("sac_update", "critic_loss"),
+        ("sac_update", "actor_loss"),
+        ("gru_bptt", "loss"),
+        ("ensemble_train", "loss"),
+    ]
+    histories = {}
+    for name in ["sac_update", "gru_bptt", "ensemble_train"]:
+        wl = build(name, args)
+        wl._want_losses = True
+        histories[name] = [wl.step() for _ in range(n)]
+    k = min(10, max(1, n // 10))
+    for name, key in checks:
+        vals = [h[key] for h in histories[name]]
+        first = sum(vals[:k]) / k
+        last = sum(vals[-k:]) / k
+        good = last < first and all(math.isfinite(v) for v in vals)
+        ok &= good
+        print(f"selfcheck {name:15s} {key:12s} step0={vals[0]:+.5f} "
+              f"first{k}={first:+.5f} last{k}={last:+.5f} "
+              f"final={vals[-1]:+.5f} {'OK' if good else 'FAIL'}")
+    alphas = [h["alpha"] for h in histories["sac_update"]]
+    print(f"selfcheck sac_update      alpha        start={alphas[0]:.5f} end={alphas[-1]:.5f}")
+    print("selfcheck", "PASSED" if ok else "FAILED", f"({n} steps each)")
+    return 0 if ok else 1
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads (default 2)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="timed steps per workload (default: per workload, see DEFAULT_STEPS)")
+    p.add_argument("--warmup", type=int, default=None,
+                   help="warm-up steps per workload (default: per workload)")
+    p.add_argument("--only", action="append", choices=ALL_WORKLOADS, default=None,
+                   help="run only this workload (repeatable); the ensemble20_* "
+                        "workloads run only when named here")
+    p.add_argument("--json", action="store_true", help="print one JSON object only")
+    p.add_argument("--selfcheck", action="store_true",
+                   help="train workloads 1-3 and check that the loss decreases")
+    p.add_argument("--selfcheck-steps", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--adam", choices=["default", "foreach", "fused"], default="default",
+                   help="Adam implementation (default: torch's choice, the per-tensor "
+                        "loop on CPU)")
+    p.add_argument("--sac-actor-critic-grads", choices=["freeze", "zero"], default="freeze",
+                   help="how the actor pass avoids critic grads (default freeze)")
+    p.add_argument("--polyak", choices=["foreach", "loop"], default="foreach",
+                   help="Polyak update implementation (default foreach)")
+    p.add_argument("--epoch-steps", type=int, default=None,
+                   help="ensemble20_epoch: timed steps to extrapolate from "
+                        "(default 100; 0 = one full epoch of 782 steps)")
+    args = p.parse_args(argv)
+
+    torch.set_num_threads(args.threads)
+    torch.set_num_interop_threads(1)
+    torch.set_default_dtype(DTYPE)
+
+    if args.selfcheck:
+        return selfcheck(args)
+
+    names = args.only if args.only else list(MAIN_WORKLOADS)
+    result = {}
+    min_ms = {}
+    foreign = {}
+    info = {}
+    for name in names:
+        steps, warmup = DEFAULT_STEPS[name]
+        if args.steps is not None:
+            steps = args.steps
+        if args.warmup is not None:
+            warmup = args.warmup
+        wl = build(name, args)
+        if name == "ensemble20_epoch":
+            spe = wl.steps_per_epoch
+            if args.epoch_steps is not None:
+                steps = spe if args.epoch_steps == 0 else args.epoch_steps
+            t0 = time.perf_counter()
+            wl._new_epoch()  # per-epoch cost: one permutation per member
+            perm_s = time.perf_counter() - t0
+            with ForeignLoad() as fl:
+                times = time_workload(wl, steps, warmup)
+            extrapolated = len(times) != spe
+            if extrapolated:
+                epoch_s = sum(times) / 1e3 * spe / len(times) + perm_s
+            else:
+                # a full epoch's worth of steps; because of the warm-up it
+                # crosses an epoch boundary and so includes one permutation
+                epoch_s = sum(times) / 1e3
+            result["ensemble20_epoch_s_per_epoch"] = round(epoch_s, 4)
+            info[name] = {"steps_per_epoch": spe, "timed_steps": len(times),
+                          "extrapolated": extrapolated,
+                          "permutation_s": round(perm_s, 4)}
+            if not args.json:
+                how = (f"EXTRAPOLATED from {len(times)} of {spe} steps: mean step x {spe}"
+                       f" + one permutation {perm_s:.3f} s"
+                       if extrapolated else f"measured over a full epoch of {spe} steps")
+                print(f"{name:18s} {epoch_s:10.3f} s/epoch  ({how})")
+        else:
+            with ForeignLoad() as fl:
+                times = time_workload(wl, steps, warmup)
+        foreign[name] = None if fl.cores is None else round(fl.cores, 3)
+        med = statistics.median(times)
+        result[name] = round(med, 4)
+        min_ms[name] = round(min(times), 4)
+        if not args.json:
+            unit = "ms/step" if name != "ensemble20_epoch" else "ms/train step"
+            fstr = "n/a" if foreign[name] is None else f"{foreign[name]:.2f}"
+            print(f"{name:18s} median {med:10.3f} {unit}   min {min(times):10.3f}   "
+                  f"(steps {steps}, warmup {warmup}, other-process load {fstr} cores)",
+                  flush=True)
+        del wl
+
+    result["torch_version"] = torch.__version__
+    result["threads"] = args.threads
+    result["min_ms"] = min_ms
+    result["foreign_load_cores"] = foreign
+    if info:
+        result["info"] = info
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"torch {torch.__version__}, threads {args.threads} "
+              f"(interop 1), python {platform.python_version()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
