@@ -10,26 +10,29 @@ const LN2_LO: f32 = -2.121_944_4e-4;
 /// 1.5 · 2²³: adding and subtracting it rounds an f32 to the nearest integer.
 const ROUND_MAGIC: f32 = 12_582_912.0;
 
-/// `e^x`, clamped to the finite f32 range (inputs below −87.3 give ≈1.2e−38, above 88.7 give
-/// ≈3.4e38, never inf or NaN for finite input).
+/// `e^x`, clamped to the finite f32 range (inputs below −87.3 give ≈1.2e−38, above 88.37 give
+/// ≈2.4e38, never inf for finite input); NaN stays NaN.
+///
+/// Written without float→int casts or branches so that loops over slices compile to SIMD: the
+/// integer `n` is read straight out of the bits of `x·log₂e + 1.5·2²³`.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
-    let x = x.clamp(-87.336_54, 88.722_83);
-    let n = (x * LOG2E + ROUND_MAGIC) - ROUND_MAGIC;
-    let r = x - n * LN2_HI - n * LN2_LO;
+    let xc = x.max(-87.336_54).min(88.37);
+    let t = xc * LOG2E + ROUND_MAGIC;
+    let n = t - ROUND_MAGIC;
+    // t = 1.5·2²³ + n exactly, so its low mantissa bits hold n (two's complement offset).
+    let ni = (t.to_bits() as i32).wrapping_sub(ROUND_MAGIC.to_bits() as i32);
+    let r = xc - n * LN2_HI - n * LN2_LO;
     let z = r * r;
     let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
         + 1.666_666_5e-1)
         * r
         + 0.5;
     let er = p * z + r + 1.0;
-    // 2^n by building the exponent bits; n ∈ [−126, 128] after the clamp. Split as 2^(n/2)·2^(n−n/2)
-    // so n = 128 does not overflow the exponent field.
-    let ni = n as i32;
-    let h = ni >> 1;
-    let s1 = f32::from_bits(((h + 127) as u32) << 23);
-    let s2 = f32::from_bits(((ni - h + 127) as u32) << 23);
-    er * s1 * s2
+    // 2^n from its exponent bits; n ∈ [−126, 127] after the clamp.
+    let scale = f32::from_bits(((ni + 127) as u32) << 23);
+    let y = er * scale;
+    if x.is_nan() { f32::NAN } else { y }
 }
 
 /// The logistic function `1 / (1 + e^{−x})`.
@@ -62,6 +65,8 @@ mod tests {
         assert_eq!(exp(0.0), 1.0);
         assert!(exp(-1000.0) > 0.0 && exp(-1000.0) < 1.2e-38);
         assert!(exp(1000.0).is_finite());
+        assert!(exp(f32::NAN).is_nan());
+        assert!(sigmoid(f32::NAN).is_nan() && tanh(f32::NAN).is_nan());
     }
 
     #[test]
