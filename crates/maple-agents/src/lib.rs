@@ -3,6 +3,7 @@
 //! | piece | what |
 //! |---|---|
 //! | [`ppo`] | PPO: [`ppo::gae`], the clipped surrogate, the clipped value loss, the entropy bonus, minibatch epochs over whole episodes ([`ppo::update`]) |
+//! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints |
 //! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
 //!
 //! Policies keep no hidden state of their own: the recurrent state is an explicit
@@ -29,6 +30,7 @@
 mod error;
 mod policy;
 pub mod ppo;
+pub mod sac;
 
 pub use error::AgentError;
 pub use policy::{ActScratch, ActorCritic, ActorCriticConfig, Arch, RecurrentState, SeqWorkspace};

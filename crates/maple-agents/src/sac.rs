@@ -1,0 +1,668 @@
+//! Soft Actor-Critic (Haarnoja et al. 2018, "SAC: Algorithms and Applications"): twin critics
+//! with Polyak-averaged targets, a tanh-squashed Gaussian actor, and automatic entropy tuning.
+//!
+//! [`Sac::update`] reads in the paper's order, on one [`Batch`]:
+//! 1. target `y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′))`, `a′ ~ π(·|s′)`;
+//! 2. critic regression `L_j = mean (Q_j(s, a) − y)²`, one Adam per critic;
+//! 3. actor `L_π = mean (α log π(ã|s) − min_j Q_j(s, ã))`, `ã` reparameterised, with the
+//!    critics just updated (CleanRL / Stable-Baselines3 order);
+//! 4. temperature `L_α = −mean log α (log π(ã|s) + H̄)`, on `log α`;
+//! 5. Polyak averaging `Q̄ ← τ Q + (1 − τ) Q̄`.
+//!
+//! Defaults ([`SacConfig::new`]) are the references' (`shared/spec/reference-implementations.md`
+//! §1.7, and the SAC paper's Table 1): γ 0.99, τ 0.005, Adam lr 3e-4 everywhere, batch 256,
+//! [256, 256] ReLU networks, target entropy −|A|, α initialised to 1.
+//!
+//! ```
+//! use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig};
+//! use maple_core::Rng;
+//! let mut cfg = SacConfig::new(3, 1);
+//! cfg.hidden = vec![16, 16];
+//! cfg.batch_size = 8;
+//! let mut rng = Rng::new(0);
+//! let mut sac = Sac::new(cfg, &mut rng).unwrap();
+//! let mut buf = ReplayBuffer::new(100, 3, 1);
+//! for i in 0..20 {
+//!     let s = [i as f32 / 20.0; 3];
+//!     buf.push(&s, &[0.1], 1.0, &s, false);
+//! }
+//! let mut batch = Batch::new(8, 3, 1);
+//! buf.sample(8, &mut rng, &mut batch);
+//! let m = sac.update(&batch, &mut rng);
+//! assert!(m.qf1_loss.is_finite() && m.alpha < 1.0);
+//! let (a, _logp) = sac.act(&[0.0; 3], 1, true, &mut rng);
+//! assert!(a[0].abs() < 1.0);
+//! ```
+
+use std::path::Path;
+
+use maple_core::Rng;
+use maple_nn::{
+    Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
+    MlpCache, ParamArena, TanhGaussian, loss, parallel, polyak,
+};
+
+/// What can go wrong building, saving or loading a [`Sac`].
+#[derive(Debug, thiserror::Error)]
+pub enum SacError {
+    /// A configuration field cannot work.
+    #[error("invalid SAC config: {field}: {reason}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Why, and what a valid value is.
+        reason: String,
+    },
+    /// Reading or writing a checkpoint failed.
+    #[error(transparent)]
+    Checkpoint(#[from] maple_nn::NnError),
+}
+
+/// SAC's hyper-parameters. Every field is validated by [`SacConfig::validate`] before any
+/// network is built.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SacConfig {
+    /// Observation dimension `S`.
+    pub obs_dim: usize,
+    /// Action dimension `A` (actions live in `[−1, 1]^A`).
+    pub act_dim: usize,
+    /// Hidden layer widths of the actor and of each critic (ReLU). Reference: `[256, 256]`.
+    pub hidden: Vec<usize>,
+    /// Discount γ. Reference: 0.99.
+    pub gamma: f32,
+    /// Polyak coefficient τ of the target critics, applied after every update. Reference: 0.005.
+    pub tau: f32,
+    /// Actor Adam learning rate. Reference: 3e-4.
+    pub actor_lr: f32,
+    /// Critic Adam learning rate (each critic has its own Adam). Reference: 3e-4.
+    pub critic_lr: f32,
+    /// Adam learning rate on `log α`. Reference: 3e-4.
+    pub alpha_lr: f32,
+    /// Minibatch size of one update. Reference: 256.
+    pub batch_size: usize,
+    /// Initial temperature α. Reference: 1 (`log α = 0`).
+    pub init_alpha: f32,
+    /// Tune α towards the target entropy (`true`, the reference) or keep `init_alpha` fixed.
+    pub auto_alpha: bool,
+    /// Target entropy H̄; `None` = `−A` (the SAC paper / polixir; the official MAPLE uses −3).
+    pub target_entropy: Option<f32>,
+    /// Lower clamp of the actor's log standard deviation. Reference (rlkit, the D4RL behaviour
+    /// policies' code): −20.
+    pub log_std_min: f32,
+    /// Upper clamp of the actor's log standard deviation. Reference: 2.
+    pub log_std_max: f32,
+}
+
+impl SacConfig {
+    /// The reference defaults for an `obs_dim`-dimensional observation and `act_dim` actions.
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        SacConfig {
+            obs_dim,
+            act_dim,
+            hidden: vec![256, 256],
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            batch_size: 256,
+            init_alpha: 1.0,
+            auto_alpha: true,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+        }
+    }
+
+    /// The target entropy actually used.
+    pub fn target_entropy(&self) -> f32 {
+        self.target_entropy.unwrap_or(-(self.act_dim as f32))
+    }
+
+    /// Checks every field; the message says what to change.
+    pub fn validate(&self) -> Result<(), SacError> {
+        let bad = |field: &'static str, reason: String| Err(SacError::Config { field, reason });
+        if self.obs_dim == 0 || self.act_dim == 0 {
+            return bad("obs_dim/act_dim", "dimensions must be positive".into());
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad("hidden", format!("{:?}: need at least one positive width", self.hidden));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", format!("{} is outside [0, 1]", self.gamma));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", format!("{} is outside (0, 1]", self.tau));
+        }
+        for (f, v) in [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("alpha_lr", self.alpha_lr),
+            ("init_alpha", self.init_alpha),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, format!("{v} must be positive and finite"));
+            }
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be positive".into());
+        }
+        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
+            return bad("log_std_min", "must be below log_std_max".into());
+        }
+        Ok(())
+    }
+}
+
+/// A minibatch of transitions, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch {
+    /// Rows.
+    pub len: usize,
+    /// `[len, S]`.
+    pub obs: Vec<f32>,
+    /// `[len, A]`.
+    pub act: Vec<f32>,
+    /// `[len]`.
+    pub rew: Vec<f32>,
+    /// `[len, S]`.
+    pub next_obs: Vec<f32>,
+    /// `[len]`: 1 where the transition ended in a terminal state (no bootstrap), else 0.
+    pub done: Vec<f32>,
+}
+
+impl Batch {
+    /// A zeroed batch of `len` rows.
+    pub fn new(len: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Batch {
+            len,
+            obs: vec![0.0; len * obs_dim],
+            act: vec![0.0; len * act_dim],
+            rew: vec![0.0; len],
+            next_obs: vec![0.0; len * obs_dim],
+            done: vec![0.0; len],
+        }
+    }
+}
+
+/// A fixed-capacity FIFO replay buffer of transitions.
+#[derive(Clone, Debug)]
+pub struct ReplayBuffer {
+    cap: usize,
+    s: usize,
+    a: usize,
+    len: usize,
+    head: usize,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    next_obs: Vec<f32>,
+    done: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer for `capacity` transitions.
+    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
+        ReplayBuffer {
+            cap: capacity,
+            s: obs_dim,
+            a: act_dim,
+            len: 0,
+            head: 0,
+            obs: vec![0.0; capacity * obs_dim],
+            act: vec![0.0; capacity * act_dim],
+            rew: vec![0.0; capacity],
+            next_obs: vec![0.0; capacity * obs_dim],
+            done: vec![0.0; capacity],
+        }
+    }
+
+    /// Stored transitions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Adds one transition, overwriting the oldest when full. `terminated` = the MDP ended
+    /// (not a time-limit truncation).
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminated: bool) {
+        let (i, s, a) = (self.head, self.s, self.a);
+        self.obs[i * s..(i + 1) * s].copy_from_slice(obs);
+        self.act[i * a..(i + 1) * a].copy_from_slice(act);
+        self.rew[i] = rew;
+        self.next_obs[i * s..(i + 1) * s].copy_from_slice(next_obs);
+        self.done[i] = if terminated { 1.0 } else { 0.0 };
+        self.head = (self.head + 1) % self.cap;
+        self.len = (self.len + 1).min(self.cap);
+    }
+
+    /// Fills `out` with `n` rows drawn uniformly with replacement.
+    ///
+    /// # Panics
+    /// If the buffer is empty or `out` has fewer than `n` rows.
+    pub fn sample(&self, n: usize, rng: &mut Rng, out: &mut Batch) {
+        assert!(self.len > 0, "sampling an empty replay buffer");
+        let (s, a) = (self.s, self.a);
+        out.len = n;
+        for r in 0..n {
+            let i = rng.below(self.len);
+            out.obs[r * s..(r + 1) * s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
+            out.act[r * a..(r + 1) * a].copy_from_slice(&self.act[i * a..(i + 1) * a]);
+            out.rew[r] = self.rew[i];
+            out.next_obs[r * s..(r + 1) * s].copy_from_slice(&self.next_obs[i * s..(i + 1) * s]);
+            out.done[r] = self.done[i];
+        }
+    }
+}
+
+/// What one update measured (CleanRL's metric names in the comments).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SacMetrics {
+    /// `losses/qf1_loss`.
+    pub qf1_loss: f32,
+    /// `losses/qf2_loss`.
+    pub qf2_loss: f32,
+    /// `losses/qf1_values`: mean Q1(s, a) on the batch.
+    pub q1_mean: f32,
+    /// `losses/actor_loss`.
+    pub actor_loss: f32,
+    /// `losses/alpha` after the update.
+    pub alpha: f32,
+    /// `losses/alpha_loss`.
+    pub alpha_loss: f32,
+    /// Mean `−log π(ã|s)` of the fresh actions (an entropy estimate).
+    pub entropy: f32,
+}
+
+struct Critic {
+    arena: ParamArena,
+    target: ParamArena,
+    opt: Adam,
+    cache: MlpCache,
+}
+
+/// The SAC agent: actor, twin critics and their targets, temperature, optimisers, scratch.
+pub struct Sac {
+    cfg: SacConfig,
+    actor: ParamArena,
+    actor_net: Mlp,
+    actor_opt: Adam,
+    actor_cache: MlpCache,
+    critic_net: Mlp,
+    critics: [Critic; 2],
+    head: TanhGaussian,
+    head_cache: GaussianCache,
+    log_alpha: f32,
+    alpha_opt: Adam,
+    updates: u64,
+    scratch: Scratch,
+}
+
+struct Scratch {
+    mean: Vec<f32>,
+    log_std: Vec<f32>,
+    eps: Vec<f32>,
+    a_pi: Vec<f32>,
+    logp: Vec<f32>,
+    sa: Vec<f32>,
+    y: Vec<f32>,
+    dq: [Vec<f32>; 2],
+    dsa: [Vec<f32>; 2],
+    q: [Vec<f32>; 2],
+    dmean: Vec<f32>,
+    dlog_std: Vec<f32>,
+    dout: Vec<f32>,
+    da: Vec<f32>,
+    dlogp: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(b: usize, s: usize, a: usize) -> Self {
+        Scratch {
+            mean: vec![0.0; b * a],
+            log_std: vec![0.0; b * a],
+            eps: vec![0.0; b * a],
+            a_pi: vec![0.0; b * a],
+            logp: vec![0.0; b],
+            sa: vec![0.0; b * (s + a)],
+            y: vec![0.0; b],
+            dq: [vec![0.0; b], vec![0.0; b]],
+            dsa: [vec![0.0; b * (s + a)], vec![0.0; b * (s + a)]],
+            q: [vec![0.0; b], vec![0.0; b]],
+            dmean: vec![0.0; b * a],
+            dlog_std: vec![0.0; b * a],
+            dout: vec![0.0; b * 2 * a],
+            da: vec![0.0; b * a],
+            dlogp: vec![0.0; b],
+        }
+    }
+}
+
+/// `out[B, da + db] = [a[B, da], b[B, db]]` row-wise.
+fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, n: usize, out: &mut [f32]) {
+    for (r, o) in out.chunks_exact_mut(da + db).take(n).enumerate() {
+        o[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
+        o[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
+    }
+}
+
+/// Splits the actor output `[B, 2A]` into mean and raw log-std `[B, A]` each.
+fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [f32]) {
+    for r in 0..n {
+        mean[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a..r * 2 * a + a]);
+        log_std[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a + a..(r + 1) * 2 * a]);
+    }
+}
+
+impl Sac {
+    /// Validates `cfg` and builds the networks (PyTorch `nn.Linear` default initialisation),
+    /// targets equal to the critics.
+    pub fn new(cfg: SacConfig, rng: &mut Rng) -> Result<Self, SacError> {
+        cfg.validate()?;
+        let (s, a, b) = (cfg.obs_dim, cfg.act_dim, cfg.batch_size);
+        let mut sizes = cfg.hidden.clone();
+        sizes.push(2 * a);
+        let mut actor = ParamArena::new();
+        let actor_net =
+            Mlp::new(&mut actor, "actor", s, &sizes, Activation::Relu, Activation::Identity);
+        actor_net.init(&mut actor.data, Init::TorchLinear, rng);
+        let mut csizes = cfg.hidden.clone();
+        csizes.push(1);
+        let mut proto = ParamArena::new();
+        let critic_net =
+            Mlp::new(&mut proto, "q", s + a, &csizes, Activation::Relu, Activation::Identity);
+        let mk = |rng: &mut Rng| {
+            let mut arena = proto.clone();
+            critic_net.init(&mut arena.data, Init::TorchLinear, rng);
+            Critic {
+                target: arena.clone(),
+                opt: Adam::new(AdamConfig::torch_adam(cfg.critic_lr), arena.len()),
+                cache: critic_net.cache(b),
+                arena,
+            }
+        };
+        let critics = [mk(rng), mk(rng)];
+        let head = TanhGaussian(GaussianHeadConfig {
+            log_std_min: cfg.log_std_min,
+            log_std_max: cfg.log_std_max,
+            mean_clip: None,
+        });
+        Ok(Sac {
+            actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor.len()),
+            actor_cache: actor_net.cache(b),
+            actor,
+            actor_net,
+            critic_net,
+            critics,
+            head,
+            head_cache: GaussianCache::new(b, a),
+            log_alpha: cfg.init_alpha.ln(),
+            alpha_opt: Adam::new(AdamConfig::torch_adam(cfg.alpha_lr), 1),
+            updates: 0,
+            scratch: Scratch::new(b, s, a),
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SacConfig {
+        &self.cfg
+    }
+
+    /// Current temperature α.
+    pub fn alpha(&self) -> f32 {
+        self.log_alpha.exp()
+    }
+
+    /// Updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// The actor's parameters (names `actor.fc{i}.weight` `[out, in]` / `.bias`).
+    pub fn actor_params(&self) -> &ParamArena {
+        &self.actor
+    }
+
+    /// Actions for `obs[n, S]`: a sample of the tanh-Gaussian (`deterministic = false`) or
+    /// `tanh(μ)`. Also returns `log π(a|s)` per row (of the sample; for the deterministic action,
+    /// its density under the policy). Allocates per call; meant for acting, not for updates.
+    pub fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let a = self.cfg.act_dim;
+        let mut cache = self.actor_net.cache(n);
+        let out = self.actor_net.forward(&self.actor.data, obs, n, &mut cache);
+        let (mut mean, mut log_std) = (vec![0.0; n * a], vec![0.0; n * a]);
+        split_head(out, a, n, &mut mean, &mut log_std);
+        let mut action = vec![0.0; n * a];
+        let mut logp = vec![0.0; n];
+        if deterministic {
+            self.head.deterministic(&mean, &mut action);
+            self.head.log_prob(&mean, &log_std, &action, n, a, &mut logp);
+        } else {
+            let mut eps = vec![0.0; n * a];
+            rng.fill_normal(&mut eps);
+            let mut hc = GaussianCache::new(n, a);
+            self.head.sample(&mean, &log_std, &eps, n, &mut action, &mut logp, &mut hc);
+        }
+        (action, logp)
+    }
+
+    /// `(Q1(s, a), Q2(s, a))` for `obs[n, S]`, `act[n, A]` (online critics).
+    pub fn q_values(&self, obs: &[f32], act: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let mut sa = vec![0.0; n * (s + a)];
+        concat_rows(obs, s, act, a, n, &mut sa);
+        let mut cache = self.critic_net.cache(n);
+        let q1 = self.critic_net.forward(&self.critics[0].arena.data, &sa, n, &mut cache).to_vec();
+        let q2 = self.critic_net.forward(&self.critics[1].arena.data, &sa, n, &mut cache).to_vec();
+        (q1, q2)
+    }
+
+    /// Runs the actor on `obs[n, S]` (n ≤ batch size) and samples `a_pi` / `logp` into scratch.
+    fn policy_sample(&mut self, obs: &[f32], n: usize, rng: &mut Rng) {
+        let a = self.cfg.act_dim;
+        let sc = &mut self.scratch;
+        let out = self.actor_net.forward(&self.actor.data, obs, n, &mut self.actor_cache);
+        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
+        rng.fill_normal(&mut sc.eps[..n * a]);
+        self.head.sample(
+            &sc.mean[..n * a],
+            &sc.log_std[..n * a],
+            &sc.eps[..n * a],
+            n,
+            &mut sc.a_pi[..n * a],
+            &mut sc.logp[..n],
+            &mut self.head_cache,
+        );
+    }
+
+    /// One SAC update on `batch` (at most `batch_size` rows); see the module docs for the order.
+    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> SacMetrics {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let b = batch.len;
+        assert!(
+            b > 0 && b <= self.cfg.batch_size,
+            "batch of {b} rows, capacity {}",
+            self.cfg.batch_size
+        );
+        let (gamma, tau) = (self.cfg.gamma, self.cfg.tau);
+        let alpha = self.log_alpha.exp();
+        // A copy of the layer layout (a few offsets) so the critics can be borrowed mutably.
+        let net = &self.critic_net.clone();
+
+        // 1. Bellman target y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′)), stop-gradient.
+        self.policy_sample(&batch.next_obs, b, rng);
+        let sc = &mut self.scratch;
+        concat_rows(&batch.next_obs, s, &sc.a_pi, a, b, &mut sc.sa);
+        {
+            let sa = &sc.sa[..b * (s + a)];
+            let [c1, c2] = &mut self.critics;
+            let [q1, q2] = &mut sc.q;
+            parallel::join(
+                || q1[..b].copy_from_slice(net.forward(&c1.target.data, sa, b, &mut c1.cache)),
+                || q2[..b].copy_from_slice(net.forward(&c2.target.data, sa, b, &mut c2.cache)),
+            );
+        }
+        for i in 0..b {
+            let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp[i];
+            sc.y[i] = batch.rew[i] + gamma * (1.0 - batch.done[i]) * v;
+        }
+
+        // 2. Critic regression on (s, a), the two critics in parallel, one Adam each.
+        concat_rows(&batch.obs, s, &batch.act, a, b, &mut sc.sa);
+        let (sa, y) = (&sc.sa[..b * (s + a)], &sc.y[..b]);
+        let [c1, c2] = &mut self.critics;
+        let [d1, d2] = &mut sc.dq;
+        let critic_step = |c: &mut Critic, dq: &mut [f32]| {
+            c.arena.zero_grad();
+            let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
+            let q_mean = q.iter().sum::<f32>() / b as f32;
+            let l = loss::mse(q, y, None, dq);
+            let (p, g) = c.arena.split();
+            net.backward(p, g, sa, dq, &mut c.cache, None);
+            let ParamArena { data, grad, .. } = &mut c.arena;
+            c.opt.step(data, grad);
+            (l, q_mean)
+        };
+        let ((qf1_loss, q1_mean), (qf2_loss, _)) =
+            parallel::join(|| critic_step(c1, &mut d1[..b]), || critic_step(c2, &mut d2[..b]));
+
+        // 3. Actor: minimise mean(α log π(ã|s) − min_j Q_j(s, ã)), ã = tanh(μ + σε).
+        self.policy_sample(&batch.obs, b, rng);
+        let sc = &mut self.scratch;
+        concat_rows(&batch.obs, s, &sc.a_pi, a, b, &mut sc.sa);
+        let sa = &sc.sa[..b * (s + a)];
+        let [c1, c2] = &mut self.critics;
+        let [q1, q2] = &mut sc.q;
+        parallel::join(
+            || q1[..b].copy_from_slice(net.forward(&c1.arena.data, sa, b, &mut c1.cache)),
+            || q2[..b].copy_from_slice(net.forward(&c2.arena.data, sa, b, &mut c2.cache)),
+        );
+        let inv_b = 1.0 / b as f32;
+        let mut actor_loss = 0.0f32;
+        let [d1, d2] = &mut sc.dq;
+        for i in 0..b {
+            let first = q1[i] <= q2[i];
+            actor_loss += (alpha * sc.logp[i] - q1[i].min(q2[i])) * inv_b;
+            d1[i] = if first { -inv_b } else { 0.0 };
+            d2[i] = if first { 0.0 } else { -inv_b };
+        }
+        let [x1, x2] = &mut sc.dsa;
+        parallel::join(
+            || net.backward_input_only(&c1.arena.data, &d1[..b], &mut c1.cache, x1),
+            || net.backward_input_only(&c2.arena.data, &d2[..b], &mut c2.cache, x2),
+        );
+        for r in 0..b {
+            for j in 0..a {
+                let k = r * (s + a) + s + j;
+                sc.da[r * a + j] = x1[k] + x2[k];
+            }
+        }
+        sc.dlogp[..b].fill(alpha * inv_b);
+        self.head.backward(
+            Some(&sc.da[..b * a]),
+            Some(&sc.dlogp[..b]),
+            &self.head_cache,
+            &mut sc.dmean[..b * a],
+            &mut sc.dlog_std[..b * a],
+        );
+        for r in 0..b {
+            sc.dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&sc.dmean[r * a..(r + 1) * a]);
+            sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
+                .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
+        }
+        self.actor.zero_grad();
+        let (p, g) = self.actor.split();
+        self.actor_net.backward(
+            p,
+            g,
+            &batch.obs,
+            &sc.dout[..b * 2 * a],
+            &mut self.actor_cache,
+            None,
+        );
+        let ParamArena { data, grad, .. } = &mut self.actor;
+        self.actor_opt.step(data, grad);
+
+        // 4. Temperature: ∂/∂log α of −mean(log α (log π + H̄)) (log π detached).
+        let h_bar = self.cfg.target_entropy();
+        let mean_logp = sc.logp[..b].iter().sum::<f32>() * inv_b;
+        let alpha_loss = -self.log_alpha * (mean_logp + h_bar);
+        if self.cfg.auto_alpha {
+            let g_alpha = -(mean_logp + h_bar);
+            let mut la = [self.log_alpha];
+            self.alpha_opt.step(&mut la, &[g_alpha]);
+            self.log_alpha = la[0];
+        }
+
+        // 5. Polyak averaging of the target critics.
+        for c in &mut self.critics {
+            polyak(&mut c.target.data, &c.arena.data, tau);
+        }
+        self.updates += 1;
+        SacMetrics {
+            qf1_loss,
+            qf2_loss,
+            q1_mean,
+            actor_loss,
+            alpha: self.log_alpha.exp(),
+            alpha_loss,
+            entropy: -mean_logp,
+        }
+    }
+
+    /// Everything needed to act and to resume training's networks: actor, critics, targets,
+    /// `log_alpha`, and the config as JSON metadata (`sac_config`). Adam moments are not saved.
+    pub fn checkpoint(&self) -> Checkpoint {
+        let mut ck = Checkpoint::new();
+        ck.insert_arena("", &self.actor);
+        for (j, c) in self.critics.iter().enumerate() {
+            ck.insert_arena(&format!("critic{}.", j + 1), &c.arena);
+            ck.insert_arena(&format!("target{}.", j + 1), &c.target);
+        }
+        ck.insert("log_alpha", &[1], &[self.log_alpha]);
+        ck.metadata
+            .insert("sac_config".into(), serde_json::to_string(&self.cfg).unwrap_or_default());
+        ck.metadata.insert("updates".into(), self.updates.to_string());
+        ck
+    }
+
+    /// Writes [`Sac::checkpoint`] atomically to `path` (safetensors).
+    pub fn save(&self, path: &Path) -> Result<(), SacError> {
+        self.checkpoint().save(path).map_err(SacError::from)
+    }
+
+    /// Loads an agent saved by [`Sac::save`] (fresh optimiser state).
+    pub fn load(path: &Path) -> Result<Self, SacError> {
+        let ck = Checkpoint::load(path)?;
+        let cfg_json = ck.metadata.get("sac_config").ok_or_else(|| SacError::Config {
+            field: "sac_config",
+            reason: format!("{} has no sac_config metadata", path.display()),
+        })?;
+        let cfg: SacConfig = serde_json::from_str(cfg_json).map_err(|e| SacError::Config {
+            field: "sac_config",
+            reason: format!("{}: {e}", path.display()),
+        })?;
+        let mut sac = Sac::new(cfg, &mut Rng::new(0))?;
+        ck.load_arena("", &mut sac.actor, path)?;
+        for (j, c) in sac.critics.iter_mut().enumerate() {
+            ck.load_arena(&format!("critic{}.", j + 1), &mut c.arena, path)?;
+            ck.load_arena(&format!("target{}.", j + 1), &mut c.target, path)?;
+        }
+        if let Some((_, v)) = ck.tensors.get("log_alpha") {
+            sac.log_alpha = v[0];
+        }
+        sac.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
+        Ok(sac)
+    }
+}
