@@ -20,7 +20,10 @@ fn main() {
         exp_slice(&mut x);
         x.iter_mut().for_each(|v| *v = v.clamp(-4.0, 4.0));
     }
-    println!("fastmath::exp slice: {:.3} ns/element", t.elapsed().as_secs_f64() * 1e9 / (3000 * n) as f64);
+    println!(
+        "fastmath::exp slice: {:.3} ns/element",
+        t.elapsed().as_secs_f64() * 1e9 / (3000 * n) as f64
+    );
     let t = Instant::now();
     let mut acc = 0.0f32;
     for i in 0..n {

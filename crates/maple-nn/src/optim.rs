@@ -49,7 +49,9 @@ impl Adam {
         Adam { cfg, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
     }
 
-    /// One update of `params` from `grads` (same length as the state).
+    /// One update of `params` from `grads` (same length as the state). Large buffers are updated
+    /// in parallel chunks when called outside a rayon task; the update is element-wise, so the
+    /// result is bitwise the same either way.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
         assert_eq!(params.len(), self.m.len(), "Adam: parameter count changed");
         assert_eq!(grads.len(), self.m.len(), "Adam: gradient count mismatch");
@@ -57,18 +59,52 @@ impl Adam {
         let c = self.cfg;
         let bc1 = 1.0 - (c.beta1 as f64).powi(self.t as i32);
         let bc2 = 1.0 - (c.beta2 as f64).powi(self.t as i32);
-        let step_size = (c.lr as f64 / bc1) as f32;
-        let bc2_sqrt = bc2.sqrt() as f32;
-        let decay = if c.decoupled { 1.0 - c.lr * c.weight_decay } else { 1.0 };
-        let l2 = if c.decoupled { 0.0 } else { c.weight_decay };
+        let k = AdamKernel {
+            c,
+            step_size: (c.lr as f64 / bc1) as f32,
+            bc2_sqrt: bc2.sqrt() as f32,
+            decay: if c.decoupled { 1.0 - c.lr * c.weight_decay } else { 1.0 },
+            l2: if c.decoupled { 0.0 } else { c.weight_decay },
+        };
+        const CHUNK: usize = 1 << 15;
+        if params.len() >= 4 * CHUNK
+            && rayon::current_num_threads() > 1
+            && rayon::current_thread_index().is_none()
+        {
+            use rayon::prelude::*;
+            params
+                .par_chunks_mut(CHUNK)
+                .zip(grads.par_chunks(CHUNK))
+                .zip(self.m.par_chunks_mut(CHUNK).zip(self.v.par_chunks_mut(CHUNK)))
+                .for_each(|((p, g), (m, v))| k.apply(p, g, m, v));
+        } else {
+            k.apply(params, grads, &mut self.m, &mut self.v);
+        }
+    }
+}
+
+/// The per-element Adam update with this step's bias corrections folded in.
+#[derive(Clone, Copy)]
+struct AdamKernel {
+    c: AdamConfig,
+    step_size: f32,
+    bc2_sqrt: f32,
+    decay: f32,
+    l2: f32,
+}
+
+impl AdamKernel {
+    #[inline]
+    fn apply(&self, params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let c = self.c;
         for i in 0..params.len() {
-            let g = grads[i] + l2 * params[i];
-            let m = c.beta1 * self.m[i] + (1.0 - c.beta1) * g;
-            let v = c.beta2 * self.v[i] + (1.0 - c.beta2) * g * g;
-            self.m[i] = m;
-            self.v[i] = v;
-            let denom = v.sqrt() / bc2_sqrt + c.eps;
-            params[i] = params[i] * decay - step_size * m / denom;
+            let g = grads[i] + self.l2 * params[i];
+            let mi = c.beta1 * m[i] + (1.0 - c.beta1) * g;
+            let vi = c.beta2 * v[i] + (1.0 - c.beta2) * g * g;
+            m[i] = mi;
+            v[i] = vi;
+            let denom = vi.sqrt() / self.bc2_sqrt + c.eps;
+            params[i] = params[i] * self.decay - self.step_size * mi / denom;
         }
     }
 }
@@ -143,6 +179,30 @@ mod tests {
         a.step(&mut q, &[0.0]);
         // L2: g = 1.0, first step moves by lr.
         assert!((q[0] - 1.9).abs() < 1e-6);
+    }
+
+    #[test]
+    fn parallel_and_serial_updates_are_bitwise_equal() {
+        let n = 300_000;
+        let mut rng = maple_core::Rng::new(4);
+        let p0: Vec<f32> = (0..n).map(|_| rng.normal()).collect();
+        let g: Vec<f32> = (0..n).map(|_| rng.normal()).collect();
+        let cfg = AdamConfig::torch_adamw(1e-3, 0.01);
+        // Outside rayon: the chunked parallel path (with more than one thread in the pool).
+        let mut a = p0.clone();
+        let mut oa = Adam::new(cfg, n);
+        oa.step(&mut a, &g);
+        oa.step(&mut a, &g);
+        // Inside a rayon task: the serial path.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let b = pool.install(|| {
+            let mut b = p0.clone();
+            let mut ob = Adam::new(cfg, n);
+            ob.step(&mut b, &g);
+            ob.step(&mut b, &g);
+            b
+        });
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]
