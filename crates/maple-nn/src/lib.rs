@@ -81,6 +81,6 @@ pub use heads::{
 };
 pub use init::Init;
 pub use linear::Linear;
-pub use matmul::{Trans, matmul, matmul_reference};
+pub use matmul::{Trans, inside_gemm, matmul, matmul_reference};
 pub use mlp::{Mlp, MlpCache};
 pub use optim::{Adam, AdamConfig, clip_grad_norm, grad_norm, polyak};

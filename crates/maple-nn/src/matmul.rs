@@ -16,6 +16,18 @@ pub enum Trans {
     T,
 }
 
+thread_local! {
+    static IN_GEMM: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether the calling thread is inside a `gemm` call right now. `gemm` allocates its packing
+/// buffers on every call (2–3 small allocations); the allocation audit test uses this to tell
+/// those apart from the engine's own, which must be zero in steady state.
+#[doc(hidden)]
+pub fn inside_gemm() -> bool {
+    IN_GEMM.with(|f| f.get())
+}
+
 /// Products with fewer multiply-adds than this run single-threaded (below it, thread start-up
 /// costs more than it saves; measured on 2 cores).
 pub const PAR_MIN_MACS: usize = 1 << 22;
@@ -69,6 +81,7 @@ pub fn matmul(
         Trans::N => (n as isize, 1isize),
         Trans::T => (1isize, k as isize),
     };
+    IN_GEMM.with(|f| f.set(true));
     // SAFETY: the asserts above guarantee every index the strides reach is inside the slices;
     // `c` does not alias `a` or `b` (it is a distinct `&mut`).
     unsafe {
@@ -94,6 +107,7 @@ pub fn matmul(
             parallelism(m, k, n),
         );
     }
+    IN_GEMM.with(|f| f.set(false));
 }
 
 #[cfg(test)]
