@@ -17,6 +17,8 @@ const ROUND_MAGIC: f32 = 12_582_912.0;
 /// integer `n` is read straight out of the bits of `x·log₂e + 1.5·2²³`.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
+    // max/min rather than clamp: clamp keeps NaN, max/min map it to a bound; NaN is restored below.
+    #[allow(clippy::manual_clamp)]
     let xc = x.max(-87.336_54).min(88.37);
     let t = xc * LOG2E + ROUND_MAGIC;
     let n = t - ROUND_MAGIC;

@@ -13,7 +13,15 @@ struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 static GEMM_ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the test's own thread is audited (libtest's main thread allocates now and then).
+    static AUDITED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 fn count() {
+    if !AUDITED.with(|a| a.get()) {
+        return;
+    }
     if maple_nn::inside_gemm() {
         GEMM_ALLOCS.fetch_add(1, Ordering::Relaxed);
     } else {
@@ -95,12 +103,14 @@ fn a_training_step_through_every_layer_allocates_nothing() {
         opt.step(data, grad);
     };
     step(&mut arena, &mut rng);
+    AUDITED.with(|a| a.set(true));
     let before = ALLOCS.load(Ordering::Relaxed);
     let gemm_before = GEMM_ALLOCS.load(Ordering::Relaxed);
     for _ in 0..5 {
         step(&mut arena, &mut rng);
     }
     let after = ALLOCS.load(Ordering::Relaxed);
+    AUDITED.with(|a| a.set(false));
     let gemm = GEMM_ALLOCS.load(Ordering::Relaxed) - gemm_before;
     eprintln!("gemm's own packing-buffer allocations: {} per step", gemm / 5);
     assert_eq!(after - before, 0, "{} heap allocations in 5 steady-state steps", after - before);
