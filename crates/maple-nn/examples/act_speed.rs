@@ -26,8 +26,8 @@ fn main() {
     );
     let t = Instant::now();
     let mut acc = 0.0f32;
-    for i in 0..n {
-        acc += (x[i] * 0.5).exp();
+    for &v in &x {
+        acc += (v * 0.5).exp();
     }
     println!("std exp: {:.3} ns/element ({acc})", t.elapsed().as_secs_f64() * 1e9 / n as f64);
 }
