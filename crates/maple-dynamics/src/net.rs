@@ -13,12 +13,12 @@
 //! The learned log-variance bounds (`[out]` each, shared by all members) live outside.
 
 use maple_core::Rng;
-use maple_nn::{Init, Linear, ParamArena, Slot, fastmath};
+use maple_nn::{Init, Linear, ParamArena, Slot};
 use rayon::prelude::*;
 
 /// Rows per inference task. 128 rows × 200 units × 4 B = 100 KB per activation buffer, so a
-/// task's two buffers and a 160 KB weight matrix stay in L2 (measured against 64 and 256 in
-/// `benches/dynamics.rs`).
+/// task's two buffers and a 160 KB weight matrix stay in a 512 KB L2; 20 members × 50,000 rows
+/// make 7,820 tasks, plenty to balance any thread count.
 pub(crate) const INFER_BLOCK: usize = 128;
 
 /// Where one member's tensors sit inside its `member_len` floats.
@@ -66,11 +66,13 @@ impl Layout {
     }
 }
 
+use maple_nn::fastmath::{exp, sigmoid};
+
 /// `ln(1 + e^x)`, branch-free and vectorisable: `max(x, 0) + ln(1 + e^{−|x|})` with the fast
 /// `exp` and a short series for `ln(1 + u)`, `u ∈ (0, 1]` (absolute error < 1e−7, tested).
 #[inline(always)]
 pub(crate) fn softplus(x: f32) -> f32 {
-    let u = fastmath::exp(-x.abs());
+    let u = exp(-x.abs());
     x.max(0.0) + ln_1p_unit(u)
 }
 
@@ -103,7 +105,7 @@ pub(crate) fn clamp_logvar(raw: f32, max: f32, min: f32) -> f32 {
 #[inline]
 fn swish_keep(x: &mut [f32], sig: &mut [f32]) {
     for (v, s) in x.iter_mut().zip(sig.iter_mut()) {
-        let sg = fastmath::sigmoid(*v);
+        let sg = sigmoid(*v);
         *s = sg;
         *v *= sg;
     }
@@ -113,7 +115,7 @@ fn swish_keep(x: &mut [f32], sig: &mut [f32]) {
 #[inline]
 fn swish(x: &mut [f32]) {
     for v in x.iter_mut() {
-        *v *= fastmath::sigmoid(*v);
+        *v *= sigmoid(*v);
     }
 }
 
@@ -357,7 +359,7 @@ impl MemberWork {
             for j in 0..o {
                 let (mu, raw) = (row[j], row[o + j]);
                 let lv = self.logvar[r * o + j];
-                let inv = fastmath::exp(-lv);
+                let inv = exp(-lv);
                 let err = mu - self.y[r * o + j];
                 let e2i = err * err * inv;
                 s1 += e2i as f64;
@@ -366,9 +368,9 @@ impl MemberWork {
                 let dlv = (1.0 - e2i) * inv_n;
                 // Backward of clamp_logvar: lv = min + softplus(up − min),
                 // up = max − softplus(max − raw).
-                let s_up = fastmath::sigmoid(max[j] - raw);
+                let s_up = sigmoid(max[j] - raw);
                 let up = max[j] - softplus(max[j] - raw);
-                let s_lo = fastmath::sigmoid(up - min[j]);
+                let s_lo = sigmoid(up - min[j]);
                 drow[o + j] = dlv * s_lo * s_up;
                 self.dmax[j] += dlv * s_lo * (1.0 - s_up);
                 self.dmin[j] += dlv * (1.0 - s_lo);
