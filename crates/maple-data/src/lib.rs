@@ -52,6 +52,7 @@ mod inspect;
 mod minari;
 mod normalize;
 mod npz;
+pub mod pools;
 mod scores;
 mod segment;
 mod views;
@@ -70,6 +71,10 @@ pub use inspect::{
 pub use minari::read_minari;
 pub use normalize::{MIN_STD, Normalizer, NormalizerError};
 pub use npz::{NpzKeys, read_npz};
+pub use pools::{
+    EnvPool, Extractor, PoolDims, PoolError, RolloutStarts, SequenceBatch, SequenceEncoder,
+    SequencePool, sample_mixed,
+};
 pub use scores::{Task, normalized_score};
 pub use segment::{SegmentOptions, TerminalNextObs, Trajectories, segment};
 pub use views::{NextObsView, Transitions};

@@ -1,0 +1,886 @@
+//! MAPLE's sequence pools (reference-implementations §1.5, §1.6 step 8): fixed-length windows of
+//! `H` steps that the context-aware SAC replays from stored GRU hidden states.
+//!
+//! * [`SequencePool`] — flat typed storage `[rows, H, dim]` with FIFO ring writes and uniform row
+//!   sampling into a preallocated [`SequenceBatch`]. The *model pool* (rollout windows, default
+//!   250,000 rows) is one of these.
+//! * [`EnvPool`] — the real data: every trajectory cut into consecutive chunks of at most `H`
+//!   steps (zero-padded, `valid = 0` on padding), plus the hidden state of each extractor
+//!   *before every real step*, so a chunk's start state and any rollout start's state can be read.
+//!   [`EnvPool::refresh_hidden`] recomputes them over whole trajectories with a caller-supplied
+//!   recurrent function (the current GRU), as the reference does every 4 epochs.
+//! * [`sample_mixed`] — a batch of `int(n · real_ratio)` env rows followed by model rows.
+//!
+//! Hidden states are stored per row (the window's *start* state), not per column as the
+//! reference's `[rows, H, 128]` fields: only column 0 is ever read (§1.5), and this cuts the
+//! model pool's hidden storage from 2.5 GB to 256 MB at the default sizes.
+//!
+//! Validity masks are prefixes (`1…1 0…0`): a window ends at a trajectory end or a rollout
+//! termination. Every random draw takes an explicit [`Rng`].
+
+use maple_core::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::segment::Trajectories;
+
+/// What can go wrong building, filling or sampling a pool.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoolError {
+    /// A dimension or capacity is zero, or a ratio is out of range.
+    #[error("invalid pool setting {field} = {value}: {why}")]
+    Config {
+        /// The setting.
+        field: &'static str,
+        /// Its value, as written.
+        value: String,
+        /// What a valid value is.
+        why: &'static str,
+    },
+    /// A buffer's length does not match the pool's dimensions.
+    #[error("shape mismatch in {what}: expected {expected} values, got {actual}")]
+    Shape {
+        /// Which buffer.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        actual: usize,
+    },
+    /// Sampling from a pool that holds no row (or no real step).
+    #[error("cannot sample from an empty {0}")]
+    Empty(&'static str),
+    /// A batch is too small for the requested rows.
+    #[error("batch capacity {capacity} rows, {requested} requested")]
+    BatchTooSmall {
+        /// Rows the batch can hold.
+        capacity: usize,
+        /// Rows asked for.
+        requested: usize,
+    },
+}
+
+/// Dimensions shared by pools and batches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PoolDims {
+    /// Observation width `S`.
+    pub obs_dim: usize,
+    /// Action width `A`.
+    pub act_dim: usize,
+    /// Window length `H` (the rollout horizon; reference: 10 or 20).
+    pub horizon: usize,
+    /// Hidden width of each context extractor's GRU. Reference: 128.
+    pub hidden: usize,
+}
+
+impl PoolDims {
+    /// Dimensions with the reference hidden width of 128.
+    pub fn new(obs_dim: usize, act_dim: usize, horizon: usize) -> Self {
+        PoolDims { obs_dim, act_dim, horizon, hidden: 128 }
+    }
+
+    fn validate(&self) -> Result<(), PoolError> {
+        for (field, v) in [
+            ("obs_dim", self.obs_dim),
+            ("act_dim", self.act_dim),
+            ("horizon", self.horizon),
+            ("hidden", self.hidden),
+        ] {
+            if v == 0 {
+                return Err(PoolError::Config {
+                    field,
+                    value: "0".into(),
+                    why: "must be positive",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A batch of `rows` windows of `H` steps, row-major, preallocated for `capacity` rows. Also the
+/// borrowed form in which rows are pushed into a [`SequencePool`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct SequenceBatch {
+    /// Dimensions.
+    pub dims: PoolDims,
+    /// Rows in use (≤ capacity).
+    pub rows: usize,
+    /// `[rows, H, S]`: `s_t`.
+    pub observations: Vec<f32>,
+    /// `[rows, H, A]`: `a_t`.
+    pub actions: Vec<f32>,
+    /// `[rows, H, A]`: `a_{t−1}` (zero at a trajectory start).
+    pub last_actions: Vec<f32>,
+    /// `[rows, H]`: `r_t` (model rows: penalised and clipped).
+    pub rewards: Vec<f32>,
+    /// `[rows, H]`: 1 where `s_{t+1}` is terminal (no bootstrap).
+    pub terminals: Vec<f32>,
+    /// `[rows, H]`: 1 on real steps, 0 on padding; a prefix mask.
+    pub valid: Vec<f32>,
+    /// `[rows, H, S]`: `s_{t+1}`.
+    pub next_observations: Vec<f32>,
+    /// `[rows, hidden]`: the policy extractor's hidden state before column 0.
+    pub policy_hidden: Vec<f32>,
+    /// `[rows, hidden]`: the value extractor's hidden state before column 0.
+    pub value_hidden: Vec<f32>,
+}
+
+impl SequenceBatch {
+    /// A zeroed batch able to hold `capacity` rows; `rows = capacity`.
+    pub fn new(dims: PoolDims, capacity: usize) -> Self {
+        let (h, s, a, d) = (dims.horizon, dims.obs_dim, dims.act_dim, dims.hidden);
+        let n = capacity;
+        SequenceBatch {
+            dims,
+            rows: n,
+            observations: vec![0.0; n * h * s],
+            actions: vec![0.0; n * h * a],
+            last_actions: vec![0.0; n * h * a],
+            rewards: vec![0.0; n * h],
+            terminals: vec![0.0; n * h],
+            valid: vec![0.0; n * h],
+            next_observations: vec![0.0; n * h * s],
+            policy_hidden: vec![0.0; n * d],
+            value_hidden: vec![0.0; n * d],
+        }
+    }
+
+    /// Rows the buffers can hold.
+    pub fn capacity(&self) -> usize {
+        self.valid.len() / self.dims.horizon.max(1)
+    }
+
+    /// Number of valid `(row, t)` entries among the first `rows` rows.
+    pub fn valid_count(&self) -> usize {
+        self.valid[..self.rows * self.dims.horizon].iter().filter(|&&v| v > 0.0).count()
+    }
+
+    /// Errors unless every buffer holds exactly `capacity()` rows' worth of values.
+    pub fn check_shapes(&self) -> Result<(), PoolError> {
+        let n = self.capacity();
+        let (h, s, a, d) =
+            (self.dims.horizon, self.dims.obs_dim, self.dims.act_dim, self.dims.hidden);
+        for (what, len, per) in [
+            ("observations", self.observations.len(), h * s),
+            ("actions", self.actions.len(), h * a),
+            ("last_actions", self.last_actions.len(), h * a),
+            ("rewards", self.rewards.len(), h),
+            ("terminals", self.terminals.len(), h),
+            ("next_observations", self.next_observations.len(), h * s),
+            ("policy_hidden", self.policy_hidden.len(), d),
+            ("value_hidden", self.value_hidden.len(), d),
+        ] {
+            if len != n * per {
+                return Err(PoolError::Shape { what, expected: n * per, actual: len });
+            }
+        }
+        if self.rows > n {
+            return Err(PoolError::BatchTooSmall { capacity: n, requested: self.rows });
+        }
+        Ok(())
+    }
+
+    /// Copies row `src_row` of `src` into row `dst_row` of `self` (same dims).
+    fn copy_row_from(&mut self, dst_row: usize, src: &SequenceBatch, src_row: usize) {
+        copy_row(self, dst_row, src, src_row);
+    }
+}
+
+/// Anything laid out as `SequenceBatch` fields: the pool's storage and batches share one layout.
+fn copy_row(dst: &mut SequenceBatch, i: usize, src: &SequenceBatch, j: usize) {
+    let PoolDims { obs_dim: s, act_dim: a, horizon: h, hidden: d } = dst.dims;
+    let cp = |dv: &mut Vec<f32>, sv: &Vec<f32>, w: usize| {
+        dv[i * w..(i + 1) * w].copy_from_slice(&sv[j * w..(j + 1) * w]);
+    };
+    cp(&mut dst.observations, &src.observations, h * s);
+    cp(&mut dst.actions, &src.actions, h * a);
+    cp(&mut dst.last_actions, &src.last_actions, h * a);
+    cp(&mut dst.rewards, &src.rewards, h);
+    cp(&mut dst.terminals, &src.terminals, h);
+    cp(&mut dst.valid, &src.valid, h);
+    cp(&mut dst.next_observations, &src.next_observations, h * s);
+    cp(&mut dst.policy_hidden, &src.policy_hidden, d);
+    cp(&mut dst.value_hidden, &src.value_hidden, d);
+}
+
+/// A fixed-capacity FIFO pool of `H`-step windows (the model pool; also the storage of the
+/// [`EnvPool`]). Writes go to a ring: once full, the oldest row is overwritten first.
+#[derive(Clone, Debug)]
+pub struct SequencePool {
+    store: SequenceBatch,
+    len: usize,
+    head: usize,
+}
+
+/// The reference model-pool capacity: 5 epochs × 50,000 rollouts (§1.5).
+pub const MODEL_POOL_ROWS: usize = 250_000;
+
+impl SequencePool {
+    /// An empty pool for `capacity` rows (the model pool: [`MODEL_POOL_ROWS`]).
+    pub fn new(dims: PoolDims, capacity: usize) -> Result<Self, PoolError> {
+        dims.validate()?;
+        if capacity == 0 {
+            return Err(PoolError::Config {
+                field: "capacity",
+                value: "0".into(),
+                why: "must be positive",
+            });
+        }
+        let mut store = SequenceBatch::new(dims, capacity);
+        store.rows = 0;
+        Ok(SequencePool { store, len: 0, head: 0 })
+    }
+
+    /// Dimensions.
+    pub fn dims(&self) -> PoolDims {
+        self.store.dims
+    }
+
+    /// Rows stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no row is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Maximum rows.
+    pub fn capacity(&self) -> usize {
+        self.store.capacity()
+    }
+
+    /// The storage slot the next write goes to.
+    pub fn head(&self) -> usize {
+        self.head
+    }
+
+    /// The raw storage: row `i` of these buffers is storage slot `i` (slots `≥ len()` are
+    /// zero until written). Read-only.
+    pub fn storage(&self) -> &SequenceBatch {
+        &self.store
+    }
+
+    /// Appends the first `rows.rows` rows of `rows` in order, overwriting the oldest rows once
+    /// full. Returns the storage slots written, in order.
+    pub fn push(&mut self, rows: &SequenceBatch) -> Result<std::ops::Range<usize>, PoolError> {
+        if rows.dims != self.store.dims {
+            return Err(PoolError::Shape {
+                what: "pushed rows' dims (S·A·H·hidden)",
+                expected: dims_code(self.store.dims),
+                actual: dims_code(rows.dims),
+            });
+        }
+        rows.check_shapes()?;
+        let start = self.head;
+        for j in 0..rows.rows {
+            self.store.copy_row_from(self.head, rows, j);
+            self.head = (self.head + 1) % self.capacity();
+            self.len = (self.len + 1).min(self.capacity());
+        }
+        self.store.rows = self.len;
+        Ok(start..start + rows.rows)
+    }
+
+    /// Fills rows `at .. at + n` of `out` with rows drawn uniformly with replacement, and sets
+    /// `out.rows = at + n`.
+    pub fn sample_into(
+        &self,
+        n: usize,
+        at: usize,
+        rng: &mut Rng,
+        out: &mut SequenceBatch,
+    ) -> Result<(), PoolError> {
+        if n == 0 {
+            out.rows = at;
+            return Ok(());
+        }
+        if self.len == 0 {
+            return Err(PoolError::Empty("sequence pool"));
+        }
+        if out.dims != self.store.dims {
+            return Err(PoolError::Shape {
+                what: "batch dims (S·A·H·hidden)",
+                expected: dims_code(self.store.dims),
+                actual: dims_code(out.dims),
+            });
+        }
+        if at + n > out.capacity() {
+            return Err(PoolError::BatchTooSmall { capacity: out.capacity(), requested: at + n });
+        }
+        for r in at..at + n {
+            let i = rng.below(self.len);
+            out.copy_row_from(r, &self.store, i);
+        }
+        out.rows = at + n;
+        Ok(())
+    }
+
+    /// `n` rows drawn uniformly with replacement into rows `0..n` of `out`.
+    pub fn sample(
+        &self,
+        n: usize,
+        rng: &mut Rng,
+        out: &mut SequenceBatch,
+    ) -> Result<(), PoolError> {
+        self.sample_into(n, 0, rng, out)
+    }
+}
+
+/// A compact code of the dims for shape errors.
+fn dims_code(d: PoolDims) -> usize {
+    d.obs_dim * 1_000_000_000 + d.act_dim * 1_000_000 + d.horizon * 1_000 + d.hidden
+}
+
+/// Which context extractor's stored hidden states.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Extractor {
+    /// The policy's (`lstm_net_p` / `policy_gru`).
+    Policy,
+    /// The critics' (`lstm_net_v` / `value_gru`).
+    Value,
+}
+
+/// Rollout start points drawn from the env pool: `[n, S]`, `[n, A]`, `[n, hidden]` ×2.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RolloutStarts {
+    /// Starts in use.
+    pub n: usize,
+    /// `[n, S]`: `s_t`.
+    pub observations: Vec<f32>,
+    /// `[n, A]`: `a_{t−1}`.
+    pub last_actions: Vec<f32>,
+    /// `[n, hidden]`: the policy extractor's state before step t.
+    pub policy_hidden: Vec<f32>,
+    /// `[n, hidden]`: the value extractor's state before step t.
+    pub value_hidden: Vec<f32>,
+    /// `[n]`: the transition index each start came from.
+    pub steps: Vec<usize>,
+}
+
+impl RolloutStarts {
+    /// Zeroed storage for `n` starts.
+    pub fn new(dims: PoolDims, n: usize) -> Self {
+        RolloutStarts {
+            n,
+            observations: vec![0.0; n * dims.obs_dim],
+            last_actions: vec![0.0; n * dims.act_dim],
+            policy_hidden: vec![0.0; n * dims.hidden],
+            value_hidden: vec![0.0; n * dims.hidden],
+            steps: vec![0; n],
+        }
+    }
+}
+
+/// The env pool: real trajectories as `H`-step chunks plus per-step extractor hidden states.
+#[derive(Clone, Debug)]
+pub struct EnvPool {
+    pool: SequencePool,
+    /// `[M, S]` observations of every real step, in trajectory order.
+    obs: Vec<f32>,
+    /// `[M, A]` previous actions of every real step.
+    last_actions: Vec<f32>,
+    /// Trajectory row ranges `(start, len)` into the step arrays.
+    trajs: Vec<(usize, usize)>,
+    /// `[rows]`: first step index of each chunk.
+    chunk_start: Vec<usize>,
+    /// `[M, hidden]`: policy hidden state before each step.
+    policy_hidden: Vec<f32>,
+    /// `[M, hidden]`: value hidden state before each step.
+    value_hidden: Vec<f32>,
+}
+
+/// A recurrent encoder for [`EnvPool::refresh_hidden`]: given `inputs[B, T, S + A]` (rows
+/// `concat(s_t, a_{t−1})`, zero-padded past each row's length), `lengths[B]`, `B` and `T`, write
+/// `out[B, T, hidden]` = the hidden state *after* each step, starting from zeros. Values past a
+/// row's length are ignored.
+pub trait SequenceEncoder {
+    /// Runs the encoder; see the trait docs.
+    fn encode(
+        &mut self,
+        inputs: &[f32],
+        lengths: &[usize],
+        batch: usize,
+        steps: usize,
+        out: &mut [f32],
+    );
+}
+
+impl<F: FnMut(&[f32], &[usize], usize, usize, &mut [f32])> SequenceEncoder for F {
+    fn encode(
+        &mut self,
+        inputs: &[f32],
+        lengths: &[usize],
+        batch: usize,
+        steps: usize,
+        out: &mut [f32],
+    ) {
+        self(inputs, lengths, batch, steps, out)
+    }
+}
+
+/// The reference's padded-batch size for hidden-state inference (trajectories per batch).
+pub const REFRESH_BATCH_TRAJECTORIES: usize = 400;
+
+impl EnvPool {
+    /// Cuts every trajectory of `traj` into consecutive chunks of at most `dims.horizon` steps
+    /// (a new chunk starts at a trajectory start or after `H` steps), zero-padded with
+    /// `valid = 0`. All hidden states start at zero; call [`EnvPool::refresh_hidden`] to infer
+    /// them with the current extractors. Every chunk is kept (the official code's ring cap of
+    /// `floor(N/H)·1.2` rows, which drops the oldest chunks of 2M-row datasets, is not
+    /// reproduced).
+    pub fn new(traj: &Trajectories, dims: PoolDims) -> Result<Self, PoolError> {
+        dims.validate()?;
+        let t = &traj.transitions;
+        if t.obs_dim != dims.obs_dim || t.act_dim != dims.act_dim {
+            return Err(PoolError::Shape {
+                what: "trajectory obs_dim·act_dim",
+                expected: dims.obs_dim * 1000 + dims.act_dim,
+                actual: t.obs_dim * 1000 + t.act_dim,
+            });
+        }
+        let m = t.len();
+        if m == 0 {
+            return Err(PoolError::Empty("dataset (no transitions)"));
+        }
+        let (h, s, a) = (dims.horizon, dims.obs_dim, dims.act_dim);
+        let trajs: Vec<(usize, usize)> = traj.ranges().map(|r| (r.start, r.len())).collect();
+        let rows: usize = trajs.iter().map(|&(_, l)| l.div_ceil(h)).sum();
+        let mut batch = SequenceBatch::new(dims, rows);
+        let mut chunk_start = Vec::with_capacity(rows);
+        let mut r = 0;
+        for &(start, len) in &trajs {
+            let mut c = start;
+            while c < start + len {
+                let l = h.min(start + len - c);
+                chunk_start.push(c);
+                for k in 0..l {
+                    let i = c + k;
+                    let o = r * h + k;
+                    batch.observations[o * s..(o + 1) * s].copy_from_slice(t.observation(i));
+                    batch.actions[o * a..(o + 1) * a].copy_from_slice(t.action(i));
+                    batch.last_actions[o * a..(o + 1) * a]
+                        .copy_from_slice(&traj.last_actions[i * a..(i + 1) * a]);
+                    batch.next_observations[o * s..(o + 1) * s]
+                        .copy_from_slice(t.next_observation(i));
+                    batch.rewards[o] = t.rewards[i];
+                    batch.terminals[o] = if t.terminals[i] { 1.0 } else { 0.0 };
+                    batch.valid[o] = 1.0;
+                }
+                c += l;
+                r += 1;
+            }
+        }
+        let mut pool = SequencePool::new(dims, rows)?;
+        pool.push(&batch)?;
+        Ok(EnvPool {
+            pool,
+            obs: t.observations.clone(),
+            last_actions: traj.last_actions.clone(),
+            trajs,
+            chunk_start,
+            policy_hidden: vec![0.0; m * dims.hidden],
+            value_hidden: vec![0.0; m * dims.hidden],
+        })
+    }
+
+    /// Dimensions.
+    pub fn dims(&self) -> PoolDims {
+        self.pool.dims()
+    }
+
+    /// The chunks as a sequence pool (row `i` = chunk `i`).
+    pub fn pool(&self) -> &SequencePool {
+        &self.pool
+    }
+
+    /// Number of chunks (rows).
+    pub fn rows(&self) -> usize {
+        self.pool.len()
+    }
+
+    /// Number of real steps M.
+    pub fn steps(&self) -> usize {
+        self.chunk_start_len()
+    }
+
+    fn chunk_start_len(&self) -> usize {
+        self.obs.len() / self.dims().obs_dim
+    }
+
+    /// First step index of chunk `row`.
+    pub fn chunk_start(&self, row: usize) -> usize {
+        self.chunk_start[row]
+    }
+
+    /// Trajectories as `(first step, length)`.
+    pub fn trajectories(&self) -> &[(usize, usize)] {
+        &self.trajs
+    }
+
+    /// The stored hidden state of `which` extractor before real step `step`, `[hidden]`.
+    pub fn hidden(&self, which: Extractor, step: usize) -> &[f32] {
+        let d = self.dims().hidden;
+        let all = match which {
+            Extractor::Policy => &self.policy_hidden,
+            Extractor::Value => &self.value_hidden,
+        };
+        &all[step * d..(step + 1) * d]
+    }
+
+    /// Recomputes `which` extractor's hidden states: runs `encoder` from a zero state over every
+    /// **whole** trajectory, in padded batches of `batch_trajectories` trajectories (reference:
+    /// 400), and stores the outputs shifted by one (the state before step t = the output after
+    /// step t − 1; zero at a trajectory start). Then copies each chunk's start state into the
+    /// pool's per-row hidden field. Allocates its scratch per call (it runs every 4 epochs).
+    pub fn refresh_hidden(
+        &mut self,
+        which: Extractor,
+        batch_trajectories: usize,
+        encoder: &mut impl SequenceEncoder,
+    ) -> Result<(), PoolError> {
+        if batch_trajectories == 0 {
+            return Err(PoolError::Config {
+                field: "batch_trajectories",
+                value: "0".into(),
+                why: "must be positive",
+            });
+        }
+        let PoolDims { obs_dim: s, act_dim: a, hidden: d, .. } = self.dims();
+        let inw = s + a;
+        let store = match which {
+            Extractor::Policy => &mut self.policy_hidden,
+            Extractor::Value => &mut self.value_hidden,
+        };
+        for group in self.trajs.chunks(batch_trajectories) {
+            let b = group.len();
+            let t_max = group.iter().map(|&(_, l)| l).max().unwrap_or(0);
+            let mut x = vec![0.0f32; b * t_max * inw];
+            let mut out = vec![0.0f32; b * t_max * d];
+            let lengths: Vec<usize> = group.iter().map(|&(_, l)| l).collect();
+            for (row, &(start, len)) in group.iter().enumerate() {
+                for k in 0..len {
+                    let i = start + k;
+                    let o = (row * t_max + k) * inw;
+                    x[o..o + s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
+                    x[o + s..o + inw].copy_from_slice(&self.last_actions[i * a..(i + 1) * a]);
+                }
+            }
+            encoder.encode(&x, &lengths, b, t_max, &mut out);
+            for (row, &(start, len)) in group.iter().enumerate() {
+                store[start * d..(start + 1) * d].fill(0.0);
+                for k in 1..len {
+                    let src = (row * t_max + k - 1) * d;
+                    store[(start + k) * d..(start + k + 1) * d].copy_from_slice(&out[src..src + d]);
+                }
+            }
+        }
+        let field = match which {
+            Extractor::Policy => &mut self.pool.store.policy_hidden,
+            Extractor::Value => &mut self.pool.store.value_hidden,
+        };
+        for (r, &c) in self.chunk_start.iter().enumerate() {
+            field[r * d..(r + 1) * d].copy_from_slice(&store[c * d..(c + 1) * d]);
+        }
+        Ok(())
+    }
+
+    /// Fills `out` with `out.n` rollout starts drawn uniformly over all real steps (equivalent
+    /// to the reference's two-stage draw: a chunk with probability ∝ its valid steps, then a
+    /// uniform valid column): `s_t`, `a_{t−1}` and both stored hidden states.
+    pub fn sample_starts(&self, rng: &mut Rng, out: &mut RolloutStarts) -> Result<(), PoolError> {
+        let PoolDims { obs_dim: s, act_dim: a, hidden: d, .. } = self.dims();
+        let m = self.steps();
+        if m == 0 {
+            return Err(PoolError::Empty("env pool"));
+        }
+        for r in 0..out.n {
+            let i = rng.below(m);
+            out.steps[r] = i;
+            out.observations[r * s..(r + 1) * s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
+            out.last_actions[r * a..(r + 1) * a]
+                .copy_from_slice(&self.last_actions[i * a..(i + 1) * a]);
+            out.policy_hidden[r * d..(r + 1) * d]
+                .copy_from_slice(&self.policy_hidden[i * d..(i + 1) * d]);
+            out.value_hidden[r * d..(r + 1) * d]
+                .copy_from_slice(&self.value_hidden[i * d..(i + 1) * d]);
+        }
+        Ok(())
+    }
+}
+
+/// Real rows in a mixed batch: `int(batch · real_ratio)` (reference: `int(256 · 0.05) = 12`).
+pub fn real_rows(batch: usize, real_ratio: f64) -> usize {
+    (batch as f64 * real_ratio) as usize
+}
+
+/// Fills `out` with `batch` rows: the first [`real_rows`]`(batch, real_ratio)` drawn uniformly
+/// from the env pool's chunks, the rest uniformly from the model pool (reference: 0.05). With an
+/// empty model pool every row is real. Env rows are drawn first, then model rows, from `rng`.
+pub fn sample_mixed(
+    env: &EnvPool,
+    model: &SequencePool,
+    batch: usize,
+    real_ratio: f64,
+    rng: &mut Rng,
+    out: &mut SequenceBatch,
+) -> Result<(), PoolError> {
+    if !(0.0..=1.0).contains(&real_ratio) {
+        return Err(PoolError::Config {
+            field: "real_ratio",
+            value: real_ratio.to_string(),
+            why: "must lie in [0, 1]",
+        });
+    }
+    let n_real = if model.is_empty() { batch } else { real_rows(batch, real_ratio) };
+    env.pool.sample_into(n_real, 0, rng, out)?;
+    model.sample_into(batch - n_real, n_real, rng, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segment::{SegmentOptions, segment};
+    use crate::views::Transitions;
+
+    /// Trajectories of lengths 5, 2, 3 (S = 2, A = 1); step i has obs (i, 10 i), action i/10,
+    /// reward i; the first trajectory ends terminal, the others by discontinuity.
+    fn toy(lengths: &[usize]) -> Trajectories {
+        let m: usize = lengths.iter().sum();
+        let mut t = Transitions {
+            obs_dim: 2,
+            act_dim: 1,
+            observations: Vec::new(),
+            actions: Vec::new(),
+            next_observations: Vec::new(),
+            rewards: Vec::new(),
+            terminals: Vec::new(),
+            timeouts: vec![false; m],
+            source_rows: (0..m).collect(),
+        };
+        let mut i = 0;
+        for (k, &l) in lengths.iter().enumerate() {
+            for j in 0..l {
+                let f = i as f32;
+                t.observations.extend([f, 10.0 * f]);
+                // next obs = the next step's obs inside a trajectory, a jump (1000 + i) at its end.
+                if j + 1 < l {
+                    t.next_observations.extend([f + 1.0, 10.0 * (f + 1.0)]);
+                } else {
+                    t.next_observations.extend([1000.0 + f, 0.0]);
+                }
+                t.actions.push(f / 10.0);
+                t.rewards.push(f);
+                t.terminals.push(k == 0 && j + 1 == l);
+                i += 1;
+            }
+        }
+        segment(t, SegmentOptions::reference())
+    }
+
+    fn dims() -> PoolDims {
+        PoolDims { obs_dim: 2, act_dim: 1, horizon: 3, hidden: 4 }
+    }
+
+    #[test]
+    fn env_pool_chunks_pad_and_mask() {
+        let tr = toy(&[5, 2, 3]);
+        assert_eq!(tr.count(), 3);
+        let env = EnvPool::new(&tr, dims()).unwrap();
+        // 5 → 3 + 2, 2 → 2, 3 → 3: four rows.
+        assert_eq!(env.rows(), 4);
+        assert_eq!(env.steps(), 10);
+        let st = env.pool().storage();
+        assert_eq!(st.valid, vec![1., 1., 1., 1., 1., 0., 1., 1., 0., 1., 1., 1.]);
+        assert_eq!((0..4).map(|r| env.chunk_start(r)).collect::<Vec<_>>(), vec![0, 3, 5, 7]);
+        // Row 1 = steps 3, 4 then padding.
+        assert_eq!(&st.observations[6..12], &[3.0, 30.0, 4.0, 40.0, 0.0, 0.0]);
+        assert_eq!(&st.actions[3..6], &[0.3, 0.4, 0.0]);
+        assert_eq!(&st.rewards[3..6], &[3.0, 4.0, 0.0]);
+        // Terminal last step of trajectory 0: next obs rewritten to its own obs.
+        assert_eq!(&st.terminals[3..6], &[0.0, 1.0, 0.0]);
+        assert_eq!(&st.next_observations[6..12], &[4.0, 40.0, 4.0, 40.0, 0.0, 0.0]);
+        // Last actions: zero at a trajectory start, else the previous action.
+        assert_eq!(&st.last_actions[0..3], &[0.0, 0.0, 0.1]);
+        assert_eq!(&st.last_actions[3..6], &[0.2, 0.3, 0.0]);
+        assert_eq!(&st.last_actions[6..9], &[0.0, 0.5, 0.0]);
+        // Row 2 (trajectory 1, steps 5, 6) ends with a discontinuity, not a terminal.
+        assert_eq!(&st.terminals[6..9], &[0.0, 0.0, 0.0]);
+        assert_eq!(&st.next_observations[12..16], &[6.0, 60.0, 1006.0, 0.0]);
+        assert_eq!(st.valid_count(), 10);
+    }
+
+    fn rows_with_tag(n: usize, tag0: f32) -> SequenceBatch {
+        let mut b = SequenceBatch::new(dims(), n);
+        for r in 0..n {
+            let tag = tag0 + r as f32;
+            for t in 0..3 {
+                b.rewards[r * 3 + t] = tag;
+                b.valid[r * 3 + t] = 1.0;
+            }
+            b.policy_hidden[r * 4..(r + 1) * 4].fill(tag);
+            b.value_hidden[r * 4..(r + 1) * 4].fill(-tag);
+            b.observations[r * 6..(r + 1) * 6].fill(tag);
+        }
+        b
+    }
+
+    #[test]
+    fn fifo_overwrites_oldest_first() {
+        let mut pool = SequencePool::new(dims(), 5).unwrap();
+        assert_eq!(pool.push(&rows_with_tag(3, 0.0)).unwrap(), 0..3);
+        assert_eq!(pool.len(), 3);
+        // 4 more rows tagged 3..6: slots 3, 4, then 0, 1 are overwritten (oldest first).
+        pool.push(&rows_with_tag(4, 3.0)).unwrap();
+        assert_eq!(pool.len(), 5);
+        assert_eq!(pool.head(), 2);
+        let tags: Vec<f32> = (0..5).map(|r| pool.storage().rewards[r * 3]).collect();
+        assert_eq!(tags, vec![5.0, 6.0, 2.0, 3.0, 4.0]);
+        assert_eq!(pool.storage().policy_hidden[0], 5.0);
+        assert_eq!(pool.storage().value_hidden[4], -6.0);
+        // Bad dims are refused.
+        let other = SequenceBatch::new(PoolDims { hidden: 5, ..dims() }, 1);
+        assert!(matches!(pool.push(&other), Err(PoolError::Shape { .. })));
+        assert!(SequencePool::new(dims(), 0).is_err());
+        assert!(SequencePool::new(PoolDims { horizon: 0, ..dims() }, 3).is_err());
+    }
+
+    #[test]
+    fn uniform_row_sampling_and_determinism() {
+        let mut pool = SequencePool::new(dims(), 8).unwrap();
+        pool.push(&rows_with_tag(8, 0.0)).unwrap();
+        let mut out = SequenceBatch::new(dims(), 4000);
+        let mut rng = Rng::new(3);
+        pool.sample(4000, &mut rng, &mut out).unwrap();
+        let mut counts = [0usize; 8];
+        for r in 0..4000 {
+            let tag = out.rewards[r * 3] as usize;
+            counts[tag] += 1;
+            // Whole rows travel together.
+            assert_eq!(out.policy_hidden[r * 4 + 3], tag as f32);
+            assert_eq!(out.observations[r * 6 + 5], tag as f32);
+        }
+        for c in counts {
+            // 500 expected, sd ≈ 21.
+            assert!((400..600).contains(&c), "{counts:?}");
+        }
+        let mut again = SequenceBatch::new(dims(), 4000);
+        pool.sample(4000, &mut Rng::new(3), &mut again).unwrap();
+        assert_eq!(out, again);
+        let empty = SequencePool::new(dims(), 2).unwrap();
+        assert_eq!(empty.sample(1, &mut rng, &mut out), Err(PoolError::Empty("sequence pool")));
+        assert!(matches!(
+            pool.sample(4001, &mut rng, &mut out),
+            Err(PoolError::BatchTooSmall { .. })
+        ));
+    }
+
+    /// A toy encoder: h_t = 0.5 h_{t−1} + x_t[0] + 0.1 x_t[2] in every hidden unit, unit j scaled
+    /// by (j + 1).
+    fn toy_step(h: &mut [f32], x: &[f32]) {
+        for (j, v) in h.iter_mut().enumerate() {
+            *v = 0.5 * *v + (x[0] + 0.1 * x[2]) * (j as f32 + 1.0);
+        }
+    }
+
+    fn toy_encoder(x: &[f32], lengths: &[usize], b: usize, t: usize, out: &mut [f32]) {
+        for r in 0..b {
+            let mut h = [0.0f32; 4];
+            for k in 0..lengths[r] {
+                toy_step(&mut h, &x[(r * t + k) * 3..(r * t + k + 1) * 3]);
+                out[(r * t + k) * 4..(r * t + k + 1) * 4].copy_from_slice(&h);
+            }
+        }
+    }
+
+    #[test]
+    fn hidden_refresh_equals_fresh_per_trajectory_pass() {
+        let tr = toy(&[5, 2, 3, 1, 4]);
+        let mut env = EnvPool::new(&tr, dims()).unwrap();
+        // Batches of 2 trajectories: padding and grouping must not matter.
+        env.refresh_hidden(Extractor::Policy, 2, &mut toy_encoder).unwrap();
+        let mut scaled = |x: &[f32], l: &[usize], b: usize, t: usize, out: &mut [f32]| {
+            toy_encoder(x, l, b, t, out);
+            out.iter_mut().for_each(|v| *v *= -2.0);
+        };
+        env.refresh_hidden(Extractor::Value, 400, &mut scaled).unwrap();
+        for &(start, len) in env.trajectories() {
+            let mut h = [0.0f32; 4];
+            for k in 0..len {
+                let i = start + k;
+                assert_eq!(env.hidden(Extractor::Policy, i), &h, "step {i}");
+                let v: Vec<f32> = h.iter().map(|x| -2.0 * x).collect();
+                assert_eq!(env.hidden(Extractor::Value, i), &v[..], "step {i}");
+                let x = [
+                    tr.transitions.observation(i)[0],
+                    tr.transitions.observation(i)[1],
+                    tr.last_actions[i],
+                ];
+                toy_step(&mut h, &x);
+            }
+        }
+        // Each chunk's stored start state = the per-step state at its first step.
+        let st = env.pool().storage();
+        for r in 0..env.rows() {
+            let c = env.chunk_start(r);
+            assert_eq!(&st.policy_hidden[r * 4..(r + 1) * 4], env.hidden(Extractor::Policy, c));
+            assert_eq!(&st.value_hidden[r * 4..(r + 1) * 4], env.hidden(Extractor::Value, c));
+        }
+        // Trajectory starts are zero; a mid-trajectory chunk start (step 3) is not.
+        assert_eq!(env.hidden(Extractor::Policy, 5), &[0.0; 4]);
+        assert!(env.hidden(Extractor::Policy, 3)[0] != 0.0);
+    }
+
+    #[test]
+    fn rollout_starts_are_uniform_over_real_steps() {
+        let tr = toy(&[5, 2, 3]);
+        let mut env = EnvPool::new(&tr, dims()).unwrap();
+        env.refresh_hidden(Extractor::Policy, 400, &mut toy_encoder).unwrap();
+        let mut starts = RolloutStarts::new(dims(), 20_000);
+        env.sample_starts(&mut Rng::new(9), &mut starts).unwrap();
+        let mut counts = [0usize; 10];
+        for r in 0..starts.n {
+            let i = starts.steps[r];
+            counts[i] += 1;
+            assert_eq!(&starts.observations[r * 2..r * 2 + 2], tr.transitions.observation(i));
+            assert_eq!(starts.last_actions[r], tr.last_actions[i]);
+            assert_eq!(&starts.policy_hidden[r * 4..r * 4 + 4], env.hidden(Extractor::Policy, i));
+        }
+        // 2000 expected per step (uniform over steps, not over chunks: the chunk of 2 steps
+        // does not get its steps drawn more often), sd ≈ 42.
+        for c in counts {
+            assert!((1800..2200).contains(&c), "{counts:?}");
+        }
+        let mut again = RolloutStarts::new(dims(), 20_000);
+        env.sample_starts(&mut Rng::new(9), &mut again).unwrap();
+        assert_eq!(starts, again);
+    }
+
+    #[test]
+    fn mixed_batches_take_int_ratio_real_rows() {
+        assert_eq!(real_rows(256, 0.05), 12);
+        let tr = toy(&[5, 2, 3]);
+        let env = EnvPool::new(&tr, dims()).unwrap();
+        let mut model = SequencePool::new(dims(), 10).unwrap();
+        // Model rows are tagged with reward 100 + i; env rewards are < 10.
+        model.push(&rows_with_tag(10, 100.0)).unwrap();
+        let mut out = SequenceBatch::new(dims(), 256);
+        let mut rng = Rng::new(1);
+        sample_mixed(&env, &model, 256, 0.05, &mut rng, &mut out).unwrap();
+        assert_eq!(out.rows, 256);
+        let is_model: Vec<bool> = (0..256).map(|r| out.rewards[r * 3] >= 100.0).collect();
+        assert!(is_model[..12].iter().all(|&m| !m));
+        assert!(is_model[12..].iter().all(|&m| m));
+        // Determinism and the empty-model fallback.
+        let mut again = SequenceBatch::new(dims(), 256);
+        sample_mixed(&env, &model, 256, 0.05, &mut Rng::new(1), &mut again).unwrap();
+        assert_eq!(out, again);
+        let empty = SequencePool::new(dims(), 10).unwrap();
+        sample_mixed(&env, &empty, 20, 0.05, &mut rng, &mut out).unwrap();
+        assert_eq!(out.rows, 20);
+        assert!((0..20).all(|r| out.rewards[r * 3] < 100.0));
+        assert!(sample_mixed(&env, &model, 8, 1.5, &mut rng, &mut out).is_err());
+    }
+}
