@@ -358,6 +358,16 @@ fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [
     }
 }
 
+impl std::fmt::Debug for Sac {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sac")
+            .field("cfg", &self.cfg)
+            .field("alpha", &self.alpha())
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
+}
+
 impl Sac {
     /// Validates `cfg` and builds the networks (PyTorch `nn.Linear` default initialisation),
     /// targets equal to the critics.

@@ -4,6 +4,7 @@
 
 mod bench;
 mod cmd_bench;
+mod cmd_collect;
 mod cmd_inspect;
 mod cmd_treasure;
 mod plot;
@@ -25,6 +26,8 @@ struct Cli {
 enum Command {
     /// Engine micro-benchmarks at MAPLE's shapes, optionally side by side with PyTorch.
     Bench(cmd_bench::BenchArgs),
+    /// Behaviour datasets for Hopper / HalfCheetah / Walker2d by D4RL's protocol (random, medium, expert, medium-replay, medium-expert), training SAC online when needed.
+    Collect(cmd_collect::CollectArgs),
     /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
     Inspect(cmd_inspect::InspectArgs),
     /// Appendix B: Treasure Explorer, adaptable vs conservative PPO policies, Theorem 1.
@@ -36,6 +39,7 @@ fn main() {
     let threads = maple_nn::parallel::set_threads(cli.threads);
     let result = match &cli.command {
         Command::Bench(a) => cmd_bench::run(a, threads),
+        Command::Collect(a) => cmd_collect::run(a),
         Command::Inspect(a) => cmd_inspect::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
     };

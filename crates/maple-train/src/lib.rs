@@ -3,6 +3,7 @@
 //!
 //! | module | what |
 //! |---|---|
+//! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
 //! ```
@@ -19,6 +20,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod online_sac;
 pub mod treasure;
 
 pub use error::TrainError;

@@ -1,0 +1,592 @@
+//! `maple collect`: behaviour datasets for the MuJoCo tasks in D4RL's layout and by D4RL's
+//! protocol (`docs/DATASETS.md`, "Collected datasets"):
+//!
+//! | `--kind` | behaviour |
+//! |---|---|
+//! | `random` | a randomly initialised SAC actor (sampled actions) |
+//! | `medium` | a SAC policy trained online until its deterministic evaluation first reaches `--medium-return` (default: one third of D4RL's expert reference score) |
+//! | `expert` | a SAC policy trained for `--train-steps` |
+//! | `medium-replay` | every transition SAC collected while training up to the medium policy |
+//! | `medium-expert` | `--steps` of medium followed by `--steps` of expert |
+//!
+//! `--policy CKPT` (and `--expert-policy CKPT` for medium-expert) skip training and roll out the
+//! given checkpoints. Trained behaviour policies and the learning curve are saved beside the
+//! data, in `<out stem>.policies/`. Everything is deterministic for `--seed` and `--threads`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use maple_agents::sac::Sac;
+use maple_core::Rng;
+use maple_data::{Column, Columns, Dataset, InfoArray, MetaEntry, MetaValue, Provenance};
+use maple_env::mujoco::{MujocoConfig, Task, Version};
+use maple_train::online_sac::{
+    self, Control, Event, OnlineSacConfig, RolloutPolicy, TransitionLog,
+};
+
+/// Which D4RL dataset kind to make.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// An untrained (randomly initialised) policy.
+    Random,
+    /// A policy at about one third of expert return.
+    Medium,
+    /// A fully trained policy.
+    Expert,
+    /// The training stream up to the medium policy.
+    MediumReplay,
+    /// Medium followed by expert.
+    MediumExpert,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::Random => "random",
+            Kind::Medium => "medium",
+            Kind::Expert => "expert",
+            Kind::MediumReplay => "medium-replay",
+            Kind::MediumExpert => "medium-expert",
+        }
+    }
+}
+
+/// Arguments of `maple collect`.
+#[derive(clap::Args, Debug)]
+pub struct CollectArgs {
+    /// Task: hopper, halfcheetah or walker2d.
+    #[arg(long)]
+    pub env: String,
+    /// Dataset kind (D4RL's protocol). Without it, `--policy` must be given and is rolled out.
+    #[arg(long, value_enum)]
+    pub kind: Option<Kind>,
+    /// `random` (an untrained actor) or a SAC checkpoint (`.safetensors`) to roll out; for
+    /// `--kind medium-expert`, the medium policy.
+    #[arg(long)]
+    pub policy: Option<String>,
+    /// The expert checkpoint for `--kind medium-expert` (otherwise trained).
+    #[arg(long)]
+    pub expert_policy: Option<PathBuf>,
+    /// Transitions to collect per behaviour policy (medium-expert writes twice this many;
+    /// medium-replay writes the whole training stream and ignores it).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub steps: usize,
+    /// Output HDF5 file (D4RL layout).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Run seed (training, rollouts, resets).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Online SAC steps when a policy has to be trained.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub train_steps: usize,
+    /// Evaluation return that makes a policy "medium" (default: D4RL expert reference / 3).
+    #[arg(long)]
+    pub medium_return: Option<f64>,
+    /// Evaluate every this many training steps.
+    #[arg(long, default_value_t = 5_000)]
+    pub eval_every: usize,
+    /// Random-action steps before SAC updates start.
+    #[arg(long, default_value_t = 10_000)]
+    pub start_steps: usize,
+    /// Gymnasium semantics: v4 (D4RL-era, default) or v5.
+    #[arg(long, default_value = "v4")]
+    pub gym_version: String,
+    /// gzip level for the HDF5 arrays (none = contiguous, fastest to read).
+    #[arg(long)]
+    pub gzip: Option<u32>,
+}
+
+/// D4RL's expert reference score (`shared/spec/platform.md` §1).
+fn ref_max(task: Task) -> f64 {
+    match task {
+        Task::Hopper => 3234.3,
+        Task::HalfCheetah => 12135.0,
+        Task::Walker2d => 4592.3,
+    }
+}
+
+fn policy_dir(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!("{stem}.policies"))
+}
+
+/// Results of one online training run.
+struct Training {
+    medium: Option<(Sac, usize, f64)>,
+    final_agent: Sac,
+    replay: Option<TransitionLog>,
+}
+
+/// Trains SAC, saving the medium snapshot and the final agent into `dir`, and the learning
+/// curve into `dir/curve.csv`. Stops at the medium policy when `stop_at_medium`.
+fn train(
+    args: &CollectArgs,
+    env_cfg: &MujocoConfig,
+    stop_at_medium: bool,
+    record: bool,
+    dir: &Path,
+) -> anyhow::Result<Training> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let task = env_cfg.task;
+    let target = args.medium_return.unwrap_or(ref_max(task) / 3.0);
+    let mut cfg = OnlineSacConfig::new(args.train_steps, args.seed);
+    cfg.eval_every = args.eval_every;
+    cfg.start_steps = args.start_steps;
+    std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
+    let mut curve = std::fs::File::create(dir.join("curve.csv"))?;
+    writeln!(curve, "step,wall_s,eval_mean,eval_std,alpha,qf1_loss,actor_loss,train_return")?;
+    let bar = indicatif::ProgressBar::new(args.train_steps as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} SAC {pos}/{len} [{elapsed_precise} < {eta_precise}] {per_sec} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let start = Instant::now();
+    let mut medium: Option<(Sac, usize, f64)> = None;
+    let mut last_train_return = f64::NAN;
+    let mut last_metrics = None;
+    let mut io_err: Option<std::io::Error> = None;
+    let mut observer = |ev: Event<'_>| -> Control {
+        match ev {
+            Event::Step { step, episode_return, metrics } => {
+                if let Some(r) = episode_return {
+                    last_train_return = r;
+                }
+                last_metrics = metrics.copied();
+                if step % 100 == 0 {
+                    bar.set_position(step as u64);
+                }
+                Control::Continue
+            }
+            Event::Eval { step, report, agent } => {
+                let m = last_metrics.unwrap_or_default();
+                let line = writeln!(
+                    curve,
+                    "{step},{:.1},{:.2},{:.2},{:.4},{:.4},{:.4},{:.2}",
+                    start.elapsed().as_secs_f64(),
+                    report.mean(),
+                    report.std(),
+                    m.alpha,
+                    m.qf1_loss,
+                    m.actor_loss,
+                    last_train_return
+                )
+                .and_then(|()| curve.flush());
+                if let Err(e) = line {
+                    io_err = Some(e);
+                    return Control::Stop;
+                }
+                bar.set_message(format!("eval {:.0} ± {:.0}", report.mean(), report.std()));
+                if medium.is_none() && report.mean() >= target {
+                    let path = dir.join("medium.safetensors");
+                    if let Err(e) = agent.save(&path) {
+                        io_err = Some(std::io::Error::other(e.to_string()));
+                        return Control::Stop;
+                    }
+                    bar.println(format!(
+                        "medium policy at step {step}: eval {:.1} >= {target:.1}, saved {}",
+                        report.mean(),
+                        path.display()
+                    ));
+                    // Reload = an exact copy of the actor and critics at this point.
+                    match Sac::load(&path) {
+                        Ok(a) => medium = Some((a, step, report.mean())),
+                        Err(e) => {
+                            io_err = Some(std::io::Error::other(e.to_string()));
+                            return Control::Stop;
+                        }
+                    }
+                    if stop_at_medium {
+                        return Control::Stop;
+                    }
+                }
+                Control::Continue
+            }
+        }
+    };
+    let trained = online_sac::train(env_cfg, &cfg, record, &mut observer)?;
+    bar.finish_and_clear();
+    if let Some(e) = io_err {
+        return Err(e).context("writing the training outputs");
+    }
+    trained.agent.save(&dir.join("final.safetensors"))?;
+    eprintln!(
+        "trained {} steps in {:.0} s; checkpoints and curve.csv in {}",
+        trained.steps,
+        start.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    let mut replay = trained.log;
+    if let (Some(log), Some((_, step, _))) = (replay.as_mut(), medium.as_ref()) {
+        truncate(log, *step, task);
+    }
+    Ok(Training { medium, final_agent: trained.agent, replay })
+}
+
+/// Keeps the first `n` rows of a log (closing the last episode).
+fn truncate(log: &mut TransitionLog, n: usize, task: Task) {
+    let (s, a, q) = (task.obs_dim(), task.act_dim(), task.nq());
+    if log.len() <= n {
+        return;
+    }
+    log.observations.truncate(n * s);
+    log.actions.truncate(n * a);
+    log.rewards.truncate(n);
+    log.next_observations.truncate(n * s);
+    log.terminals.truncate(n);
+    log.timeouts.truncate(n);
+    log.qpos.truncate(n * q);
+    log.qvel.truncate(n * q);
+    log.action_log_probs.truncate(n);
+    log.close();
+}
+
+/// The actor's layers as D4RL's `metadata/policy/*` (fc0, fc1, …, last_fc, last_fc_log_std).
+fn policy_metadata(agent: &Sac) -> Vec<MetaEntry> {
+    let arena = agent.actor_params();
+    let a = agent.config().act_dim;
+    let layers = agent.config().hidden.len();
+    let mut out = Vec::new();
+    let num = |key: String, shape: Vec<usize>, v: &[f32]| MetaEntry {
+        key,
+        value: MetaValue::Numeric { shape, data: Column::F32(v.to_vec()) },
+    };
+    for i in 0..=layers {
+        let (Some(w), Some(b)) = (
+            arena.entry(&format!("actor.fc{i}.weight")),
+            arena.entry(&format!("actor.fc{i}.bias")),
+        ) else {
+            continue;
+        };
+        let (wv, bv) = (arena.view(w.slot), arena.view(b.slot));
+        if i < layers {
+            out.push(num(format!("policy/fc{i}/weight"), w.shape.clone(), wv));
+            out.push(num(format!("policy/fc{i}/bias"), b.shape.clone(), bv));
+        } else {
+            // The last layer emits [mean; log_std]: rows 0..A and A..2A.
+            let cols = w.shape[1];
+            out.push(num("policy/last_fc/weight".into(), vec![a, cols], &wv[..a * cols]));
+            out.push(num("policy/last_fc/bias".into(), vec![a], &bv[..a]));
+            out.push(num("policy/last_fc_log_std/weight".into(), vec![a, cols], &wv[a * cols..]));
+            out.push(num("policy/last_fc_log_std/bias".into(), vec![a], &bv[a..]));
+        }
+    }
+    out.push(MetaEntry {
+        key: "policy/nonlinearity".into(),
+        value: MetaValue::Text("relu".into()),
+    });
+    out.push(MetaEntry {
+        key: "policy/output_distribution".into(),
+        value: MetaValue::Text("tanh_gaussian".into()),
+    });
+    out
+}
+
+fn text(key: &str, v: impl Into<String>) -> MetaEntry {
+    MetaEntry { key: key.into(), value: MetaValue::Text(v.into()) }
+}
+
+fn write(
+    args: &CollectArgs,
+    out: &Path,
+    env_cfg: &MujocoConfig,
+    log: &TransitionLog,
+    kind: &str,
+    policy: Option<&Sac>,
+) -> anyhow::Result<()> {
+    let task = env_cfg.task;
+    let (s, a, q) = (task.obs_dim(), task.act_dim(), task.nq());
+    let n = log.len();
+    let version = match env_cfg.version {
+        Version::V4 => "v4",
+        Version::V5 => "v5",
+    };
+    let gym_name = match task {
+        Task::Hopper => "Hopper",
+        Task::HalfCheetah => "HalfCheetah",
+        Task::Walker2d => "Walker2d",
+    };
+    let mut metadata = vec![
+        text("algorithm", "SAC"),
+        MetaEntry {
+            key: "iteration".into(),
+            value: MetaValue::Numeric {
+                shape: vec![],
+                data: Column::I32(vec![policy.map_or(0, |p| p.updates() as i32)]),
+            },
+        },
+        text("env", format!("{gym_name}-{version}")),
+        text("engine", "MuJoCo 3.17.0 via mujoco-rs 7.0.0; models from Gymnasium 1.4.0"),
+        text("kind", kind),
+        text("generator", format!("maple collect {}", env!("CARGO_PKG_VERSION"))),
+        MetaEntry {
+            key: "seed".into(),
+            value: MetaValue::Numeric { shape: vec![], data: Column::U64(vec![args.seed]) },
+        },
+    ];
+    if let Some(p) = policy {
+        metadata.extend(policy_metadata(p));
+    }
+    let infos = vec![
+        InfoArray { key: "qpos".into(), shape: vec![n, q], data: Column::F64(log.qpos.clone()) },
+        InfoArray { key: "qvel".into(), shape: vec![n, q], data: Column::F64(log.qvel.clone()) },
+        InfoArray {
+            key: "action_log_probs".into(),
+            shape: vec![n],
+            data: Column::F64(log.action_log_probs.iter().map(|&x| f64::from(x)).collect()),
+        },
+    ];
+    let cols = Columns {
+        obs_dim: s,
+        act_dim: a,
+        observations: log.observations.clone(),
+        actions: log.actions.clone(),
+        rewards: log.rewards.clone(),
+        terminals: log.terminals.clone(),
+        timeouts: log.timeouts.clone(),
+        next_observations: Some(log.next_observations.clone()),
+        infos,
+        metadata,
+    };
+    let name = format!("{}-{kind}", task.name());
+    let ds = Dataset::from_columns(cols, Provenance::in_memory(Some(name)))?;
+    let opts = maple_data::WriteOptions { gzip: args.gzip };
+    maple_data::write_d4rl(out, &ds, &opts)?;
+    let rets = log.episode_returns();
+    let mean = rets.iter().sum::<f64>() / rets.len().max(1) as f64;
+    eprintln!(
+        "wrote {} ({n} transitions, {} episodes, mean return {mean:.1})",
+        out.display(),
+        rets.len()
+    );
+    Ok(())
+}
+
+/// A training run that passed the medium level also yields the medium-replay data for free:
+/// written to `<stem>.policies/medium-replay.hdf5`.
+fn write_replay_beside(
+    args: &CollectArgs,
+    env_cfg: &MujocoConfig,
+    t: &Training,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    if let (Some(log), Some(_)) = (&t.replay, &t.medium) {
+        write(args, &dir.join("medium-replay.hdf5"), env_cfg, log, "medium-replay", None)?;
+    }
+    Ok(())
+}
+
+fn load_policy(path: &Path, task: Task) -> anyhow::Result<Sac> {
+    let p = Sac::load(path).with_context(|| format!("loading policy {}", path.display()))?;
+    if p.config().obs_dim != task.obs_dim() || p.config().act_dim != task.act_dim() {
+        bail!(
+            "{} is a policy for obs {} / act {}, but {task} needs {} / {}",
+            path.display(),
+            p.config().obs_dim,
+            p.config().act_dim,
+            task.obs_dim(),
+            task.act_dim()
+        );
+    }
+    Ok(p)
+}
+
+/// Runs `maple collect`.
+pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
+    let task = Task::parse(&args.env).with_context(|| {
+        format!("unknown --env {:?}: use hopper, halfcheetah or walker2d", args.env)
+    })?;
+    let version = match args.gym_version.as_str() {
+        "v4" => Version::V4,
+        "v5" => Version::V5,
+        v => bail!("unknown --gym-version {v:?}: use v4 or v5"),
+    };
+    let env_cfg = MujocoConfig { version, ..MujocoConfig::new(task) };
+    let root = Rng::new(args.seed);
+    // Rollouts draw from their own stream, so training does not shift them.
+    let mut roll_rng = root.fork(0xC011EC7);
+    let dir = policy_dir(&args.out);
+    let given = args.policy.as_deref();
+    let kind = args.kind;
+    let untrained = || -> anyhow::Result<Sac> {
+        let mut cfg = maple_agents::sac::SacConfig::new(task.obs_dim(), task.act_dim());
+        cfg.batch_size = 1;
+        Ok(Sac::new(cfg, &mut root.fork(0))?)
+    };
+    match (kind, given) {
+        (None, None) => bail!("give --kind or --policy"),
+        (None | Some(Kind::Random), Some("random")) | (Some(Kind::Random), None) => {
+            let p = untrained()?;
+            std::fs::create_dir_all(&dir)?;
+            p.save(&dir.join("random.safetensors"))?;
+            let log = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&p),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            write(args, &args.out, &env_cfg, &log, "random", Some(&p))
+        }
+        (None | Some(Kind::Medium) | Some(Kind::Expert) | Some(Kind::Random), Some(ckpt)) => {
+            let p = load_policy(Path::new(ckpt), task)?;
+            let log = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&p),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            write(args, &args.out, &env_cfg, &log, kind.map_or("policy", Kind::name), Some(&p))
+        }
+        (Some(Kind::Medium), None) => {
+            let t = train(args, &env_cfg, true, false, &dir)?;
+            let Some((p, _, _)) = t.medium else {
+                bail!(
+                    "SAC did not reach the medium return within --train-steps {}",
+                    args.train_steps
+                )
+            };
+            let log = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&p),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            write(args, &args.out, &env_cfg, &log, "medium", Some(&p))
+        }
+        (Some(Kind::Expert), None) => {
+            let t = train(args, &env_cfg, false, true, &dir)?;
+            write_replay_beside(args, &env_cfg, &t, &dir)?;
+            let p = t.final_agent;
+            let log = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&p),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            write(args, &args.out, &env_cfg, &log, "expert", Some(&p))
+        }
+        (Some(Kind::MediumReplay), _) => {
+            let t = train(args, &env_cfg, true, true, &dir)?;
+            if t.medium.is_none() {
+                bail!(
+                    "SAC did not reach the medium return within --train-steps {}",
+                    args.train_steps
+                )
+            }
+            let log = t.replay.context("the training stream was not recorded")?;
+            write(args, &args.out, &env_cfg, &log, "medium-replay", None)
+        }
+        (Some(Kind::MediumExpert), m) => {
+            let (medium, expert) = match (m, &args.expert_policy) {
+                (Some(m), Some(e)) => (load_policy(Path::new(m), task)?, load_policy(e, task)?),
+                _ => {
+                    let t = train(args, &env_cfg, false, true, &dir)?;
+                    write_replay_beside(args, &env_cfg, &t, &dir)?;
+                    let Some((med, _, _)) = t.medium else {
+                        bail!(
+                            "SAC did not reach the medium return within --train-steps {}",
+                            args.train_steps
+                        )
+                    };
+                    (med, t.final_agent)
+                }
+            };
+            let mut log = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&medium),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            let ex = online_sac::rollout(
+                &env_cfg,
+                RolloutPolicy::Sample(&expert),
+                args.steps,
+                &mut roll_rng,
+            )?;
+            log.extend(&ex);
+            write(args, &args.out, &env_cfg, &log, "medium-expert", None)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(kind: Kind, out: PathBuf) -> CollectArgs {
+        CollectArgs {
+            env: "hopper".into(),
+            kind: Some(kind),
+            policy: None,
+            expert_policy: None,
+            steps: 1500,
+            out,
+            seed: 3,
+            train_steps: 400,
+            medium_return: Some(-1e9),
+            eval_every: 200,
+            start_steps: 200,
+            gym_version: "v4".into(),
+            gzip: None,
+        }
+    }
+
+    fn read(p: &Path) -> Dataset {
+        maple_data::read_d4rl(p, &maple_data::ReadOptions::default()).unwrap()
+    }
+
+    #[test]
+    fn collect_random_is_deterministic_and_d4rl_shaped() {
+        let dir = std::env::temp_dir().join(format!("maple-collect-{}", std::process::id()));
+        let (a, b) = (dir.join("a/hopper-random.hdf5"), dir.join("b/hopper-random.hdf5"));
+        run(&args(Kind::Random, a.clone())).unwrap();
+        run(&args(Kind::Random, b.clone())).unwrap();
+        let (da, db) = (read(&a), read(&b));
+        assert_eq!(da.len(), 1500);
+        assert_eq!(da.observations(), db.observations());
+        assert_eq!(da.actions(), db.actions());
+        assert_eq!(da.rewards(), db.rewards());
+        let keys: Vec<&str> = da.infos().iter().map(|i| i.key.as_str()).collect();
+        assert_eq!(keys, ["qpos", "qvel", "action_log_probs"]);
+        assert!(da.metadata().iter().any(|m| m.key == "policy/fc0/weight"));
+        assert!(*da.timeouts().last().unwrap() || *da.terminals().last().unwrap());
+        // The recorded qpos reproduces the observation: obs = qpos[1:] ++ clip(qvel).
+        let q = match &da.infos()[0].data {
+            Column::F64(v) => v.clone(),
+            other => panic!("{other:?}"),
+        };
+        for r in [0, 700, 1499] {
+            for j in 0..5 {
+                assert_eq!(da.observations()[r * 11 + j], q[r * 6 + j + 1] as f32);
+            }
+        }
+        assert!(a.with_file_name("hopper-random.policies/random.safetensors").exists());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn collect_medium_replay_and_medium_expert_from_one_short_training() {
+        let dir = std::env::temp_dir().join(format!("maple-collect-me-{}", std::process::id()));
+        let out = dir.join("hopper-me.hdf5");
+        run(&args(Kind::MediumExpert, out.clone())).unwrap();
+        let me = read(&out);
+        assert_eq!(me.len(), 3000);
+        let pol = policy_dir(&out);
+        for f in ["medium.safetensors", "final.safetensors", "curve.csv", "medium-replay.hdf5"] {
+            assert!(pol.join(f).exists(), "{f}");
+        }
+        // The medium level (−1e9) is reached at the first evaluation, step 200.
+        assert_eq!(read(&pol.join("medium-replay.hdf5")).len(), 200);
+        // Rolling the saved medium policy out again gives the first half of the file.
+        let mut a = args(Kind::Medium, dir.join("again.hdf5"));
+        a.policy = Some(pol.join("medium.safetensors").to_string_lossy().into_owned());
+        run(&a).unwrap();
+        let again = read(&dir.join("again.hdf5"));
+        assert_eq!(again.observations(), &me.observations()[..1500 * 11]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
