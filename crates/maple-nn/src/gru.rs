@@ -179,21 +179,32 @@ impl Gru {
             let o = t * bh;
             for b in 0..batch {
                 let m = c.mask[b * steps + t];
+                // Row slices of exactly H elements, so the gate loop has no bounds checks and
+                // compiles to SIMD (the fastmath sigmoid/tanh are branch-free).
                 let gib = &c.gi[(b * steps + t) * 3 * h..(b * steps + t + 1) * 3 * h];
+                let (gi_r, gi_zn) = gib.split_at(h);
+                let (gi_z, gi_n) = gi_zn.split_at(h);
                 let ghb = &gh[b * 3 * h..(b + 1) * 3 * h];
+                let (gh_r, gh_zn) = ghb.split_at(h);
+                let (gh_z, gh_n) = gh_zn.split_at(h);
+                let hp = &hprev[b * h..(b + 1) * h];
+                let k0 = o + b * h;
+                let rr = &mut c.r[k0..k0 + h];
+                let zz = &mut c.z[k0..k0 + h];
+                let nn = &mut c.n[k0..k0 + h];
+                let gg = &mut c.ghn[k0..k0 + h];
+                let hn = &mut hnext[b * h..(b + 1) * h];
                 for j in 0..h {
-                    let r = sigmoid(gib[j] + ghb[j]);
-                    let z = sigmoid(gib[h + j] + ghb[h + j]);
-                    let ghn = ghb[2 * h + j];
-                    let n = crate::fastmath::tanh(gib[2 * h + j] + r * ghn);
-                    let hp = hprev[b * h + j];
-                    let hn = (1.0 - z) * n + z * hp;
-                    let k = o + b * h + j;
-                    c.r[k] = r;
-                    c.z[k] = z;
-                    c.n[k] = n;
-                    c.ghn[k] = ghn;
-                    hnext[b * h + j] = if m > 0.0 { hn } else { hp };
+                    let r = sigmoid(gi_r[j] + gh_r[j]);
+                    let z = sigmoid(gi_z[j] + gh_z[j]);
+                    let ghn = gh_n[j];
+                    let n = crate::fastmath::tanh(gi_n[j] + r * ghn);
+                    let new = (1.0 - z) * n + z * hp[j];
+                    rr[j] = r;
+                    zz[j] = z;
+                    nn[j] = n;
+                    gg[j] = ghn;
+                    hn[j] = if m > 0.0 { new } else { hp[j] };
                 }
             }
         }
@@ -237,26 +248,34 @@ impl Gru {
                 let m = c.mask[b * steps + t];
                 let gi_row = (b * steps + t) * 3 * h;
                 let dyb = &dy[(b * steps + t) * h..(b * steps + t + 1) * h];
+                let k0 = o + b * h;
+                let (rr, zz, nn, gg) =
+                    (&c.r[k0..k0 + h], &c.z[k0..k0 + h], &c.n[k0..k0 + h], &c.ghn[k0..k0 + h]);
+                let hp = &hprev[b * h..(b + 1) * h];
+                let dhb = &c.dh[b * h..(b + 1) * h];
+                let dnext = &mut c.dh_next[b * h..(b + 1) * h];
+                let (dgi_r, dgi_zn) = c.gi[gi_row..gi_row + 3 * h].split_at_mut(h);
+                let (dgi_z, dgi_n) = dgi_zn.split_at_mut(h);
+                let (dgh_r, dgh_zn) = dgh_t[b * 3 * h..(b + 1) * 3 * h].split_at_mut(h);
+                let (dgh_z, dgh_n) = dgh_zn.split_at_mut(h);
                 for j in 0..h {
-                    let k = o + b * h + j;
-                    let dh = c.dh[b * h + j] + dyb[j];
-                    let (r, z, n, ghn) = (c.r[k], c.z[k], c.n[k], c.ghn[k]);
-                    let hp = hprev[b * h + j];
+                    let dh = dhb[j] + dyb[j];
+                    let (r, z, n, ghn) = (rr[j], zz[j], nn[j], gg[j]);
                     let dh_new = m * dh;
                     let dn = dh_new * (1.0 - z);
-                    let dz = dh_new * (hp - n);
+                    let dz = dh_new * (hp[j] - n);
                     let dan = dn * (1.0 - n * n);
                     let dr = dan * ghn;
                     let dar = dr * r * (1.0 - r);
                     let daz = dz * z * (1.0 - z);
-                    c.gi[gi_row + j] = dar;
-                    c.gi[gi_row + h + j] = daz;
-                    c.gi[gi_row + 2 * h + j] = dan;
-                    dgh_t[b * 3 * h + j] = dar;
-                    dgh_t[b * 3 * h + h + j] = daz;
-                    dgh_t[b * 3 * h + 2 * h + j] = dan * r;
+                    dgi_r[j] = dar;
+                    dgi_z[j] = daz;
+                    dgi_n[j] = dan;
+                    dgh_r[j] = dar;
+                    dgh_z[j] = daz;
+                    dgh_n[j] = dan * r;
                     // Direct paths to h_{t−1}: the carried state (masked) and z ⊙ h_{t−1}.
-                    c.dh_next[b * h + j] = (1.0 - m) * dh + dh_new * z;
+                    dnext[j] = (1.0 - m) * dh + dh_new * z;
                 }
             }
             // Through the recurrent product: dh_{t−1} += dGH_t · W_hh.
