@@ -39,6 +39,8 @@ pub enum Kind {
     MediumReplay,
     /// Medium followed by expert.
     MediumExpert,
+    /// The whole training stream of `--train-steps` (D4RL v2's `full-replay`).
+    FullReplay,
 }
 
 impl Kind {
@@ -49,6 +51,7 @@ impl Kind {
             Kind::Expert => "expert",
             Kind::MediumReplay => "medium-replay",
             Kind::MediumExpert => "medium-expert",
+            Kind::FullReplay => "full-replay",
         }
     }
 }
@@ -97,6 +100,15 @@ pub struct CollectArgs {
     /// gzip level for the HDF5 arrays (none = contiguous, fastest to read).
     #[arg(long)]
     pub gzip: Option<u32>,
+    /// SAC hidden layer widths, comma-separated (reference 256,256).
+    #[arg(long, value_delimiter = ',', default_value = "256,256")]
+    pub hidden: Vec<usize>,
+    /// SAC minibatch size (reference 256).
+    #[arg(long, default_value_t = 256)]
+    pub batch_size: usize,
+    /// Environment steps between SAC updates (reference 1).
+    #[arg(long, default_value_t = 1)]
+    pub update_every: usize,
 }
 
 /// D4RL's expert reference score (`shared/spec/platform.md` §1).
@@ -117,7 +129,19 @@ fn policy_dir(out: &Path) -> PathBuf {
 struct Training {
     medium: Option<(Sac, usize, f64)>,
     final_agent: Sac,
+    /// The whole recorded stream, when recorded.
     replay: Option<TransitionLog>,
+    task: Task,
+}
+
+impl Training {
+    /// The stream up to and including the step the medium policy was saved at.
+    fn medium_replay(&self) -> Option<TransitionLog> {
+        let (_, step, _) = self.medium.as_ref()?;
+        let mut log = self.replay.clone()?;
+        truncate(&mut log, *step, self.task);
+        Some(log)
+    }
 }
 
 /// Trains SAC, saving the medium snapshot and the final agent into `dir`, and the learning
@@ -135,6 +159,9 @@ fn train(
     let mut cfg = OnlineSacConfig::new(args.train_steps, args.seed);
     cfg.eval_every = args.eval_every;
     cfg.start_steps = args.start_steps;
+    cfg.update_every = args.update_every;
+    cfg.sac.hidden = args.hidden.clone();
+    cfg.sac.batch_size = args.batch_size;
     std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
     let mut curve = std::fs::File::create(dir.join("curve.csv"))?;
     writeln!(curve, "step,wall_s,eval_mean,eval_std,alpha,qf1_loss,actor_loss,train_return")?;
@@ -220,11 +247,7 @@ fn train(
         start.elapsed().as_secs_f64(),
         dir.display()
     );
-    let mut replay = trained.log;
-    if let (Some(log), Some((_, step, _))) = (replay.as_mut(), medium.as_ref()) {
-        truncate(log, *step, task);
-    }
-    Ok(Training { medium, final_agent: trained.agent, replay })
+    Ok(Training { medium, final_agent: trained.agent, replay: trained.log, task })
 }
 
 /// Keeps the first `n` rows of a log (closing the last episode).
@@ -374,8 +397,8 @@ fn write_replay_beside(
     t: &Training,
     dir: &Path,
 ) -> anyhow::Result<()> {
-    if let (Some(log), Some(_)) = (&t.replay, &t.medium) {
-        write(args, &dir.join("medium-replay.hdf5"), env_cfg, log, "medium-replay", None)?;
+    if let Some(log) = t.medium_replay() {
+        write(args, &dir.join("medium-replay.hdf5"), env_cfg, &log, "medium-replay", None)?;
     }
     Ok(())
 }
@@ -471,14 +494,18 @@ pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
         }
         (Some(Kind::MediumReplay), _) => {
             let t = train(args, &env_cfg, true, true, &dir)?;
-            if t.medium.is_none() {
+            let Some(log) = t.medium_replay() else {
                 bail!(
                     "SAC did not reach the medium return within --train-steps {}",
                     args.train_steps
                 )
-            }
-            let log = t.replay.context("the training stream was not recorded")?;
+            };
             write(args, &args.out, &env_cfg, &log, "medium-replay", None)
+        }
+        (Some(Kind::FullReplay), _) => {
+            let t = train(args, &env_cfg, false, true, &dir)?;
+            let log = t.replay.context("the training stream was not recorded")?;
+            write(args, &args.out, &env_cfg, &log, "full-replay", None)
         }
         (Some(Kind::MediumExpert), m) => {
             let (medium, expert) = match (m, &args.expert_policy) {
@@ -532,6 +559,9 @@ mod tests {
             start_steps: 200,
             gym_version: "v4".into(),
             gzip: None,
+            hidden: vec![256, 256],
+            batch_size: 256,
+            update_every: 1,
         }
     }
 

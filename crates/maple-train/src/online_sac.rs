@@ -41,8 +41,11 @@ pub struct OnlineSacConfig {
     /// Initial steps with uniformly random actions and no updates (CleanRL `learning_starts`
     /// 5e3; rlkit / SB3 examples 1e4). Default 10,000.
     pub start_steps: usize,
-    /// SAC updates per environment step after `start_steps`. Default 1.
+    /// SAC updates per update round after `start_steps`. Default 1.
     pub updates_per_step: usize,
+    /// Environment steps between update rounds (1 = after every step, the reference; larger
+    /// values trade sample efficiency for speed). Default 1.
+    pub update_every: usize,
     /// Replay capacity in transitions. Default 1,000,000.
     pub replay_capacity: usize,
     /// Evaluate every this many environment steps (0 = never). Default 5,000.
@@ -63,6 +66,7 @@ impl OnlineSacConfig {
             total_steps,
             start_steps: 10_000,
             updates_per_step: 1,
+            update_every: 1,
             replay_capacity: 1_000_000,
             eval_every: 5_000,
             eval_episodes: 10,
@@ -272,7 +276,7 @@ pub fn train(
         let done = r.done();
         obs = if done { env.reset(&mut env_rng) } else { r.obs };
         step += 1;
-        if step > cfg.start_steps {
+        if step > cfg.start_steps && step % cfg.update_every.max(1) == 0 {
             for _ in 0..cfg.updates_per_step {
                 buf.sample(sac_cfg.batch_size, &mut rng, &mut batch);
                 metrics = Some(agent.update(&batch, &mut rng));
