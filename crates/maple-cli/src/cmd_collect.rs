@@ -111,6 +111,32 @@ pub struct CollectArgs {
     pub update_every: usize,
 }
 
+/// The built-in quickstart dataset: Hopper-v4, the whole stream (150,000 transitions) of a small,
+/// fast SAC run ([64, 64] networks, batch 128, one update every 2 steps, 5,000 random warm-up
+/// steps), seed 0 — a medium-replay-like mix from random to ~800 return, generated in about two
+/// minutes on 2 cores (`docs/DATASETS.md`).
+#[allow(dead_code)] // for `maple quickstart`
+pub fn quickstart_args(out: PathBuf) -> CollectArgs {
+    CollectArgs {
+        env: "hopper".into(),
+        kind: Some(Kind::FullReplay),
+        policy: None,
+        expert_policy: None,
+        steps: 0,
+        out,
+        seed: 0,
+        train_steps: 150_000,
+        medium_return: None,
+        eval_every: 5_000,
+        start_steps: 5_000,
+        gym_version: "v4".into(),
+        gzip: None,
+        hidden: vec![64, 64],
+        batch_size: 128,
+        update_every: 2,
+    }
+}
+
 /// D4RL's expert reference score (`shared/spec/platform.md` §1).
 fn ref_max(task: Task) -> f64 {
     match task {
