@@ -27,10 +27,12 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod context_sac;
 mod error;
 mod policy;
 pub mod ppo;
 pub mod sac;
 
+pub use context_sac::{ContextSac, ContextSacConfig, ContextSacError, ContextSacMetrics};
 pub use error::AgentError;
 pub use policy::{ActScratch, ActorCritic, ActorCriticConfig, Arch, RecurrentState, SeqWorkspace};

@@ -1,0 +1,1157 @@
+//! MAPLE's context-aware SAC (Chen et al. 2021, Appendix D; reference-implementations §1.4,
+//! §1.5, §1.7): two recurrent context extractors over `(s_t, a_{t−1})`, a tanh-Gaussian actor
+//! and twin critics that read `[z_t, s_t(, a_t)]`, trained on `H`-step windows
+//! ([`maple_data::SequenceBatch`]) replayed from their stored start hidden states.
+//!
+//! **Networks.** Policy extractor `GRU(S+A → 128)` + embedding `z^π = tanh(Linear(128 → 16))`;
+//! value extractor likewise, shared by Q1 and Q2 (the official code; polixir gives each critic its
+//! own embedding). Skip connection: actor input `[z^π_t, s_t]`, critic input `[z^v_t, s_t, a_t]`.
+//! Actor `[256, 256]` ReLU → `(μ, log σ)` (official clips: `log σ ∈ [−5, 2]`, `μ ∈ [−9, 9]`);
+//! critics `[256, 256]` ReLU → 1. Initialisation: PyTorch defaults (polixir) — GRU
+//! `U(±1/√H)`, linears `nn.Linear`'s; the official TF code uses Glorot-uniform.
+//!
+//! **Targets.** Polyak copies (τ = 0.005, every step) of the two critic MLPs only. Like both
+//! references there is no target GRU or target embedding: the bootstrap embedding `z^v_{t+1}`
+//! comes from the *online* value extractor (stop-gradient). The target arena is a full copy of
+//! the value arena whose extractor part is never read.
+//!
+//! **One update** ([`ContextSac::update`]), in polixir's order (critic → α → actor):
+//! 1. re-run both GRUs from the stored start states over the `H` columns with the valid mask
+//!    (truncated BPTT; masked steps carry the state); the next-step states are the outputs
+//!    shifted left by one, and for each row's last valid column one extra GRU step on
+//!    `(s_{t+1}, a_t)` from the final state;
+//! 2. `y = r + γ(1−d)(min_j Q̄_j(z^v_{t+1}, s_{t+1}, a′) − α log π(a′|z^π_{t+1}, s_{t+1}))`,
+//!    `a′ ~ π`, clipped to `q_target_bounds` when set, stop-gradient;
+//! 3. critic loss `½(L1 + L2)`, `L_j = Σ_valid (Q_j − y)² / N_valid`, one Adam over value GRU +
+//!    embedding + both critics (per-head gradient = the official `0.5·Σ(y − Q_j)²/N`);
+//! 4. `L_α = −log α · Σ_valid (log π(ã|z^π, s) + H̄) / N_valid`, Adam on `log α`;
+//! 5. actor loss `Σ_valid (α log π(ã|z^π, s) − min_j Q_j(z^v, s, ã)) / N_valid` with the new α,
+//!    the just-updated critics, and `z^v` from step 1 detached (polixir); gradients flow through
+//!    the policy embedding and GRU unless `freeze_policy_extractor` (the official code's bug);
+//! 6. Polyak averaging of the target critics.
+//!
+//! Every buffer is allocated at construction for `batch_rows × horizon` entries; an update
+//! allocates nothing.
+//!
+//! ```
+//! use maple_agents::context_sac::{ContextSac, ContextSacConfig};
+//! use maple_core::Rng;
+//! use maple_data::{PoolDims, SequenceBatch};
+//!
+//! let mut cfg = ContextSacConfig::new(3, 2);
+//! (cfg.rnn_hidden, cfg.embed_dim, cfg.batch_rows, cfg.horizon) = (8, 4, 4, 3);
+//! cfg.actor_hidden = vec![16, 16];
+//! cfg.critic_hidden = vec![16, 16];
+//! let mut rng = Rng::new(0);
+//! let mut agent = ContextSac::new(cfg, &mut rng).unwrap();
+//! let mut batch = SequenceBatch::new(PoolDims { obs_dim: 3, act_dim: 2, horizon: 3, hidden: 8 }, 4);
+//! batch.valid.fill(1.0);
+//! let m = agent.update(&batch, &mut rng).unwrap();
+//! assert!(m.qf1_loss.is_finite());
+//! let (action, hidden) = agent.act(&[0.1; 3], &[0.0; 2], &[0.0; 8], 1, true, &mut rng);
+//! assert_eq!((action.len(), hidden.len()), (2, 8));
+//! ```
+
+// Entries, critics and action dimensions are indexed together in the flat `[N, dim]` layout.
+#![allow(clippy::needless_range_loop)]
+
+use std::path::Path;
+
+use maple_core::Rng;
+use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
+use maple_nn::{
+    Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Gru, GruCache,
+    Init, Mlp, MlpCache, ParamArena, TanhGaussian, polyak,
+};
+
+/// What can go wrong building, updating, saving or loading a [`ContextSac`].
+#[derive(Debug, thiserror::Error)]
+pub enum ContextSacError {
+    /// A configuration field cannot work.
+    #[error("invalid context SAC config: {field}: {reason}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Why, and what a valid value is.
+        reason: String,
+    },
+    /// A batch does not fit the agent.
+    #[error("bad sequence batch: {what}: {reason}")]
+    Batch {
+        /// Which part.
+        what: &'static str,
+        /// What was expected versus found.
+        reason: String,
+    },
+    /// Reading or writing a checkpoint failed.
+    #[error(transparent)]
+    Checkpoint(#[from] maple_nn::NnError),
+}
+
+/// The context-aware SAC's hyper-parameters (defaults: the paper and the official code, §2.1).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ContextSacConfig {
+    /// Observation dimension `S`.
+    pub obs_dim: usize,
+    /// Action dimension `A` (actions in `[−1, 1]^A`).
+    pub act_dim: usize,
+    /// GRU units of each context extractor. Reference: 128.
+    pub rnn_hidden: usize,
+    /// Width of the tanh embedding `z`. Reference: 16.
+    pub embed_dim: usize,
+    /// Actor hidden widths (ReLU). Reference: `[256, 256]`.
+    pub actor_hidden: Vec<usize>,
+    /// Hidden widths of each critic (ReLU). Reference: `[256, 256]`.
+    pub critic_hidden: Vec<usize>,
+    /// Discount γ. Reference: 0.99.
+    pub gamma: f32,
+    /// Polyak coefficient τ of the target critics, every step. Reference: 0.005.
+    pub tau: f32,
+    /// Adam learning rate of the policy side (GRU + embedding + actor). Reference: 3e-4.
+    pub actor_lr: f32,
+    /// Adam learning rate of the value side (GRU + embedding + both critics). Reference: 3e-4.
+    pub critic_lr: f32,
+    /// Adam learning rate on `log α`. Reference: 3e-4.
+    pub alpha_lr: f32,
+    /// Initial temperature α. Reference: 1.
+    pub init_alpha: f32,
+    /// Tune α automatically (reference: yes).
+    pub auto_alpha: bool,
+    /// Target entropy H̄. Official MAPLE: −3 for every task; polixir: −A.
+    pub target_entropy: f32,
+    /// The actor head: official `log σ ∈ [−5, 2]`, `μ ∈ [−9, 9]` (polixir: `[−20, 2]`, none).
+    pub head: GaussianHeadConfig,
+    /// Clip of the Bellman target `y` to `[lo, hi]`: the data-derived bounds of §1.7 (see
+    /// [`q_target_bounds`]); `None` = no clip.
+    pub q_target_bounds: Option<(f32, f32)>,
+    /// Keep the policy GRU and embedding at their initial values (ablation reproducing the
+    /// official code, whose actor variable list matches no extractor variable). Default false.
+    pub freeze_policy_extractor: bool,
+    /// Most rows of one batch (buffers are preallocated for it). Reference: 256.
+    pub batch_rows: usize,
+    /// Most columns `H` of one batch. Reference: 10 (MAPLE-200: 20).
+    pub horizon: usize,
+}
+
+impl ContextSacConfig {
+    /// The reference defaults for `obs_dim`-dimensional observations and `act_dim` actions.
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        ContextSacConfig {
+            obs_dim,
+            act_dim,
+            rnn_hidden: 128,
+            embed_dim: 16,
+            actor_hidden: vec![256, 256],
+            critic_hidden: vec![256, 256],
+            gamma: 0.99,
+            tau: 0.005,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            init_alpha: 1.0,
+            auto_alpha: true,
+            target_entropy: -3.0,
+            head: GaussianHeadConfig { log_std_min: -5.0, log_std_max: 2.0, mean_clip: Some(9.0) },
+            q_target_bounds: None,
+            freeze_policy_extractor: false,
+            batch_rows: 256,
+            horizon: 10,
+        }
+    }
+
+    /// Checks every field; the message says what to change.
+    pub fn validate(&self) -> Result<(), ContextSacError> {
+        let bad =
+            |field: &'static str, reason: String| Err(ContextSacError::Config { field, reason });
+        for (f, v) in [
+            ("obs_dim", self.obs_dim),
+            ("act_dim", self.act_dim),
+            ("rnn_hidden", self.rnn_hidden),
+            ("embed_dim", self.embed_dim),
+            ("batch_rows", self.batch_rows),
+            ("horizon", self.horizon),
+        ] {
+            if v == 0 {
+                return bad(f, "must be positive".into());
+            }
+        }
+        for (f, h) in [("actor_hidden", &self.actor_hidden), ("critic_hidden", &self.critic_hidden)]
+        {
+            if h.is_empty() || h.contains(&0) {
+                return bad(f, format!("{h:?}: need at least one positive width"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return bad("gamma", format!("{} is outside [0, 1)", self.gamma));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", format!("{} is outside (0, 1]", self.tau));
+        }
+        for (f, v) in [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("alpha_lr", self.alpha_lr),
+            ("init_alpha", self.init_alpha),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(f, format!("{v} must be positive and finite"));
+            }
+        }
+        if !self.target_entropy.is_finite() {
+            return bad("target_entropy", "must be finite".into());
+        }
+        if self.head.log_std_min.partial_cmp(&self.head.log_std_max)
+            != Some(std::cmp::Ordering::Less)
+        {
+            return bad("head.log_std_min", "must be below head.log_std_max".into());
+        }
+        if let Some(c) = self.head.mean_clip
+            && c.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+        {
+            return bad("head.mean_clip", format!("{c} must be positive"));
+        }
+        if let Some((lo, hi)) = self.q_target_bounds
+            && lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less)
+        {
+            return bad("q_target_bounds", format!("({lo}, {hi}): need lo < hi"));
+        }
+        Ok(())
+    }
+}
+
+/// The Bellman-target clip of §1.7: `[r_min′/(1−γ), r_max/(1−γ)]` with
+/// `r_min′ = r_min − penalty_clip·λ·lower_scale` (the same lower bound as the model-reward clip;
+/// `lower_scale` = 1.2 for the official halfcheetah-medium-expert, else 1).
+pub fn q_target_bounds(
+    r_min: f32,
+    r_max: f32,
+    penalty_clip: f32,
+    lambda: f32,
+    lower_scale: f32,
+    gamma: f32,
+) -> (f32, f32) {
+    let lo = r_min - penalty_clip * lambda * lower_scale;
+    (lo / (1.0 - gamma), r_max / (1.0 - gamma))
+}
+
+/// What one update measured (CleanRL-style names in the comments).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContextSacMetrics {
+    /// `losses/qf1_loss`: `Σ_valid (Q1 − y)² / N_valid`.
+    pub qf1_loss: f32,
+    /// `losses/qf2_loss`.
+    pub qf2_loss: f32,
+    /// `losses/qf1_values`: masked mean of `Q1(z^v, s, a)`.
+    pub q1_mean: f32,
+    /// Masked mean of the (clipped) target `y`.
+    pub target_q_mean: f32,
+    /// `losses/actor_loss`.
+    pub actor_loss: f32,
+    /// `losses/alpha` after the update.
+    pub alpha: f32,
+    /// `losses/alpha_loss`.
+    pub alpha_loss: f32,
+    /// Masked mean of `−log π(ã|z^π, s)`.
+    pub entropy: f32,
+    /// Valid `(row, t)` entries in the batch.
+    pub valid: usize,
+}
+
+/// Preallocated buffers of one update, `N = batch_rows · horizon` entries.
+struct Scratch {
+    /// `[N, S+A]` GRU inputs `concat(s_t, a_{t−1})`.
+    x: Vec<f32>,
+    /// `[B, S+A]` inputs of the extra step `(s_{t+1}, a_t)` at each row's last valid column.
+    x_extra: Vec<f32>,
+    /// `[B]` valid columns per row.
+    lens: Vec<usize>,
+    /// `[N, Hd]` GRU outputs, policy and value.
+    y_p: Vec<f32>,
+    y_v: Vec<f32>,
+    /// `[B, Hd]` extra-step state.
+    h_extra: Vec<f32>,
+    /// `[N, Hd]` next-step states.
+    hn_p: Vec<f32>,
+    hn_v: Vec<f32>,
+    /// `[N, E]` embeddings now / next.
+    zp: Vec<f32>,
+    zv: Vec<f32>,
+    zpn: Vec<f32>,
+    zvn: Vec<f32>,
+    actor_in: Vec<f32>,
+    critic_in: Vec<f32>,
+    mean: Vec<f32>,
+    log_std: Vec<f32>,
+    eps_next: Vec<f32>,
+    eps_pi: Vec<f32>,
+    a_next: Vec<f32>,
+    logp_next: Vec<f32>,
+    a_pi: Vec<f32>,
+    logp: Vec<f32>,
+    y: Vec<f32>,
+    q: [Vec<f32>; 2],
+    dq: [Vec<f32>; 2],
+    dcin: [Vec<f32>; 2],
+    dz: Vec<f32>,
+    dh: Vec<f32>,
+    dmean: Vec<f32>,
+    dlog_std: Vec<f32>,
+    dout: Vec<f32>,
+    dain: Vec<f32>,
+    da: Vec<f32>,
+    dlogp: Vec<f32>,
+    mask: Vec<f32>,
+    n_valid: usize,
+}
+
+impl Scratch {
+    fn new(c: &ContextSacConfig) -> Self {
+        let (b, s, a, hd, e) = (c.batch_rows, c.obs_dim, c.act_dim, c.rnn_hidden, c.embed_dim);
+        let n = b * c.horizon;
+        let z = |k: usize| vec![0.0f32; k];
+        Scratch {
+            x: z(n * (s + a)),
+            x_extra: z(b * (s + a)),
+            lens: vec![0; b],
+            y_p: z(n * hd),
+            y_v: z(n * hd),
+            h_extra: z(b * hd),
+            hn_p: z(n * hd),
+            hn_v: z(n * hd),
+            zp: z(n * e),
+            zv: z(n * e),
+            zpn: z(n * e),
+            zvn: z(n * e),
+            actor_in: z(n * (e + s)),
+            critic_in: z(n * (e + s + a)),
+            mean: z(n * a),
+            log_std: z(n * a),
+            eps_next: z(n * a),
+            eps_pi: z(n * a),
+            a_next: z(n * a),
+            logp_next: z(n),
+            a_pi: z(n * a),
+            logp: z(n),
+            y: z(n),
+            q: [z(n), z(n)],
+            dq: [z(n), z(n)],
+            dcin: [z(n * (e + s + a)), z(n * (e + s + a))],
+            dz: z(n * e),
+            dh: z(n * hd),
+            dmean: z(n * a),
+            dlog_std: z(n * a),
+            dout: z(n * 2 * a),
+            dain: z(n * (e + s)),
+            da: z(n * a),
+            dlogp: z(n),
+            mask: z(n),
+            n_valid: 0,
+        }
+    }
+}
+
+/// Layer definitions (where the parameters live) of both sides.
+#[derive(Clone, Debug)]
+struct Nets {
+    p_gru: Gru,
+    p_emb: Mlp,
+    actor: Mlp,
+    v_gru: Gru,
+    v_emb: Mlp,
+    q: [Mlp; 2],
+    /// First parameter of the actor MLP in the policy arena (the extractor lies before it).
+    actor_start: usize,
+    /// First parameter of the critics in the value arena (both critics lie after it).
+    critic_start: usize,
+}
+
+struct Caches {
+    p_gru: GruCache,
+    v_gru: GruCache,
+    step: GruCache,
+    p_emb: MlpCache,
+    v_emb: MlpCache,
+    emb_next: MlpCache,
+    actor: MlpCache,
+    q: [MlpCache; 2],
+    head: GaussianCache,
+}
+
+/// Acting buffers for up to `capacity` rows ([`ContextSac::act_scratch`]).
+pub struct ContextActScratch {
+    capacity: usize,
+    x: Vec<f32>,
+    actor_in: Vec<f32>,
+    mean: Vec<f32>,
+    log_std: Vec<f32>,
+    eps: Vec<f32>,
+    logp: Vec<f32>,
+    gru: GruCache,
+    emb: MlpCache,
+    actor: MlpCache,
+    head: GaussianCache,
+}
+
+impl std::fmt::Debug for ContextActScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ContextActScratch")
+            .field("capacity", &self.capacity)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The MAPLE agent: both extractors, actor, twin critics, targets, temperature, optimisers.
+pub struct ContextSac {
+    cfg: ContextSacConfig,
+    nets: Nets,
+    /// Policy GRU + embedding + actor.
+    policy: ParamArena,
+    /// Value GRU + embedding + Q1 + Q2.
+    value: ParamArena,
+    /// Copy of `value`; only its critic part is read (and Polyak-averaged).
+    target: ParamArena,
+    head: TanhGaussian,
+    log_alpha: f32,
+    /// The policy side's Adam, stored as two element-wise-identical halves (extractor, actor) so
+    /// the frozen-extractor ablation can skip the first.
+    extractor_opt: Adam,
+    actor_opt: Adam,
+    value_opt: Adam,
+    alpha_opt: Adam,
+    updates: u64,
+    caches: Caches,
+    sc: Scratch,
+}
+
+impl std::fmt::Debug for ContextSac {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ContextSac")
+            .field("cfg", &self.cfg)
+            .field("alpha", &self.alpha())
+            .field("updates", &self.updates)
+            .finish_non_exhaustive()
+    }
+}
+
+/// `out[n, Σ widths]` = row-wise concatenation of `parts` (`(buffer, width)`), `n` rows.
+fn concat(parts: &[(&[f32], usize)], n: usize, out: &mut [f32]) {
+    let w: usize = parts.iter().map(|p| p.1).sum();
+    for r in 0..n {
+        let mut o = r * w;
+        for &(buf, d) in parts {
+            out[o..o + d].copy_from_slice(&buf[r * d..(r + 1) * d]);
+            o += d;
+        }
+    }
+}
+
+/// Splits the actor output `[n, 2A]` into mean and raw log-std `[n, A]` each.
+fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [f32]) {
+    for r in 0..n {
+        mean[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a..r * 2 * a + a]);
+        log_std[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a + a..(r + 1) * 2 * a]);
+    }
+}
+
+impl ContextSac {
+    /// Validates `cfg`, builds and initialises the networks (targets = critics), and allocates
+    /// every buffer an update needs.
+    pub fn new(cfg: ContextSacConfig, rng: &mut Rng) -> Result<Self, ContextSacError> {
+        cfg.validate()?;
+        let (s, a, hd, e) = (cfg.obs_dim, cfg.act_dim, cfg.rnn_hidden, cfg.embed_dim);
+        let (b, t) = (cfg.batch_rows, cfg.horizon);
+        let n = b * t;
+        let mut policy = ParamArena::new();
+        let p_gru = Gru::new(&mut policy, "policy_gru", s + a, hd);
+        let p_emb =
+            Mlp::new(&mut policy, "policy_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
+        let actor_start = policy.len();
+        let mut sizes = cfg.actor_hidden.clone();
+        sizes.push(2 * a);
+        let actor =
+            Mlp::new(&mut policy, "actor", e + s, &sizes, Activation::Relu, Activation::Identity);
+        let mut value = ParamArena::new();
+        let v_gru = Gru::new(&mut value, "value_gru", s + a, hd);
+        let v_emb =
+            Mlp::new(&mut value, "value_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
+        let critic_start = value.len();
+        let mut csizes = cfg.critic_hidden.clone();
+        csizes.push(1);
+        let mk = |arena: &mut ParamArena, name: &str| {
+            Mlp::new(arena, name, e + s + a, &csizes, Activation::Relu, Activation::Identity)
+        };
+        let q = [mk(&mut value, "q1"), mk(&mut value, "q2")];
+        // Initialisation order: policy GRU, policy embedding, actor, value GRU, value embedding,
+        // Q1, Q2 — each from the caller's generator.
+        p_gru.init_torch_default(&mut policy.data, rng);
+        p_emb.init(&mut policy.data, Init::TorchLinear, rng);
+        actor.init(&mut policy.data, Init::TorchLinear, rng);
+        v_gru.init_torch_default(&mut value.data, rng);
+        v_emb.init(&mut value.data, Init::TorchLinear, rng);
+        for qj in &q {
+            qj.init(&mut value.data, Init::TorchLinear, rng);
+        }
+        let target = value.clone();
+        let caches = Caches {
+            p_gru: p_gru.cache(b, t),
+            v_gru: v_gru.cache(b, t),
+            step: p_gru.cache(b, 1),
+            p_emb: p_emb.cache(n),
+            v_emb: v_emb.cache(n),
+            emb_next: p_emb.cache(n),
+            actor: actor.cache(n),
+            q: [q[0].cache(n), q[1].cache(n)],
+            head: GaussianCache::new(n, a),
+        };
+        Ok(ContextSac {
+            extractor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor_start),
+            actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), policy.len() - actor_start),
+            value_opt: Adam::new(AdamConfig::torch_adam(cfg.critic_lr), value.len()),
+            alpha_opt: Adam::new(AdamConfig::torch_adam(cfg.alpha_lr), 1),
+            head: TanhGaussian(cfg.head),
+            log_alpha: cfg.init_alpha.ln(),
+            updates: 0,
+            sc: Scratch::new(&cfg),
+            nets: Nets { p_gru, p_emb, actor, v_gru, v_emb, q, actor_start, critic_start },
+            policy,
+            value,
+            target,
+            caches,
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ContextSacConfig {
+        &self.cfg
+    }
+
+    /// Current temperature α.
+    pub fn alpha(&self) -> f32 {
+        self.log_alpha.exp()
+    }
+
+    /// Updates done so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// Policy-side parameters: `policy_gru.*`, `policy_embed.fc0.*`, `actor.fc{i}.*`.
+    pub fn policy_params(&self) -> &ParamArena {
+        &self.policy
+    }
+
+    /// Value-side parameters: `value_gru.*`, `value_embed.fc0.*`, `q1.fc{i}.*`, `q2.fc{i}.*`.
+    pub fn value_params(&self) -> &ParamArena {
+        &self.value
+    }
+
+    /// Target parameters (same layout as [`ContextSac::value_params`]; only `q1.*`/`q2.*` are
+    /// used and averaged).
+    pub fn target_params(&self) -> &ParamArena {
+        &self.target
+    }
+
+    // ---------------------------------------------------------------- acting
+
+    /// Buffers for acting on up to `capacity` rows at once.
+    pub fn act_scratch(&self, capacity: usize) -> ContextActScratch {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        ContextActScratch {
+            capacity,
+            x: vec![0.0; capacity * (s + a)],
+            actor_in: vec![0.0; capacity * (e + s)],
+            mean: vec![0.0; capacity * a],
+            log_std: vec![0.0; capacity * a],
+            eps: vec![0.0; capacity * a],
+            logp: vec![0.0; capacity],
+            gru: self.nets.p_gru.cache(capacity, 1),
+            emb: self.nets.p_emb.cache(capacity),
+            actor: self.nets.actor.cache(capacity),
+            head: GaussianCache::new(capacity, a),
+        }
+    }
+
+    /// Zero hidden states for `n` rows (an episode or trajectory start), `[n, rnn_hidden]`.
+    pub fn initial_hidden(&self, n: usize) -> Vec<f32> {
+        vec![0.0; n * self.cfg.rnn_hidden]
+    }
+
+    /// One policy step for `n` rows without allocating: the GRU consumes `(s_t, a_{t−1})` from
+    /// `hidden = h_{t−1}` (`[n, rnn_hidden]`, as stored in the pools), writing `h_t` into
+    /// `new_hidden`; the action is `tanh(μ)` (`deterministic`, evaluation) or a sample (model
+    /// rollouts; `n·A` normal draws from `rng`), written into `action[n, A]`; returns
+    /// `log π(a|·)` per row in `sc` ([`ContextActScratch::log_probs`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn act_into(
+        &self,
+        obs: &[f32],
+        last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+        sc: &mut ContextActScratch,
+        action: &mut [f32],
+        new_hidden: &mut [f32],
+    ) {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        assert!(n <= sc.capacity, "act_into: {n} rows, scratch holds {}", sc.capacity);
+        let p = &self.policy.data;
+        concat(&[(obs, s), (last_action, a)], n, &mut sc.x);
+        self.nets.p_gru.step(p, &sc.x[..n * (s + a)], hidden, n, new_hidden, &mut sc.gru);
+        let z = self.nets.p_emb.forward(p, &new_hidden[..n * self.cfg.rnn_hidden], n, &mut sc.emb);
+        concat(&[(z, e), (obs, s)], n, &mut sc.actor_in);
+        let out = self.nets.actor.forward(p, &sc.actor_in[..n * (e + s)], n, &mut sc.actor);
+        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
+        let (mean, log_std) = (&sc.mean[..n * a], &sc.log_std[..n * a]);
+        if deterministic {
+            self.head.deterministic(mean, &mut action[..n * a]);
+            self.head.log_prob(mean, log_std, &action[..n * a], n, a, &mut sc.logp);
+        } else {
+            rng.fill_normal(&mut sc.eps[..n * a]);
+            self.head.sample(
+                mean,
+                log_std,
+                &sc.eps[..n * a],
+                n,
+                &mut action[..n * a],
+                &mut sc.logp[..n],
+                &mut sc.head,
+            );
+        }
+    }
+
+    /// [`ContextSac::act_into`] with fresh buffers: returns `(action[n, A], new_hidden[n, Hd])`.
+    pub fn act(
+        &self,
+        obs: &[f32],
+        last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let mut sc = self.act_scratch(n);
+        let mut action = vec![0.0; n * self.cfg.act_dim];
+        let mut h = vec![0.0; n * self.cfg.rnn_hidden];
+        self.act_into(
+            obs,
+            last_action,
+            hidden,
+            n,
+            deterministic,
+            rng,
+            &mut sc,
+            &mut action,
+            &mut h,
+        );
+        (action, h)
+    }
+
+    /// A [`SequenceEncoder`] running `which` extractor's GRU from zero over padded whole
+    /// trajectories, for [`maple_data::EnvPool::refresh_hidden`]. It steps one column at a
+    /// time, so its memory is `O(B·Hd)` whatever the trajectory length.
+    pub fn encoder(&self, which: Extractor) -> impl SequenceEncoder + '_ {
+        let (gru, p) = match which {
+            Extractor::Policy => (self.nets.p_gru, &self.policy.data),
+            Extractor::Value => (self.nets.v_gru, &self.value.data),
+        };
+        let (inw, hd) = (self.cfg.obs_dim + self.cfg.act_dim, self.cfg.rnn_hidden);
+        move |x: &[f32], _lengths: &[usize], b: usize, t: usize, out: &mut [f32]| {
+            let mut cache = gru.cache(b, 1);
+            let mut xt = vec![0.0f32; b * inw];
+            let mut h = vec![0.0f32; b * hd];
+            let mut hn = vec![0.0f32; b * hd];
+            for k in 0..t {
+                for r in 0..b {
+                    let o = (r * t + k) * inw;
+                    xt[r * inw..(r + 1) * inw].copy_from_slice(&x[o..o + inw]);
+                }
+                gru.step(p, &xt, &h, b, &mut hn, &mut cache);
+                for r in 0..b {
+                    let o = (r * t + k) * hd;
+                    out[o..o + hd].copy_from_slice(&hn[r * hd..(r + 1) * hd]);
+                }
+                std::mem::swap(&mut h, &mut hn);
+            }
+        }
+    }
+
+    // ---------------------------------------------------------------- the update
+
+    fn check_batch(&self, batch: &SequenceBatch) -> Result<(), ContextSacError> {
+        let bad = |what: &'static str, reason: String| Err(ContextSacError::Batch { what, reason });
+        let d = batch.dims;
+        let c = &self.cfg;
+        if d.obs_dim != c.obs_dim || d.act_dim != c.act_dim || d.hidden != c.rnn_hidden {
+            return bad(
+                "dims",
+                format!(
+                    "batch has S={} A={} hidden={}, agent S={} A={} hidden={}",
+                    d.obs_dim, d.act_dim, d.hidden, c.obs_dim, c.act_dim, c.rnn_hidden
+                ),
+            );
+        }
+        if d.horizon == 0 || d.horizon > c.horizon {
+            return bad(
+                "horizon",
+                format!("{} columns, agent built for 1..={}", d.horizon, c.horizon),
+            );
+        }
+        if batch.rows == 0 || batch.rows > c.batch_rows {
+            return bad(
+                "rows",
+                format!("{} rows, agent built for 1..={}", batch.rows, c.batch_rows),
+            );
+        }
+        batch
+            .check_shapes()
+            .map_err(|e| ContextSacError::Batch { what: "shapes", reason: e.to_string() })?;
+        let h = d.horizon;
+        for r in 0..batch.rows {
+            let v = &batch.valid[r * h..(r + 1) * h];
+            if v.windows(2).any(|w| w[1] > 0.0 && w[0] <= 0.0) {
+                return bad("valid", format!("row {r}: mask {v:?} is not a prefix (1…1 0…0)"));
+            }
+        }
+        if batch.valid_count() == 0 {
+            return bad("valid", "no valid entry".into());
+        }
+        Ok(())
+    }
+
+    /// Step 1: both GRUs over the window from the stored start states, the extra step, the
+    /// embeddings now and next. Fills `x`, `y_*`, `hn_*`, `zp`, `zv`, `zpn`, `zvn`, `mask`.
+    fn forward_extractors(&mut self, batch: &SequenceBatch) {
+        let (s, a, hd, e) =
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
+        let (b, t) = (batch.rows, batch.dims.horizon);
+        let n = b * t;
+        let inw = s + a;
+        let sc = &mut self.sc;
+        let ca = &mut self.caches;
+        concat(&[(&batch.observations, s), (&batch.last_actions, a)], n, &mut sc.x);
+        sc.n_valid = 0;
+        for r in 0..b {
+            let l = batch.valid[r * t..(r + 1) * t].iter().filter(|&&v| v > 0.0).count();
+            sc.lens[r] = l;
+            sc.n_valid += l;
+            let c = l.max(1) - 1;
+            let o = r * t + c;
+            sc.x_extra[r * inw..r * inw + s]
+                .copy_from_slice(&batch.next_observations[o * s..(o + 1) * s]);
+            sc.x_extra[r * inw + s..(r + 1) * inw]
+                .copy_from_slice(&batch.actions[o * a..(o + 1) * a]);
+        }
+        for (m, &v) in sc.mask[..n].iter_mut().zip(&batch.valid[..n]) {
+            *m = if v > 0.0 { 1.0 } else { 0.0 };
+        }
+        let sides = [
+            (
+                self.nets.p_gru,
+                &self.nets.p_emb,
+                &self.policy.data,
+                &batch.policy_hidden,
+                &mut ca.p_gru,
+                &mut ca.p_emb,
+                &mut sc.y_p,
+                &mut sc.hn_p,
+                &mut sc.zp,
+                &mut sc.zpn,
+            ),
+            (
+                self.nets.v_gru,
+                &self.nets.v_emb,
+                &self.value.data,
+                &batch.value_hidden,
+                &mut ca.v_gru,
+                &mut ca.v_emb,
+                &mut sc.y_v,
+                &mut sc.hn_v,
+                &mut sc.zv,
+                &mut sc.zvn,
+            ),
+        ];
+        for (gru, emb, p, h0, gc, ec, y, hn, z, zn) in sides {
+            gru.forward(
+                p,
+                &sc.x[..n * inw],
+                Some(&h0[..b * hd]),
+                Some(&sc.mask[..n]),
+                b,
+                t,
+                &mut y[..n * hd],
+                gc,
+            );
+            gru.step(
+                p,
+                &sc.x_extra[..b * inw],
+                gc.final_hidden(),
+                b,
+                &mut sc.h_extra[..b * hd],
+                &mut ca.step,
+            );
+            // Next-step states: the output of column k + 1 inside the valid prefix, the extra
+            // step at the last valid column (and, unused, on padding).
+            for r in 0..b {
+                for k in 0..t {
+                    let dst = &mut hn[(r * t + k) * hd..(r * t + k + 1) * hd];
+                    if k + 1 < sc.lens[r] {
+                        dst.copy_from_slice(&y[(r * t + k + 1) * hd..(r * t + k + 2) * hd]);
+                    } else {
+                        dst.copy_from_slice(&sc.h_extra[r * hd..(r + 1) * hd]);
+                    }
+                }
+            }
+            z[..n * e].copy_from_slice(emb.forward(p, &y[..n * hd], n, ec));
+            zn[..n * e].copy_from_slice(emb.forward(p, &hn[..n * hd], n, &mut ca.emb_next));
+        }
+    }
+
+    /// Runs the actor on `[z, s]` for `n` entries and samples with `eps` into `(a_out, logp_out)`;
+    /// the actor cache and head cache keep what backward needs.
+    fn policy_sample(&mut self, z_is_next: bool, obs: &[f32], n: usize, eps_is_next: bool) {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let sc = &mut self.sc;
+        let z = if z_is_next { &sc.zpn } else { &sc.zp };
+        concat(&[(z, e), (obs, s)], n, &mut sc.actor_in);
+        let out = self.nets.actor.forward(
+            &self.policy.data,
+            &sc.actor_in[..n * (e + s)],
+            n,
+            &mut self.caches.actor,
+        );
+        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
+        let (eps, act, logp) = if eps_is_next {
+            (&sc.eps_next, &mut sc.a_next, &mut sc.logp_next)
+        } else {
+            (&sc.eps_pi, &mut sc.a_pi, &mut sc.logp)
+        };
+        self.head.sample(
+            &sc.mean[..n * a],
+            &sc.log_std[..n * a],
+            &eps[..n * a],
+            n,
+            &mut act[..n * a],
+            &mut logp[..n],
+            &mut self.caches.head,
+        );
+    }
+
+    /// Step 2: the clipped Bellman target into `sc.y` (needs [`Self::forward_extractors`] and
+    /// `sc.eps_next`). Returns its masked mean.
+    fn compute_target(&mut self, batch: &SequenceBatch) -> f32 {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let n = batch.rows * batch.dims.horizon;
+        self.policy_sample(true, &batch.next_observations, n, true);
+        let alpha = self.alpha();
+        let sc = &mut self.sc;
+        let w = e + s + a;
+        concat(
+            &[(&sc.zvn, e), (&batch.next_observations, s), (&sc.a_next, a)],
+            n,
+            &mut sc.critic_in,
+        );
+        for j in 0..2 {
+            let q = self.nets.q[j].forward(
+                &self.target.data,
+                &sc.critic_in[..n * w],
+                n,
+                &mut self.caches.q[j],
+            );
+            sc.q[j][..n].copy_from_slice(q);
+        }
+        let mut sum = 0.0f64;
+        for i in 0..n {
+            let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp_next[i];
+            let mut y = batch.rewards[i] + self.cfg.gamma * (1.0 - batch.terminals[i]) * v;
+            if let Some((lo, hi)) = self.cfg.q_target_bounds {
+                y = y.clamp(lo, hi);
+            }
+            sc.y[i] = y * sc.mask[i];
+            sum += sc.y[i] as f64;
+        }
+        (sum / sc.n_valid as f64) as f32
+    }
+
+    /// Step 3 without the optimiser: zeroes the value gradients, then accumulates
+    /// `∂[½(L1 + L2)]/∂θ_value` through both critics, the value embedding and the value GRU.
+    /// Returns `(L1, L2, masked mean Q1)`.
+    fn critic_backward(&mut self, batch: &SequenceBatch) -> (f32, f32, f32) {
+        let (s, a, e, hd) =
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
+        let n = batch.rows * batch.dims.horizon;
+        let w = e + s + a;
+        let sc = &mut self.sc;
+        let inv = 1.0 / sc.n_valid as f32;
+        concat(&[(&sc.zv, e), (&batch.observations, s), (&batch.actions, a)], n, &mut sc.critic_in);
+        self.value.zero_grad();
+        let (p, g) = self.value.split();
+        let mut losses = [0.0f64; 2];
+        let mut q1_sum = 0.0f64;
+        for j in 0..2 {
+            let q = self.nets.q[j].forward(p, &sc.critic_in[..n * w], n, &mut self.caches.q[j]);
+            for i in 0..n {
+                let d = (q[i] - sc.y[i]) * sc.mask[i];
+                losses[j] += (d as f64) * (d as f64);
+                // ∂½(L1 + L2)/∂Q_j = m (Q_j − y) / N_valid.
+                sc.dq[j][i] = d * inv;
+                if j == 0 {
+                    q1_sum += (q[i] * sc.mask[i]) as f64;
+                }
+            }
+            self.nets.q[j].backward(
+                p,
+                g,
+                &sc.critic_in[..n * w],
+                &sc.dq[j][..n],
+                &mut self.caches.q[j],
+                Some(&mut sc.dcin[j][..n * w]),
+            );
+        }
+        for i in 0..n {
+            for k in 0..e {
+                sc.dz[i * e + k] = sc.dcin[0][i * w + k] + sc.dcin[1][i * w + k];
+            }
+        }
+        self.nets.v_emb.backward(
+            p,
+            g,
+            &sc.y_v[..n * hd],
+            &sc.dz[..n * e],
+            &mut self.caches.v_emb,
+            Some(&mut sc.dh[..n * hd]),
+        );
+        self.nets.v_gru.backward(
+            p,
+            g,
+            &sc.x[..n * (s + a)],
+            &sc.dh[..n * hd],
+            None,
+            &mut self.caches.v_gru,
+            None,
+            None,
+        );
+        let nv = sc.n_valid as f64;
+        ((losses[0] / nv) as f32, (losses[1] / nv) as f32, (q1_sum / nv) as f32)
+    }
+
+    /// Step 4: samples `ã` for the batch states (with `sc.eps_pi`), then the temperature update.
+    /// Returns `(α loss, masked mean log π)`.
+    fn alpha_step(&mut self, batch: &SequenceBatch) -> (f32, f32) {
+        let n = batch.rows * batch.dims.horizon;
+        self.policy_sample(false, &batch.observations, n, false);
+        let sc = &self.sc;
+        let mean_logp =
+            (0..n).map(|i| (sc.logp[i] * sc.mask[i]) as f64).sum::<f64>() / sc.n_valid as f64;
+        let h_bar = self.cfg.target_entropy as f64;
+        let alpha_loss = (-(self.log_alpha as f64) * (mean_logp + h_bar)) as f32;
+        if self.cfg.auto_alpha {
+            let g = [-(mean_logp + h_bar) as f32];
+            let mut la = [self.log_alpha];
+            self.alpha_opt.step(&mut la, &g);
+            self.log_alpha = la[0];
+        }
+        (alpha_loss, mean_logp as f32)
+    }
+
+    /// Step 5 without the optimiser (needs [`Self::alpha_step`]'s sample still in the caches):
+    /// zeroes the policy gradients and accumulates the actor loss's gradient through the actor,
+    /// and (unless frozen) the policy embedding and GRU. Returns the actor loss.
+    fn actor_backward(&mut self, batch: &SequenceBatch) -> f32 {
+        let (s, a, e, hd) =
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
+        let n = batch.rows * batch.dims.horizon;
+        let w = e + s + a;
+        let alpha = self.alpha();
+        let sc = &mut self.sc;
+        let inv = 1.0 / sc.n_valid as f32;
+        // z^v from step 1 (pre-critic-update), detached; the critics just updated.
+        concat(&[(&sc.zv, e), (&batch.observations, s), (&sc.a_pi, a)], n, &mut sc.critic_in);
+        for j in 0..2 {
+            let q = self.nets.q[j].forward(
+                &self.value.data,
+                &sc.critic_in[..n * w],
+                n,
+                &mut self.caches.q[j],
+            );
+            sc.q[j][..n].copy_from_slice(q);
+        }
+        let mut loss = 0.0f64;
+        for i in 0..n {
+            let m = sc.mask[i];
+            let (q1, q2) = (sc.q[0][i], sc.q[1][i]);
+            loss += (m * (alpha * sc.logp[i] - q1.min(q2))) as f64;
+            let first = q1 <= q2;
+            sc.dq[0][i] = if first { -m * inv } else { 0.0 };
+            sc.dq[1][i] = if first { 0.0 } else { -m * inv };
+            sc.dlogp[i] = alpha * m * inv;
+        }
+        for j in 0..2 {
+            self.nets.q[j].backward_input_only(
+                &self.value.data,
+                &sc.dq[j][..n],
+                &mut self.caches.q[j],
+                &mut sc.dcin[j][..n * w],
+            );
+        }
+        for i in 0..n {
+            for k in 0..a {
+                let c = i * w + e + s + k;
+                sc.da[i * a + k] = sc.dcin[0][c] + sc.dcin[1][c];
+            }
+        }
+        self.head.backward(
+            Some(&sc.da[..n * a]),
+            Some(&sc.dlogp[..n]),
+            &self.caches.head,
+            &mut sc.dmean[..n * a],
+            &mut sc.dlog_std[..n * a],
+        );
+        for r in 0..n {
+            sc.dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&sc.dmean[r * a..(r + 1) * a]);
+            sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
+                .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
+        }
+        self.policy.zero_grad();
+        let (p, g) = self.policy.split();
+        let frozen = self.cfg.freeze_policy_extractor;
+        let dain = if frozen { None } else { Some(&mut sc.dain[..n * (e + s)]) };
+        self.nets.actor.backward(
+            p,
+            g,
+            &sc.actor_in[..n * (e + s)],
+            &sc.dout[..n * 2 * a],
+            &mut self.caches.actor,
+            dain,
+        );
+        if !frozen {
+            for i in 0..n {
+                sc.dz[i * e..(i + 1) * e].copy_from_slice(&sc.dain[i * (e + s)..i * (e + s) + e]);
+            }
+            self.nets.p_emb.backward(
+                p,
+                g,
+                &sc.y_p[..n * hd],
+                &sc.dz[..n * e],
+                &mut self.caches.p_emb,
+                Some(&mut sc.dh[..n * hd]),
+            );
+            self.nets.p_gru.backward(
+                p,
+                g,
+                &sc.x[..n * (s + a)],
+                &sc.dh[..n * hd],
+                None,
+                &mut self.caches.p_gru,
+                None,
+                None,
+            );
+        }
+        (loss / sc.n_valid as f64) as f32
+    }
+
+    /// One update on `batch` (see the module docs). Draws, from `rng`, `rows·H·A` normals for
+    /// the next-state actions, then `rows·H·A` for the current-state actions.
+    pub fn update(
+        &mut self,
+        batch: &SequenceBatch,
+        rng: &mut Rng,
+    ) -> Result<ContextSacMetrics, ContextSacError> {
+        self.check_batch(batch)?;
+        let n = batch.rows * batch.dims.horizon * self.cfg.act_dim;
+        rng.fill_normal(&mut self.sc.eps_next[..n]);
+        rng.fill_normal(&mut self.sc.eps_pi[..n]);
+        Ok(self.update_with_noise(batch))
+    }
+
+    /// The update with the noise already in `sc.eps_next` / `sc.eps_pi`.
+    fn update_with_noise(&mut self, batch: &SequenceBatch) -> ContextSacMetrics {
+        // 1. Context: both extractors over the window.
+        self.forward_extractors(batch);
+        // 2. Target y (stop-gradient).
+        let target_q_mean = self.compute_target(batch);
+        // 3. Critics + value extractor.
+        let (qf1_loss, qf2_loss, q1_mean) = self.critic_backward(batch);
+        let ParamArena { data, grad, .. } = &mut self.value;
+        self.value_opt.step(data, grad);
+        // 4. Temperature.
+        let (alpha_loss, mean_logp) = self.alpha_step(batch);
+        // 5. Actor (+ policy extractor).
+        let actor_loss = self.actor_backward(batch);
+        let k = self.nets.actor_start;
+        let ParamArena { data, grad, .. } = &mut self.policy;
+        if !self.cfg.freeze_policy_extractor {
+            self.extractor_opt.step(&mut data[..k], &grad[..k]);
+        }
+        self.actor_opt.step(&mut data[k..], &grad[k..]);
+        // 6. Polyak averaging of the target critics (the extractor part of `target` is unused).
+        let c = self.nets.critic_start;
+        polyak(&mut self.target.data[c..], &self.value.data[c..], self.cfg.tau);
+        self.updates += 1;
+        ContextSacMetrics {
+            qf1_loss,
+            qf2_loss,
+            q1_mean,
+            target_q_mean,
+            actor_loss,
+            alpha: self.alpha(),
+            alpha_loss,
+            entropy: -mean_logp,
+            valid: self.sc.n_valid,
+        }
+    }
+
+    // ---------------------------------------------------------------- checkpoints
+
+    /// Networks, targets, `log_alpha`, the config (`context_sac_config` JSON) and the update
+    /// count. Adam moments are not saved.
+    pub fn checkpoint(&self) -> Checkpoint {
+        let mut ck = Checkpoint::new();
+        ck.insert_arena("policy.", &self.policy);
+        ck.insert_arena("value.", &self.value);
+        ck.insert_arena("target.", &self.target);
+        ck.insert("log_alpha", &[1], &[self.log_alpha]);
+        ck.metadata.insert(
+            "context_sac_config".into(),
+            serde_json::to_string(&self.cfg).unwrap_or_default(),
+        );
+        ck.metadata.insert("updates".into(), self.updates.to_string());
+        ck
+    }
+
+    /// Writes [`ContextSac::checkpoint`] atomically to `path` (safetensors).
+    pub fn save(&self, path: &Path) -> Result<(), ContextSacError> {
+        self.checkpoint().save(path).map_err(ContextSacError::from)
+    }
+
+    /// Loads an agent saved by [`ContextSac::save`] (fresh optimiser state).
+    pub fn load(path: &Path) -> Result<Self, ContextSacError> {
+        let ck = Checkpoint::load(path)?;
+        let json =
+            ck.metadata.get("context_sac_config").ok_or_else(|| ContextSacError::Config {
+                field: "context_sac_config",
+                reason: format!("{} has no context_sac_config metadata", path.display()),
+            })?;
+        let cfg: ContextSacConfig =
+            serde_json::from_str(json).map_err(|e| ContextSacError::Config {
+                field: "context_sac_config",
+                reason: format!("{}: {e}", path.display()),
+            })?;
+        let mut agent = ContextSac::new(cfg, &mut Rng::new(0))?;
+        ck.load_arena("policy.", &mut agent.policy, path)?;
+        ck.load_arena("value.", &mut agent.value, path)?;
+        ck.load_arena("target.", &mut agent.target, path)?;
+        let (_, la) = ck.tensors.get("log_alpha").ok_or_else(|| ContextSacError::Config {
+            field: "log_alpha",
+            reason: format!("{} has no log_alpha tensor", path.display()),
+        })?;
+        agent.log_alpha = la[0];
+        agent.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
+        Ok(agent)
+    }
+}
+
+#[cfg(test)]
+mod tests;

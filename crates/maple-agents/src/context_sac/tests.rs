@@ -1,0 +1,595 @@
+//! Known-answer, gradient, masking, freeze, determinism, checkpoint and learning tests of the
+//! context-aware SAC.
+
+use super::*;
+use maple_data::PoolDims;
+use maple_nn::check_gradient;
+
+const S: usize = 2;
+const A: usize = 1;
+
+/// A tiny agent: GRU 3, embedding 2, one hidden layer of 5, 2 rows × 2 columns.
+fn tiny() -> ContextSacConfig {
+    let mut c = ContextSacConfig::new(S, A);
+    c.rnn_hidden = 3;
+    c.embed_dim = 2;
+    c.actor_hidden = vec![5];
+    c.critic_hidden = vec![5];
+    c.batch_rows = 2;
+    c.horizon = 2;
+    c
+}
+
+fn dims(c: &ContextSacConfig) -> PoolDims {
+    PoolDims { obs_dim: c.obs_dim, act_dim: c.act_dim, horizon: c.horizon, hidden: c.rnn_hidden }
+}
+
+/// Random windows; row 0 fully valid, row 1 valid = [1, 0] with its padding zeroed; row 0's
+/// last step is terminal.
+fn batch(c: &ContextSacConfig, rng: &mut Rng) -> SequenceBatch {
+    let mut b = SequenceBatch::new(dims(c), c.batch_rows);
+    let mut u = |v: &mut Vec<f32>, k: f32| v.iter_mut().for_each(|x| *x = rng.uniform_range(-k, k));
+    u(&mut b.observations, 1.0);
+    u(&mut b.actions, 0.9);
+    u(&mut b.last_actions, 0.9);
+    u(&mut b.rewards, 1.0);
+    u(&mut b.next_observations, 1.0);
+    u(&mut b.policy_hidden, 0.5);
+    u(&mut b.value_hidden, 0.5);
+    let h = c.horizon;
+    b.valid.fill(1.0);
+    b.terminals[h - 1] = 1.0;
+    for r in 1..b.rows {
+        for t in 1..h {
+            let o = r * h + t;
+            b.valid[o] = 0.0;
+            b.rewards[o] = 0.0;
+            b.observations[o * S..(o + 1) * S].fill(0.0);
+            b.next_observations[o * S..(o + 1) * S].fill(0.0);
+            b.actions[o * A..(o + 1) * A].fill(0.0);
+            b.last_actions[o * A..(o + 1) * A].fill(0.0);
+        }
+    }
+    b
+}
+
+fn draw_noise(ag: &mut ContextSac, b: &SequenceBatch, rng: &mut Rng) {
+    let n = b.rows * b.dims.horizon * A;
+    rng.fill_normal(&mut ag.sc.eps_next[..n]);
+    rng.fill_normal(&mut ag.sc.eps_pi[..n]);
+}
+
+// ------------------------------------------------------------ an independent, naive reference
+
+fn get(ar: &ParamArena, name: &str) -> Vec<f64> {
+    let e = ar.entry(name).unwrap_or_else(|| panic!("no tensor {name}"));
+    ar.view(e.slot).iter().map(|&v| v as f64).collect()
+}
+
+fn lin(ar: &ParamArena, name: &str, x: &[f64]) -> Vec<f64> {
+    let w = get(ar, &format!("{name}.weight"));
+    let b = get(ar, &format!("{name}.bias"));
+    (0..b.len())
+        .map(|o| b[o] + (0..x.len()).map(|i| w[o * x.len() + i] * x[i]).sum::<f64>())
+        .collect()
+}
+
+fn mlp(ar: &ParamArena, name: &str, layers: usize, x: &[f64], out_tanh: bool) -> Vec<f64> {
+    let mut h = x.to_vec();
+    for i in 0..layers {
+        h = lin(ar, &format!("{name}.fc{i}"), &h);
+        if i + 1 < layers {
+            h.iter_mut().for_each(|v| *v = v.max(0.0));
+        } else if out_tanh {
+            h.iter_mut().for_each(|v| *v = v.tanh());
+        }
+    }
+    h
+}
+
+fn sigm(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn gru_cell(ar: &ParamArena, name: &str, x: &[f64], h: &[f64]) -> Vec<f64> {
+    let hd = h.len();
+    let (wi, wh) = (get(ar, &format!("{name}.weight_ih")), get(ar, &format!("{name}.weight_hh")));
+    let (bi, bh) = (get(ar, &format!("{name}.bias_ih")), get(ar, &format!("{name}.bias_hh")));
+    let gi = |k: usize| bi[k] + (0..x.len()).map(|i| wi[k * x.len() + i] * x[i]).sum::<f64>();
+    let gh = |k: usize| bh[k] + (0..hd).map(|i| wh[k * hd + i] * h[i]).sum::<f64>();
+    (0..hd)
+        .map(|j| {
+            let r = sigm(gi(j) + gh(j));
+            let z = sigm(gi(hd + j) + gh(hd + j));
+            let n = (gi(2 * hd + j) + r * gh(2 * hd + j)).tanh();
+            (1.0 - z) * n + z * h[j]
+        })
+        .collect()
+}
+
+/// `(z_t, z_{t+1})` per valid (row, t), row-major, for one extractor.
+fn naive_embeddings(
+    ar: &ParamArena,
+    side: &str,
+    b: &SequenceBatch,
+    hidden: &[f32],
+) -> Vec<(usize, Vec<f64>, Vec<f64>)> {
+    let (h, hd) = (b.dims.horizon, b.dims.hidden);
+    let mut out = Vec::new();
+    for r in 0..b.rows {
+        let len = (0..h).filter(|&t| b.valid[r * h + t] > 0.0).count();
+        let mut st: Vec<f64> = hidden[r * hd..(r + 1) * hd].iter().map(|&v| v as f64).collect();
+        let mut hs = Vec::new();
+        for t in 0..len {
+            let o = r * h + t;
+            let x: Vec<f64> = b.observations[o * S..(o + 1) * S]
+                .iter()
+                .chain(&b.last_actions[o * A..(o + 1) * A])
+                .map(|&v| v as f64)
+                .collect();
+            st = gru_cell(ar, &format!("{side}_gru"), &x, &st);
+            hs.push(st.clone());
+        }
+        let o = r * h + len - 1;
+        let x: Vec<f64> = b.next_observations[o * S..(o + 1) * S]
+            .iter()
+            .chain(&b.actions[o * A..(o + 1) * A])
+            .map(|&v| v as f64)
+            .collect();
+        hs.push(gru_cell(ar, &format!("{side}_gru"), &x, &st));
+        for t in 0..len {
+            let emb = |hh: &[f64]| mlp(ar, &format!("{side}_embed"), 1, hh, true);
+            out.push((r * h + t, emb(&hs[t]), emb(&hs[t + 1])));
+        }
+    }
+    out
+}
+
+fn f64s(x: &[f32]) -> Vec<f64> {
+    x.iter().map(|&v| v as f64).collect()
+}
+
+/// Tanh-Gaussian sample and log-prob with the official clips.
+fn naive_sample(
+    ar: &ParamArena,
+    layers: usize,
+    z: &[f64],
+    s: &[f64],
+    eps: &[f32],
+    head: GaussianHeadConfig,
+) -> (Vec<f64>, f64) {
+    let inp: Vec<f64> = z.iter().chain(s).copied().collect();
+    let out = mlp(ar, "actor", layers, &inp, false);
+    let (mut act, mut lp) = (Vec::new(), 0.0);
+    for j in 0..A {
+        let mut mu = out[j];
+        if let Some(c) = head.mean_clip {
+            mu = mu.clamp(-c as f64, c as f64);
+        }
+        let ls = out[A + j].clamp(head.log_std_min as f64, head.log_std_max as f64);
+        let e = eps[j] as f64;
+        let u = mu + ls.exp() * e;
+        let a = u.tanh();
+        lp += -0.5 * e * e - ls - 0.5 * (2.0 * std::f64::consts::PI).ln() - (1.0 - a * a).ln();
+        act.push(a);
+    }
+    (act, lp)
+}
+
+fn naive_q(ar: &ParamArena, j: usize, layers: usize, z: &[f64], s: &[f64], a: &[f64]) -> f64 {
+    let inp: Vec<f64> = z.iter().chain(s).chain(a).copied().collect();
+    mlp(ar, &format!("q{}", j + 1), layers, &inp, false)[0]
+}
+
+#[test]
+fn masked_losses_match_a_naive_reference() {
+    let cfg = ContextSacConfig { q_target_bounds: Some((-30.0, 30.0)), ..tiny() };
+    let mut rng = Rng::new(11);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let b = batch(&cfg, &mut rng);
+    draw_noise(&mut ag, &b, &mut rng);
+    let (eps_next, eps_pi) = (ag.sc.eps_next.clone(), ag.sc.eps_pi.clone());
+    let (p0, v0, t0, alpha0) =
+        (ag.policy.clone(), ag.value.clone(), ag.target.clone(), ag.alpha() as f64);
+    let m = ag.update_with_noise(&b);
+    let v1 = ag.value.clone();
+    let l = cfg.actor_hidden.len() + 1;
+    let lq = cfg.critic_hidden.len() + 1;
+
+    let zp = naive_embeddings(&p0, "policy", &b, &b.policy_hidden);
+    let zv = naive_embeddings(&v0, "value", &b, &b.value_hidden);
+    assert_eq!(zp.len(), 3, "three valid entries");
+    let nv = zp.len() as f64;
+    let (mut l1, mut l2, mut ymean, mut logp_sum) = (0.0, 0.0, 0.0, 0.0);
+    let mut samples = Vec::new();
+    for ((i, zpt, zpn), (_, zvt, zvn)) in zp.iter().zip(&zv) {
+        let i = *i;
+        let s = f64s(&b.observations[i * S..(i + 1) * S]);
+        let s2 = f64s(&b.next_observations[i * S..(i + 1) * S]);
+        let a = f64s(&b.actions[i * A..(i + 1) * A]);
+        let (a2, lp2) = naive_sample(&p0, l, zpn, &s2, &eps_next[i * A..(i + 1) * A], cfg.head);
+        let qn = naive_q(&t0, 0, lq, zvn, &s2, &a2).min(naive_q(&t0, 1, lq, zvn, &s2, &a2));
+        let y = (b.rewards[i] as f64 + 0.99 * (1.0 - b.terminals[i] as f64) * (qn - alpha0 * lp2))
+            .clamp(-30.0, 30.0);
+        ymean += y / nv;
+        l1 += (naive_q(&v0, 0, lq, zvt, &s, &a) - y).powi(2) / nv;
+        l2 += (naive_q(&v0, 1, lq, zvt, &s, &a) - y).powi(2) / nv;
+        let (ap, lp) = naive_sample(&p0, l, zpt, &s, &eps_pi[i * A..(i + 1) * A], cfg.head);
+        logp_sum += lp;
+        samples.push((zvt.clone(), s, ap, lp));
+    }
+    let alpha_loss = -alpha0.ln() * (logp_sum / nv + cfg.target_entropy as f64);
+    let alpha1 = m.alpha as f64;
+    let actor_loss: f64 = samples
+        .iter()
+        .map(|(zvt, s, ap, lp)| {
+            let q = naive_q(&v1, 0, lq, zvt, s, ap).min(naive_q(&v1, 1, lq, zvt, s, ap));
+            (alpha1 * lp - q) / nv
+        })
+        .sum();
+    let close = |got: f32, want: f64, what: &str| {
+        assert!(
+            (got as f64 - want).abs() <= 1e-4 * (1.0 + want.abs()),
+            "{what}: got {got}, want {want}"
+        );
+    };
+    close(m.qf1_loss, l1, "qf1_loss");
+    close(m.qf2_loss, l2, "qf2_loss");
+    close(m.target_q_mean, ymean, "target_q_mean");
+    close(m.entropy, -logp_sum / nv, "entropy");
+    // α init 1 ⇒ log α = 0 ⇒ L_α = 0 exactly; its gradient moved α by one Adam step (lr).
+    close(m.alpha_loss, alpha_loss, "alpha_loss");
+    assert!((alpha1.ln().abs() - 3e-4).abs() < 1e-6, "one Adam step on log α: {alpha1}");
+    close(m.actor_loss, actor_loss, "actor_loss");
+    assert_eq!(m.valid, 3);
+    // Only the critic part of the target moved (Polyak), by τ towards the updated critics.
+    let c = ag.nets.critic_start;
+    assert_eq!(&ag.target.data[..c], &t0.data[..c]);
+    for k in c..ag.target.len() {
+        let want = 0.995 * t0.data[k] + 0.005 * v1.data[k];
+        assert!((ag.target.data[k] - want).abs() < 1e-6);
+    }
+}
+
+fn value_indices(ag: &ContextSac) -> Vec<usize> {
+    let mut idx = Vec::new();
+    for (name, picks) in [
+        ("value_gru.weight_ih", &[0usize, 4, 11, 20][..]),
+        ("value_gru.weight_hh", &[1, 7, 15, 26]),
+        ("value_gru.bias_hh", &[2, 5, 8]),
+        ("value_gru.bias_ih", &[0, 6]),
+        ("value_embed.fc0.weight", &[0, 5]),
+        ("q1.fc0.weight", &[3, 9]),
+        ("q2.fc1.bias", &[0]),
+        ("q2.fc0.bias", &[2]),
+    ] {
+        let e = ag.value.entry(name).unwrap();
+        idx.extend(picks.iter().map(|&k| e.slot.offset + k));
+    }
+    idx
+}
+
+fn policy_indices(ag: &ContextSac) -> Vec<usize> {
+    let mut idx = Vec::new();
+    for (name, picks) in [
+        ("policy_gru.weight_ih", &[0usize, 4, 11, 20][..]),
+        ("policy_gru.weight_hh", &[1, 7, 15, 26]),
+        ("policy_gru.bias_ih", &[3, 8]),
+        ("policy_embed.fc0.weight", &[1, 4]),
+        ("policy_embed.fc0.bias", &[0]),
+        ("actor.fc0.weight", &[2, 7]),
+        ("actor.fc1.weight", &[0, 6]),
+        ("actor.fc1.bias", &[1]),
+    ] {
+        let e = ag.policy.entry(name).unwrap();
+        idx.extend(picks.iter().map(|&k| e.slot.offset + k));
+    }
+    idx
+}
+
+#[test]
+fn critic_gradient_matches_finite_differences() {
+    let cfg = tiny();
+    let mut rng = Rng::new(5);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let b = batch(&cfg, &mut rng);
+    draw_noise(&mut ag, &b, &mut rng);
+    ag.forward_extractors(&b);
+    ag.compute_target(&b);
+    ag.critic_backward(&b);
+    let analytic = ag.value.grad.clone();
+    let idx = value_indices(&ag);
+    let mut x = ag.value.data.clone();
+    let res = check_gradient(
+        &mut x,
+        &analytic,
+        |x| {
+            ag.value.data.copy_from_slice(x);
+            ag.forward_extractors(&b);
+            let (l1, l2, _) = ag.critic_backward(&b);
+            0.5 * (l1 as f64 + l2 as f64)
+        },
+        3e-3,
+        Some(&idx),
+        1e-3,
+    );
+    assert!(res.passes(2e-4, 2e-2), "{res:?}");
+    assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= idx.len() / 2, "{res:?}");
+}
+
+#[test]
+fn actor_gradient_matches_finite_differences() {
+    let cfg = tiny();
+    let mut rng = Rng::new(6);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let b = batch(&cfg, &mut rng);
+    draw_noise(&mut ag, &b, &mut rng);
+    let n = b.rows * b.dims.horizon;
+    ag.forward_extractors(&b);
+    ag.policy_sample(false, &b.observations, n, false);
+    ag.actor_backward(&b);
+    let analytic = ag.policy.grad.clone();
+    let idx = policy_indices(&ag);
+    let mut x = ag.policy.data.clone();
+    let res = check_gradient(
+        &mut x,
+        &analytic,
+        |x| {
+            ag.policy.data.copy_from_slice(x);
+            ag.forward_extractors(&b);
+            ag.policy_sample(false, &b.observations, n, false);
+            ag.actor_backward(&b) as f64
+        },
+        3e-3,
+        Some(&idx),
+        1e-3,
+    );
+    assert!(res.passes(2e-4, 2e-2), "{res:?}");
+    assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= idx.len() / 2, "{res:?}");
+}
+
+/// Overwrites every padding entry of `b` with large garbage.
+fn garbage_padding(b: &mut SequenceBatch, rng: &mut Rng) {
+    let h = b.dims.horizon;
+    for o in 0..b.rows * h {
+        if b.valid[o] > 0.0 {
+            continue;
+        }
+        let mut g = || rng.uniform_range(-50.0, 50.0);
+        b.rewards[o] = g();
+        b.terminals[o] = 1.0;
+        for k in 0..S {
+            b.observations[o * S + k] = g();
+            b.next_observations[o * S + k] = g();
+        }
+        for k in 0..A {
+            b.actions[o * A + k] = g();
+            b.last_actions[o * A + k] = g();
+        }
+    }
+}
+
+#[test]
+fn padding_contributes_exactly_zero_gradient() {
+    let cfg = tiny();
+    let mut rng = Rng::new(8);
+    let b = batch(&cfg, &mut rng);
+    let mut b2 = b.clone();
+    garbage_padding(&mut b2, &mut rng);
+    let grads = |b: &SequenceBatch| {
+        let mut ag = ContextSac::new(cfg.clone(), &mut Rng::new(1)).unwrap();
+        draw_noise(&mut ag, b, &mut Rng::new(2));
+        let n = b.rows * b.dims.horizon;
+        ag.forward_extractors(b);
+        let y = ag.compute_target(b);
+        let (l1, l2, q) = ag.critic_backward(b);
+        let vg = ag.value.grad.clone();
+        ag.policy_sample(false, &b.observations, n, false);
+        let la = ag.actor_backward(b);
+        (vg, ag.policy.grad.clone(), [y, l1, l2, q, la])
+    };
+    let (v1, p1, m1) = grads(&b);
+    let (v2, p2, m2) = grads(&b2);
+    assert!(v1.iter().any(|&g| g != 0.0) && p1.iter().any(|&g| g != 0.0));
+    assert_eq!(m1, m2);
+    assert_eq!(v1, v2, "value gradients changed with the padding");
+    assert_eq!(p1, p2, "policy gradients changed with the padding");
+    // And a whole update is unaffected.
+    let run = |b: &SequenceBatch| {
+        let mut ag = ContextSac::new(cfg.clone(), &mut Rng::new(1)).unwrap();
+        let m = ag.update(b, &mut Rng::new(2)).unwrap();
+        (m, ag.policy.data.clone(), ag.value.data.clone())
+    };
+    assert_eq!(run(&b), run(&b2));
+}
+
+#[test]
+fn frozen_policy_extractor_stays_bitwise_unchanged() {
+    let cfg = ContextSacConfig { freeze_policy_extractor: true, ..tiny() };
+    let mut rng = Rng::new(3);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let (p0, v0) = (ag.policy.data.clone(), ag.value.data.clone());
+    for _ in 0..5 {
+        let b = batch(&cfg, &mut rng);
+        ag.update(&b, &mut rng).unwrap();
+    }
+    let k = ag.nets.actor_start;
+    let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&ag.policy.data[..k]), bits(&p0[..k]), "policy GRU/embedding moved");
+    assert_ne!(&ag.policy.data[k..], &p0[k..], "the actor should still learn");
+    let g = ag.value.entry("value_gru.weight_hh").unwrap().slot;
+    assert_ne!(g.of(&ag.value.data), g.of(&v0), "the value GRU should still learn");
+    // Not frozen: the policy GRU moves.
+    let mut ag2 = ContextSac::new(tiny(), &mut Rng::new(3)).unwrap();
+    let b = batch(&cfg, &mut rng);
+    ag2.update(&b, &mut rng).unwrap();
+    assert_ne!(&ag2.policy.data[..k], &p0[..k]);
+}
+
+#[test]
+fn same_seed_same_updates_and_actions() {
+    let run = || {
+        let cfg = tiny();
+        let mut rng = Rng::new(42);
+        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+        let mut ms = Vec::new();
+        for _ in 0..4 {
+            let b = batch(&cfg, &mut rng);
+            ms.push(ag.update(&b, &mut rng).unwrap());
+        }
+        let (a, h) = ag.act(&[0.3, -0.2, 0.1, 0.0], &[0.5, -0.5], &[0.0; 6], 2, false, &mut rng);
+        (ms, ag.policy.data.clone(), ag.value.data.clone(), ag.target.data.clone(), a, h)
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn save_load_round_trip() {
+    let cfg = ContextSacConfig { freeze_policy_extractor: true, ..tiny() };
+    let mut rng = Rng::new(9);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    for _ in 0..3 {
+        let b = batch(&cfg, &mut rng);
+        ag.update(&b, &mut rng).unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("maple-context-sac-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("agent.safetensors");
+    ag.save(&path).unwrap();
+    let back = ContextSac::load(&path).unwrap();
+    assert_eq!(back.config(), &cfg);
+    assert_eq!(back.policy.data, ag.policy.data);
+    assert_eq!(back.value.data, ag.value.data);
+    assert_eq!(back.target.data, ag.target.data);
+    assert_eq!(back.alpha(), ag.alpha());
+    assert_eq!(back.updates(), 3);
+    let obs = [0.1, 0.2];
+    let h = [0.1, -0.1, 0.2];
+    assert_eq!(
+        back.act(&obs, &[0.3], &h, 1, true, &mut Rng::new(0)),
+        ag.act(&obs, &[0.3], &h, 1, true, &mut Rng::new(0))
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(ContextSac::load(&dir.join("missing.safetensors")).is_err());
+}
+
+#[test]
+fn bad_configs_and_batches_are_refused() {
+    for f in [
+        |c: &mut ContextSacConfig| c.horizon = 0,
+        |c: &mut ContextSacConfig| c.gamma = 1.0,
+        |c: &mut ContextSacConfig| c.actor_hidden = vec![],
+        |c: &mut ContextSacConfig| c.q_target_bounds = Some((1.0, -1.0)),
+        |c: &mut ContextSacConfig| c.head.log_std_min = 3.0,
+    ] {
+        let mut c = tiny();
+        f(&mut c);
+        assert!(matches!(
+            ContextSac::new(c, &mut Rng::new(0)),
+            Err(ContextSacError::Config { .. })
+        ));
+    }
+    let cfg = tiny();
+    let mut rng = Rng::new(0);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let mut b = batch(&cfg, &mut rng);
+    b.valid[2] = 0.0;
+    b.valid[3] = 1.0; // row 1 = [0, 1]: not a prefix
+    assert!(matches!(ag.update(&b, &mut rng), Err(ContextSacError::Batch { what: "valid", .. })));
+    b.valid.fill(0.0);
+    assert!(ag.update(&b, &mut rng).is_err());
+    let wrong = SequenceBatch::new(PoolDims { hidden: 4, ..dims(&cfg) }, 2);
+    assert!(matches!(
+        ag.update(&wrong, &mut rng),
+        Err(ContextSacError::Batch { what: "dims", .. })
+    ));
+    let long = SequenceBatch::new(PoolDims { horizon: 3, ..dims(&cfg) }, 2);
+    assert!(ag.update(&long, &mut rng).is_err());
+    let bounds = q_target_bounds(-1.0, 2.0, 20.0, 0.25, 1.0, 0.99);
+    assert!((bounds.0 + 600.0).abs() < 1e-3 && (bounds.1 - 200.0).abs() < 1e-3, "{bounds:?}");
+}
+
+#[test]
+fn acting_matches_the_training_forward_and_the_encoder() {
+    // One row, two steps from a stored state: act() twice must reproduce the update's
+    // sequence states, and the refresh encoder the same states from zero.
+    let cfg = tiny();
+    let mut rng = Rng::new(4);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let mut b = batch(&cfg, &mut rng);
+    b.valid.fill(1.0);
+    b.policy_hidden.fill(0.0);
+    ag.forward_extractors(&b);
+    let hd = cfg.rnn_hidden;
+    let (_, h1) = ag.act(&b.observations[..S], &b.last_actions[..A], &[0.0; 3], 1, true, &mut rng);
+    let (_, h2) =
+        ag.act(&b.observations[S..2 * S], &b.last_actions[A..2 * A], &h1, 1, true, &mut rng);
+    let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    assert!(near(&h1, &ag.sc.y_p[..hd]), "{h1:?} vs {:?}", &ag.sc.y_p[..hd]);
+    assert!(near(&h2, &ag.sc.y_p[hd..2 * hd]));
+    let x: Vec<f32> = (0..2)
+        .flat_map(|t| {
+            b.observations[t * S..(t + 1) * S]
+                .iter()
+                .chain(&b.last_actions[t * A..(t + 1) * A])
+                .copied()
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let mut out = vec![0.0; 2 * hd];
+    ag.encoder(Extractor::Policy).encode(&x, &[2], 1, 2, &mut out);
+    assert!(near(&out[..hd], &h1));
+    assert!(near(&out[hd..], &h2));
+}
+
+/// A two-context task whose context is visible only in an earlier transition: step 0 shows
+/// `s_0 = c ∈ {−1, +1}` (reward 0), step 1 shows `s_1 = 0` and pays `r_1 = c·a_1` (terminal).
+/// The data's actions are uniform; a policy must carry `c` through its GRU to earn `≈ 1`.
+#[test]
+fn learns_a_context_only_visible_through_history() {
+    let mut cfg = ContextSacConfig::new(1, 1);
+    cfg.rnn_hidden = 8;
+    cfg.embed_dim = 4;
+    cfg.actor_hidden = vec![32, 32];
+    cfg.critic_hidden = vec![32, 32];
+    cfg.batch_rows = 32;
+    cfg.horizon = 2;
+    cfg.target_entropy = -1.0;
+    (cfg.actor_lr, cfg.critic_lr, cfg.alpha_lr) = (3e-3, 3e-3, 3e-3);
+    let mut rng = Rng::new(0);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let mut b = SequenceBatch::new(dims(&cfg), 32);
+    b.valid.fill(1.0);
+    let policy_score = |ag: &ContextSac| {
+        let mut worst = f32::INFINITY;
+        for c in [-1.0f32, 1.0] {
+            let mut r = Rng::new(0);
+            let (a0, h1) = ag.act(&[c], &[0.0], &[0.0; 8], 1, true, &mut r);
+            let (a1, _) = ag.act(&[0.0], &a0, &h1, 1, true, &mut r);
+            worst = worst.min(c * a1[0]);
+        }
+        worst
+    };
+    let before = policy_score(&ag);
+    for _ in 0..1500 {
+        for r in 0..32 {
+            let c = if rng.below(2) == 0 { -1.0 } else { 1.0 };
+            let (a0, a1) = (rng.uniform_range(-1.0, 1.0), rng.uniform_range(-1.0, 1.0));
+            b.observations[2 * r] = c;
+            b.observations[2 * r + 1] = 0.0;
+            b.actions[2 * r] = a0;
+            b.actions[2 * r + 1] = a1;
+            b.last_actions[2 * r] = 0.0;
+            b.last_actions[2 * r + 1] = a0;
+            b.next_observations[2 * r] = 0.0;
+            b.next_observations[2 * r + 1] = 0.0;
+            b.rewards[2 * r] = 0.0;
+            b.rewards[2 * r + 1] = c * a1;
+            b.terminals[2 * r] = 0.0;
+            b.terminals[2 * r + 1] = 1.0;
+        }
+        ag.update(&b, &mut rng).unwrap();
+    }
+    let after = policy_score(&ag);
+    assert!(after > 0.8, "worst-context reward {before} → {after}");
+}
