@@ -70,7 +70,7 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-fn epoch() -> (f64, f64) {
+fn epoch() -> (f64, f64, f64) {
     let t = hopper_like(201_000, 1);
     let data = TrainingData::from_transitions(&t, false).unwrap();
     // 201,000 rows − 1,000 holdout = 200,000 training rows = 782 steps of 256.
@@ -78,8 +78,9 @@ fn epoch() -> (f64, f64) {
     let mut obs = Steps { left: usize::MAX, last: Instant::now(), times: Vec::new() };
     let (_, report) = fit(&data, &cfg, &mut obs).unwrap();
     assert_eq!(report.steps, 782);
+    let min_ms = obs.times[1..].iter().copied().fold(f64::INFINITY, f64::min) * 1e3;
     let step_ms = median(&mut obs.times[1..]) * 1e3;
-    (report.epoch_secs[0], step_ms)
+    (report.epoch_secs[0], step_ms, min_ms)
 }
 
 fn official_ensemble() -> Ensemble {
@@ -136,14 +137,15 @@ fn main() {
     for name in names {
         match name {
             "epoch" => {
-                let (secs, step_ms) = epoch();
+                let (secs, step_ms, min_ms) = epoch();
                 if !json {
                     println!(
-                        "ensemble20_epoch: {secs:.2} s per epoch (median step {step_ms:.1} ms), {threads} threads"
+                        "ensemble20_epoch: {secs:.2} s per epoch (median step {step_ms:.1} ms, min {min_ms:.1}), {threads} threads"
                     );
                 }
                 out.insert("ensemble20_epoch_s_per_epoch".into(), secs.into());
                 out.insert("ensemble20_epoch_step_ms".into(), step_ms.into());
+                out.insert("ensemble20_epoch_min_step_ms".into(), min_ms.into());
             }
             "infer" => {
                 let (med, min) = infer(7);
