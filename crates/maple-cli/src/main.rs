@@ -6,6 +6,7 @@ mod bench;
 mod cmd_bench;
 mod cmd_collect;
 mod cmd_inspect;
+mod cmd_train;
 mod cmd_treasure;
 mod plot;
 
@@ -30,6 +31,8 @@ enum Command {
     Collect(cmd_collect::CollectArgs),
     /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
     Inspect(cmd_inspect::InspectArgs),
+    /// Train an offline agent end to end: `maple train --algo maple --dataset D --env hopper --out runs/R`.
+    Train(cmd_train::TrainArgs),
     /// Appendix B: Treasure Explorer, adaptable vs conservative PPO policies, Theorem 1.
     Treasure(cmd_treasure::TreasureArgs),
 }
@@ -41,6 +44,7 @@ fn main() {
         Command::Bench(a) => cmd_bench::run(a, threads),
         Command::Collect(a) => cmd_collect::run(a),
         Command::Inspect(a) => cmd_inspect::run(a),
+        Command::Train(a) => cmd_train::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
     };
     if let Err(e) = result {

@@ -1,0 +1,258 @@
+//! `maple train --algo maple --dataset D --env hopper --out runs/R`: MAPLE end to end. Reads
+//! the dataset (`qlearning_dataset` view, MAPLE's segmentation), fits the dynamics ensemble
+//! into `runs/R/dynamics/` (or reuses it when it was fitted on the same data and settings),
+//! then runs `maple_train::maple::train` with the chosen preset and budget overrides, writing
+//! `config.toml`, `metrics.csv` and `checkpoints/` into `runs/R`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use maple_data::{NextObsView, ReadOptions, SegmentOptions, read_dataset, segment};
+use maple_dynamics::{DynamicsConfig, Silent, default_elites, fit_or_load};
+use maple_env::Task;
+use maple_env::mujoco::MujocoConfig;
+use maple_train::maple::{EpochMetrics, MapleConfig, MapleObserver, Preset};
+
+/// The training algorithm.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algo {
+    /// MAPLE: context-aware SAC on penalised model rollouts.
+    Maple,
+}
+
+/// The constants' source.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PresetArg {
+    /// The paper's appendix (penalty clip 40, one model per trajectory).
+    Paper,
+    /// The official code (clip 20, a fresh elite per step).
+    Official,
+}
+
+/// Arguments of `maple train`.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// The algorithm.
+    #[arg(long, value_enum, default_value = "maple")]
+    pub algo: Algo,
+    /// A D4RL HDF5 file, a Minari dataset folder or an `.npz` archive with D4RL key names.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// The task: hopper, halfcheetah or walker2d.
+    #[arg(long)]
+    pub env: String,
+    /// The preset.
+    #[arg(long, value_enum, default_value = "paper")]
+    pub preset: PresetArg,
+    /// Start from the reduced budget (2 epochs × 50 updates, 1000 rollouts, small networks).
+    #[arg(long)]
+    pub reduced: bool,
+    /// Epochs (preset: 1000).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// SAC updates per epoch (preset: 1000).
+    #[arg(long)]
+    pub updates: Option<usize>,
+    /// Model rollouts per epoch (preset: 50,000).
+    #[arg(long)]
+    pub rollout_batch: Option<usize>,
+    /// Evaluation episodes per epoch (preset: 10; 0 = none).
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
+    /// Ensemble members K (official: 20).
+    #[arg(long, default_value_t = 20)]
+    pub models: usize,
+    /// Cap on the dynamics fit's epochs (default: until early stopping).
+    #[arg(long)]
+    pub dynamics_max_epochs: Option<usize>,
+    /// Seed of the run (and of the dynamics fit).
+    #[arg(long, default_value_t = 88)]
+    pub seed: u64,
+    /// The run directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// No per-epoch lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+struct Lines {
+    quiet: bool,
+}
+
+impl MapleObserver for Lines {
+    fn on_epoch(&mut self, m: &EpochMetrics, cfg: &MapleConfig) {
+        if self.quiet {
+            return;
+        }
+        eprintln!(
+            "epoch {}/{}: {} updates, rollouts: mean length {:.2}, penalty mean {:.3} max {:.3}; \
+             q1 {:.3}, alpha {:.4}; eval return {:.1}, score {:.1}; {:.1} s",
+            m.epoch + 1,
+            cfg.epochs,
+            m.updates,
+            m.rollout.valid_steps as f64 / m.rollout.rows.max(1) as f64,
+            m.rollout.penalty_mean,
+            m.rollout.penalty_max,
+            m.train[2],
+            m.train[5],
+            m.eval_return_mean,
+            m.eval_normalized_score,
+            m.epoch_secs
+        );
+    }
+}
+
+/// The resolved loop config of `a` (preset, then `--reduced`, then the overrides).
+pub fn config(a: &TrainArgs) -> MapleConfig {
+    let preset = match a.preset {
+        PresetArg::Paper => Preset::Paper,
+        PresetArg::Official => Preset::Official,
+    };
+    let mut cfg = MapleConfig::from_preset(preset);
+    if a.reduced {
+        cfg = cfg.reduced();
+    }
+    if let Some(v) = a.epochs {
+        cfg.epochs = v;
+    }
+    if let Some(v) = a.updates {
+        cfg.updates_per_epoch = v;
+    }
+    if let Some(v) = a.rollout_batch {
+        cfg.rollout_batch = v;
+        cfg.model_pool_rows = cfg.model_pool_rows.max(v);
+    }
+    if let Some(v) = a.eval_episodes {
+        cfg.eval_episodes = v;
+    }
+    cfg.seed = a.seed;
+    cfg
+}
+
+/// Runs `maple train`.
+pub fn run(a: &TrainArgs) -> Result<()> {
+    let Some(task) = Task::parse(&a.env) else {
+        bail!("unknown --env {:?}: expected hopper, halfcheetah or walker2d", a.env);
+    };
+    let cfg = config(a);
+    cfg.validate()?;
+    let data = read_dataset(&a.dataset, &ReadOptions::default())
+        .with_context(|| format!("reading {}", a.dataset.display()))?;
+    let t = data.transitions(NextObsView::QLearning)?;
+    if (t.obs_dim, t.act_dim) != (task.obs_dim(), task.act_dim()) {
+        bail!(
+            "{} has observations of {} and actions of {} dims; {} needs {} and {}",
+            a.dataset.display(),
+            t.obs_dim,
+            t.act_dim,
+            task.name(),
+            task.obs_dim(),
+            task.act_dim()
+        );
+    }
+    let traj = segment(t, SegmentOptions::reference());
+    let dcfg = DynamicsConfig {
+        members: a.models,
+        elites: default_elites(a.models),
+        max_epochs: a.dynamics_max_epochs,
+        seed: a.seed,
+        ..DynamicsConfig::default()
+    };
+    let label = std::fs::canonicalize(&a.dataset).unwrap_or_else(|_| a.dataset.clone());
+    let label = label.to_string_lossy().to_string();
+    let dir = a.out.join("dynamics");
+    if !a.quiet {
+        eprintln!("dynamics: fitting or loading {} members into {}", a.models, dir.display());
+    }
+    let fitted = fit_or_load(&dir, &traj.transitions, &label, &dcfg, &mut Silent)
+        .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
+    if !a.quiet {
+        let verb = if fitted.loaded { "loaded" } else { "fitted" };
+        eprintln!("dynamics: {verb} {}", fitted.path.display());
+    }
+    let env = MujocoConfig::new(task);
+    let out = maple_train::maple::train(
+        &cfg,
+        &traj,
+        &fitted.ensemble,
+        &env,
+        &label,
+        &a.out,
+        &mut Lines { quiet: a.quiet },
+    )
+    .with_context(|| format!("training MAPLE into {}", a.out.display()))?;
+    if let Some(m) = out.epochs.last() {
+        println!(
+            "trained {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} -> {}",
+            cfg.epochs,
+            m.updates,
+            m.eval_return_mean,
+            m.eval_normalized_score,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cmd_collect;
+
+    #[test]
+    fn train_maple_smoke_on_collected_hopper_data() {
+        let dir = std::env::temp_dir().join(format!("maple-cli-train-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("hopper-random-v2.hdf5");
+        let mut c = cmd_collect::quickstart_args(data.clone());
+        c.kind = Some(cmd_collect::Kind::Random);
+        c.steps = 1200;
+        c.policy = None;
+        c.expert_policy = None;
+        c.seed = 5;
+        c.train_steps = 400;
+        cmd_collect::run(&c).unwrap();
+        let out = dir.join("run");
+        let args = TrainArgs {
+            algo: Algo::Maple,
+            dataset: data,
+            env: "hopper".into(),
+            preset: PresetArg::Paper,
+            reduced: true,
+            epochs: Some(2),
+            updates: Some(20),
+            rollout_batch: Some(200),
+            eval_episodes: Some(2),
+            models: 3,
+            dynamics_max_epochs: Some(2),
+            seed: 1,
+            out: out.clone(),
+            quiet: true,
+        };
+        run(&args).unwrap();
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        println!("{csv}");
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 3, "{csv}");
+        assert!(
+            lines[0].starts_with("epoch,updates,") && lines[0].contains("eval/normalized_score")
+        );
+        assert!(lines[0].contains("rollout/penalty_mean") && lines[0].contains("train/qf1_loss"));
+        assert!(lines[2].starts_with("1,40,"), "{}", lines[2]);
+        let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
+        assert!(cfg.contains("algo = \"maple\"") && cfg.contains("seed = 1"), "{cfg}");
+        assert!(cfg.contains("penalty_clip = 40"), "{cfg}");
+        let agent = out.join("checkpoints/agent.safetensors");
+        let loaded = maple_agents::context_sac::ContextSac::load(&agent).unwrap();
+        assert_eq!(loaded.updates(), 40);
+        assert!(out.join("checkpoints/agent.json").exists());
+        assert!(out.join("dynamics/ensemble.safetensors").exists());
+        // Bad inputs are refused with a clear message.
+        let bad = TrainArgs { env: "ant".into(), ..args };
+        let e = run(&bad).unwrap_err().to_string();
+        assert!(e.contains("unknown --env"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
