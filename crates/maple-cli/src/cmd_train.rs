@@ -256,3 +256,52 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+#[cfg(test)]
+mod sanity {
+    use super::*;
+    use crate::cmd_collect;
+
+    /// With a fitted ensemble (60 epochs on 3000 random hopper steps, ~90 s, hence ignored),
+    /// imagined hopper trajectories mostly survive the 10 steps (measured: mean length 9.0,
+    /// 24 % terminated, raw model reward ≈ 1 like the data's).
+    #[test]
+    #[ignore = "about 90 s: run with --ignored"]
+    fn fitted_model_rollouts_do_not_all_terminate() {
+        let dir = std::env::temp_dir().join(format!("maple-cli-train-s-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("hopper-random-v2.hdf5");
+        let mut c = cmd_collect::quickstart_args(data.clone());
+        c.kind = Some(cmd_collect::Kind::Random);
+        c.steps = 3000;
+        c.seed = 5;
+        c.train_steps = 400;
+        cmd_collect::run(&c).unwrap();
+        let out = dir.join("run");
+        let args = TrainArgs {
+            algo: Algo::Maple,
+            dataset: data,
+            env: "hopper".into(),
+            preset: PresetArg::Paper,
+            reduced: true,
+            epochs: Some(1),
+            updates: Some(5),
+            rollout_batch: Some(500),
+            eval_episodes: Some(0),
+            models: 5,
+            dynamics_max_epochs: Some(60),
+            seed: 1,
+            out: out.clone(),
+            quiet: false,
+        };
+        let t0 = std::time::Instant::now();
+        run(&args).unwrap();
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        println!("{csv}\n{:.1} s", t0.elapsed().as_secs_f64());
+        let row: Vec<f64> =
+            csv.lines().nth(1).unwrap().split(',').map(|x| x.parse().unwrap()).collect();
+        assert!(row[5] < 0.6 && row[6] > 5.0, "terminated_frac {}, mean length {}", row[5], row[6]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
