@@ -18,6 +18,8 @@ use maple_train::maple::{EpochMetrics, MapleConfig, MapleObserver, Preset};
 pub enum Algo {
     /// MAPLE: context-aware SAC on penalised model rollouts.
     Maple,
+    /// MOPO: the same penalised rollouts, plain SAC without context (first version).
+    Mopo,
 }
 
 /// The constants' source.
@@ -30,7 +32,7 @@ pub enum PresetArg {
 }
 
 /// Arguments of `maple train`.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Clone, Debug)]
 pub struct TrainArgs {
     /// The algorithm.
     #[arg(long, value_enum, default_value = "maple")]
@@ -172,17 +174,36 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         eprintln!("dynamics: {verb} {}", fitted.path.display());
     }
     let env = MujocoConfig::new(task);
-    let out = maple_train::maple::train(
-        &cfg,
-        &traj,
-        &fitted.ensemble,
-        &env,
-        &label,
-        &a.out,
-        &mut Lines { quiet: a.quiet },
-    )
-    .with_context(|| format!("training MAPLE into {}", a.out.display()))?;
-    if let Some(m) = out.epochs.last() {
+    let mut lines = Lines { quiet: a.quiet };
+    let epochs = match a.algo {
+        Algo::Maple => {
+            maple_train::maple::train(
+                &cfg,
+                &traj,
+                &fitted.ensemble,
+                &env,
+                &label,
+                &a.out,
+                &mut lines,
+            )
+            .with_context(|| format!("training MAPLE into {}", a.out.display()))?
+            .epochs
+        }
+        Algo::Mopo => {
+            maple_train::mopo::train(
+                &cfg,
+                &traj,
+                &fitted.ensemble,
+                &env,
+                &label,
+                &a.out,
+                &mut lines,
+            )
+            .with_context(|| format!("training MOPO into {}", a.out.display()))?
+            .1
+        }
+    };
+    if let Some(m) = epochs.last() {
         println!(
             "trained {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} -> {}",
             cfg.epochs,
@@ -201,7 +222,7 @@ mod tests {
     use crate::cmd_collect;
 
     #[test]
-    fn train_maple_smoke_on_collected_hopper_data() {
+    fn train_maple_and_mopo_smoke_on_collected_hopper_data() {
         let dir = std::env::temp_dir().join(format!("maple-cli-train-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
@@ -249,6 +270,39 @@ mod tests {
         assert_eq!(loaded.updates(), 40);
         assert!(out.join("checkpoints/agent.json").exists());
         assert!(out.join("dynamics/ensemble.safetensors").exists());
+        // The same run again (the ensemble copied in, so it is loaded) gives the same metrics
+        // except the wall times.
+        let reuse = |to: &std::path::Path| {
+            std::fs::create_dir_all(to.join("dynamics")).unwrap();
+            for f in ["ensemble.safetensors", "fit_report.json", "config.json"] {
+                let _ = std::fs::copy(out.join("dynamics").join(f), to.join("dynamics").join(f));
+            }
+        };
+        let no_time = |csv: &str| -> Vec<String> {
+            csv.lines()
+                .map(|l| {
+                    let mut v: Vec<&str> = l.split(',').collect();
+                    v.remove(2);
+                    v.join(",")
+                })
+                .collect()
+        };
+        let again_out = dir.join("again");
+        reuse(&again_out);
+        run(&TrainArgs { out: again_out.clone(), ..args.clone() }).unwrap();
+        let again = std::fs::read_to_string(again_out.join("metrics.csv")).unwrap();
+        assert_eq!(no_time(&again), no_time(&csv));
+        // MOPO on the same data and ensemble.
+        let mopo_out = dir.join("mopo");
+        reuse(&mopo_out);
+        let mopo = TrainArgs { algo: Algo::Mopo, out: mopo_out.clone(), ..args.clone() };
+        run(&mopo).unwrap();
+        let csv = std::fs::read_to_string(mopo_out.join("metrics.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 3, "{csv}");
+        let cfg = std::fs::read_to_string(mopo_out.join("config.toml")).unwrap();
+        assert!(cfg.contains("algo = \"mopo\""), "{cfg}");
+        let sac = maple_agents::sac::Sac::load(&mopo_out.join("checkpoints/agent.safetensors"));
+        assert_eq!(sac.unwrap().updates(), 40);
         // Bad inputs are refused with a clear message.
         let bad = TrainArgs { env: "ant".into(), ..args };
         let e = run(&bad).unwrap_err().to_string();

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
 //! | [`maple`] | MAPLE's training loop (Algorithm 1), its config and presets, the run directory |
+//! | [`mopo`] | MOPO (first version): the same rollouts with plain SAC on flat transitions |
 //! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
@@ -23,6 +24,7 @@
 
 mod error;
 pub mod maple;
+pub mod mopo;
 pub mod online_sac;
 pub mod rollout;
 pub mod treasure;

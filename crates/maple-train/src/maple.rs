@@ -64,6 +64,9 @@ pub enum MapleError {
     /// The agent refused its config or a batch.
     #[error(transparent)]
     Agent(#[from] ContextSacError),
+    /// The plain SAC agent (MOPO) refused its config.
+    #[error(transparent)]
+    Sac(#[from] maple_agents::sac::SacError),
     /// A rollout failed.
     #[error(transparent)]
     Rollout(#[from] RolloutError),
@@ -384,7 +387,7 @@ pub struct EpochMetrics {
 }
 
 impl EpochMetrics {
-    fn csv_row(&self) -> String {
+    pub(crate) fn csv_row(&self) -> String {
         let r = &self.rollout;
         let rows = r.rows.max(1) as f64;
         let mut v: Vec<String> = vec![
@@ -434,11 +437,11 @@ pub struct MapleOutcome {
     pub run_dir: PathBuf,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> MapleError {
+pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> MapleError {
     MapleError::Io { path: path.to_path_buf(), reason: e.to_string() }
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MapleError> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MapleError> {
     maple_core::atomic_write(path, bytes).map_err(|e| io_err(path, e))
 }
 
