@@ -879,6 +879,71 @@ mod tests {
         assert_ne!(per_step.rewards, out.rewards);
     }
 
+    /// Timing at the reference sizes (hopper dims, 20 × 4 × 200 members, GRU 128, [256, 256],
+    /// 50,000 starts × H = 10; `MAPLE_ROLLOUT_ROWS` overrides the starts). Ignored: it
+    /// measures, it does not check; run with
+    /// `cargo test -p maple-train --lib rollout_timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore = "timing"]
+    fn rollout_timing_at_reference_sizes() {
+        use maple_agents::context_sac::ContextSacConfig;
+        use maple_dynamics::{DynamicsConfig, MemberSet, Silent, TrainingData, fit};
+        let (s, a, n) = (11usize, 3usize, 2000usize);
+        let mut rng = Rng::new(0);
+        let obs: Vec<f32> = (0..n * s).map(|_| rng.normal()).collect();
+        let act: Vec<f32> = (0..n * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+        let next: Vec<f32> = obs.iter().map(|x| 0.9 * x).collect();
+        let t = Transitions {
+            obs_dim: s,
+            act_dim: a,
+            rewards: (0..n).map(|i| obs[i * s]).collect(),
+            observations: obs,
+            actions: act,
+            next_observations: next,
+            terminals: vec![false; n],
+            timeouts: vec![false; n],
+            source_rows: (0..n).collect(),
+        };
+        let t_fit = std::time::Instant::now();
+        let dcfg = DynamicsConfig { max_epochs: Some(1), ..DynamicsConfig::default() };
+        let (ens, _) =
+            fit(&TrainingData::from_transitions(&t, false).unwrap(), &dcfg, &mut Silent).unwrap();
+        println!("fit: {:.1} s", t_fit.elapsed().as_secs_f64());
+        let agent = ContextSac::new(ContextSacConfig::new(s, a), &mut Rng::new(1)).unwrap();
+        let h = 10;
+        let dims = PoolDims::new(s, a, h);
+        let rows: usize =
+            std::env::var("MAPLE_ROLLOUT_ROWS").ok().and_then(|v| v.parse().ok()).unwrap_or(50_000);
+        let mut st = RolloutStarts::new(dims, rows);
+        let mut r = Rng::new(2);
+        r.fill_normal(&mut st.observations);
+        st.observations.iter_mut().step_by(s).for_each(|x| *x = 1.25 + 0.01 * *x);
+        st.observations.iter_mut().skip(1).step_by(s).for_each(|x| *x *= 0.01);
+        let cfg = RolloutConfig::new(Task::Hopper, h);
+        let bounds = RolloutBounds::from_transitions(&t);
+        let mut out = SequenceBatch::new(dims, rows);
+        for k in 0..2 {
+            let mut model =
+                EnsembleModel::new(&ens, Penalty::MaxStdNorm { members: MemberSet::All });
+            let t0 = std::time::Instant::now();
+            let stats = rollout(
+                &mut ContextSacPolicy::new(&agent),
+                &mut model,
+                &st,
+                &cfg,
+                &bounds,
+                &mut Rng::new(9),
+                &mut out,
+            )
+            .unwrap();
+            println!(
+                "run {k}: {rows} × 10 rollout in {:.2} s ({} valid steps)",
+                t0.elapsed().as_secs_f64(),
+                stats.valid_steps
+            );
+        }
+    }
+
     #[test]
     fn bounds_from_data_widen_by_five_percent_and_to_100() {
         let t = Transitions {
