@@ -5,6 +5,7 @@
 mod bench;
 mod cmd_bench;
 mod cmd_collect;
+mod cmd_dynamics;
 mod cmd_inspect;
 mod cmd_train;
 mod cmd_treasure;
@@ -29,6 +30,8 @@ enum Command {
     Bench(cmd_bench::BenchArgs),
     /// Behaviour datasets for Hopper / HalfCheetah / Walker2d by D4RL's protocol (random, medium, expert, medium-replay, medium-expert), training SAC online when needed.
     Collect(cmd_collect::CollectArgs),
+    /// The probabilistic dynamics ensemble: `maple dynamics fit --dataset D --out runs/R`.
+    Dynamics(cmd_dynamics::DynamicsArgs),
     /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
     Inspect(cmd_inspect::InspectArgs),
     /// Train an offline agent end to end: `maple train --algo maple --dataset D --env hopper --out runs/R`.
@@ -43,6 +46,7 @@ fn main() {
     let result = match &cli.command {
         Command::Bench(a) => cmd_bench::run(a, threads),
         Command::Collect(a) => cmd_collect::run(a),
+        Command::Dynamics(a) => cmd_dynamics::run(a),
         Command::Inspect(a) => cmd_inspect::run(a),
         Command::Train(a) => cmd_train::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
