@@ -458,7 +458,19 @@ pub struct EnsembleTrain {
 impl EnsembleTrain {
     /// 7 members, inputs 23 (17 + 6), outputs 18 (reward + 17), batch 256 each.
     pub fn new(seed: u64) -> Self {
-        let (e, b, i, h, o) = (7, 256, 23, 200, 18);
+        Self::with_shape(7, 256, 23, 200, 18, seed)
+    }
+
+    /// `members` × (in → `hidden` ×4 → `out`) with `batch` rows per member.
+    pub fn with_shape(
+        members: usize,
+        batch: usize,
+        in_dim: usize,
+        hidden: usize,
+        out: usize,
+        seed: u64,
+    ) -> Self {
+        let (e, b, i, h, o) = (members, batch, in_dim, hidden, out);
         let net = EnsembleNet::new(e, i, h, o, seed);
         let mut rng = Rng::new(seed ^ 0xDA7A);
         let opt = Adam::new(AdamConfig::torch_adam(1e-3), net.arena.len());
@@ -492,14 +504,15 @@ impl Workload for EnsembleTrain {
         let b = self.batch;
         let net = &mut self.net;
         let (e, o) = (net.members(), net.mean.out_dim);
+        let hid = net.hidden[0].out_dim;
         net.arena.zero_grad();
         let p = &net.arena.data;
         for l in 0..4 {
             let input = if l == 0 { &self.x } else { &self.post[l - 1] };
             net.hidden[l].forward(p, input, b, &mut self.pre[l]);
             let (pre, post) = (&self.pre[l], &mut self.post[l]);
-            post.par_chunks_mut(b * 200)
-                .zip(pre.par_chunks(b * 200))
+            post.par_chunks_mut(b * hid)
+                .zip(pre.par_chunks(b * hid))
                 .for_each(|(y, x)| Activation::Swish.forward(x, y));
         }
         net.mean.forward(p, &self.post[3], b, &mut self.mu);
@@ -537,11 +550,11 @@ impl Workload for EnsembleTrain {
         self.dh.iter_mut().zip(&self.dh2).for_each(|(a, c)| *a += c);
         for l in (0..4).rev() {
             let (pre, post, dh, dpre) = (&self.pre[l], &self.post[l], &self.dh, &mut self.dpre);
-            dpre.par_chunks_mut(b * 200)
+            dpre.par_chunks_mut(b * hid)
                 .zip(
-                    pre.par_chunks(b * 200)
-                        .zip(post.par_chunks(b * 200))
-                        .zip(dh.par_chunks(b * 200)),
+                    pre.par_chunks(b * hid)
+                        .zip(post.par_chunks(b * hid))
+                        .zip(dh.par_chunks(b * hid)),
                 )
                 .for_each(|(d, ((x, y), g))| Activation::Swish.backward(x, y, g, d));
             let input = if l == 0 { &self.x } else { &self.post[l - 1] };
@@ -641,28 +654,7 @@ pub struct Ensemble20Epoch {
 impl Ensemble20Epoch {
     /// Builds the 20-member network and data for one minibatch.
     pub fn new(seed: u64) -> Self {
-        let (e, b, i, h, o) = (20, 256, 14, 200, 12);
-        let net = EnsembleNet::new(e, i, h, o, seed);
-        let mut rng = Rng::new(seed ^ 0xDA7A);
-        let opt = Adam::new(AdamConfig::torch_adam(1e-3), net.arena.len());
-        let inner = EnsembleTrain {
-            net,
-            opt,
-            batch: b,
-            x: randn(&mut rng, e * b * i, 1.0),
-            y: randn(&mut rng, e * b * o, 1.0),
-            pre: (0..4).map(|_| vec![0.0; e * b * h]).collect(),
-            post: (0..4).map(|_| vec![0.0; e * b * h]).collect(),
-            mu: vec![0.0; e * b * o],
-            raw: vec![0.0; e * b * o],
-            lv: vec![0.0; e * b * o],
-            dmu: vec![0.0; e * b * o],
-            dlv: vec![0.0; e * b * o],
-            draw: vec![0.0; e * b * o],
-            dh: vec![0.0; e * b * h],
-            dh2: vec![0.0; e * b * h],
-            dpre: vec![0.0; e * b * h],
-        };
+        let inner = EnsembleTrain::with_shape(20, 256, 14, 200, 12, seed);
         Ensemble20Epoch { inner, steps_per_epoch: 200_000usize.div_ceil(256) }
     }
 }
