@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The project's whole test suite: formatting, lints, then every crate's tests (optimised test
-# profile). Installs nothing beyond the Rust toolchain and crates.io dependencies; idempotent.
+# The project's whole test suite: MuJoCo setup, formatting, lints, then every crate's tests
+# (optimised test profile). Needs the Rust toolchain, crates.io and pip (PyPI wheels are only
+# unzipped, see scripts/setup_mujoco.sh); idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wheels; idempotent)
