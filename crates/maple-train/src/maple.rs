@@ -437,6 +437,27 @@ pub struct MapleOutcome {
     pub run_dir: PathBuf,
 }
 
+/// The task's `(S, A)`, after checking that the data and the ensemble have the same dims.
+pub(crate) fn check_dims(
+    task: Task,
+    traj: &Trajectories,
+    ensemble: &Ensemble,
+) -> Result<(usize, usize), MapleError> {
+    let (s, a) = (task.obs_dim(), task.act_dim());
+    let t = &traj.transitions;
+    if (t.obs_dim, t.act_dim) != (s, a) || (ensemble.obs_dim(), ensemble.act_dim()) != (s, a) {
+        return Err(MapleError::Mismatch(format!(
+            "{} needs S = {s}, A = {a}; data has ({}, {}), ensemble ({}, {})",
+            task.name(),
+            t.obs_dim,
+            t.act_dim,
+            ensemble.obs_dim(),
+            ensemble.act_dim()
+        )));
+    }
+    Ok((s, a))
+}
+
 pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> MapleError {
     MapleError::Io { path: path.to_path_buf(), reason: e.to_string() }
 }
@@ -530,18 +551,8 @@ pub fn train(
 ) -> Result<MapleOutcome, MapleError> {
     cfg.validate()?;
     let task = env.task;
-    let (s, a) = (task.obs_dim(), task.act_dim());
+    let (s, a) = check_dims(task, traj, ensemble)?;
     let t = &traj.transitions;
-    if (t.obs_dim, t.act_dim) != (s, a) || (ensemble.obs_dim(), ensemble.act_dim()) != (s, a) {
-        return Err(MapleError::Mismatch(format!(
-            "{} needs S = {s}, A = {a}; data has ({}, {}), ensemble ({}, {})",
-            task.name(),
-            t.obs_dim,
-            t.act_dim,
-            ensemble.obs_dim(),
-            ensemble.act_dim()
-        )));
-    }
     std::fs::create_dir_all(run_dir.join("checkpoints")).map_err(|e| io_err(run_dir, e))?;
 
     let root = Rng::new(cfg.seed);

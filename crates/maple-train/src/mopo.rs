@@ -84,18 +84,8 @@ pub fn train(
 ) -> Result<(Sac, Vec<EpochMetrics>), MapleError> {
     cfg.validate()?;
     let task = env.task;
-    let (s, a) = (task.obs_dim(), task.act_dim());
+    let (s, a) = crate::maple::check_dims(task, traj, ensemble)?;
     let t = &traj.transitions;
-    if (t.obs_dim, t.act_dim) != (s, a) || (ensemble.obs_dim(), ensemble.act_dim()) != (s, a) {
-        return Err(MapleError::Mismatch(format!(
-            "{} needs S = {s}, A = {a}; data has ({}, {}), ensemble ({}, {})",
-            task.name(),
-            t.obs_dim,
-            t.act_dim,
-            ensemble.obs_dim(),
-            ensemble.act_dim()
-        )));
-    }
     std::fs::create_dir_all(run_dir.join("checkpoints"))
         .map_err(|e| crate::maple::io_err(run_dir, e))?;
     let root = Rng::new(cfg.seed);
