@@ -15,7 +15,7 @@
 //! | [`Activation`] | relu, tanh, sigmoid, swish |
 //! | [`TanhGaussian`], [`DiagGaussian`], [`Categorical`] | policy heads |
 //! | [`loss`] | MSE, Gaussian NLL, the ensemble loss, the log-variance soft clamp |
-//! | [`Adam`], [`polyak`], [`clip_grad_norm`] | optimisation |
+//! | [`Adam`], [`AdamState`], [`polyak`], [`clip_grad_norm`] | optimisation; the full optimiser state for resume |
 //! | [`Checkpoint`] | safetensors checkpoints, atomic writes |
 //! | [`check_gradient`] | central finite differences |
 //!
@@ -83,4 +83,4 @@ pub use init::Init;
 pub use linear::Linear;
 pub use matmul::{Trans, inside_gemm, matmul, matmul_reference};
 pub use mlp::{Mlp, MlpCache};
-pub use optim::{Adam, AdamConfig, clip_grad_norm, grad_norm, polyak};
+pub use optim::{Adam, AdamConfig, AdamState, clip_grad_norm, grad_norm, polyak};

@@ -1,6 +1,8 @@
 //! Optimisers and parameter-space utilities: Adam/AdamW (PyTorch's update rule, every constant
 //! explicit), global gradient-norm clipping, Polyak averaging.
 
+use crate::NnError;
+
 /// Adam hyper-parameters. No field has a hidden default: build one with every value, or with
 /// [`AdamConfig::torch_adam`] whose values are spelled out in its doc.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -30,6 +32,21 @@ impl AdamConfig {
     }
 }
 
+/// Everything [`Adam::step`] reads besides the parameters and gradients: the hyper-parameters,
+/// both moment buffers and the step count (which sets the bias corrections). Exported by
+/// [`Adam::state`] and restored by [`Adam::set_state`] so training resumes bitwise.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AdamState {
+    /// Hyper-parameters.
+    pub cfg: AdamConfig,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+    /// Steps taken.
+    pub t: u64,
+}
+
 /// Adam state over one contiguous parameter buffer (usually a whole arena or one slot range).
 #[derive(Clone, Debug)]
 pub struct Adam {
@@ -47,6 +64,38 @@ impl Adam {
     /// Zero moments for `n` parameters.
     pub fn new(cfg: AdamConfig, n: usize) -> Self {
         Adam { cfg, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+
+    /// Number of parameters this optimiser updates.
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Whether it updates no parameter.
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
+    /// A copy of the full optimiser state (for training-state files).
+    pub fn state(&self) -> AdamState {
+        AdamState { cfg: self.cfg, m: self.m.clone(), v: self.v.clone(), t: self.t }
+    }
+
+    /// Replaces the whole state (hyper-parameters included) with `state`. Both moment buffers
+    /// must have this optimiser's length; otherwise nothing changes and the error says which
+    /// length was found.
+    pub fn set_state(&mut self, state: AdamState) -> Result<(), NnError> {
+        let n = self.m.len();
+        for (what, len) in [("first moments", state.m.len()), ("second moments", state.v.len())] {
+            if len != n {
+                return Err(NnError::Layout(format!(
+                    "Adam state: {what} hold {len} values, the optimiser updates {n} parameters"
+                )));
+            }
+        }
+        let AdamState { cfg, m, v, t } = state;
+        *self = Adam { cfg, m, v, t };
+        Ok(())
     }
 
     /// One update of `params` from `grads` (same length as the state). Large buffers are updated
@@ -203,6 +252,73 @@ mod tests {
             b
         });
         assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+
+    #[test]
+    fn exported_state_resumes_bitwise() {
+        let n = 37;
+        let mut rng = maple_core::Rng::new(8);
+        let p0: Vec<f32> = (0..n).map(|_| rng.normal()).collect();
+        let grads: Vec<Vec<f32>> =
+            (0..12).map(|_| (0..n).map(|_| rng.normal()).collect()).collect();
+        for cfg in [AdamConfig::torch_adam(1e-2), AdamConfig::torch_adamw(3e-3, 0.1)] {
+            let (k, m) = (5, 7);
+            // Straight: k + m steps.
+            let mut straight = p0.clone();
+            let mut a = Adam::new(cfg, n);
+            for g in &grads[..k + m] {
+                a.step(&mut straight, g);
+            }
+            // k steps, export, a fresh optimiser (other hyper-parameters) imports, m steps.
+            let mut resumed = p0.clone();
+            let mut b = Adam::new(cfg, n);
+            for g in &grads[..k] {
+                b.step(&mut resumed, g);
+            }
+            let st = b.state();
+            assert_eq!(st.t, k as u64);
+            assert!(st.v.iter().all(|&v| v > 0.0));
+            let mut c = Adam::new(AdamConfig::torch_adam(0.5), n);
+            c.set_state(st).unwrap();
+            assert_eq!(c.cfg, cfg);
+            for g in &grads[k..k + m] {
+                c.step(&mut resumed, g);
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&straight), bits(&resumed));
+            assert_eq!(bits(&a.m), bits(&c.m));
+            assert_eq!(bits(&a.v), bits(&c.v));
+            assert_eq!(a.t, c.t);
+            // Without the moments the continuation differs (the test can fail).
+            let mut naive = p0.clone();
+            let mut d = Adam::new(cfg, n);
+            for g in &grads[..k] {
+                d.step(&mut naive, g);
+            }
+            let mut e = Adam::new(cfg, n);
+            for g in &grads[k..k + m] {
+                e.step(&mut naive, g);
+            }
+            assert_ne!(bits(&straight), bits(&naive));
+        }
+    }
+
+    #[test]
+    fn set_state_refuses_a_length_mismatch_and_keeps_the_old_state() {
+        let mut a = Adam::new(AdamConfig::torch_adam(1e-3), 4);
+        let mut p = vec![1.0f32; 4];
+        a.step(&mut p, &[0.1, 0.2, 0.3, 0.4]);
+        let before = a.state();
+        let mut wrong = Adam::new(AdamConfig::torch_adam(1e-3), 5).state();
+        let err = a.set_state(wrong.clone()).unwrap_err().to_string();
+        assert!(
+            err.contains("first moments hold 5 values") && err.contains("4 parameters"),
+            "{err}"
+        );
+        wrong.m.truncate(4);
+        let err = a.set_state(wrong).unwrap_err().to_string();
+        assert!(err.contains("second moments hold 5 values"), "{err}");
+        assert_eq!(a.state(), before);
     }
 
     #[test]
