@@ -12,14 +12,32 @@ use maple_dynamics::{DynamicsConfig, Silent, default_elites, fit_or_load};
 use maple_env::Task;
 use maple_env::mujoco::MujocoConfig;
 use maple_train::maple::{EpochMetrics, MapleConfig, MapleObserver, Preset};
+use maple_train::mopo::{DatasetKind, MOPO_MEMBERS, mopo_config};
 
 /// The training algorithm.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Algo {
     /// MAPLE: context-aware SAC on penalised model rollouts.
     Maple,
-    /// MOPO: the same penalised rollouts, plain SAC without context (first version).
+    /// MOPO: plain SAC on penalised rollouts with MOPO's own per-task H and λ, no clips, 7
+    /// members.
     Mopo,
+    /// MOPO with MAPLE's constraints (H = 10, λ = 0.25, the penalty clip, 20 members).
+    MopoLoose,
+    /// Plain SAC on the real data only (no model, no rollouts).
+    SacOffline,
+}
+
+impl Algo {
+    /// The name in `config.toml`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Maple => "maple",
+            Algo::Mopo => "mopo",
+            Algo::MopoLoose => "mopo-loose",
+            Algo::SacOffline => "sac-offline",
+        }
+    }
 }
 
 /// The constants' source.
@@ -61,15 +79,23 @@ pub struct TrainArgs {
     /// Evaluation episodes per epoch (preset: 10; 0 = none).
     #[arg(long)]
     pub eval_episodes: Option<usize>,
-    /// Ensemble members K (official: 20).
-    #[arg(long, default_value_t = 20)]
-    pub models: usize,
+    /// Ensemble members K (default: MAPLE's 20; MOPO's 7 with --algo mopo).
+    #[arg(long)]
+    pub models: Option<usize>,
+    /// The dataset kind picking MOPO's per-task row (random, medium, medium-replay,
+    /// medium-expert); default: read from the dataset's file name.
+    #[arg(long)]
+    pub kind: Option<String>,
     /// Cap on the dynamics fit's epochs (default: until early stopping).
     #[arg(long)]
     pub dynamics_max_epochs: Option<usize>,
-    /// Seed of the run (and of the dynamics fit).
+    /// Seed of the run (and of the dynamics fit unless `--dynamics-seed` is given).
     #[arg(long, default_value_t = 88)]
     pub seed: u64,
+    /// Seed of the dynamics fit (default: `--seed`). Giving several runs the same value lets
+    /// them share one fitted ensemble (copy its `dynamics/` folder into each run directory).
+    #[arg(long)]
+    pub dynamics_seed: Option<u64>,
     /// The run directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -105,13 +131,38 @@ impl MapleObserver for Lines {
     }
 }
 
-/// The resolved loop config of `a` (preset, then `--reduced`, then the overrides).
-pub fn config(a: &TrainArgs) -> MapleConfig {
+/// The dataset kind for MOPO's table: `--kind`, else the file name.
+pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
+    match &a.kind {
+        Some(k) => DatasetKind::parse(k).with_context(|| {
+            format!("unknown --kind {k:?}: expected random, medium, medium-replay or medium-expert")
+        }),
+        None => DatasetKind::from_file_name(&a.dataset).with_context(|| {
+            format!(
+                "--algo mopo needs MOPO's per-task row, but the kind of {} is not recognised \
+                 from its name (random, medium, medium-replay/mixed, medium-expert): pass --kind",
+                a.dataset.display()
+            )
+        }),
+    }
+}
+
+/// Ensemble members K: `--models`, else MOPO's 7 for `mopo` and MAPLE's 20 otherwise.
+pub fn members(a: &TrainArgs) -> usize {
+    a.models.unwrap_or(if a.algo == Algo::Mopo { MOPO_MEMBERS } else { 20 })
+}
+
+/// The resolved loop config of `a` (preset, then MOPO's table for `--algo mopo`, then
+/// `--reduced`, then the overrides).
+pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
     let preset = match a.preset {
         PresetArg::Paper => Preset::Paper,
         PresetArg::Official => Preset::Official,
     };
     let mut cfg = MapleConfig::from_preset(preset);
+    if a.algo == Algo::Mopo {
+        cfg = mopo_config(&cfg, task, dataset_kind(a)?);
+    }
     if a.reduced {
         cfg = cfg.reduced();
     }
@@ -129,7 +180,7 @@ pub fn config(a: &TrainArgs) -> MapleConfig {
         cfg.eval_episodes = v;
     }
     cfg.seed = a.seed;
-    cfg
+    Ok(cfg)
 }
 
 /// Runs `maple train`.
@@ -137,7 +188,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
     let Some(task) = Task::parse(&a.env) else {
         bail!("unknown --env {:?}: expected hopper, halfcheetah or walker2d", a.env);
     };
-    let cfg = config(a);
+    let cfg = config(a, task)?;
     cfg.validate()?;
     let data = read_dataset(&a.dataset, &ReadOptions::default())
         .with_context(|| format!("reading {}", a.dataset.display()))?;
@@ -158,7 +209,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         members: a.models,
         elites: default_elites(a.models),
         max_epochs: a.dynamics_max_epochs,
-        seed: a.seed,
+        seed: a.dynamics_seed.unwrap_or(a.seed),
         ..DynamicsConfig::default()
     };
     let label = std::fs::canonicalize(&a.dataset).unwrap_or_else(|_| a.dataset.clone());
@@ -249,6 +300,7 @@ mod tests {
             models: 3,
             dynamics_max_epochs: Some(2),
             seed: 1,
+            dynamics_seed: None,
             out: out.clone(),
             quiet: true,
         };
@@ -301,8 +353,27 @@ mod tests {
         assert_eq!(csv.lines().count(), 3, "{csv}");
         let cfg = std::fs::read_to_string(mopo_out.join("config.toml")).unwrap();
         assert!(cfg.contains("algo = \"mopo\""), "{cfg}");
+        assert!(cfg.contains("horizon = 5") && cfg.contains("termination = \"mopo\""), "{cfg}");
         let sac = maple_agents::sac::Sac::load(&mopo_out.join("checkpoints/agent.safetensors"));
         assert_eq!(sac.unwrap().updates(), 40);
+        // MOPO-loose (MAPLE's constants) and offline SAC (no ensemble is fitted).
+        for algo in [Algo::MopoLoose, Algo::SacOffline] {
+            let o = dir.join(algo.name());
+            if algo == Algo::MopoLoose {
+                reuse(&o);
+            }
+            run(&TrainArgs { algo, out: o.clone(), ..args.clone() }).unwrap();
+            let cfg = std::fs::read_to_string(o.join("config.toml")).unwrap();
+            assert!(cfg.contains(&format!("algo = \"{}\"", algo.name())), "{cfg}");
+            let csv = std::fs::read_to_string(o.join("metrics.csv")).unwrap();
+            assert_eq!(csv.lines().count(), 3, "{csv}");
+            let sac = maple_agents::sac::Sac::load(&o.join("checkpoints/agent.safetensors"));
+            assert_eq!(sac.unwrap().updates(), 40);
+            assert_eq!(o.join("dynamics").exists(), algo == Algo::MopoLoose);
+        }
+        // MOPO needs a dataset kind it has a row for.
+        let e = run(&TrainArgs { kind: Some("expert".into()), ..mopo.clone() }).unwrap_err();
+        assert!(e.to_string().contains("unknown --kind"), "{e}");
         // Bad inputs are refused with a clear message.
         let bad = TrainArgs { env: "ant".into(), ..args };
         let e = run(&bad).unwrap_err().to_string();
@@ -343,9 +414,11 @@ mod sanity {
             updates: Some(5),
             rollout_batch: Some(500),
             eval_episodes: Some(0),
-            models: 5,
+            models: Some(5),
+            kind: None,
             dynamics_max_epochs: Some(60),
             seed: 1,
+            dynamics_seed: None,
             out: out.clone(),
             quiet: false,
         };
