@@ -205,9 +205,10 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         );
     }
     let traj = segment(t, SegmentOptions::reference());
+    let k = members(a);
     let dcfg = DynamicsConfig {
-        members: a.models,
-        elites: default_elites(a.models),
+        members: k,
+        elites: default_elites(k),
         max_epochs: a.dynamics_max_epochs,
         seed: a.dynamics_seed.unwrap_or(a.seed),
         ..DynamicsConfig::default()
@@ -215,42 +216,41 @@ pub fn run(a: &TrainArgs) -> Result<()> {
     let label = std::fs::canonicalize(&a.dataset).unwrap_or_else(|_| a.dataset.clone());
     let label = label.to_string_lossy().to_string();
     let dir = a.out.join("dynamics");
-    if !a.quiet {
-        eprintln!("dynamics: fitting or loading {} members into {}", a.models, dir.display());
-    }
-    let fitted = fit_or_load(&dir, &traj.transitions, &label, &dcfg, &mut Silent)
-        .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
-    if !a.quiet {
-        let verb = if fitted.loaded { "loaded" } else { "fitted" };
-        eprintln!("dynamics: {verb} {}", fitted.path.display());
-    }
+    let fitted = if a.algo == Algo::SacOffline {
+        None
+    } else {
+        if !a.quiet {
+            eprintln!("dynamics: fitting or loading {k} members into {}", dir.display());
+        }
+        let f = fit_or_load(&dir, &traj.transitions, &label, &dcfg, &mut Silent)
+            .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
+        if !a.quiet {
+            let verb = if f.loaded { "loaded" } else { "fitted" };
+            eprintln!("dynamics: {verb} {}", f.path.display());
+        }
+        Some(f)
+    };
     let env = MujocoConfig::new(task);
     let mut lines = Lines { quiet: a.quiet };
-    let epochs = match a.algo {
-        Algo::Maple => {
-            maple_train::maple::train(
-                &cfg,
-                &traj,
-                &fitted.ensemble,
-                &env,
-                &label,
-                &a.out,
-                &mut lines,
-            )
-            .with_context(|| format!("training MAPLE into {}", a.out.display()))?
-            .epochs
+    let ensemble = fitted.as_ref().map(|f| &f.ensemble);
+    let epochs = match (a.algo, ensemble) {
+        (Algo::Maple, Some(ensemble)) => {
+            maple_train::maple::train(&cfg, &traj, ensemble, &env, &label, &a.out, &mut lines)
+                .with_context(|| format!("training MAPLE into {}", a.out.display()))?
+                .epochs
         }
-        Algo::Mopo => {
+        (algo, ensemble) => {
             maple_train::mopo::train(
+                algo.name(),
                 &cfg,
                 &traj,
-                &fitted.ensemble,
+                ensemble,
                 &env,
                 &label,
                 &a.out,
                 &mut lines,
             )
-            .with_context(|| format!("training MOPO into {}", a.out.display()))?
+            .with_context(|| format!("training {} into {}", algo.name(), a.out.display()))?
             .1
         }
     };
@@ -297,7 +297,8 @@ mod tests {
             updates: Some(20),
             rollout_batch: Some(200),
             eval_episodes: Some(2),
-            models: 3,
+            models: Some(3),
+            kind: None,
             dynamics_max_epochs: Some(2),
             seed: 1,
             dynamics_seed: None,

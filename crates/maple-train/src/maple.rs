@@ -139,6 +139,9 @@ pub struct MapleConfig {
     pub reward_clip: RewardClip,
     /// The termination rule of model rollouts.
     pub termination: Variant,
+    /// Clip imagined states to the widened data range (MAPLE, both codes); MOPO does not.
+    #[serde(default = "yes")]
+    pub state_clip: bool,
     /// GRU width of both extractors. Reference: 128.
     pub rnn_hidden: usize,
     /// Hidden widths of the actor and of each critic. Reference: `[256, 256]`.
@@ -149,6 +152,10 @@ pub struct MapleConfig {
     pub freeze_policy_extractor: bool,
     /// The run's seed (split as in the module docs).
     pub seed: u64,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for MapleConfig {
@@ -178,6 +185,7 @@ impl MapleConfig {
             model_choice: ModelChoice::PerTrajectory,
             reward_clip: RewardClip::Official { lower_scale: 1.0 },
             termination: Variant::MapleOfficial,
+            state_clip: true,
             rnn_hidden: 128,
             mlp_hidden: vec![256, 256],
             target_entropy: -3.0,
@@ -435,6 +443,24 @@ pub struct MapleOutcome {
     pub epochs: Vec<EpochMetrics>,
     /// The run directory.
     pub run_dir: PathBuf,
+}
+
+/// The task's `(S, A)`, after checking that the data have them.
+pub(crate) fn check_data_dims(
+    task: Task,
+    traj: &Trajectories,
+) -> Result<(usize, usize), MapleError> {
+    let (s, a) = (task.obs_dim(), task.act_dim());
+    let t = &traj.transitions;
+    if (t.obs_dim, t.act_dim) != (s, a) {
+        return Err(MapleError::Mismatch(format!(
+            "{} needs S = {s}, A = {a}; data has ({}, {})",
+            task.name(),
+            t.obs_dim,
+            t.act_dim
+        )));
+    }
+    Ok((s, a))
 }
 
 /// The task's `(S, A)`, after checking that the data and the ensemble have the same dims.

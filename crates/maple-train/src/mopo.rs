@@ -56,8 +56,10 @@ impl RolloutPolicy for SacPolicy<'_> {
 /// What `config.toml` holds for a MOPO run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MopoResolvedConfig {
-    /// `mopo`.
+    /// `mopo`, `mopo-loose` or `sac-offline`.
     pub algo: String,
+    /// The task.
+    pub task: maple_env::Task,
     /// Where the data came from.
     pub dataset: String,
     /// The loop's settings.
@@ -73,10 +75,15 @@ pub struct MopoResolvedConfig {
 }
 
 /// Runs MOPO (see the module docs); returns the trained agent and every epoch's metrics.
+///
+/// `algo` labels `config.toml` (`mopo`, `mopo-loose`, `sac-offline`); without an `ensemble`
+/// no rollouts run and every batch is real (offline SAC).
+#[allow(clippy::too_many_arguments)]
 pub fn train(
+    algo: &str,
     cfg: &MapleConfig,
     traj: &Trajectories,
-    ensemble: &Ensemble,
+    ensemble: Option<&Ensemble>,
     env: &MujocoConfig,
     dataset: &str,
     run_dir: &Path,
@@ -84,7 +91,10 @@ pub fn train(
 ) -> Result<(Sac, Vec<EpochMetrics>), MapleError> {
     cfg.validate()?;
     let task = env.task;
-    let (s, a) = crate::maple::check_dims(task, traj, ensemble)?;
+    let (s, a) = match ensemble {
+        Some(e) => crate::maple::check_dims(task, traj, e)?,
+        None => crate::maple::check_data_dims(task, traj)?,
+    };
     let t = &traj.transitions;
     std::fs::create_dir_all(run_dir.join("checkpoints"))
         .map_err(|e| crate::maple::io_err(run_dir, e))?;
@@ -96,13 +106,18 @@ pub fn train(
     let mut rng_update = root.fork(5);
     let rng_eval = root.fork(6);
 
-    let bounds = RolloutBounds::from_transitions(t);
+    let mut bounds = RolloutBounds::from_transitions(t);
+    if !cfg.state_clip {
+        bounds = RolloutBounds::unbounded(s, bounds.reward_min, bounds.reward_max);
+    }
     let rcfg = cfg.rollout_config(task);
     let mut scfg = SacConfig::new(s, a);
     scfg.hidden = cfg.mlp_hidden.clone();
     scfg.batch_size = cfg.batch_rows;
+    scfg.target_entropy = Some(cfg.target_entropy);
     let resolved = MopoResolvedConfig {
-        algo: "mopo".into(),
+        algo: algo.into(),
+        task,
         dataset: dataset.into(),
         maple: cfg.clone(),
         rollout: rcfg,
@@ -150,10 +165,11 @@ pub fn train(
     let mut epochs = Vec::with_capacity(cfg.epochs);
     for epoch in 0..cfg.epochs {
         let t0 = Instant::now();
-        env_pool.sample_starts(&mut rng_starts, &mut starts)?;
-        let stats = {
+        let mut stats = crate::rollout::RolloutStats::default();
+        if let Some(ensemble) = ensemble {
+            env_pool.sample_starts(&mut rng_starts, &mut starts)?;
             let mut m = EnsembleModel::new(ensemble, cfg.penalty);
-            rollout(
+            stats = rollout(
                 &mut SacPolicy(&agent),
                 &mut m,
                 &starts,
@@ -161,9 +177,9 @@ pub fn train(
                 &bounds,
                 &mut rng_roll,
                 &mut windows,
-            )?
-        };
-        for k in 0..windows.rows * cfg.horizon {
+            )?;
+        }
+        for k in 0..stats.rows * cfg.horizon {
             if windows.valid[k] > 0.0 {
                 model.push(
                     &windows.observations[k * s..(k + 1) * s],
@@ -245,7 +261,7 @@ pub fn train(
     agent.save(&run_dir.join("checkpoints/agent.safetensors"))?;
     let last = epochs.last();
     let sidecar = serde_json::json!({
-        "algo": "mopo",
+        "algo": algo,
         "epochs": cfg.epochs,
         "updates": agent.updates(),
         "seed": cfg.seed,
@@ -254,4 +270,149 @@ pub fn train(
     let side = run_dir.join("checkpoints/agent.json");
     write_atomic(&side, serde_json::to_string_pretty(&sidecar).unwrap_or_default().as_bytes())?;
     Ok((agent, epochs))
+}
+
+/// A D4RL dataset kind that MOPO's per-task table has a row for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DatasetKind {
+    /// `*-random`.
+    Random,
+    /// `*-medium`.
+    Medium,
+    /// `*-medium-replay` (v0 file names: `*_mixed`).
+    MediumReplay,
+    /// `*-medium-expert`.
+    MediumExpert,
+}
+
+impl DatasetKind {
+    /// All kinds.
+    pub const ALL: [DatasetKind; 4] = [
+        DatasetKind::Random,
+        DatasetKind::Medium,
+        DatasetKind::MediumReplay,
+        DatasetKind::MediumExpert,
+    ];
+
+    /// The D4RL spelling (`medium-replay`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DatasetKind::Random => "random",
+            DatasetKind::Medium => "medium",
+            DatasetKind::MediumReplay => "medium-replay",
+            DatasetKind::MediumExpert => "medium-expert",
+        }
+    }
+
+    /// Parses a kind name (`medium-replay`, `medium_replay`, `mixed`, …).
+    pub fn parse(s: &str) -> Option<DatasetKind> {
+        match s.to_ascii_lowercase().replace('_', "-").as_str() {
+            "random" => Some(DatasetKind::Random),
+            "medium" => Some(DatasetKind::Medium),
+            "medium-replay" | "mixed" => Some(DatasetKind::MediumReplay),
+            "medium-expert" => Some(DatasetKind::MediumExpert),
+            _ => None,
+        }
+    }
+
+    /// The kind in a dataset file or folder name: `hopper-medium-v2.hdf5` → `Medium`,
+    /// `walker_mixed.hdf5` → `MediumReplay`, `mujoco/hopper/medium-expert-v0` →
+    /// `MediumExpert`. The task prefix and a `-vN` suffix are dropped; anything else
+    /// (`full-replay`, `expert`, a custom name) is `None`.
+    pub fn from_file_name(path: &Path) -> Option<DatasetKind> {
+        let stem = path.file_stem()?.to_str()?.to_ascii_lowercase().replace('_', "-");
+        let mut rest = stem.as_str();
+        for prefix in
+            ["halfcheetah-", "half-cheetah-", "cheetah-", "hopper-", "walker2d-", "walker-"]
+        {
+            if let Some(r) = rest.strip_prefix(prefix) {
+                rest = r;
+                break;
+            }
+        }
+        if let Some((head, v)) = rest.rsplit_once("-v")
+            && !v.is_empty()
+            && v.bytes().all(|b| b.is_ascii_digit())
+        {
+            rest = head;
+        }
+        DatasetKind::parse(rest)
+    }
+}
+
+/// MOPO's per-task rollout horizon `H` and penalty coefficient λ, from the official configs
+/// `tianheyu927/mopo` `examples/config/d4rl/<task>_<kind>.py` (commit `3d632fc`; the table
+/// is in `docs/ALGORITHM.md`).
+pub fn mopo_row(task: maple_env::Task, kind: DatasetKind) -> (usize, f32) {
+    use DatasetKind::*;
+    use maple_env::Task::*;
+    match (task, kind) {
+        (Hopper, Random) => (5, 1.0),
+        (Hopper, Medium) => (5, 5.0),
+        (Hopper, MediumReplay) => (5, 1.0),
+        (Hopper, MediumExpert) => (5, 1.0),
+        (Walker2d, Random) => (1, 1.0),
+        (Walker2d, Medium) => (5, 5.0),
+        (Walker2d, MediumReplay) => (1, 1.0),
+        (Walker2d, MediumExpert) => (1, 2.0),
+        (HalfCheetah, Random) => (5, 0.5),
+        (HalfCheetah, Medium) => (1, 1.0),
+        (HalfCheetah, MediumReplay) => (5, 1.0),
+        (HalfCheetah, MediumExpert) => (5, 5.0),
+    }
+}
+
+/// MOPO's own settings on `base` (budget, batch, evaluation and networks are kept):
+/// `H` and λ from [`mopo_row`], MOPO's penalty (`max_k ‖σ_k‖₂` over all members, reward
+/// included, **no clip**: `penalty_clip = f32::MAX`), no reward clip, no state clip, MOPO's
+/// termination functions, a fresh elite per sample per step, target entropy −3
+/// (`examples/config/d4rl/base.py`). The ensemble (7 members, 5 elites) is the caller's.
+pub fn mopo_config(base: &MapleConfig, task: maple_env::Task, kind: DatasetKind) -> MapleConfig {
+    let (horizon, lambda) = mopo_row(task, kind);
+    MapleConfig {
+        horizon,
+        lambda,
+        penalty_clip: f32::MAX,
+        penalty: maple_dynamics::Penalty::MaxStdNorm { members: maple_dynamics::MemberSet::All },
+        reward_clip: crate::rollout::RewardClip::None,
+        state_clip: false,
+        termination: maple_env::termination::Variant::Mopo,
+        model_choice: crate::rollout::ModelChoice::PerStep,
+        target_entropy: -3.0,
+        ..base.clone()
+    }
+}
+
+/// MOPO's ensemble size (`num_networks = 7`, `num_elites = 5`).
+pub const MOPO_MEMBERS: usize = 7;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maple_env::Task;
+
+    #[test]
+    fn dataset_kinds_from_file_names() {
+        let k = |p: &str| DatasetKind::from_file_name(Path::new(p));
+        assert_eq!(k("data/hopper-medium-v2.hdf5"), Some(DatasetKind::Medium));
+        assert_eq!(k("hopper-medium-replay-v2.hdf5"), Some(DatasetKind::MediumReplay));
+        assert_eq!(k("walker_mixed.hdf5"), Some(DatasetKind::MediumReplay));
+        assert_eq!(k("halfcheetah_medium_expert.hdf5"), Some(DatasetKind::MediumExpert));
+        assert_eq!(k("/x/mujoco/hopper/random-v0"), Some(DatasetKind::Random));
+        assert_eq!(k("hopper-full-replay-v2.hdf5"), None);
+        assert_eq!(k("hopper-expert-v2.hdf5"), None);
+        assert_eq!(k("mine.npz"), None);
+    }
+
+    #[test]
+    fn mopo_rows_and_config() {
+        assert_eq!(mopo_row(Task::Hopper, DatasetKind::Medium), (5, 5.0));
+        assert_eq!(mopo_row(Task::Walker2d, DatasetKind::MediumExpert), (1, 2.0));
+        let c = mopo_config(&MapleConfig::paper(), Task::HalfCheetah, DatasetKind::Random);
+        assert_eq!((c.horizon, c.lambda), (5, 0.5));
+        assert!(c.validate().is_ok());
+        assert!(!c.state_clip);
+        assert_eq!(c.reward_clip, crate::rollout::RewardClip::None);
+    }
 }
