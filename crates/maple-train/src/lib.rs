@@ -4,6 +4,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
+//! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
 //! | [`maple`] | MAPLE's training loop (Algorithm 1), its config and presets, the run directory |
 //! | [`mopo`] | MOPO (first version): the same rollouts with plain SAC on flat transitions |
 //! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
@@ -23,6 +24,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod eval;
 pub mod maple;
 pub mod mopo;
 pub mod online_sac;

@@ -1,0 +1,781 @@
+//! Evaluation of a trained policy in the real MuJoCo task (`shared/spec/reference-implementations.md`
+//! §1.1 step 3, issue 7 item 5), for every algorithm's agent: MAPLE's [`ContextSac`] and the
+//! plain [`Sac`] of MOPO, MOPO-loose and offline SAC, behind one [`Policy`] enum.
+//!
+//! Protocol: deterministic actions `tanh(μ)`; for the recurrent policy, the GRU state and the
+//! previous action are zero at every episode start and carried step to step within it; episode
+//! `e` resets from `rng.fork(e)`; up to `envs` episodes run at once in parallel environments
+//! ([`VecEnv`]), so the returns depend neither on the number of environments nor on the thread
+//! count; an episode ends at a termination, at the environment's time limit or at `max_steps`.
+//! The score is D4RL's normalisation of the mean return (`maple_data::normalized_score` with the
+//! task's reference scores). [`EvalSettings::perturbation`] scales gravity, friction and body
+//! masses of the simulated model ([`Perturbation`]) for robustness checks.
+//!
+//! [`RunInfo::read`] reads a run directory written by `maple train` leniently (`config.toml` as
+//! a [`toml::Value`]: only `algo`, the task, `dataset`, `env` and a seed are looked up, anything
+//! else is ignored) and [`RunInfo::load_agent`] loads `checkpoints/agent.safetensors` as the
+//! agent kind its `algo` trains.
+
+use std::path::{Path, PathBuf};
+
+use maple_agents::context_sac::{ContextActScratch, ContextSac};
+use maple_agents::sac::Sac;
+use maple_core::Rng;
+use maple_data::normalized_score;
+use maple_env::Env;
+use maple_env::mujoco::{MujocoConfig, MujocoError, Perturbation, Task, VecEnv};
+use serde::{Deserialize, Serialize};
+
+/// The algorithms a run directory's `algo` may name.
+pub const ALGOS: [&str; 4] = ["maple", "mopo", "mopo-loose", "sac-offline"];
+
+/// What can go wrong evaluating a policy or reading a run directory.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The directory is not a (finished) run directory.
+    #[error("{path} is not a run directory: {why}")]
+    NotARun {
+        /// The directory.
+        path: PathBuf,
+        /// What is missing.
+        why: String,
+    },
+    /// `config.toml` cannot be parsed or lacks a field the evaluation needs.
+    #[error("{path}: {why}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        why: String,
+    },
+    /// The checkpoint is missing or cannot be loaded.
+    #[error("checkpoint {path}: {why}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// Why it cannot be used.
+        why: String,
+    },
+    /// An evaluation setting is out of range.
+    #[error("invalid evaluation setting {field} = {value}: {why}")]
+    Setting {
+        /// The setting.
+        field: &'static str,
+        /// Its value.
+        value: String,
+        /// What a valid value is.
+        why: &'static str,
+    },
+    /// The policy's dimensions do not fit the task.
+    #[error("the policy has S = {obs}, A = {act}; {task} needs S = {need_obs}, A = {need_act}")]
+    Mismatch {
+        /// The task.
+        task: &'static str,
+        /// The policy's observation dim.
+        obs: usize,
+        /// The policy's action dim.
+        act: usize,
+        /// The task's observation dim.
+        need_obs: usize,
+        /// The task's action dim.
+        need_act: usize,
+    },
+    /// The environment could not be built (missing assets, bad perturbation).
+    #[error(transparent)]
+    Mujoco(#[from] MujocoError),
+    /// A result file could not be written.
+    #[error("writing {path}: {reason}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// A policy to evaluate, borrowed: the recurrent context policy or a memoryless one.
+#[derive(Clone, Copy, Debug)]
+pub enum Policy<'a> {
+    /// MAPLE's context-aware SAC (policy GRU over `(s_t, a_{t−1})`).
+    Context(&'a ContextSac),
+    /// Plain SAC (MOPO, MOPO-loose, offline SAC).
+    Plain(&'a Sac),
+}
+
+impl<'a> From<&'a ContextSac> for Policy<'a> {
+    fn from(a: &'a ContextSac) -> Self {
+        Policy::Context(a)
+    }
+}
+
+impl<'a> From<&'a Sac> for Policy<'a> {
+    fn from(a: &'a Sac) -> Self {
+        Policy::Plain(a)
+    }
+}
+
+impl Policy<'_> {
+    /// `(S, A)` of the policy.
+    pub fn dims(&self) -> (usize, usize) {
+        match self {
+            Policy::Context(p) => (p.config().obs_dim, p.config().act_dim),
+            Policy::Plain(p) => (p.config().obs_dim, p.config().act_dim),
+        }
+    }
+
+    /// Width of the recurrent state (0 for a memoryless policy).
+    pub fn hidden_dim(&self) -> usize {
+        match self {
+            Policy::Context(p) => p.config().rnn_hidden,
+            Policy::Plain(_) => 0,
+        }
+    }
+}
+
+/// A loaded agent of either kind, owned.
+#[derive(Debug)]
+pub enum Agent {
+    /// MAPLE's context-aware SAC.
+    Context(Box<ContextSac>),
+    /// Plain SAC.
+    Plain(Box<Sac>),
+}
+
+impl Agent {
+    /// The borrowed [`Policy`].
+    pub fn policy(&self) -> Policy<'_> {
+        match self {
+            Agent::Context(a) => Policy::Context(a),
+            Agent::Plain(a) => Policy::Plain(a),
+        }
+    }
+
+    /// Updates the agent was trained for.
+    pub fn updates(&self) -> u64 {
+        match self {
+            Agent::Context(a) => a.updates(),
+            Agent::Plain(a) => a.updates(),
+        }
+    }
+
+    /// Loads `path` as the agent `algo` trains (`maple`: [`ContextSac`], the others: [`Sac`]).
+    pub fn load(algo: &str, path: &Path) -> Result<Agent, EvalError> {
+        let bad = |why: String| EvalError::Checkpoint { path: path.to_path_buf(), why };
+        if !path.is_file() {
+            return Err(bad("not found (the run has not finished, or was moved)".into()));
+        }
+        match algo {
+            "maple" => ContextSac::load(path)
+                .map(|a| Agent::Context(Box::new(a)))
+                .map_err(|e| bad(e.to_string())),
+            "mopo" | "mopo-loose" | "sac-offline" => {
+                Sac::load(path).map(|a| Agent::Plain(Box::new(a))).map_err(|e| bad(e.to_string()))
+            }
+            other => Err(bad(format!("unknown algo {other:?}; expected one of {ALGOS:?}"))),
+        }
+    }
+}
+
+/// Returns and lengths of evaluation episodes, in episode order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episodes {
+    /// Undiscounted return per episode.
+    pub returns: Vec<f64>,
+    /// Steps per episode.
+    pub lengths: Vec<usize>,
+}
+
+fn mean_std(v: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = v.clone().count() as f64;
+    let m = v.clone().sum::<f64>() / n;
+    let var = v.map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+/// A policy with its acting buffers.
+enum Actor<'a> {
+    Context(&'a ContextSac, Box<ContextActScratch>),
+    Plain(&'a Sac),
+}
+
+/// Deterministic evaluation of `policy` for `episodes` episodes of at most `max_steps` steps in
+/// `venv` (up to `venv.len()` at once); episode `e` resets from `rng.fork(e)`, with a zero
+/// recurrent state and a zero previous action (see the module docs).
+pub fn evaluate(
+    policy: Policy<'_>,
+    venv: &mut VecEnv,
+    episodes: usize,
+    max_steps: usize,
+    rng: &Rng,
+) -> Result<Episodes, EvalError> {
+    let setting =
+        |field, value: usize, why| Err(EvalError::Setting { field, value: value.to_string(), why });
+    if episodes == 0 {
+        return setting("episodes", 0, "must be positive");
+    }
+    if max_steps == 0 {
+        return setting("max_steps", 0, "must be positive");
+    }
+    if venv.is_empty() {
+        return setting("envs", 0, "need at least one environment");
+    }
+    let task = venv.envs_mut()[0].task();
+    let (s, a) = policy.dims();
+    if (s, a) != (task.obs_dim(), task.act_dim()) {
+        return Err(EvalError::Mismatch {
+            task: task.name(),
+            obs: s,
+            act: a,
+            need_obs: task.obs_dim(),
+            need_act: task.act_dim(),
+        });
+    }
+    let d = policy.hidden_dim();
+    let k_max = venv.len();
+    let mut actor = match policy {
+        Policy::Context(p) => Actor::Context(p, Box::new(p.act_scratch(k_max))),
+        Policy::Plain(p) => Actor::Plain(p),
+    };
+    let mut noise = Rng::new(0); // deterministic acting draws nothing
+    let mut returns = vec![0.0; episodes];
+    let mut lengths = vec![0usize; episodes];
+    let (mut xo, mut xl, mut xh) = (Vec::new(), Vec::new(), Vec::new());
+    let mut act = vec![0.0f32; k_max * a];
+    let mut nh = vec![0.0f32; k_max * d];
+    let mut next = 0;
+    while next < episodes {
+        let k = k_max.min(episodes - next);
+        let mut obs: Vec<Vec<f32>> = Vec::with_capacity(k);
+        for (i, env) in venv.envs_mut()[..k].iter_mut().enumerate() {
+            obs.push(env.reset(&mut rng.fork((next + i) as u64)));
+        }
+        // Per-episode state: previous action and hidden state start at zero.
+        let mut last = vec![0.0f32; k * a];
+        let mut hid = vec![0.0f32; k * d];
+        let mut live: Vec<usize> = (0..k).collect();
+        while !live.is_empty() {
+            let m = live.len();
+            xo.clear();
+            for &i in &live {
+                xo.extend_from_slice(&obs[i]);
+            }
+            match &mut actor {
+                Actor::Context(p, sc) => {
+                    xl.clear();
+                    xh.clear();
+                    for &i in &live {
+                        xl.extend_from_slice(&last[i * a..(i + 1) * a]);
+                        xh.extend_from_slice(&hid[i * d..(i + 1) * d]);
+                    }
+                    p.act_into(
+                        &xo,
+                        &xl,
+                        &xh,
+                        m,
+                        true,
+                        &mut noise,
+                        sc,
+                        &mut act[..m * a],
+                        &mut nh[..m * d],
+                    );
+                }
+                Actor::Plain(p) => {
+                    let (out, _) = p.act(&xo, m, true, &mut noise);
+                    act[..m * a].copy_from_slice(&out);
+                }
+            }
+            let results = venv.step_some(&live, &act[..m * a]);
+            let mut still = Vec::with_capacity(m);
+            for (j, (&i, r)) in live.iter().zip(results).enumerate() {
+                returns[next + i] += r.reward;
+                lengths[next + i] += 1;
+                last[i * a..(i + 1) * a].copy_from_slice(&act[j * a..(j + 1) * a]);
+                hid[i * d..(i + 1) * d].copy_from_slice(&nh[j * d..(j + 1) * d]);
+                if !r.done() && lengths[next + i] < max_steps {
+                    still.push(i);
+                }
+                obs[i] = r.obs;
+            }
+            live = still;
+        }
+        next += k;
+    }
+    Ok(Episodes { returns, lengths })
+}
+
+/// How to evaluate ([`evaluate_task`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSettings {
+    /// Episodes. Default 10 (the paper's protocol).
+    pub episodes: usize,
+    /// Step cap per episode (also capped by the environment's `max_episode_steps`, 1000).
+    /// Default 1000.
+    pub max_steps: usize,
+    /// Parallel environments. Default 10.
+    pub envs: usize,
+    /// Seed of the episode resets (`Rng::new(seed).fork(e)` for episode `e`). Default 0.
+    pub seed: u64,
+    /// Scales of the simulated model. Default none.
+    pub perturbation: Perturbation,
+}
+
+impl Default for EvalSettings {
+    fn default() -> Self {
+        EvalSettings {
+            episodes: 10,
+            max_steps: 1000,
+            envs: 10,
+            seed: 0,
+            perturbation: Perturbation::default(),
+        }
+    }
+}
+
+/// The outcome of [`evaluate_task`]: the episodes and their summary (what `eval.json` holds).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    /// The task.
+    pub task: Task,
+    /// The settings used.
+    pub settings: EvalSettings,
+    /// Return per episode.
+    pub returns: Vec<f64>,
+    /// Length per episode.
+    pub lengths: Vec<usize>,
+    /// Mean return.
+    pub return_mean: f64,
+    /// Population standard deviation of the returns.
+    pub return_std: f64,
+    /// Mean episode length.
+    pub length_mean: f64,
+    /// D4RL-normalised score of the mean return (×100).
+    pub normalized_score: f64,
+    /// Population std of the per-episode normalised scores.
+    pub normalized_score_std: f64,
+    /// D4RL's random and expert reference returns used for the score.
+    pub ref_scores: (f64, f64),
+}
+
+/// D4RL's `(random, expert)` reference returns of `task`.
+pub fn ref_scores(task: Task) -> (f64, f64) {
+    maple_data::Task::from_name(task.name()).map(|t| t.d4rl_ref_scores()).unwrap_or((0.0, 1.0))
+}
+
+impl EvalSummary {
+    /// Summarises `episodes` of `task` evaluated with `settings`.
+    pub fn new(task: Task, settings: EvalSettings, episodes: Episodes) -> Self {
+        let (lo, hi) = ref_scores(task);
+        let (return_mean, return_std) = mean_std(episodes.returns.iter().copied());
+        let (length_mean, _) = mean_std(episodes.lengths.iter().map(|&l| l as f64));
+        EvalSummary {
+            task,
+            settings,
+            return_mean,
+            return_std,
+            length_mean,
+            normalized_score: normalized_score(return_mean, lo, hi),
+            normalized_score_std: 100.0 * return_std / (hi - lo),
+            ref_scores: (lo, hi),
+            returns: episodes.returns,
+            lengths: episodes.lengths,
+        }
+    }
+}
+
+/// Evaluates `policy` in `env` (its perturbation replaced by `settings.perturbation`) with
+/// `min(settings.envs, settings.episodes)` parallel environments.
+pub fn evaluate_task(
+    policy: Policy<'_>,
+    env: &MujocoConfig,
+    settings: &EvalSettings,
+) -> Result<EvalSummary, EvalError> {
+    if settings.envs == 0 {
+        return Err(EvalError::Setting {
+            field: "envs",
+            value: "0".into(),
+            why: "need at least one environment",
+        });
+    }
+    let mut cfg = env.clone();
+    cfg.perturbation = settings.perturbation;
+    let mut venv = VecEnv::new(&cfg, settings.envs.min(settings.episodes.max(1)))?;
+    let eps = evaluate(
+        policy,
+        &mut venv,
+        settings.episodes,
+        settings.max_steps,
+        &Rng::new(settings.seed),
+    )?;
+    Ok(EvalSummary::new(cfg.task, settings.clone(), eps))
+}
+
+/// Parses `gravity=1.5,friction=0.8,mass=1.2` (any subset, any order; unnamed scales stay 1).
+pub fn parse_perturbation(s: &str) -> Result<Perturbation, EvalError> {
+    let bad = |value: &str, why| EvalError::Setting { field: "perturb", value: value.into(), why };
+    let mut p = Perturbation::default();
+    for part in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let (k, v) = part.split_once('=').ok_or_else(|| bad(part, "expected NAME=SCALE"))?;
+        let v: f64 = v.trim().parse().map_err(|_| bad(part, "the scale must be a number"))?;
+        if !(v.is_finite() && v > 0.0) {
+            return Err(bad(part, "the scale must be positive and finite"));
+        }
+        match k.trim() {
+            "gravity" => p.gravity = v,
+            "friction" => p.friction = v,
+            "mass" => p.mass = v,
+            _ => return Err(bad(part, "the names are gravity, friction and mass")),
+        }
+    }
+    Ok(p)
+}
+
+/// The result file of an evaluation in a run directory: `eval.json` for the unperturbed task,
+/// `eval-gravity1.5-friction0.8.json` (the scales that differ from 1) for a perturbed one, so a
+/// robustness check never overwrites the nominal result.
+pub fn eval_file_name(p: &Perturbation) -> String {
+    if p.is_identity() {
+        return "eval.json".into();
+    }
+    let mut name = String::from("eval");
+    for (k, v) in [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)] {
+        if v != 1.0 {
+            name.push_str(&format!("-{k}{v}"));
+        }
+    }
+    name.push_str(".json");
+    name
+}
+
+/// What [`RunInfo::read`] finds in a run directory.
+#[derive(Clone, Debug)]
+pub struct RunInfo {
+    /// The directory.
+    pub dir: PathBuf,
+    /// `algo` (one of [`ALGOS`]).
+    pub algo: String,
+    /// The task (top-level `task`, else `env.task`).
+    pub task: Task,
+    /// `dataset` as recorded (empty when absent).
+    pub dataset: String,
+    /// The evaluation environment (`env`, else the task's default).
+    pub env: MujocoConfig,
+    /// The run's seed (top-level `seed`, else the first `seed` of a table), if recorded.
+    pub seed: Option<u64>,
+    /// The whole `config.toml`.
+    pub config: toml::Value,
+}
+
+/// The checkpoint of a run directory, relative to it.
+pub const CHECKPOINT: &str = "checkpoints/agent.safetensors";
+
+impl RunInfo {
+    /// Reads `dir/config.toml` leniently (see the module docs).
+    pub fn read(dir: &Path) -> Result<RunInfo, EvalError> {
+        if !dir.is_dir() {
+            return Err(EvalError::NotARun {
+                path: dir.to_path_buf(),
+                why: "no such directory".into(),
+            });
+        }
+        let path = dir.join("config.toml");
+        let text = std::fs::read_to_string(&path).map_err(|e| EvalError::NotARun {
+            path: dir.to_path_buf(),
+            why: format!("cannot read config.toml ({e}); `maple train --out DIR` writes it"),
+        })?;
+        let bad = |why: String| EvalError::Config { path: path.clone(), why };
+        let config: toml::Value =
+            toml::from_str(&text).map_err(|e| bad(format!("not valid TOML: {e}")))?;
+        let algo = config
+            .get("algo")
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| bad("no `algo` string".into()))?
+            .to_string();
+        if !ALGOS.contains(&algo.as_str()) {
+            return Err(bad(format!("unknown algo {algo:?}; expected one of {ALGOS:?}")));
+        }
+        let env_v = config.get("env");
+        let task_name = config
+            .get("task")
+            .and_then(|v| v.as_str())
+            .or_else(|| env_v.and_then(|e| e.get("task")).and_then(|v| v.as_str()))
+            .ok_or_else(|| bad("no `task` (nor `env.task`)".into()))?;
+        let task = Task::parse(task_name).ok_or_else(|| {
+            bad(format!("unknown task {task_name:?}; expected hopper, halfcheetah or walker2d"))
+        })?;
+        let env = match env_v {
+            Some(v) => {
+                let e: MujocoConfig =
+                    v.clone().try_into().map_err(|e| bad(format!("bad `env` table: {e}")))?;
+                if e.task != task {
+                    return Err(bad(format!(
+                        "`task` is {} but `env.task` is {}",
+                        task.name(),
+                        e.task.name()
+                    )));
+                }
+                e
+            }
+            None => MujocoConfig::new(task),
+        };
+        let dataset =
+            config.get("dataset").and_then(|v| v.as_str()).unwrap_or_default().to_string();
+        let seed = find_seed(&config);
+        Ok(RunInfo { dir: dir.to_path_buf(), algo, task, dataset, env, seed, config })
+    }
+
+    /// Loads [`CHECKPOINT`] as the agent of `algo`, checking its dims against the task.
+    pub fn load_agent(&self) -> Result<Agent, EvalError> {
+        let path = self.dir.join(CHECKPOINT);
+        let agent = Agent::load(&self.algo, &path)?;
+        let (s, a) = agent.policy().dims();
+        if (s, a) != (self.task.obs_dim(), self.task.act_dim()) {
+            return Err(EvalError::Checkpoint {
+                path,
+                why: format!(
+                    "the agent has S = {s}, A = {a}; {} needs {} and {}",
+                    self.task.name(),
+                    self.task.obs_dim(),
+                    self.task.act_dim()
+                ),
+            });
+        }
+        Ok(agent)
+    }
+}
+
+fn find_seed(v: &toml::Value) -> Option<u64> {
+    let as_u64 = |x: &toml::Value| x.as_integer().and_then(|i| u64::try_from(i).ok());
+    let t = v.as_table()?;
+    if let Some(s) = t.get("seed").and_then(as_u64) {
+        return Some(s);
+    }
+    t.values().filter_map(|x| x.as_table()).find_map(|x| x.get("seed").and_then(as_u64))
+}
+
+/// A finished evaluation of a run directory (what `eval.json` holds).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunEvaluation {
+    /// The run directory.
+    pub run: PathBuf,
+    /// Its algorithm.
+    pub algo: String,
+    /// Its dataset label.
+    pub dataset: String,
+    /// Updates the evaluated agent was trained for.
+    pub updates: u64,
+    /// Wall seconds of the evaluation.
+    pub secs: f64,
+    /// The episodes and their summary.
+    #[serde(flatten)]
+    pub summary: EvalSummary,
+}
+
+/// Loads the agent of the run in `dir`, evaluates it with `settings` and writes the result
+/// atomically to `dir/`[`eval_file_name`]; returns it with the path written.
+pub fn evaluate_run(
+    dir: &Path,
+    settings: &EvalSettings,
+) -> Result<(RunEvaluation, PathBuf), EvalError> {
+    let info = RunInfo::read(dir)?;
+    let agent = info.load_agent()?;
+    let t0 = std::time::Instant::now();
+    let summary = evaluate_task(agent.policy(), &info.env, settings)?;
+    let ev = RunEvaluation {
+        run: dir.to_path_buf(),
+        algo: info.algo,
+        dataset: info.dataset,
+        updates: agent.updates(),
+        secs: t0.elapsed().as_secs_f64(),
+        summary,
+    };
+    let path = dir.join(eval_file_name(&settings.perturbation));
+    let io = |e: String| EvalError::Io { path: path.clone(), reason: e };
+    let text = serde_json::to_string_pretty(&ev).map_err(|e| io(e.to_string()))?;
+    maple_core::atomic_write(&path, text.as_bytes()).map_err(|e| io(e.to_string()))?;
+    Ok((ev, path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use maple_agents::context_sac::ContextSacConfig;
+    use maple_agents::sac::SacConfig;
+
+    fn context_agent(seed: u64) -> ContextSac {
+        let mut c = ContextSacConfig::new(11, 3);
+        c.rnn_hidden = 16;
+        c.actor_hidden = vec![32, 32];
+        c.critic_hidden = vec![32, 32];
+        c.batch_rows = 8;
+        c.horizon = 4;
+        ContextSac::new(c, &mut Rng::new(seed)).unwrap()
+    }
+
+    fn sac_agent(seed: u64) -> Sac {
+        let mut c = SacConfig::new(11, 3);
+        c.hidden = vec![32, 32];
+        c.batch_size = 8;
+        Sac::new(c, &mut Rng::new(seed)).unwrap()
+    }
+
+    fn hopper() -> MujocoConfig {
+        MujocoConfig::new(Task::Hopper)
+    }
+
+    fn run(p: Policy<'_>, envs: usize, episodes: usize, seed: u64) -> Episodes {
+        let mut venv = VecEnv::new(&hopper(), envs).unwrap();
+        evaluate(p, &mut venv, episodes, 300, &Rng::new(seed)).unwrap()
+    }
+
+    #[test]
+    fn eval_is_deterministic_for_a_seed_and_both_agent_kinds() {
+        let (c, s) = (context_agent(1), sac_agent(2));
+        for p in [Policy::from(&c), Policy::from(&s)] {
+            let a = run(p, 3, 5, 7);
+            let b = run(p, 3, 5, 7);
+            assert_eq!(a, b);
+            assert_eq!(a.returns.len(), 5);
+            assert!(a.returns.iter().all(|r| r.is_finite()) && a.lengths.iter().all(|&l| l > 0));
+            // Another seed resets to other initial states, so other returns.
+            let other = run(p, 3, 5, 8);
+            assert_ne!(a.returns, other.returns);
+        }
+    }
+
+    #[test]
+    fn eval_resets_the_recurrent_state_at_every_episode() {
+        // Agent seed 9: its four episodes last 48, 47, 46 and 46 steps.
+        let c = context_agent(9);
+        // The hidden state does change the action (otherwise this test would prove nothing).
+        let obs = vec![0.1f32; 11];
+        let last = vec![0.0f32; 3];
+        let mut noise = Rng::new(0);
+        let (a0, h1) = c.act(&obs, &last, &c.initial_hidden(1), 1, true, &mut noise);
+        let (a1, _) = c.act(&obs, &last, &h1, 1, true, &mut noise);
+        assert_ne!(a0, a1);
+        // Four episodes one after another in one environment (each must restart from zero
+        // state) equal the same four side by side, and episode 0 alone equals its batch copy.
+        let p = Policy::from(&c);
+        let serial = run(p, 1, 4, 11);
+        let batch = run(p, 4, 4, 11);
+        assert_eq!(serial, batch);
+        let uneven = batch.lengths.iter().any(|&l| l != batch.lengths[0]);
+        assert!(uneven, "episodes of equal length do not test compaction: {:?}", batch.lengths);
+        let alone = run(p, 1, 1, 11);
+        assert_eq!(alone.returns[0], batch.returns[0]);
+        assert_eq!(alone.lengths[0], batch.lengths[0]);
+        // Two environments for four episodes: the second pair reuses them.
+        assert_eq!(run(p, 2, 4, 11), batch);
+    }
+
+    #[test]
+    fn eval_perturbed_dynamics_change_the_returns() {
+        let c = context_agent(4);
+        let nominal = EvalSettings { episodes: 3, max_steps: 300, envs: 3, ..Default::default() };
+        let base = evaluate_task(Policy::from(&c), &hopper(), &nominal).unwrap();
+        let heavy = EvalSettings {
+            perturbation: parse_perturbation("gravity=1.5,mass=1.2").unwrap(),
+            ..nominal.clone()
+        };
+        let pert = evaluate_task(Policy::from(&c), &hopper(), &heavy).unwrap();
+        assert_ne!(base.returns, pert.returns);
+        // The score is D4RL's normalisation of the mean return.
+        let (lo, hi) = ref_scores(Task::Hopper);
+        assert!((base.normalized_score - 100.0 * (base.return_mean - lo) / (hi - lo)).abs() < 1e-9);
+        // The env's own perturbation is replaced by the settings'.
+        let mut pre = hopper();
+        pre.perturbation = heavy.perturbation;
+        let again = evaluate_task(Policy::from(&c), &pre, &nominal).unwrap();
+        assert_eq!(again.returns, base.returns);
+    }
+
+    #[test]
+    fn eval_perturbation_parsing_and_file_names() {
+        let p = parse_perturbation("gravity=1.5, friction=0.8,mass=1.2").unwrap();
+        assert_eq!((p.gravity, p.friction, p.mass), (1.5, 0.8, 1.2));
+        assert_eq!(eval_file_name(&p), "eval-gravity1.5-friction0.8-mass1.2.json");
+        let g = parse_perturbation("gravity=0.5").unwrap();
+        assert_eq!((g.friction, g.mass), (1.0, 1.0));
+        assert_eq!(eval_file_name(&g), "eval-gravity0.5.json");
+        assert_eq!(eval_file_name(&Perturbation::default()), "eval.json");
+        for bad in ["gravity", "gravity=x", "gravity=-1", "wind=2", "mass=inf"] {
+            let e = parse_perturbation(bad).unwrap_err().to_string();
+            assert!(e.contains("perturb"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn eval_bad_settings_are_refused() {
+        let s = sac_agent(1);
+        let mut venv = VecEnv::new(&hopper(), 1).unwrap();
+        let e = evaluate(Policy::from(&s), &mut venv, 0, 10, &Rng::new(0)).unwrap_err();
+        assert!(e.to_string().contains("episodes"), "{e}");
+        let mut cheetah = VecEnv::new(&MujocoConfig::new(Task::HalfCheetah), 1).unwrap();
+        let e = evaluate(Policy::from(&s), &mut cheetah, 1, 10, &Rng::new(0)).unwrap_err();
+        assert!(matches!(e, EvalError::Mismatch { .. }), "{e}");
+    }
+
+    #[test]
+    fn eval_run_directory_reading_and_eval_json() {
+        let dir = std::env::temp_dir().join(format!("maple-train-eval-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // Not a directory / no config.
+        let e = RunInfo::read(&dir).unwrap_err().to_string();
+        assert!(e.contains("not a run directory") && e.contains("no such directory"), "{e}");
+        std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
+        let e = RunInfo::read(&dir).unwrap_err().to_string();
+        assert!(e.contains("config.toml"), "{e}");
+        // Corrupt TOML, unknown algo, unknown task.
+        let cfg = dir.join("config.toml");
+        for (text, want) in [
+            ("algo = ", "not valid TOML"),
+            ("task = \"hopper\"", "no `algo`"),
+            ("algo = \"ppo\"\ntask = \"hopper\"", "unknown algo"),
+            ("algo = \"mopo\"\ntask = \"ant\"", "unknown task"),
+            ("algo = \"mopo\"", "no `task`"),
+        ] {
+            std::fs::write(&cfg, text).unwrap();
+            let e = RunInfo::read(&dir).unwrap_err().to_string();
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
+        // A MOPO-like config with extra fields and the task only inside `env`.
+        let mut env = toml::Table::try_from(hopper()).unwrap();
+        env.insert("future_field".into(), toml::Value::Integer(3));
+        let mut t = toml::Table::new();
+        t.insert("algo".into(), "mopo".into());
+        t.insert("dataset".into(), "/data/x.hdf5".into());
+        t.insert("something_new".into(), toml::Value::Boolean(true));
+        let mut maple = toml::Table::new();
+        maple.insert("seed".into(), toml::Value::Integer(5));
+        t.insert("maple".into(), maple.into());
+        t.insert("env".into(), env.into());
+        std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
+        let info = RunInfo::read(&dir).unwrap();
+        assert_eq!((info.algo.as_str(), info.task, info.seed), ("mopo", Task::Hopper, Some(5)));
+        assert_eq!(info.dataset, "/data/x.hdf5");
+        // No checkpoint yet, then a corrupt one, then a real one.
+        let e = info.load_agent().unwrap_err().to_string();
+        assert!(e.contains("agent.safetensors") && e.contains("not found"), "{e}");
+        std::fs::write(dir.join(CHECKPOINT), b"garbage").unwrap();
+        let e = info.load_agent().unwrap_err().to_string();
+        assert!(e.contains("agent.safetensors"), "{e}");
+        let s = sac_agent(9);
+        s.save(&dir.join(CHECKPOINT)).unwrap();
+        let settings = EvalSettings { episodes: 2, max_steps: 50, ..Default::default() };
+        let (ev, path) = evaluate_run(&dir, &settings).unwrap();
+        assert_eq!(path, dir.join("eval.json"));
+        let back: RunEvaluation =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(back.summary.returns, ev.summary.returns);
+        assert_eq!(back.summary.settings.episodes, 2);
+        assert!(back.summary.lengths.iter().all(|&l| (1..=50).contains(&l)));
+        let direct = evaluate_task(Policy::from(&s), &hopper(), &settings).unwrap();
+        assert_eq!(direct.returns, ev.summary.returns);
+        // A MAPLE run with a plain SAC checkpoint is refused.
+        t.insert("algo".into(), "maple".into());
+        std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
+        let e = evaluate_run(&dir, &settings).unwrap_err().to_string();
+        assert!(e.contains("agent.safetensors"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
