@@ -58,6 +58,7 @@
 use std::path::Path;
 
 use maple_core::Rng;
+use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Gru, GruCache,
@@ -86,7 +87,14 @@ pub enum ContextSacError {
     /// Reading or writing a checkpoint failed.
     #[error(transparent)]
     Checkpoint(#[from] maple_nn::NnError),
+    /// Reading or writing a training-state file ([`ContextSac::save_state`]) failed, or the file
+    /// is damaged, of another kind, or does not fit.
+    #[error("context SAC training state: {0}")]
+    State(#[from] TensorFileError),
 }
+
+/// The [`maple_core::tensor_file::KIND_KEY`] of [`ContextSac::save_state`] files.
+pub const STATE_KIND: &str = "context_sac_state";
 
 /// The context-aware SAC's hyper-parameters (defaults: the paper and the official code, §2.1).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1149,6 +1157,51 @@ impl ContextSac {
         })?;
         agent.log_alpha = la[0];
         agent.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
+        Ok(agent)
+    }
+
+    /// Writes everything an [`update`](ContextSac::update) reads or writes into one file at
+    /// `path` (atomically; [`maple_core::tensor_file`], kind [`STATE_KIND`]): the policy, value
+    /// and target arenas (`policy.*`, `value.*`, `target.*`), `log_alpha`, the four Adam
+    /// optimisers with their moments, step counts and hyper-parameters (`opt.extractor.*`,
+    /// `opt.actor.*`, `opt.value.*`, `opt.alpha.*`), the update count (`updates`) and the
+    /// config (`context_sac_config`, JSON). [`ContextSac::load_state`] then continues bitwise
+    /// as if never interrupted, given the same batches and generator stream. The caller's
+    /// generator is not part of the agent: save its state separately.
+    pub fn save_state(&self, path: &Path) -> Result<(), ContextSacError> {
+        let mut w = TensorFileWriter::new(STATE_KIND);
+        crate::state::put_arena(&mut w, "policy.", &self.policy);
+        crate::state::put_arena(&mut w, "value.", &self.value);
+        crate::state::put_arena(&mut w, "target.", &self.target);
+        w.tensor("log_alpha", &[1], std::slice::from_ref(&self.log_alpha));
+        crate::state::put_adam(&mut w, "opt.extractor.", &self.extractor_opt);
+        crate::state::put_adam(&mut w, "opt.actor.", &self.actor_opt);
+        crate::state::put_adam(&mut w, "opt.value.", &self.value_opt);
+        crate::state::put_adam(&mut w, "opt.alpha.", &self.alpha_opt);
+        crate::state::put_config(&mut w, "context_sac_config", &self.cfg).map_err(|e| {
+            ContextSacError::Config { field: "context_sac_config", reason: e.to_string() }
+        })?;
+        w.meta("updates", self.updates.to_string());
+        Ok(w.write(path)?)
+    }
+
+    /// Restores an agent written by [`ContextSac::save_state`]. A damaged or truncated file, a
+    /// file of another kind (a plain-SAC state, an inference checkpoint from
+    /// [`ContextSac::save`]) or one whose tensors do not fit its config is an error.
+    pub fn load_state(path: &Path) -> Result<Self, ContextSacError> {
+        let mut f = TensorFile::open(path)?;
+        f.expect_kind(STATE_KIND)?;
+        let cfg: ContextSacConfig = crate::state::get_config(&f, "context_sac_config")?;
+        let mut agent = ContextSac::new(cfg, &mut Rng::new(0))?;
+        crate::state::get_arena(&mut f, "policy.", &mut agent.policy)?;
+        crate::state::get_arena(&mut f, "value.", &mut agent.value)?;
+        crate::state::get_arena(&mut f, "target.", &mut agent.target)?;
+        f.read_into("log_alpha", &[1], std::slice::from_mut(&mut agent.log_alpha))?;
+        crate::state::get_adam(&mut f, "opt.extractor.", &mut agent.extractor_opt)?;
+        crate::state::get_adam(&mut f, "opt.actor.", &mut agent.actor_opt)?;
+        crate::state::get_adam(&mut f, "opt.value.", &mut agent.value_opt)?;
+        crate::state::get_adam(&mut f, "opt.alpha.", &mut agent.alpha_opt)?;
+        agent.updates = f.parse("updates")?;
         Ok(agent)
     }
 }

@@ -3,7 +3,7 @@
 //! | piece | what |
 //! |---|---|
 //! | [`ppo`] | PPO: [`ppo::gae`], the clipped surrogate, the clipped value loss, the entropy bonus, minibatch epochs over whole episodes ([`ppo::update`]) |
-//! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints |
+//! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints and training states |
 //! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
 //!
 //! Policies keep no hidden state of their own: the recurrent state is an explicit
@@ -32,6 +32,7 @@ mod error;
 mod policy;
 pub mod ppo;
 pub mod sac;
+mod state;
 
 pub use context_sac::{ContextSac, ContextSacConfig, ContextSacError, ContextSacMetrics};
 pub use error::AgentError;

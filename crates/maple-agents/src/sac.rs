@@ -37,6 +37,7 @@
 use std::path::Path;
 
 use maple_core::Rng;
+use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
     MlpCache, ParamArena, TanhGaussian, loss, parallel, polyak,
@@ -56,7 +57,14 @@ pub enum SacError {
     /// Reading or writing a checkpoint failed.
     #[error(transparent)]
     Checkpoint(#[from] maple_nn::NnError),
+    /// Reading or writing a training-state file ([`Sac::save_state`]) failed, or the file is
+    /// damaged, of another kind, or does not fit.
+    #[error("SAC training state: {0}")]
+    State(#[from] TensorFileError),
 }
+
+/// The [`maple_core::tensor_file::KIND_KEY`] of [`Sac::save_state`] files.
+pub const STATE_KIND: &str = "sac_state";
 
 /// SAC's hyper-parameters. Every field is validated by [`SacConfig::validate`] before any
 /// network is built.
@@ -673,6 +681,51 @@ impl Sac {
             sac.log_alpha = v[0];
         }
         sac.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
+        Ok(sac)
+    }
+
+    /// Writes everything an [`update`](Sac::update) reads or writes into one file at `path`
+    /// (atomically; [`maple_core::tensor_file`], kind [`STATE_KIND`]): the actor (`actor.*`),
+    /// both critics and their targets (`critic{1,2}.*`, `target{1,2}.*`), `log_alpha`, the four
+    /// Adam optimisers with moments, step counts and hyper-parameters (`opt.actor.*`,
+    /// `opt.critic{1,2}.*`, `opt.alpha.*`), the update count (`updates`) and the config
+    /// (`sac_config`, JSON). [`Sac::load_state`] then continues bitwise. The caller's generator
+    /// is not part of the agent: save its state separately.
+    pub fn save_state(&self, path: &Path) -> Result<(), SacError> {
+        let mut w = TensorFileWriter::new(STATE_KIND);
+        crate::state::put_arena(&mut w, "", &self.actor);
+        crate::state::put_adam(&mut w, "opt.actor.", &self.actor_opt);
+        for (j, c) in self.critics.iter().enumerate() {
+            crate::state::put_arena(&mut w, &format!("critic{}.", j + 1), &c.arena);
+            crate::state::put_arena(&mut w, &format!("target{}.", j + 1), &c.target);
+            crate::state::put_adam(&mut w, &format!("opt.critic{}.", j + 1), &c.opt);
+        }
+        w.tensor("log_alpha", &[1], std::slice::from_ref(&self.log_alpha));
+        crate::state::put_adam(&mut w, "opt.alpha.", &self.alpha_opt);
+        crate::state::put_config(&mut w, "sac_config", &self.cfg)
+            .map_err(|e| SacError::Config { field: "sac_config", reason: e.to_string() })?;
+        w.meta("updates", self.updates.to_string());
+        Ok(w.write(path)?)
+    }
+
+    /// Restores an agent written by [`Sac::save_state`]. A damaged or truncated file, a file of
+    /// another kind (a context-SAC state, an inference checkpoint from [`Sac::save`]) or one
+    /// whose tensors do not fit its config is an error.
+    pub fn load_state(path: &Path) -> Result<Self, SacError> {
+        let mut f = TensorFile::open(path)?;
+        f.expect_kind(STATE_KIND)?;
+        let cfg: SacConfig = crate::state::get_config(&f, "sac_config")?;
+        let mut sac = Sac::new(cfg, &mut Rng::new(0))?;
+        crate::state::get_arena(&mut f, "", &mut sac.actor)?;
+        crate::state::get_adam(&mut f, "opt.actor.", &mut sac.actor_opt)?;
+        for (j, c) in sac.critics.iter_mut().enumerate() {
+            crate::state::get_arena(&mut f, &format!("critic{}.", j + 1), &mut c.arena)?;
+            crate::state::get_arena(&mut f, &format!("target{}.", j + 1), &mut c.target)?;
+            crate::state::get_adam(&mut f, &format!("opt.critic{}.", j + 1), &mut c.opt)?;
+        }
+        f.read_into("log_alpha", &[1], std::slice::from_mut(&mut sac.log_alpha))?;
+        crate::state::get_adam(&mut f, "opt.alpha.", &mut sac.alpha_opt)?;
+        sac.updates = f.parse("updates")?;
         Ok(sac)
     }
 }

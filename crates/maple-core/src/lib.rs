@@ -1,5 +1,6 @@
 //! Shared foundations for every MAPLE crate: the project's explicit, seeded random-number
-//! generator ([`Rng`]) and crash-safe file writes ([`atomic_write`]).
+//! generator ([`Rng`]), crash-safe file writes ([`atomic_write`]) and training-state files
+//! ([`tensor_file`]: streaming, digest-checked safetensors used to resume training bitwise).
 //!
 //! Nothing here knows about networks, datasets or environments; every other crate may depend on
 //! it. The generator is written here rather than taken from a crate so that a seed keeps giving
@@ -17,6 +18,7 @@
 
 mod fsio;
 mod rng;
+pub mod tensor_file;
 
 pub use fsio::{FsError, atomic_write, atomic_write_with};
 pub use rng::Rng;

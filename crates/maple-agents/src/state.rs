@@ -1,0 +1,94 @@
+//! Pieces of the agents' training-state files ([`maple_core::tensor_file`]): parameter arenas,
+//! Adam optimisers and configurations, written and read under a name prefix.
+
+use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
+use maple_nn::{Adam, AdamConfig, AdamState, ParamArena};
+
+/// Every tensor of `arena` as `{prefix}{name}`, borrowed.
+pub(crate) fn put_arena<'a>(w: &mut TensorFileWriter<'a>, prefix: &str, arena: &'a ParamArena) {
+    for e in arena.entries() {
+        w.tensor(format!("{prefix}{}", e.name), &e.shape, arena.view(e.slot));
+    }
+}
+
+/// Reads every tensor of `arena` from `{prefix}{name}`; all must be present with the arena's
+/// shapes (checked before anything is overwritten).
+pub(crate) fn get_arena(
+    f: &mut TensorFile,
+    prefix: &str,
+    arena: &mut ParamArena,
+) -> Result<(), TensorFileError> {
+    let entries = arena.entries().to_vec();
+    for e in &entries {
+        f.check(&format!("{prefix}{}", e.name), &e.shape)?;
+    }
+    for e in &entries {
+        f.read_into(&format!("{prefix}{}", e.name), &e.shape, arena.view_mut(e.slot))?;
+    }
+    Ok(())
+}
+
+/// An optimiser's whole state: `{prefix}m`, `{prefix}v` (`[n]`), `{prefix}hyper` (`[5]`: lr,
+/// β₁, β₂, ε, weight decay, exactly), metadata `{prefix}decoupled` and `{prefix}t`.
+pub(crate) fn put_adam<'a>(w: &mut TensorFileWriter<'a>, prefix: &str, opt: &'a Adam) {
+    let c = opt.cfg;
+    w.tensor(format!("{prefix}m"), &[opt.m.len()], &opt.m)
+        .tensor(format!("{prefix}v"), &[opt.v.len()], &opt.v)
+        .tensor_owned(
+            format!("{prefix}hyper"),
+            &[5],
+            vec![c.lr, c.beta1, c.beta2, c.eps, c.weight_decay],
+        )
+        .meta(format!("{prefix}decoupled"), c.decoupled.to_string())
+        .meta(format!("{prefix}t"), opt.t.to_string());
+}
+
+/// Restores what [`put_adam`] wrote into `opt` (whose length must match).
+pub(crate) fn get_adam(
+    f: &mut TensorFile,
+    prefix: &str,
+    opt: &mut Adam,
+) -> Result<(), TensorFileError> {
+    let n = opt.len();
+    let (mut m, mut v, mut h) = (vec![0.0; n], vec![0.0; n], [0.0f32; 5]);
+    f.read_into(&format!("{prefix}m"), &[n], &mut m)?;
+    f.read_into(&format!("{prefix}v"), &[n], &mut v)?;
+    f.read_into(&format!("{prefix}hyper"), &[5], &mut h)?;
+    let cfg = AdamConfig {
+        lr: h[0],
+        beta1: h[1],
+        beta2: h[2],
+        eps: h[3],
+        weight_decay: h[4],
+        decoupled: f.parse(&format!("{prefix}decoupled"))?,
+    };
+    let t = f.parse(&format!("{prefix}t"))?;
+    opt.set_state(AdamState { cfg, m, v, t }).map_err(|e| f.error(format!("{prefix}: {e}")))
+}
+
+/// A configuration as JSON metadata under `key`.
+pub(crate) fn put_config<T: serde::Serialize>(
+    w: &mut TensorFileWriter<'_>,
+    key: &str,
+    cfg: &T,
+) -> Result<(), serde_json::Error> {
+    w.meta(key, serde_json::to_string(cfg)?);
+    Ok(())
+}
+
+/// Parses the JSON configuration under `key` and checks it re-serialises to the same text, so
+/// every float came back bit for bit (a resumed run must use exactly the saved values).
+pub(crate) fn get_config<T: serde::Serialize + serde::de::DeserializeOwned>(
+    f: &TensorFile,
+    key: &str,
+) -> Result<T, TensorFileError> {
+    let json = f.meta(key)?;
+    let cfg: T = serde_json::from_str(json).map_err(|e| f.error(format!("metadata {key}: {e}")))?;
+    let again = serde_json::to_string(&cfg).map_err(|e| f.error(format!("{key}: {e}")))?;
+    if again != json {
+        return Err(f.error(format!(
+            "metadata {key} does not read back exactly (stored {json}, read {again})"
+        )));
+    }
+    Ok(cfg)
+}
