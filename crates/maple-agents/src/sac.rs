@@ -38,6 +38,7 @@ use std::path::Path;
 
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
+use maple_data::PoolError;
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
     MlpCache, ParamArena, TanhGaussian, loss, parallel, polyak,
@@ -65,6 +66,8 @@ pub enum SacError {
 
 /// The [`maple_core::tensor_file::KIND_KEY`] of [`Sac::save_state`] files.
 pub const STATE_KIND: &str = "sac_state";
+/// The [`maple_core::tensor_file::KIND_KEY`] of [`ReplayBuffer::save`] files.
+pub const REPLAY_BUFFER_KIND: &str = "replay_buffer";
 
 /// SAC's hyper-parameters. Every field is validated by [`SacConfig::validate`] before any
 /// network is built.
@@ -233,6 +236,73 @@ impl ReplayBuffer {
     /// Whether nothing is stored.
     pub fn is_empty(&self) -> bool {
         self.len == 0
+    }
+
+    /// Most transitions stored.
+    pub fn capacity(&self) -> usize {
+        self.cap
+    }
+
+    /// Writes the buffer to `path` atomically ([`maple_core::tensor_file`], kind
+    /// [`REPLAY_BUFFER_KIND`]): the stored transitions (`obs [len, S]`, `act [len, A]`,
+    /// `rew [len]`, `next_obs [len, S]`, `done [len]`) and, as metadata, the capacity, widths,
+    /// length and FIFO cursor. While the buffer fills the cursor equals `len` and later slots
+    /// are unwritten, so only the first `len` rows are stored.
+    pub fn save(&self, path: &Path) -> Result<(), PoolError> {
+        let (n, s, a) = (self.len, self.s, self.a);
+        let mut w = TensorFileWriter::new(REPLAY_BUFFER_KIND);
+        w.tensor("obs", &[n, s], &self.obs[..n * s])
+            .tensor("act", &[n, a], &self.act[..n * a])
+            .tensor("rew", &[n], &self.rew[..n])
+            .tensor("next_obs", &[n, s], &self.next_obs[..n * s])
+            .tensor("done", &[n], &self.done[..n]);
+        for (key, v) in [
+            ("capacity", self.cap),
+            ("obs_dim", s),
+            ("act_dim", a),
+            ("len", n),
+            ("head", self.head),
+        ] {
+            w.meta(key, v.to_string());
+        }
+        Ok(w.write(path)?)
+    }
+
+    /// Restores a buffer written by [`ReplayBuffer::save`]; pushing and sampling then behave
+    /// exactly like the original. A damaged file, another kind of file, or shapes and cursors
+    /// that do not fit are errors naming the file.
+    pub fn load(path: &Path) -> Result<Self, PoolError> {
+        let mut f = TensorFile::open(path)?;
+        f.expect_kind(REPLAY_BUFFER_KIND)?;
+        let cap: usize = f.parse("capacity")?;
+        let (s, a): (usize, usize) = (f.parse("obs_dim")?, f.parse("act_dim")?);
+        let (n, head): (usize, usize) = (f.parse("len")?, f.parse("head")?);
+        if cap == 0 || s == 0 || a == 0 || n > cap || head >= cap || (n < cap && head != n) {
+            return Err(f
+                .error(format!(
+                    "inconsistent replay buffer: capacity {cap}, obs_dim {s}, act_dim {a}, \
+                     len {n}, cursor {head}"
+                ))
+                .into());
+        }
+        for (name, shape) in [
+            ("obs", vec![n, s]),
+            ("act", vec![n, a]),
+            ("rew", vec![n]),
+            ("next_obs", vec![n, s]),
+            ("done", vec![n]),
+        ] {
+            f.check(name, &shape)?;
+        }
+        let mut buf = ReplayBuffer::new(cap, s, a);
+        f.read_into("obs", &[n, s], &mut buf.obs[..n * s])?;
+        f.read_into("act", &[n, a], &mut buf.act[..n * a])?;
+        f.read_into("rew", &[n], &mut buf.rew[..n])?;
+        f.read_into("next_obs", &[n, s], &mut buf.next_obs[..n * s])?;
+        f.read_into("done", &[n], &mut buf.done[..n])?;
+        buf.len = n;
+        buf.head = head;
+        Ok(buf)
     }
 
     /// Adds one transition, overwriting the oldest when full. `terminated` = the MDP ended

@@ -1,13 +1,13 @@
 //! Training states: `n` updates, `save_state`, `load_state`, `m` updates must equal `n + m`
 //! updates straight, bitwise (parameters, optimiser state and returned metrics), for both agents;
-//! damaged files and files of the other kind are clear errors.
+//! damaged files and files of the other kind are clear errors. The replay buffer round-trips.
 
 use std::path::{Path, PathBuf};
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig, ContextSacError};
 use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig, SacError};
 use maple_core::Rng;
-use maple_data::{PoolDims, SequenceBatch};
+use maple_data::{PoolDims, PoolError, SequenceBatch};
 
 /// A folder of its own per test.
 fn tmp(test: &str) -> PathBuf {
@@ -272,5 +272,51 @@ fn damaged_and_foreign_state_files_are_clear_errors() {
         }
     }
     expect_sac_err(&dir.join("missing.safetensors"), "cannot open");
+    std::fs::remove_dir_all(&dir).ok();
+}
+// ------------------------------------------------------------------ replay buffer
+
+#[test]
+fn replay_buffer_round_trip_then_continue_equals_never_saved() {
+    let dir = tmp("replay");
+    // Not full yet (len < capacity) and wrapped around (the cursor mid-ring).
+    for pushes in [13, 57] {
+        let mut rng = Rng::new(21);
+        let mut original = filled_buffer(20, pushes, &mut rng);
+        let path = dir.join(format!("replay-{pushes}.safetensors"));
+        original.save(&path).unwrap();
+        let mut loaded = ReplayBuffer::load(&path).unwrap();
+        assert_eq!((loaded.len(), loaded.capacity()), (original.len(), 20));
+        let mut rng2 = rng.clone();
+        // Push and sample on both: identical batches.
+        for _ in 0..15 {
+            push_random(&mut original, &mut rng);
+            push_random(&mut loaded, &mut rng2);
+            let (mut ba, mut bb) = (Batch::new(6, 3, 2), Batch::new(6, 3, 2));
+            original.sample(6, &mut rng, &mut ba);
+            loaded.sample(6, &mut rng2, &mut bb);
+            for (x, y) in [(&ba.obs, &bb.obs), (&ba.act, &bb.act), (&ba.rew, &bb.rew)] {
+                assert_eq!(bits(x), bits(y));
+            }
+            assert_eq!((bits(&ba.next_obs), bits(&ba.done)), (bits(&bb.next_obs), bits(&bb.done)));
+        }
+        // Saving both again gives the same bytes (contents, cursor, length).
+        let (pa, pb) = (dir.join("a"), dir.join("b"));
+        original.save(&pa).unwrap();
+        loaded.save(&pb).unwrap();
+        assert_eq!(std::fs::read(&pa).unwrap(), std::fs::read(&pb).unwrap());
+    }
+    // Another kind of file, damage.
+    let sac_path = dir.join("sac.safetensors");
+    Sac::new(tiny_sac(), &mut Rng::new(0)).unwrap().save_state(&sac_path).unwrap();
+    let e = ReplayBuffer::load(&sac_path).unwrap_err();
+    assert!(
+        matches!(e, PoolError::File(_)) && e.to_string().contains("expected \"replay_buffer\""),
+        "{e}"
+    );
+    let good = dir.join("replay-13.safetensors");
+    let bytes = std::fs::read(&good).unwrap();
+    std::fs::write(dir.join("cut"), &bytes[..bytes.len() - 8]).unwrap();
+    assert!(ReplayBuffer::load(&dir.join("cut")).unwrap_err().to_string().contains("truncated"));
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -17,11 +17,19 @@
 //!
 //! Validity masks are prefixes (`1…1 0…0`): a window ends at a trajectory end or a rollout
 //! termination. Every random draw takes an explicit [`Rng`].
+//!
+//! For resuming training, [`SequencePool::save`] / [`SequencePool::load`] store a whole pool and
+//! [`EnvPool::save_hidden`] / [`EnvPool::load_hidden`] the env pool's hidden states (the real
+//! windows are rebuilt from the dataset), in digest-checked [`maple_core::tensor_file`] files.
 
 use maple_core::Rng;
+use maple_core::tensor_file::TensorFileError;
 use serde::{Deserialize, Serialize};
 
 use crate::segment::Trajectories;
+
+mod state;
+pub use state::{ENV_POOL_HIDDEN_KIND, SEQUENCE_POOL_KIND};
 
 /// What can go wrong building, filling or sampling a pool.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -57,6 +65,10 @@ pub enum PoolError {
         /// Rows asked for.
         requested: usize,
     },
+    /// Saving or loading a pool failed: I/O, a damaged file, a file of another kind, or one
+    /// whose shapes do not fit.
+    #[error("pool state file {0}")]
+    File(#[from] TensorFileError),
 }
 
 /// Dimensions shared by pools and batches.
@@ -577,14 +589,21 @@ impl EnvPool {
                 }
             }
         }
-        let field = match which {
-            Extractor::Policy => &mut self.pool.store.policy_hidden,
-            Extractor::Value => &mut self.pool.store.value_hidden,
+        self.sync_chunk_hidden(which);
+        Ok(())
+    }
+
+    /// Copies each chunk's start state (the per-step state at its first step) into the pool's
+    /// per-row hidden field of `which` extractor.
+    fn sync_chunk_hidden(&mut self, which: Extractor) {
+        let d = self.dims().hidden;
+        let (field, store) = match which {
+            Extractor::Policy => (&mut self.pool.store.policy_hidden, &self.policy_hidden),
+            Extractor::Value => (&mut self.pool.store.value_hidden, &self.value_hidden),
         };
         for (r, &c) in self.chunk_start.iter().enumerate() {
             field[r * d..(r + 1) * d].copy_from_slice(&store[c * d..(c + 1) * d]);
         }
-        Ok(())
     }
 
     /// Fills `out` with `out.n` rollout starts drawn uniformly over all real steps (equivalent
@@ -647,7 +666,7 @@ mod tests {
 
     /// Trajectories of lengths 5, 2, 3 (S = 2, A = 1); step i has obs (i, 10 i), action i/10,
     /// reward i; the first trajectory ends terminal, the others by discontinuity.
-    fn toy(lengths: &[usize]) -> Trajectories {
+    pub(super) fn toy(lengths: &[usize]) -> Trajectories {
         let m: usize = lengths.iter().sum();
         let mut t = Transitions {
             obs_dim: 2,
@@ -680,7 +699,7 @@ mod tests {
         segment(t, SegmentOptions::reference())
     }
 
-    fn dims() -> PoolDims {
+    pub(super) fn dims() -> PoolDims {
         PoolDims { obs_dim: 2, act_dim: 1, horizon: 3, hidden: 4 }
     }
 
@@ -712,7 +731,7 @@ mod tests {
         assert_eq!(st.valid_count(), 10);
     }
 
-    fn rows_with_tag(n: usize, tag0: f32) -> SequenceBatch {
+    pub(super) fn rows_with_tag(n: usize, tag0: f32) -> SequenceBatch {
         let mut b = SequenceBatch::new(dims(), n);
         for r in 0..n {
             let tag = tag0 + r as f32;
@@ -785,7 +804,7 @@ mod tests {
         }
     }
 
-    fn toy_encoder(x: &[f32], lengths: &[usize], b: usize, t: usize, out: &mut [f32]) {
+    pub(super) fn toy_encoder(x: &[f32], lengths: &[usize], b: usize, t: usize, out: &mut [f32]) {
         for r in 0..b {
             let mut h = [0.0f32; 4];
             for k in 0..lengths[r] {
