@@ -14,6 +14,12 @@ Workloads (default set):
 Extra workloads (only with --only NAME):
   ensemble20_infer 20-member Hopper-sized ensemble forward on 50,000 rows
   ensemble20_epoch 20-member Hopper-sized ensemble, one epoch over 200,000 rows
+  maple_rollout    one MAPLE epoch's model rollouts: 50,000 starts x H=10, policy
+                   GRU step + embedding + actor, then all 20 members every step
+  maple_updates    context-SAC updates (GRU extractors over 256 windows x 10),
+                   N timed, extrapolated to the epoch's 1,000
+  maple_refresh    both extractors' hidden states over the whole env pool
+  maple_epoch      the three above in one process
 
 Timing: W warm-up steps, then K steps each timed with time.perf_counter; the
 median (and min) milliseconds per step are reported.
@@ -46,10 +52,15 @@ DEFAULT_STEPS = {
     "ensemble_infer": (20, 3),
     "ensemble20_infer": (10, 2),
     "ensemble20_epoch": (100, 10),
+    "maple_rollout": (1, 0),
+    "maple_updates": (1, 0),
+    "maple_refresh": (1, 0),
+    "maple_epoch": (1, 0),
 }
 MAIN_WORKLOADS = ["sac_update", "gru_bptt", "ensemble_train", "ensemble_infer"]
 EXTRA_WORKLOADS = ["ensemble20_infer", "ensemble20_epoch"]
-ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS
+MAPLE_WORKLOADS = ["maple_rollout", "maple_updates", "maple_refresh", "maple_epoch"]
+ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS + MAPLE_WORKLOADS
 
 
 def make_adam(params, lr, impl):
@@ -384,6 +395,385 @@ class EnsembleEpochWorkload:
 
 
 # ---------------------------------------------------------------------------
+# MAPLE epoch: rollouts, context-SAC updates, hidden refresh
+# ---------------------------------------------------------------------------
+# Hopper dims and the paper's defaults (maple_train::maple::MapleConfig::paper()):
+# GRU 128 extractors over (s_t, a_{t-1}), tanh embedding 128 -> 16, skip connection,
+# actor and twin critics [256, 256] ReLU, 20-member 4x200 swish ensemble (14 elites),
+# 50,000 rollouts x H = 10, penalty max_k ||sigma_k|| over all members clipped to 40,
+# lambda 0.25, batch 256 windows (5 % real), 1,000 updates per epoch.
+M_S, M_A, M_H, M_HID, M_EMB = 11, 3, 10, 128, 16
+M_MEMBERS, M_ELITES = 20, 14
+M_LAMBDA, M_CLIP, M_GAMMA, M_TAU = 0.25, 40.0, 0.99, 0.005
+M_POOL_ROWS, M_BATCH, M_REAL = 250_000, 256, 0.05
+M_TARGET_ENTROPY = -3.0
+
+
+def _peak_rss_mb():
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def hopper_like(n, seed=0):
+    """n Hopper-shaped transitions in trajectories of 100-1000 steps (consecutive within a
+    trajectory): obs [n,11], act [n,3], rew [n], next_obs [n,11], last_act [n,3], starts."""
+    g = torch.Generator().manual_seed(seed)
+    lens = []
+    while sum(lens) < n:
+        lens.append(int(torch.randint(100, 1001, (1,), generator=g)))
+    lens[-1] -= sum(lens) - n
+    obs = torch.empty(n, M_S)
+    nxt = torch.empty(n, M_S)
+    scale = torch.tensor([0.002, 0.002] + [0.05] * (M_S - 2))
+    i = 0
+    for L in lens:
+        s0 = torch.cat([1.25 + 0.05 * torch.randn(1, generator=g),
+                        0.05 * torch.randn(1, generator=g),
+                        0.5 * torch.randn(M_S - 2, generator=g)])
+        walk = s0 + torch.cumsum(torch.randn(L, M_S, generator=g) * scale, 0)
+        obs[i] = s0
+        obs[i + 1:i + L] = walk[:-1]
+        nxt[i:i + L] = walk
+        i += L
+    act = torch.rand(n, M_A, generator=g) * 2 - 1
+    rew = 3.0 + 0.5 * torch.randn(n, generator=g)
+    starts = torch.tensor([0] + list(torch.cumsum(torch.tensor(lens), 0)[:-1]))
+    last = torch.zeros(n, M_A)
+    first = torch.zeros(n, dtype=torch.bool)
+    first[starts] = True
+    last[1:] = act[:-1]
+    last[first] = 0.0
+    return dict(obs=obs, act=act, rew=rew, next_obs=nxt, last=last,
+                lens=lens, starts=starts.tolist())
+
+
+def _mlp(sizes):
+    layers = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i + 2 < len(sizes):
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def _hopper_terminal(s):
+    """Official MAPLE hopper termination on the unclipped next state [N, 11]."""
+    ok = torch.isfinite(s).all(-1) & (s < 100).all(-1) & (s[:, 0] > 0.7) & (s[:, 1].abs() < 0.2)
+    return ~ok
+
+
+class ContextSacTorch:
+    """MAPLE's context-aware SAC in PyTorch, the same update as
+    maple_agents::context_sac::ContextSac::update (critic -> alpha -> actor, polixir order)."""
+
+    def __init__(self, q_bounds, seed=0):
+        torch.manual_seed(seed)
+        S, A = M_S, M_A
+        self.p_gru = nn.GRU(S + A, M_HID, batch_first=True)
+        self.p_emb = nn.Linear(M_HID, M_EMB)
+        self.actor = _mlp([M_EMB + S, 256, 256, 2 * A])
+        self.v_gru = nn.GRU(S + A, M_HID, batch_first=True)
+        self.v_emb = nn.Linear(M_HID, M_EMB)
+        self.q = [_mlp([M_EMB + S + A, 256, 256, 1]) for _ in range(2)]
+        self.q_t = [_mlp([M_EMB + S + A, 256, 256, 1]) for _ in range(2)]
+        for qt, q in zip(self.q_t, self.q):
+            qt.load_state_dict(q.state_dict())
+            for p in qt.parameters():
+                p.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.zeros(()))
+        self.policy_params = (list(self.p_gru.parameters()) + list(self.p_emb.parameters())
+                              + list(self.actor.parameters()))
+        self.critic_params = list(self.q[0].parameters()) + list(self.q[1].parameters())
+        self.value_params = (list(self.v_gru.parameters()) + list(self.v_emb.parameters())
+                             + self.critic_params)
+        self.target_params = list(self.q_t[0].parameters()) + list(self.q_t[1].parameters())
+        self.policy_opt = make_adam(self.policy_params, 3e-4, "default")
+        self.value_opt = make_adam(self.value_params, 3e-4, "default")
+        self.alpha_opt = make_adam([self.log_alpha], 3e-4, "default")
+        self.q_lo, self.q_hi = q_bounds
+
+    def head(self, z, s, eps):
+        out = self.actor(torch.cat([z, s], -1))
+        mean, log_std = out.chunk(2, -1)
+        mean = mean.clamp(-9.0, 9.0)
+        log_std = log_std.clamp(-5.0, 2.0)
+        u = mean + log_std.exp() * eps
+        a = torch.tanh(u)
+        logp_u = -0.5 * eps.pow(2) - log_std - HALF_LOG_2PI
+        corr = 2.0 * (LOG2 - u - F.softplus(-2.0 * u))
+        return a, (logp_u - corr).sum(-1)
+
+    def act(self, obs, last, h, eps):
+        """One rollout step for [N] rows: new hidden, sampled action."""
+        _, hn = self.p_gru(torch.cat([obs, last], -1)[:, None], h[None])
+        hn = hn[0]
+        z = torch.tanh(self.p_emb(hn))
+        a, _ = self.head(z, obs, eps)
+        return a, hn
+
+    def _extract(self, gru, emb, x, h0, x_extra, last_idx, use_shift):
+        B = x.shape[0]
+        ar = torch.arange(B)
+        y, _ = gru(x, h0[None].contiguous())                 # [B, T, Hd]
+        h_last = y[ar, last_idx]                               # state after the last valid step
+        _, h_ex = gru(x_extra, h_last[None].contiguous())      # the extra step (s_{t+1}, a_t)
+        h_ex = h_ex[0]
+        y_shift = torch.cat([y[:, 1:], h_ex[:, None]], 1)
+        hn = torch.where(use_shift, y_shift, h_ex[:, None].expand_as(y))
+        return torch.tanh(emb(y)), torch.tanh(emb(hn))
+
+    def update(self, b):
+        obs, act, last, rew = b["obs"], b["act"], b["last"], b["rew"]
+        term, nxt, valid = b["term"], b["next_obs"], b["valid"]
+        B, T = valid.shape
+        m = (valid > 0).to(DTYPE)
+        nv = m.sum()
+        lens = m.sum(1).long()
+        last_idx = (lens - 1).clamp(min=0)
+        ar = torch.arange(B)
+        x = torch.cat([obs, last], -1)
+        x_extra = torch.cat([nxt[ar, last_idx], act[ar, last_idx]], -1)[:, None]
+        use_shift = (torch.arange(T)[None] + 1 < lens[:, None])[..., None]
+        zp, zpn = self._extract(self.p_gru, self.p_emb, x, b["hp"], x_extra, last_idx, use_shift)
+        zv, zvn = self._extract(self.v_gru, self.v_emb, x, b["hv"], x_extra, last_idx, use_shift)
+        alpha = self.log_alpha.detach().exp()
+        # target
+        with torch.no_grad():
+            a2, logp2 = self.head(zpn.detach(), nxt, torch.randn(B, T, M_A))
+            ca2 = torch.cat([zvn.detach(), nxt, a2], -1)
+            v = torch.min(self.q_t[0](ca2), self.q_t[1](ca2))[..., 0] - alpha * logp2
+            y = (rew + M_GAMMA * (1.0 - term) * v).clamp(self.q_lo, self.q_hi) * m
+        # critics + value extractor
+        ca = torch.cat([zv, obs, act], -1)
+        l1 = ((self.q[0](ca)[..., 0] - y).pow(2) * m).sum() / nv
+        l2 = ((self.q[1](ca)[..., 0] - y).pow(2) * m).sum() / nv
+        self.value_opt.zero_grad(set_to_none=True)
+        (0.5 * (l1 + l2)).backward()
+        self.value_opt.step()
+        # alpha
+        a_pi, logp = self.head(zp, obs, torch.randn(B, T, M_A))
+        mean_logp = (logp.detach() * m).sum() / nv
+        alpha_loss = -self.log_alpha * (mean_logp + M_TARGET_ENTROPY)
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+        alpha = self.log_alpha.detach().exp()
+        # actor + policy extractor (critics frozen)
+        for p in self.critic_params:
+            p.requires_grad_(False)
+        cp = torch.cat([zv.detach(), obs, a_pi], -1)
+        qpi = torch.min(self.q[0](cp), self.q[1](cp))[..., 0]
+        actor_loss = ((alpha * logp - qpi) * m).sum() / nv
+        self.policy_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.policy_opt.step()
+        for p in self.critic_params:
+            p.requires_grad_(True)
+        with torch.no_grad():
+            torch._foreach_mul_(self.target_params, 1.0 - M_TAU)
+            torch._foreach_add_(self.target_params, self.critic_params, alpha=M_TAU)
+        return l1.item()
+
+
+class MapleEpochWorkload:
+    """The data, ensemble, agent and pools of one MAPLE epoch (see maple_epoch.rs)."""
+
+    def __init__(self, args, seed=0):
+        torch.manual_seed(seed)
+        d = hopper_like(args.transitions, seed)
+        self.d = d
+        n = d["obs"].shape[0]
+        self.n = n
+        inp = torch.cat([d["obs"], d["act"]], -1)
+        self.in_mu, self.in_sd = inp.mean(0), inp.std(0).clamp(min=1e-12)
+        self.ens = Ensemble(M_MEMBERS, M_S + M_A, 1 + M_S)
+        for p in self.ens.parameters():
+            p.requires_grad_(False)
+        allobs = torch.cat([d["obs"], d["next_obs"]])
+        lo, hi = allobs.min(0).values, allobs.max(0).values
+        w = hi - lo
+        self.s_lo = (lo - 0.05 * w).clamp(max=-100.0)
+        self.s_hi = (hi + 0.05 * w).clamp(min=100.0)
+        self.r_lo = float(d["rew"].min()) - M_CLIP * M_LAMBDA
+        self.r_hi = float(d["rew"].max())
+        self.agent = ContextSacTorch((self.r_lo / (1 - M_GAMMA), self.r_hi / (1 - M_GAMMA)), seed)
+        self.hp = torch.zeros(n, M_HID)
+        self.hv = torch.zeros(n, M_HID)
+        # env pool: chunks of H steps of every trajectory, padded
+        chunk_of, col_of = [], []
+        rows = 0
+        for st, L in zip(d["starts"], d["lens"]):
+            k = torch.arange(L)
+            chunk_of.append(rows + k // M_H)
+            col_of.append(k % M_H)
+            rows += (L + M_H - 1) // M_H
+        chunk_of, col_of = torch.cat(chunk_of), torch.cat(col_of)
+        self.chunk_step0 = torch.zeros(rows, dtype=torch.long)
+        self.chunk_step0[chunk_of[col_of == 0]] = torch.nonzero(col_of == 0)[:, 0]
+        self.env = self._empty_pool(rows)
+        e = self.env
+        e["obs"][chunk_of, col_of] = d["obs"]
+        e["act"][chunk_of, col_of] = d["act"]
+        e["last"][chunk_of, col_of] = d["last"]
+        e["next_obs"][chunk_of, col_of] = d["next_obs"]
+        e["rew"][chunk_of, col_of] = d["rew"]
+        e["valid"][chunk_of, col_of] = 1.0
+        self.env_rows = rows
+        self.pool = self._empty_pool(M_POOL_ROWS)
+        self.pool_len, self.pool_head = 0, 0
+        self.g = torch.Generator().manual_seed(seed + 3)
+
+    @staticmethod
+    def _empty_pool(rows):
+        z = lambda *shape: torch.zeros(*shape)
+        return dict(obs=z(rows, M_H, M_S), act=z(rows, M_H, M_A), last=z(rows, M_H, M_A),
+                    next_obs=z(rows, M_H, M_S), rew=z(rows, M_H), term=z(rows, M_H),
+                    valid=z(rows, M_H), hp=z(rows, M_HID), hv=z(rows, M_HID))
+
+    def refresh(self):
+        """Both extractors from zero over every whole trajectory, padded batches of 400."""
+        d = self.d
+        x_all = torch.cat([d["obs"], d["last"]], -1)
+        with torch.inference_mode():
+            for gru, store in ((self.agent.p_gru, self.hp), (self.agent.v_gru, self.hv)):
+                for g0 in range(0, len(d["lens"]), 400):
+                    starts = d["starts"][g0:g0 + 400]
+                    lens = d["lens"][g0:g0 + 400]
+                    tmax = max(lens)
+                    x = torch.zeros(len(lens), tmax, M_S + M_A)
+                    for r, (st, L) in enumerate(zip(starts, lens)):
+                        x[r, :L] = x_all[st:st + L]
+                    y, _ = gru(x)
+                    for r, (st, L) in enumerate(zip(starts, lens)):
+                        store[st] = 0.0
+                        store[st + 1:st + L] = y[r, :L - 1]
+            self.env["hp"][:] = self.hp[self.chunk_step0]
+            self.env["hv"][:] = self.hv[self.chunk_step0]
+
+    def ens_forward(self, obs, a):
+        x = (torch.cat([obs, a], -1) - self.in_mu) / self.in_sd
+        mu, lv = self.ens(x.unsqueeze(0).expand(M_MEMBERS, *x.shape), inplace_act=True)
+        mu[..., 1:] += obs
+        return mu, lv
+
+    def rollout(self, n):
+        """n starts uniform over real steps, H steps; returns the windows (dict) and the
+        valid fraction."""
+        g = self.g
+        with torch.inference_mode():
+            idx = torch.randint(0, self.n, (n,), generator=g)
+            obs, last = self.d["obs"][idx].clone(), self.d["last"][idx].clone()
+            h = self.hp[idx].clone()
+            w = self._empty_pool(n)
+            w["hp"][:] = h
+            w["hv"][:] = self.hv[idx]
+            alive = torch.ones(n, dtype=torch.bool)
+            ar = torch.arange(n)
+            members = None
+            for i in range(M_H):
+                a, h = self.agent.act(obs, last, h, torch.randn(n, M_A, generator=g))
+                if i == 0:
+                    members = torch.randint(0, M_ELITES, (n,), generator=g)
+                mu, lv = self.ens_forward(obs, a)
+                sel_mu, sel_lv = mu[members, ar], lv[members, ar]
+                sample = sel_mu + (0.5 * sel_lv).exp() * torch.randn(n, 1 + M_S, generator=g)
+                pen = lv.exp().sum(-1).sqrt().max(0).values.clamp(0.0, M_CLIP)
+                pen = torch.nan_to_num(pen, nan=M_CLIP)
+                r, s2 = sample[:, 0], sample[:, 1:]
+                done = _hopper_terminal(s2)
+                rt = (r - M_LAMBDA * pen).clamp(self.r_lo, self.r_hi)
+                s2 = torch.nan_to_num(s2, nan=0.0).clamp(self.s_lo, self.s_hi)
+                w["obs"][:, i] = obs
+                w["act"][:, i] = a
+                w["last"][:, i] = last
+                w["next_obs"][:, i] = s2
+                w["rew"][:, i] = rt
+                w["term"][:, i] = (alive & done).to(DTYPE)
+                w["valid"][:, i] = alive.to(DTYPE)
+                alive = alive & ~done
+                obs, last = s2, a
+        return w, float(w["valid"].mean())
+
+    def push(self, w):
+        n = w["obs"].shape[0]
+        idx = (torch.arange(n) + self.pool_head) % M_POOL_ROWS
+        for k, v in w.items():
+            self.pool[k][idx] = v
+        self.pool_head = (self.pool_head + n) % M_POOL_ROWS
+        self.pool_len = min(M_POOL_ROWS, self.pool_len + n)
+
+    def sample_mixed(self):
+        g = self.g
+        n_real = int(M_BATCH * M_REAL)
+        ie = torch.randint(0, self.env_rows, (n_real,), generator=g)
+        im = torch.randint(0, self.pool_len, (M_BATCH - n_real,), generator=g)
+        return {k: torch.cat([self.env[k][ie], self.pool[k][im]]) for k in self.env}
+
+    def step_parts(self, n):
+        """One policy step and one ensemble forward on n rows, alone (seconds)."""
+        g = self.g
+        idx = torch.randint(0, self.n, (n,), generator=g)
+        obs, last, h = self.d["obs"][idx], self.d["last"][idx], self.hp[idx]
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            a, _ = self.agent.act(obs, last, h, torch.randn(n, M_A, generator=g))
+            t1 = time.perf_counter()
+            self.ens_forward(obs, a)
+            t2 = time.perf_counter()
+        return t1 - t0, t2 - t1
+
+
+def run_maple(name, args):
+    """Runs one MAPLE-epoch phase (or all for maple_epoch); returns {phase: {...}} and the
+    foreign load per phase."""
+    wl = MapleEpochWorkload(args, args.seed)
+    phases = ["maple_refresh", "maple_rollout", "maple_updates"] if name == "maple_epoch" else [name]
+    if phases[0] != "maple_refresh":
+        wl.refresh()  # the loop refreshes before epoch 0
+    out, foreign = {}, {}
+    for ph in phases:
+        with ForeignLoad() as fl:
+            if ph == "maple_refresh":
+                t0 = time.perf_counter()
+                wl.refresh()
+                r = {"refresh_s": time.perf_counter() - t0}
+            elif ph == "maple_rollout":
+                t0 = time.perf_counter()
+                w, frac = wl.rollout(args.rollout_rows)
+                t1 = time.perf_counter()
+                wl.push(w)
+                t2 = time.perf_counter()
+                pol, ens = wl.step_parts(args.rollout_rows)
+                r = {"rollout_s": t1 - t0, "starts_push_s": t2 - t1, "policy_step_s": pol,
+                     "ensemble_step_s": ens, "valid_frac": frac}
+                del w
+            else:
+                if wl.pool_len == 0:
+                    w, _ = wl.rollout(min(2000, args.rollout_rows))
+                    wl.push(w)
+                times, samp, q = [], 0.0, 0.0
+                for k in range(args.epoch_warmup + args.epoch_updates):
+                    t0 = time.perf_counter()
+                    b = wl.sample_mixed()
+                    t1 = time.perf_counter()
+                    loss = wl.agent.update(b)
+                    if k >= args.epoch_warmup:
+                        times.append((time.perf_counter() - t0) * 1e3)
+                        samp += (t1 - t0) * 1e3
+                        q += loss
+                mean = sum(times) / len(times)
+                r = {"update_mean_ms": mean, "update_median_ms": statistics.median(times),
+                     "sample_mean_ms": samp / len(times), "timed_updates": len(times),
+                     "updates_s": mean * 1000 / 1e3, "qf1_loss_mean": q / len(times)}
+        r["peak_rss_mb"] = _peak_rss_mb()
+        out[ph] = {k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
+        foreign[ph] = None if fl.cores is None else round(fl.cores, 3)
+        if not args.json:
+            print(f"{ph:15s} " + "  ".join(f"{k} {v}" for k, v in out[ph].items()), flush=True)
+    return out, foreign
+
+
+# ---------------------------------------------------------------------------
 # Driver
 # ---------------------------------------------------------------------------
 def build(name, args):
@@ -507,6 +897,14 @@ def main(argv=None):
     p.add_argument("--epoch-steps", type=int, default=None,
                    help="ensemble20_epoch: timed steps to extrapolate from "
                         "(default 100; 0 = one full epoch of 782 steps)")
+    p.add_argument("--epoch-updates", type=int, default=50,
+                   help="maple_updates: timed updates (extrapolated to 1,000)")
+    p.add_argument("--epoch-warmup", type=int, default=3,
+                   help="maple_updates: untimed updates before them")
+    p.add_argument("--rollout-rows", type=int, default=50_000,
+                   help="maple_rollout: rollout starts")
+    p.add_argument("--transitions", type=int, default=200_000,
+                   help="maple_*: transitions of the synthetic Hopper dataset")
     args = p.parse_args(argv)
 
     torch.set_num_threads(args.threads)
@@ -527,6 +925,11 @@ def main(argv=None):
             steps = args.steps
         if args.warmup is not None:
             warmup = args.warmup
+        if name in MAPLE_WORKLOADS:
+            phases, fl = run_maple(name, args)
+            result.update(phases)
+            foreign.update(fl)
+            continue
         wl = build(name, args)
         if name == "ensemble20_epoch":
             spe = wl.steps_per_epoch

@@ -2,6 +2,8 @@
 //! runs `bench/pytorch_reference.py` on the same workloads in the same session, interleaved
 //! workload by workload, and prints both times and their ratio.
 
+mod maple_epoch;
+
 use crate::bench;
 use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
@@ -29,6 +31,18 @@ pub struct BenchArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    /// `maple_epoch` / `maple_updates`: timed updates (the epoch's 1,000 are extrapolated).
+    #[arg(long, default_value_t = 50)]
+    epoch_updates: usize,
+    /// `maple_epoch` / `maple_updates`: untimed updates before them.
+    #[arg(long, default_value_t = 3)]
+    epoch_warmup: usize,
+    /// `maple_epoch` / `maple_rollout`: rollout starts (the paper: 50,000).
+    #[arg(long, default_value_t = 50_000)]
+    rollout_rows: usize,
+    /// `maple_*`: transitions of the synthetic Hopper dataset.
+    #[arg(long, default_value_t = 200_000)]
+    transitions: usize,
 }
 
 /// Median and minimum milliseconds per step.
@@ -86,6 +100,184 @@ fn pytorch_time(
     ms.with_context(|| format!("no time for {name} in {line}"))
 }
 
+/// The MAPLE-epoch workload names (`maple_epoch` = all three phases).
+const MAPLE_NAMES: [&str; 4] = ["maple_epoch", "maple_refresh", "maple_rollout", "maple_updates"];
+
+/// Runs the PyTorch side of one MAPLE-epoch phase; returns its JSON object for that phase
+/// (with `foreign_load_cores` added).
+fn pytorch_phase(
+    python: &PathBuf,
+    script: &PathBuf,
+    args: &BenchArgs,
+    name: &str,
+    threads: usize,
+) -> Result<serde_json::Value> {
+    let out = std::process::Command::new(python)
+        .arg(script)
+        .args(["--threads", &threads.to_string(), "--only", name, "--json"])
+        .args(["--epoch-updates", &args.epoch_updates.to_string()])
+        .args(["--epoch-warmup", &args.epoch_warmup.to_string()])
+        .args(["--rollout-rows", &args.rollout_rows.to_string()])
+        .args(["--transitions", &args.transitions.to_string()])
+        .output()
+        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
+    if !out.status.success() {
+        bail!("PyTorch reference failed on {name}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .context("no JSON line from the PyTorch script")?;
+    let v: serde_json::Value =
+        serde_json::from_str(line).context("parsing the PyTorch script's JSON")?;
+    let mut phase = v.get(name).cloned().with_context(|| format!("no {name} in {line}"))?;
+    if let (Some(obj), Some(f)) = (phase.as_object_mut(), v.get("foreign_load_cores")) {
+        obj.insert("foreign_load_cores".into(), f.get(name).cloned().unwrap_or_default());
+    }
+    Ok(phase)
+}
+
+/// The 1-minute load average (`/proc/loadavg`), for the record.
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
+}
+
+/// `maple bench --only maple_epoch` (or one phase): Rust phase, then the PyTorch phase.
+fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
+    use maple_epoch::Phase;
+    let phases: Vec<Phase> = Phase::ALL
+        .into_iter()
+        .filter(|p| names.iter().any(|n| n == "maple_epoch" || n == p.name()))
+        .collect();
+    let sizes = maple_epoch::EpochSizes {
+        transitions: args.transitions,
+        rollout_rows: args.rollout_rows,
+        timed_updates: args.epoch_updates.max(1),
+        warmup_updates: args.epoch_warmup,
+        updates_per_epoch: 1000,
+    };
+    let load_before = load_average();
+    let mut torch = serde_json::Map::new();
+    let rust = maple_epoch::run(&sizes, &phases, |ph, _| {
+        if let Some(py) = &args.pytorch {
+            let v = pytorch_phase(py, &args.script, args, ph.name(), threads)?;
+            torch.insert(ph.name().into(), v);
+        }
+        Ok(())
+    })?;
+    let load_after = load_average();
+    if !rust.qf1_loss_mean.is_finite() {
+        bail!("maple_updates produced a non-finite critic loss");
+    }
+    let py =
+        |phase: &str, key: &str| torch.get(phase).and_then(|v| v.get(key)).and_then(|x| x.as_f64());
+    let mut table: Vec<(String, f64, Option<f64>)> = Vec::new();
+    let has = |p: Phase| phases.contains(&p);
+    let rows = args.rollout_rows;
+    if has(Phase::Refresh) {
+        table.push((
+            "refresh, both extractors (s)".into(),
+            rust.refresh_s,
+            py("maple_refresh", "refresh_s"),
+        ));
+    }
+    if has(Phase::Rollout) {
+        let r = "maple_rollout";
+        table.push((format!("rollout {rows} x 10 (s)"), rust.rollout_s, py(r, "rollout_s")));
+        table.push((
+            "  starts + push (s)".into(),
+            rust.starts_s + rust.push_s,
+            py(r, "starts_push_s"),
+        ));
+        table.push((
+            "  one policy step alone (s)".into(),
+            rust.policy_step_s,
+            py(r, "policy_step_s"),
+        ));
+        table.push((
+            "  one ensemble step alone (s)".into(),
+            rust.ensemble_step_s,
+            py(r, "ensemble_step_s"),
+        ));
+    }
+    if has(Phase::Updates) {
+        let u = "maple_updates";
+        table.push(("update, mean (ms)".into(), rust.update_mean_ms, py(u, "update_mean_ms")));
+        table.push((
+            "update, median (ms)".into(),
+            rust.update_median_ms,
+            py(u, "update_median_ms"),
+        ));
+        table.push((
+            "  of which batch sampling (ms)".into(),
+            rust.sample_mean_ms,
+            py(u, "sample_mean_ms"),
+        ));
+        table.push(("1000 updates, extrapolated (s)".into(), rust.updates_s, py(u, "updates_s")));
+    }
+    let full = phases.len() == 3;
+    let torch_epoch = if full && args.pytorch.is_some() {
+        let g = |p: &str, k: &str| py(p, k).unwrap_or(f64::NAN);
+        Some(
+            g("maple_rollout", "rollout_s")
+                + g("maple_rollout", "starts_push_s")
+                + g("maple_updates", "updates_s")
+                + g("maple_refresh", "refresh_s") / 4.0,
+        )
+    } else {
+        None
+    };
+    if full {
+        table.push(("epoch = rollout + updates + refresh/4 (s)".into(), rust.epoch_s, torch_epoch));
+    }
+    let torch_rss = ["maple_refresh", "maple_rollout", "maple_updates"]
+        .iter()
+        .filter_map(|p| py(p, "peak_rss_mb"))
+        .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+    table.push(("peak RSS (MB)".into(), rust.peak_rss_mb, torch_rss));
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "threads": threads,
+                "load_before": load_before,
+                "load_after": load_after,
+                "rust": rust,
+                "pytorch": torch,
+                "pytorch_epoch_s": torch_epoch,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "MAPLE epoch ({} transitions, {} timed updates after {} warm-up, threads {threads})",
+        args.transitions, sizes.timed_updates, sizes.warmup_updates
+    );
+    println!("{:<44} {:>12} {:>12} {:>8}", "phase", "rust", "pytorch", "ratio");
+    for (what, r, t) in &table {
+        match t {
+            Some(t) => println!("{what:<44} {r:>12.3} {t:>12.3} {:>7.2}x", r / t),
+            None => println!("{what:<44} {r:>12.3} {:>12} {:>8}", "-", "-"),
+        }
+    }
+    let fl: Vec<String> = torch
+        .iter()
+        .map(|(k, v)| {
+            format!("{k} {}", v.get("foreign_load_cores").unwrap_or(&serde_json::Value::Null))
+        })
+        .collect();
+    println!(
+        "rollout valid fraction {:.3}; load average {:?} -> {:?}; PyTorch other-process load (cores): {}",
+        rust.rollout_valid_frac,
+        load_before,
+        load_after,
+        if fl.is_empty() { "-".to_string() } else { fl.join(", ") }
+    );
+    Ok(())
+}
+
 /// Runs the benchmark.
 pub fn run(args: &BenchArgs, threads: usize) -> Result<()> {
     let names: Vec<String> = if args.only.is_empty() {
@@ -93,6 +285,14 @@ pub fn run(args: &BenchArgs, threads: usize) -> Result<()> {
     } else {
         args.only.clone()
     };
+    let (maple, names): (Vec<String>, Vec<String>) =
+        names.into_iter().partition(|n| MAPLE_NAMES.contains(&n.as_str()));
+    if !maple.is_empty() {
+        run_maple(args, threads, &maple)?;
+        if names.is_empty() {
+            return Ok(());
+        }
+    }
     let mut rows = Vec::new();
     for name in &names {
         let mut w = bench::make(name, 0)
