@@ -1,18 +1,27 @@
-//! `maple train --algo maple --dataset D --env hopper --out runs/R`: MAPLE end to end. Reads
-//! the dataset (`qlearning_dataset` view, MAPLE's segmentation), fits the dynamics ensemble
-//! into `runs/R/dynamics/` (or reuses it when it was fitted on the same data and settings),
-//! then runs `maple_train::maple::train` with the chosen preset and budget overrides, writing
-//! `config.toml`, `metrics.csv` and `checkpoints/` into `runs/R`.
+//! `maple train --algo maple|mopo|mopo-loose|sac-offline --dataset D --env hopper --out runs/R`
+//! and `maple train --resume runs/R`. Reads the dataset (`qlearning_dataset` view, MAPLE's
+//! segmentation), fits the dynamics ensemble into `runs/R/dynamics/` (or reuses it when it was
+//! fitted on the same data and settings; `sac-offline` needs none), then runs the shared run
+//! driver `maple_train::run::train`, which writes `config.toml`, `meta.json`, `metrics.csv`
+//! and `checkpoints/` into `runs/R`. With `--resume`, every setting comes from
+//! `runs/R/config.toml` (other flags are refused) and training continues from the newest
+//! checkpoint in `runs/R/checkpoints/`.
 
-use std::path::PathBuf;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
 use maple_data::{NextObsView, ReadOptions, SegmentOptions, read_dataset, segment};
 use maple_dynamics::{DynamicsConfig, Silent, default_elites, fit_or_load};
 use maple_env::Task;
 use maple_env::mujoco::MujocoConfig;
-use maple_train::maple::{EpochMetrics, MapleConfig, MapleObserver, Preset};
+use maple_train::maple::{MapleConfig, Preset};
 use maple_train::mopo::{DatasetKind, MOPO_MEMBERS, mopo_config};
+use maple_train::run::{
+    self, Control, EpochMetrics, Observer, ResolvedConfig, RunInputs, RunOptions, Status,
+};
 
 /// The training algorithm.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,14 +38,20 @@ pub enum Algo {
 }
 
 impl Algo {
-    /// The name in `config.toml`.
-    pub fn name(self) -> &'static str {
+    /// The driver's algorithm.
+    pub fn to_run(self) -> run::Algo {
         match self {
-            Algo::Maple => "maple",
-            Algo::Mopo => "mopo",
-            Algo::MopoLoose => "mopo-loose",
-            Algo::SacOffline => "sac-offline",
+            Algo::Maple => run::Algo::Maple,
+            Algo::Mopo => run::Algo::Mopo,
+            Algo::MopoLoose => run::Algo::MopoLoose,
+            Algo::SacOffline => run::Algo::SacOffline,
         }
+    }
+
+    /// The name in `config.toml`.
+    #[cfg(test)]
+    fn name(self) -> &'static str {
+        self.to_run().name()
     }
 }
 
@@ -53,81 +68,145 @@ pub enum PresetArg {
 #[derive(clap::Args, Clone, Debug)]
 pub struct TrainArgs {
     /// The algorithm.
-    #[arg(long, value_enum, default_value = "maple")]
+    #[arg(long, value_enum, default_value = "maple", conflicts_with = "resume")]
     pub algo: Algo,
     /// A D4RL HDF5 file, a Minari dataset folder or an `.npz` archive with D4RL key names.
-    #[arg(long)]
-    pub dataset: PathBuf,
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    pub dataset: Option<PathBuf>,
     /// The task: hopper, halfcheetah or walker2d.
-    #[arg(long)]
-    pub env: String,
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    pub env: Option<String>,
     /// The preset.
-    #[arg(long, value_enum, default_value = "paper")]
+    #[arg(long, value_enum, default_value = "paper", conflicts_with = "resume")]
     pub preset: PresetArg,
     /// Start from the reduced budget (2 epochs × 50 updates, 1000 rollouts, small networks).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub reduced: bool,
     /// Epochs (preset: 1000).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub epochs: Option<usize>,
     /// SAC updates per epoch (preset: 1000).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub updates: Option<usize>,
     /// Model rollouts per epoch (preset: 50,000).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub rollout_batch: Option<usize>,
     /// Evaluation episodes per epoch (preset: 10; 0 = none).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub eval_episodes: Option<usize>,
+    /// Write a resume checkpoint every N epochs (default 10; 0 = only after the last).
+    #[arg(long, conflicts_with = "resume")]
+    pub checkpoint_every: Option<usize>,
     /// Ensemble members K (default: MAPLE's 20; MOPO's 7 with --algo mopo).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub models: Option<usize>,
     /// The dataset kind picking MOPO's per-task row (random, medium, medium-replay,
     /// medium-expert); default: read from the dataset's file name.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub kind: Option<String>,
     /// Cap on the dynamics fit's epochs (default: until early stopping).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub dynamics_max_epochs: Option<usize>,
     /// Seed of the run (and of the dynamics fit unless `--dynamics-seed` is given).
-    #[arg(long, default_value_t = 88)]
+    #[arg(long, default_value_t = 88, conflicts_with = "resume")]
     pub seed: u64,
     /// Seed of the dynamics fit (default: `--seed`). Giving several runs the same value lets
     /// them share one fitted ensemble (copy its `dynamics/` folder into each run directory).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub dynamics_seed: Option<u64>,
     /// The run directory.
+    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its newest checkpoint; every setting comes
+    /// from its `config.toml`.
     #[arg(long)]
-    pub out: PathBuf,
-    /// No per-epoch lines.
+    pub resume: Option<PathBuf>,
+    /// No progress output.
     #[arg(long)]
     pub quiet: bool,
 }
 
-struct Lines {
+/// The per-epoch progress: a bar on a terminal, one line per epoch otherwise, nothing with
+/// `--quiet`.
+struct Progress {
     quiet: bool,
+    bar: Option<ProgressBar>,
+    t0: Instant,
+    start: usize,
+    last_updates: Option<u64>,
 }
 
-impl MapleObserver for Lines {
-    fn on_epoch(&mut self, m: &EpochMetrics, cfg: &MapleConfig) {
-        if self.quiet {
-            return;
-        }
-        eprintln!(
-            "epoch {}/{}: {} updates, rollouts: mean length {:.2}, penalty mean {:.3} max {:.3}; \
-             q1 {:.3}, alpha {:.4}; eval return {:.1}, score {:.1}; {:.1} s",
-            m.epoch + 1,
-            cfg.epochs,
-            m.updates,
+impl Progress {
+    fn new(quiet: bool) -> Self {
+        Progress { quiet, bar: None, t0: Instant::now(), start: 0, last_updates: None }
+    }
+
+    /// The per-epoch line: epoch/total, updates/s, rollout seconds, score, ETA.
+    fn line(&mut self, m: &EpochMetrics, epochs: usize) -> String {
+        let done = m.epoch + 1;
+        let elapsed = self.t0.elapsed().as_secs_f64();
+        let per_epoch = elapsed / (done - self.start).max(1) as f64;
+        let eta = per_epoch * (epochs - done) as f64;
+        // This epoch's updates over its update phase (after a resume the first epoch's count
+        // is the run's average, the driver runs the same number every epoch).
+        let n = match self.last_updates.replace(m.updates) {
+            Some(prev) => (m.updates - prev) as f64,
+            None => m.updates as f64 / done as f64,
+        };
+        let ups = n / m.update_secs.max(1e-9);
+        format!(
+            "epoch {done}/{epochs}: {ups:.1} updates/s, rollouts {:.1} s (mean length {:.2}, \
+             penalty {:.3}), q1 {:.2}, alpha {:.3}, eval return {:.1}, score {:.1}; {:.1} s/epoch, \
+             ETA {}",
+            m.rollout_secs,
             m.rollout.valid_steps as f64 / m.rollout.rows.max(1) as f64,
             m.rollout.penalty_mean,
-            m.rollout.penalty_max,
-            m.train[2],
-            m.train[5],
+            m.train.q1_mean,
+            m.train.alpha,
             m.eval_return_mean,
             m.eval_normalized_score,
-            m.epoch_secs
-        );
+            m.epoch_secs,
+            hms(eta)
+        )
+    }
+}
+
+fn hms(secs: f64) -> String {
+    let s = secs.max(0.0).round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+impl Observer for Progress {
+    fn on_start(&mut self, start_epoch: usize, epochs: usize) {
+        self.t0 = Instant::now();
+        self.start = start_epoch;
+        if self.quiet || !std::io::stderr().is_terminal() {
+            return;
+        }
+        let bar = ProgressBar::new(epochs as u64);
+        if let Ok(style) = ProgressStyle::with_template("{wide_bar} {pos}/{len} epochs {msg}") {
+            bar.set_style(style);
+        }
+        bar.set_position(start_epoch as u64);
+        self.bar = Some(bar);
+    }
+
+    fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
+        if self.quiet {
+            return Control::Continue;
+        }
+        let line = self.line(m, epochs);
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position((m.epoch + 1) as u64);
+                bar.set_message(line.split_once(": ").map(|x| x.1.to_string()).unwrap_or_default());
+                if m.epoch + 1 == epochs {
+                    bar.finish_and_clear();
+                }
+            }
+            None => eprintln!("{line}"),
+        }
+        Control::Continue
     }
 }
 
@@ -137,13 +216,17 @@ pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
         Some(k) => DatasetKind::parse(k).with_context(|| {
             format!("unknown --kind {k:?}: expected random, medium, medium-replay or medium-expert")
         }),
-        None => DatasetKind::from_file_name(&a.dataset).with_context(|| {
-            format!(
-                "--algo mopo needs MOPO's per-task row, but the kind of {} is not recognised \
-                 from its name (random, medium, medium-replay/mixed, medium-expert): pass --kind",
-                a.dataset.display()
-            )
-        }),
+        None => {
+            let d = a.dataset.clone().unwrap_or_default();
+            DatasetKind::from_file_name(&d).with_context(|| {
+                format!(
+                    "--algo mopo needs MOPO's per-task row, but the kind of {} is not recognised \
+                     from its name (random, medium, medium-replay/mixed, medium-expert): pass \
+                     --kind",
+                    d.display()
+                )
+            })
+        }
     }
 }
 
@@ -179,24 +262,76 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
     if let Some(v) = a.eval_episodes {
         cfg.eval_episodes = v;
     }
+    if let Some(v) = a.checkpoint_every {
+        cfg.checkpoint_every = v;
+    }
     cfg.seed = a.seed;
     Ok(cfg)
 }
 
+/// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
+struct Plan {
+    algo: run::Algo,
+    task: Task,
+    dataset: PathBuf,
+    cfg: MapleConfig,
+    dynamics: Option<DynamicsConfig>,
+    mopo_kind: Option<DatasetKind>,
+    out: PathBuf,
+    resume: bool,
+}
+
+fn plan(a: &TrainArgs) -> Result<Plan> {
+    if let Some(dir) = &a.resume {
+        let path = dir.join("config.toml");
+        let r = ResolvedConfig::read(dir).context("--resume")?;
+        if r.algo.uses_model() && r.dynamics.is_none() {
+            bail!("--resume: {} records no [dynamics] settings", path.display());
+        }
+        return Ok(Plan {
+            algo: r.algo,
+            task: r.task,
+            dataset: PathBuf::from(&r.dataset),
+            cfg: r.maple,
+            dynamics: r.dynamics,
+            mopo_kind: r.mopo_kind,
+            out: dir.clone(),
+            resume: true,
+        });
+    }
+    let env = a.env.as_deref().context("--env is required")?;
+    let Some(task) = Task::parse(env) else {
+        bail!("unknown --env {env:?}: expected hopper, halfcheetah or walker2d");
+    };
+    let dataset = a.dataset.clone().context("--dataset is required")?;
+    let out = a.out.clone().context("--out is required")?;
+    let cfg = config(a, task)?;
+    let k = members(a);
+    let algo = a.algo.to_run();
+    let dynamics = algo.uses_model().then(|| DynamicsConfig {
+        members: k,
+        elites: default_elites(k),
+        max_epochs: a.dynamics_max_epochs,
+        seed: a.dynamics_seed.unwrap_or(a.seed),
+        ..DynamicsConfig::default()
+    });
+    let label = std::fs::canonicalize(&dataset).unwrap_or_else(|_| dataset.clone());
+    let mopo_kind = if a.algo == Algo::Mopo { Some(dataset_kind(a)?) } else { None };
+    Ok(Plan { algo, task, dataset: label, cfg, dynamics, mopo_kind, out, resume: false })
+}
+
 /// Runs `maple train`.
 pub fn run(a: &TrainArgs) -> Result<()> {
-    let Some(task) = Task::parse(&a.env) else {
-        bail!("unknown --env {:?}: expected hopper, halfcheetah or walker2d", a.env);
-    };
-    let cfg = config(a, task)?;
-    cfg.validate()?;
-    let data = read_dataset(&a.dataset, &ReadOptions::default())
-        .with_context(|| format!("reading {}", a.dataset.display()))?;
+    let p = plan(a)?;
+    let task = p.task;
+    p.cfg.validate()?;
+    let data = read_dataset(&p.dataset, &ReadOptions::default())
+        .with_context(|| format!("reading {}", p.dataset.display()))?;
     let t = data.transitions(NextObsView::QLearning)?;
     if (t.obs_dim, t.act_dim) != (task.obs_dim(), task.act_dim()) {
         bail!(
             "{} has observations of {} and actions of {} dims; {} needs {} and {}",
-            a.dataset.display(),
+            p.dataset.display(),
             t.obs_dim,
             t.act_dim,
             task.name(),
@@ -205,66 +340,61 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         );
     }
     let traj = segment(t, SegmentOptions::reference());
-    let k = members(a);
-    let dcfg = DynamicsConfig {
-        members: k,
-        elites: default_elites(k),
-        max_epochs: a.dynamics_max_epochs,
-        seed: a.dynamics_seed.unwrap_or(a.seed),
-        ..DynamicsConfig::default()
-    };
-    let label = std::fs::canonicalize(&a.dataset).unwrap_or_else(|_| a.dataset.clone());
-    let label = label.to_string_lossy().to_string();
-    let dir = a.out.join("dynamics");
-    let fitted = if a.algo == Algo::SacOffline {
-        None
-    } else {
-        if !a.quiet {
-            eprintln!("dynamics: fitting or loading {k} members into {}", dir.display());
-        }
-        let f = fit_or_load(&dir, &traj.transitions, &label, &dcfg, &mut Silent)
-            .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
-        if !a.quiet {
-            let verb = if f.loaded { "loaded" } else { "fitted" };
-            eprintln!("dynamics: {verb} {}", f.path.display());
-        }
-        Some(f)
+    let label = p.dataset.to_string_lossy().to_string();
+    let fitted = match &p.dynamics {
+        None => None,
+        Some(dcfg) => Some(fit(&p.out, &traj.transitions, &label, dcfg, a.quiet)?),
     };
     let env = MujocoConfig::new(task);
-    let mut lines = Lines { quiet: a.quiet };
-    let ensemble = fitted.as_ref().map(|f| &f.ensemble);
-    let epochs = match (a.algo, ensemble) {
-        (Algo::Maple, Some(ensemble)) => {
-            maple_train::maple::train(&cfg, &traj, ensemble, &env, &label, &a.out, &mut lines)
-                .with_context(|| format!("training MAPLE into {}", a.out.display()))?
-                .epochs
-        }
-        (algo, ensemble) => {
-            maple_train::mopo::train(
-                algo.name(),
-                &cfg,
-                &traj,
-                ensemble,
-                &env,
-                &label,
-                &a.out,
-                &mut lines,
-            )
-            .with_context(|| format!("training {} into {}", algo.name(), a.out.display()))?
-            .1
-        }
+    let inputs = RunInputs {
+        traj: &traj,
+        ensemble: fitted.as_ref().map(|f| &f.ensemble),
+        env: &env,
+        dataset: &label,
+        dynamics: p.dynamics.clone(),
+        mopo_kind: p.mopo_kind,
     };
-    if let Some(m) = epochs.last() {
-        println!(
-            "trained {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} -> {}",
-            cfg.epochs,
+    let mut progress = Progress::new(a.quiet);
+    let opts = RunOptions { resume: p.resume, ..RunOptions::default() };
+    let o = run::train(p.algo, &p.cfg, &inputs, &p.out, &mut progress, &opts)
+        .with_context(|| format!("training {} into {}", p.algo.name(), p.out.display()))?;
+    let verb = if o.status == Status::Finished { "trained" } else { "stopped after" };
+    match o.epochs.last() {
+        Some(m) => println!(
+            "{verb} {} of {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} \
+             -> {}",
+            o.epochs_done,
+            p.cfg.epochs,
             m.updates,
             m.eval_return_mean,
             m.eval_normalized_score,
-            a.out.display()
-        );
+            p.out.display()
+        ),
+        None => {
+            println!("{verb} {} of {} epochs -> {}", o.epochs_done, p.cfg.epochs, p.out.display())
+        }
     }
     Ok(())
+}
+
+fn fit(
+    out: &Path,
+    t: &maple_data::Transitions,
+    label: &str,
+    dcfg: &DynamicsConfig,
+    quiet: bool,
+) -> Result<maple_dynamics::FitOutcome> {
+    let dir = out.join("dynamics");
+    if !quiet {
+        eprintln!("dynamics: fitting or loading {} members into {}", dcfg.members, dir.display());
+    }
+    let f = fit_or_load(&dir, t, label, dcfg, &mut Silent)
+        .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
+    if !quiet {
+        let verb = if f.loaded { "loaded" } else { "fitted" };
+        eprintln!("dynamics: {verb} {}", f.path.display());
+    }
+    Ok(f)
 }
 
 #[cfg(test)]
@@ -289,20 +419,22 @@ mod tests {
         let out = dir.join("run");
         let args = TrainArgs {
             algo: Algo::Maple,
-            dataset: data,
-            env: "hopper".into(),
+            dataset: Some(data),
+            env: Some("hopper".into()),
             preset: PresetArg::Paper,
             reduced: true,
             epochs: Some(2),
             updates: Some(20),
             rollout_batch: Some(200),
             eval_episodes: Some(2),
+            checkpoint_every: None,
             models: Some(3),
             kind: None,
             dynamics_max_epochs: Some(2),
             seed: 1,
             dynamics_seed: None,
-            out: out.clone(),
+            out: Some(out.clone()),
+            resume: None,
             quiet: true,
         };
         run(&args).unwrap();
@@ -315,6 +447,12 @@ mod tests {
         );
         assert!(lines[0].contains("rollout/penalty_mean") && lines[0].contains("train/qf1_loss"));
         assert!(lines[2].starts_with("1,40,"), "{}", lines[2]);
+        for c in ["time/rollout_secs", "time/update_secs", "time/eval_secs"] {
+            assert!(lines[0].contains(c), "{c} missing: {}", lines[0]);
+        }
+        let meta = std::fs::read_to_string(out.join("meta.json")).unwrap();
+        assert!(meta.contains("\"status\": \"finished\"") && meta.contains("\"epochs_done\": 2"));
+        assert!(out.join("checkpoints/epoch-0002/progress.json").exists());
         let cfg = std::fs::read_to_string(out.join("config.toml")).unwrap();
         assert!(cfg.contains("algo = \"maple\"") && cfg.contains("seed = 1"), "{cfg}");
         assert!(cfg.contains("penalty_clip = 40"), "{cfg}");
@@ -332,23 +470,25 @@ mod tests {
             }
         };
         let no_time = |csv: &str| -> Vec<String> {
+            let keep: Vec<bool> =
+                csv.lines().next().unwrap().split(',').map(|c| !c.starts_with("time/")).collect();
             csv.lines()
                 .map(|l| {
-                    let mut v: Vec<&str> = l.split(',').collect();
-                    v.remove(2);
+                    let v: Vec<&str> =
+                        l.split(',').zip(&keep).filter(|x| *x.1).map(|x| x.0).collect();
                     v.join(",")
                 })
                 .collect()
         };
         let again_out = dir.join("again");
         reuse(&again_out);
-        run(&TrainArgs { out: again_out.clone(), ..args.clone() }).unwrap();
+        run(&TrainArgs { out: Some(again_out.clone()), ..args.clone() }).unwrap();
         let again = std::fs::read_to_string(again_out.join("metrics.csv")).unwrap();
         assert_eq!(no_time(&again), no_time(&csv));
         // MOPO on the same data and ensemble.
         let mopo_out = dir.join("mopo");
         reuse(&mopo_out);
-        let mopo = TrainArgs { algo: Algo::Mopo, out: mopo_out.clone(), ..args.clone() };
+        let mopo = TrainArgs { algo: Algo::Mopo, out: Some(mopo_out.clone()), ..args.clone() };
         run(&mopo).unwrap();
         let csv = std::fs::read_to_string(mopo_out.join("metrics.csv")).unwrap();
         assert_eq!(csv.lines().count(), 3, "{csv}");
@@ -363,7 +503,7 @@ mod tests {
             if algo == Algo::MopoLoose {
                 reuse(&o);
             }
-            run(&TrainArgs { algo, out: o.clone(), ..args.clone() }).unwrap();
+            run(&TrainArgs { algo, out: Some(o.clone()), ..args.clone() }).unwrap();
             let cfg = std::fs::read_to_string(o.join("config.toml")).unwrap();
             assert!(cfg.contains(&format!("algo = \"{}\"", algo.name())), "{cfg}");
             let csv = std::fs::read_to_string(o.join("metrics.csv")).unwrap();
@@ -376,7 +516,7 @@ mod tests {
         let e = run(&TrainArgs { kind: Some("expert".into()), ..mopo.clone() }).unwrap_err();
         assert!(e.to_string().contains("unknown --kind"), "{e}");
         // Bad inputs are refused with a clear message.
-        let bad = TrainArgs { env: "ant".into(), ..args };
+        let bad = TrainArgs { env: Some("ant".into()), ..args };
         let e = run(&bad).unwrap_err().to_string();
         assert!(e.contains("unknown --env"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
@@ -407,20 +547,22 @@ mod sanity {
         let out = dir.join("run");
         let args = TrainArgs {
             algo: Algo::Maple,
-            dataset: data,
-            env: "hopper".into(),
+            dataset: Some(data),
+            env: Some("hopper".into()),
             preset: PresetArg::Paper,
             reduced: true,
             epochs: Some(1),
             updates: Some(5),
             rollout_batch: Some(500),
             eval_episodes: Some(0),
+            checkpoint_every: None,
             models: Some(5),
             kind: None,
             dynamics_max_epochs: Some(60),
             seed: 1,
             dynamics_seed: None,
-            out: out.clone(),
+            out: Some(out.clone()),
+            resume: None,
             quiet: false,
         };
         let t0 = std::time::Instant::now();
@@ -429,7 +571,8 @@ mod sanity {
         println!("{csv}\n{:.1} s", t0.elapsed().as_secs_f64());
         let row: Vec<f64> =
             csv.lines().nth(1).unwrap().split(',').map(|x| x.parse().unwrap()).collect();
-        assert!(row[5] < 0.6 && row[6] > 5.0, "terminated_frac {}, mean length {}", row[5], row[6]);
+        // Columns 8 and 9: rollout/terminated_frac, rollout/mean_length.
+        assert!(row[8] < 0.6 && row[9] > 5.0, "terminated_frac {}, mean length {}", row[8], row[9]);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

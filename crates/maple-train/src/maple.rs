@@ -1,46 +1,40 @@
-//! MAPLE's training loop (Algorithm 1; §1.1 of `shared/spec/reference-implementations.md`):
-//! real data in an [`EnvPool`] with per-step hidden states, a fitted dynamics ensemble, and per
-//! epoch:
+//! MAPLE (Algorithm 1; §1.1 of `shared/spec/reference-implementations.md`): its settings
+//! ([`MapleConfig`], the presets, shared by every algorithm of [`crate::run`]) and what MAPLE
+//! does inside the run driver ([`MapleAlgorithm`]): real data in an [`EnvPool`] with per-step
+//! hidden states, and per epoch
 //! 1. `rollout_batch` model rollouts of `H` steps from starts uniform over the real steps
 //!    ([`crate::rollout`]) pushed into the FIFO model pool;
 //! 2. `updates_per_epoch` context-SAC updates on mixed batches (`int(rows·real_ratio)` real
 //!    rows, the rest model rows);
-//! 3. a deterministic evaluation in the real MuJoCo task (recurrent state and previous action
-//!    zero at every reset) and its D4RL-normalised score;
+//! 3. a deterministic evaluation in the real task ([`evaluate`]: recurrent state and previous
+//!    action zero at every reset);
 //! 4. when `epoch % refresh_every == 0`, both extractors' hidden states of the env pool are
-//!    recomputed with the current GRUs (also once before epoch 0, with the initial GRUs);
-//! 5. one row of `metrics.csv`.
+//!    recomputed with the current GRUs (also once before epoch 0, with the initial GRUs).
 //!
-//! The run directory ([`train`]): `config.toml` (the resolved [`ResolvedConfig`]: this config,
-//! the agent's and the rollout's, the data bounds), `metrics.csv` (rewritten atomically after
-//! every epoch; column names in [`METRIC_COLUMNS`]), and at the end
-//! `checkpoints/agent.safetensors` (atomic) with a JSON sidecar `checkpoints/agent.json`.
-//!
-//! Seed split (`Rng::new(seed)`, one stream per purpose): `fork(1)` agent initialisation,
-//! `fork(2)` rollout start draws, `fork(3)` rollout noise (actions, members, model samples),
-//! `fork(4)` batch row draws, `fork(5)` update noise, `fork(6)` evaluation resets (episode `e`
-//! of epoch `k` resets from `fork(6).fork(k).fork(e)`).
+//! The run directory, metrics, checkpoints, guard and resume are [`crate::run`]'s.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig, ContextSacError, q_target_bounds};
 use maple_core::Rng;
+use maple_data::Trajectories;
 use maple_data::pools::{
     EnvPool, Extractor, PoolDims, PoolError, REFRESH_BATCH_TRAJECTORIES, RolloutStarts,
     SequenceBatch, SequencePool, sample_mixed,
 };
-use maple_data::{Trajectories, normalized_score};
 use maple_dynamics::{Ensemble, MemberSet, Penalty};
-use maple_env::mujoco::{MujocoConfig, MujocoError, VecEnv};
+use maple_env::mujoco::{MujocoError, VecEnv};
 use maple_env::termination::Variant;
 use maple_env::{Env, Task};
 use serde::{Deserialize, Serialize};
+
+use maple_nn::Checkpoint;
 
 use crate::rollout::{
     ContextSacPolicy, EnsembleModel, ModelChoice, RewardClip, RolloutBounds, RolloutConfig,
     RolloutError, RolloutStats, rollout,
 };
+use crate::run::{Algorithm, RunRngs, UpdateMeans};
 
 /// What can go wrong in a MAPLE run.
 #[derive(Debug, thiserror::Error)]
@@ -81,13 +75,21 @@ pub enum MapleError {
         /// Why.
         reason: String,
     },
-    /// A metric went non-finite (divergence guard).
-    #[error("training diverged at epoch {epoch}: {what} is not finite")]
+    /// The divergence guard stopped the run ([`crate::run::check_updates`]); the checkpoints
+    /// on disk are from before this epoch.
+    #[error(
+        "training diverged at epoch {epoch}: {metric} = {value} ({why}); the run stopped and \
+         the last good checkpoint in checkpoints/ is untouched"
+    )]
     Diverged {
-        /// The epoch.
+        /// The 0-based epoch.
         epoch: usize,
-        /// Which metric.
-        what: &'static str,
+        /// Which metric (a `metrics.csv` column, or `parameter <tensor>`).
+        metric: String,
+        /// Its value.
+        value: f64,
+        /// What is wrong with it.
+        why: String,
     },
 }
 
@@ -150,8 +152,25 @@ pub struct MapleConfig {
     pub target_entropy: f32,
     /// Keep the policy extractor at its initialisation (reproduces the official code's bug).
     pub freeze_policy_extractor: bool,
-    /// The run's seed (split as in the module docs).
+    /// The run's seed (split as in [`crate::run`]'s docs).
     pub seed: u64,
+    /// Write a resume checkpoint every this many epochs (and after the last; 0 = only after
+    /// the last). Default 10.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
+    /// Divergence bound on `|train/q1_mean|` and `|train/target_q_mean|`. Default 1e6: with
+    /// γ = 0.99 a Q of 1e6 needs per-step rewards near 1e4, far beyond any D4RL locomotion
+    /// reward (≤ 10) minus its penalty (λ·clip ≤ 200).
+    #[serde(default = "default_q_abs_limit")]
+    pub q_abs_limit: f64,
+}
+
+fn default_checkpoint_every() -> usize {
+    10
+}
+
+fn default_q_abs_limit() -> f64 {
+    1e6
 }
 
 fn yes() -> bool {
@@ -191,6 +210,8 @@ impl MapleConfig {
             target_entropy: -3.0,
             freeze_policy_extractor: false,
             seed: 88,
+            checkpoint_every: default_checkpoint_every(),
+            q_abs_limit: default_q_abs_limit(),
         }
     }
 
@@ -270,6 +291,9 @@ impl MapleConfig {
                 "must not exceed model_pool_rows (one epoch's rollouts would overwrite themselves)",
             );
         }
+        if self.q_abs_limit.is_nan() || self.q_abs_limit <= 0.0 {
+            return bad("q_abs_limit", self.q_abs_limit.to_string(), "must be positive");
+        }
         if !self.target_entropy.is_finite() {
             return bad("target_entropy", self.target_entropy.to_string(), "must be finite");
         }
@@ -316,135 +340,6 @@ impl MapleConfig {
     }
 }
 
-/// What `config.toml` holds: everything a run was started with, resolved.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ResolvedConfig {
-    /// The algorithm (`maple`).
-    pub algo: String,
-    /// The task.
-    pub task: Task,
-    /// Where the data came from (as given by the caller).
-    pub dataset: String,
-    /// The loop's settings.
-    pub maple: MapleConfig,
-    /// The rollout settings derived from them.
-    pub rollout: RolloutConfig,
-    /// The agent's settings derived from them.
-    pub agent: ContextSacConfig,
-    /// The data-derived clip ranges.
-    pub bounds: RolloutBounds,
-    /// The evaluation environment.
-    pub env: MujocoConfig,
-}
-
-/// The columns of `metrics.csv`, in order (stable names).
-pub const METRIC_COLUMNS: [&str; 25] = [
-    "epoch",
-    "updates",
-    "time/epoch_secs",
-    "rollout/rows",
-    "rollout/valid_steps",
-    "rollout/terminated_frac",
-    "rollout/mean_length",
-    "rollout/penalty_mean",
-    "rollout/penalty_max",
-    "rollout/reward_raw_mean",
-    "rollout/reward_mean",
-    "rollout/state_clipped",
-    "model_pool/rows",
-    "train/qf1_loss",
-    "train/qf2_loss",
-    "train/q1_mean",
-    "train/target_q_mean",
-    "train/actor_loss",
-    "train/alpha",
-    "train/alpha_loss",
-    "train/entropy",
-    "eval/return_mean",
-    "eval/return_std",
-    "eval/length_mean",
-    "eval/normalized_score",
-];
-
-/// One epoch's metrics (a `metrics.csv` row).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct EpochMetrics {
-    /// The epoch (from 0).
-    pub epoch: usize,
-    /// Total SAC updates so far.
-    pub updates: u64,
-    /// Wall seconds of this epoch.
-    pub epoch_secs: f64,
-    /// This epoch's rollouts.
-    pub rollout: RolloutStats,
-    /// Windows in the model pool after the rollouts.
-    pub model_pool_rows: usize,
-    /// Means over this epoch's updates: qf1, qf2, q1, target, actor, alpha, alpha loss,
-    /// entropy.
-    pub train: [f64; 8],
-    /// Mean evaluation return (NaN without evaluation).
-    pub eval_return_mean: f64,
-    /// Its population std.
-    pub eval_return_std: f64,
-    /// Mean evaluation episode length.
-    pub eval_length_mean: f64,
-    /// D4RL-normalised score of the mean return (×100).
-    pub eval_normalized_score: f64,
-    /// Whether the env pool's hidden states were refreshed after this epoch.
-    pub refreshed: bool,
-}
-
-impl EpochMetrics {
-    pub(crate) fn csv_row(&self) -> String {
-        let r = &self.rollout;
-        let rows = r.rows.max(1) as f64;
-        let mut v: Vec<String> = vec![
-            self.epoch.to_string(),
-            self.updates.to_string(),
-            format!("{:.3}", self.epoch_secs),
-            r.rows.to_string(),
-            r.valid_steps.to_string(),
-            (r.terminated as f64 / rows).to_string(),
-            (r.valid_steps as f64 / rows).to_string(),
-            r.penalty_mean.to_string(),
-            r.penalty_max.to_string(),
-            r.reward_raw_mean.to_string(),
-            r.reward_mean.to_string(),
-            r.state_clipped.to_string(),
-            self.model_pool_rows.to_string(),
-        ];
-        v.extend(self.train.iter().map(|x| x.to_string()));
-        v.extend([
-            self.eval_return_mean.to_string(),
-            self.eval_return_std.to_string(),
-            self.eval_length_mean.to_string(),
-            self.eval_normalized_score.to_string(),
-        ]);
-        v.join(",")
-    }
-}
-
-/// Progress hooks of [`train`].
-pub trait MapleObserver {
-    /// After every epoch.
-    fn on_epoch(&mut self, _m: &EpochMetrics, _cfg: &MapleConfig) {}
-}
-
-/// An observer that does nothing.
-pub struct Quiet;
-impl MapleObserver for Quiet {}
-
-/// What a finished run returns.
-#[derive(Debug)]
-pub struct MapleOutcome {
-    /// The trained agent.
-    pub agent: ContextSac,
-    /// Every epoch's metrics.
-    pub epochs: Vec<EpochMetrics>,
-    /// The run directory.
-    pub run_dir: PathBuf,
-}
-
 /// The task's `(S, A)`, after checking that the data have them.
 pub(crate) fn check_data_dims(
     task: Task,
@@ -482,14 +377,6 @@ pub(crate) fn check_dims(
         )));
     }
     Ok((s, a))
-}
-
-pub(crate) fn io_err(path: &Path, e: impl std::fmt::Display) -> MapleError {
-    MapleError::Io { path: path.to_path_buf(), reason: e.to_string() }
-}
-
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MapleError> {
-    maple_core::atomic_write(path, bytes).map_err(|e| io_err(path, e))
 }
 
 /// Deterministic evaluation of `agent` on `episodes` episodes of at most `max_steps` steps:
@@ -563,174 +450,162 @@ pub fn evaluate(
     (returns, lengths)
 }
 
-/// Runs MAPLE: `traj` are the segmented real trajectories, `ensemble` the fitted dynamics on
-/// the same data, `env` the evaluation task; writes the run directory `run_dir` (see the
-/// module docs). `dataset` only labels `config.toml`.
-pub fn train(
-    cfg: &MapleConfig,
-    traj: &Trajectories,
-    ensemble: &Ensemble,
-    env: &MujocoConfig,
-    dataset: &str,
-    run_dir: &Path,
-    observer: &mut dyn MapleObserver,
-) -> Result<MapleOutcome, MapleError> {
-    cfg.validate()?;
-    let task = env.task;
-    let (s, a) = check_dims(task, traj, ensemble)?;
-    let t = &traj.transitions;
-    std::fs::create_dir_all(run_dir.join("checkpoints")).map_err(|e| io_err(run_dir, e))?;
+/// MAPLE inside the run driver: the context-aware SAC, the env pool with its hidden states, the
+/// model pool and the preallocated batches.
+pub struct MapleAlgorithm<'a> {
+    cfg: MapleConfig,
+    rcfg: RolloutConfig,
+    bounds: RolloutBounds,
+    ensemble: &'a Ensemble,
+    agent: ContextSac,
+    env_pool: EnvPool,
+    model_pool: SequencePool,
+    starts: RolloutStarts,
+    windows: SequenceBatch,
+    batch: SequenceBatch,
+}
 
-    let root = Rng::new(cfg.seed);
-    let mut rng_init = root.fork(1);
-    let mut rng_starts = root.fork(2);
-    let mut rng_roll = root.fork(3);
-    let mut rng_batch = root.fork(4);
-    let mut rng_update = root.fork(5);
-    let rng_eval = root.fork(6);
+impl std::fmt::Debug for MapleAlgorithm<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MapleAlgorithm").field("updates", &self.agent.updates()).finish()
+    }
+}
 
-    let bounds = RolloutBounds::from_transitions(t);
-    let rcfg = cfg.rollout_config(task);
-    let acfg = cfg.agent_config(task, &bounds);
-    let resolved = ResolvedConfig {
-        algo: "maple".into(),
-        task,
-        dataset: dataset.into(),
-        maple: cfg.clone(),
-        rollout: rcfg,
-        agent: acfg.clone(),
-        bounds: bounds.clone(),
-        env: env.clone(),
-    };
-    let cfg_path = run_dir.join("config.toml");
-    let text = toml::to_string(&resolved).map_err(|e| io_err(&cfg_path, e))?;
-    write_atomic(&cfg_path, text.as_bytes())?;
-
-    let mut agent = ContextSac::new(acfg, &mut rng_init)?;
-    let dims = PoolDims { hidden: cfg.rnn_hidden, ..PoolDims::new(s, a, cfg.horizon) };
-    let mut env_pool = EnvPool::new(traj, dims)?;
-    let mut model_pool = SequencePool::new(dims, cfg.model_pool_rows)?;
-    let mut starts = RolloutStarts::new(dims, cfg.rollout_batch);
-    let mut windows = SequenceBatch::new(dims, cfg.rollout_batch);
-    let mut batch = SequenceBatch::new(dims, cfg.batch_rows);
-    let mut venv = if cfg.eval_episodes > 0 {
-        Some(VecEnv::new(env, cfg.eval_episodes.min(10))?)
-    } else {
-        None
-    };
-    let (ref_min, ref_max) =
-        maple_data::Task::from_name(task.name()).map(|t| t.d4rl_ref_scores()).unwrap_or((0.0, 1.0));
-
-    let refresh = |agent: &ContextSac, pool: &mut EnvPool| -> Result<(), MapleError> {
-        for which in [Extractor::Policy, Extractor::Value] {
-            let mut enc = agent.encoder(which);
-            pool.refresh_hidden(which, REFRESH_BATCH_TRAJECTORIES, &mut enc)?;
-        }
-        Ok(())
-    };
-    // The initial states, inferred with the untrained GRUs (as the reference does).
-    refresh(&agent, &mut env_pool)?;
-
-    let metrics_path = run_dir.join("metrics.csv");
-    let mut csv = METRIC_COLUMNS.join(",");
-    csv.push('\n');
-    let mut epochs = Vec::with_capacity(cfg.epochs);
-    for epoch in 0..cfg.epochs {
-        let t0 = Instant::now();
-        // 1. Rollouts.
-        env_pool.sample_starts(&mut rng_starts, &mut starts)?;
-        let stats = {
-            let mut policy = ContextSacPolicy::new(&agent);
-            let mut model = EnsembleModel::new(ensemble, cfg.penalty);
-            rollout(&mut policy, &mut model, &starts, &rcfg, &bounds, &mut rng_roll, &mut windows)?
+impl<'a> MapleAlgorithm<'a> {
+    /// Builds the agent from `rng_init`, the pools, and infers the env pool's hidden states
+    /// with the initial GRUs (as the reference does).
+    pub fn new(
+        cfg: &MapleConfig,
+        acfg: ContextSacConfig,
+        rcfg: RolloutConfig,
+        bounds: RolloutBounds,
+        traj: &Trajectories,
+        ensemble: &'a Ensemble,
+        rng_init: &mut Rng,
+    ) -> Result<Self, MapleError> {
+        let (s, a) = check_dims(rcfg.task, traj, ensemble)?;
+        let agent = ContextSac::new(acfg, rng_init)?;
+        let dims = PoolDims { hidden: cfg.rnn_hidden, ..PoolDims::new(s, a, cfg.horizon) };
+        let mut m = MapleAlgorithm {
+            cfg: cfg.clone(),
+            rcfg,
+            bounds,
+            ensemble,
+            agent,
+            env_pool: EnvPool::new(traj, dims)?,
+            model_pool: SequencePool::new(dims, cfg.model_pool_rows)?,
+            starts: RolloutStarts::new(dims, cfg.rollout_batch),
+            windows: SequenceBatch::new(dims, cfg.rollout_batch),
+            batch: SequenceBatch::new(dims, cfg.batch_rows),
         };
-        model_pool.push(&windows)?;
-        // 2. Updates.
-        let mut train = [0.0f64; 8];
-        for _ in 0..cfg.updates_per_epoch {
-            sample_mixed(
-                &env_pool,
-                &model_pool,
-                cfg.batch_rows,
-                cfg.real_ratio,
-                &mut rng_batch,
-                &mut batch,
-            )?;
-            let m = agent.update(&batch, &mut rng_update)?;
-            for (acc, v) in train.iter_mut().zip([
-                m.qf1_loss,
-                m.qf2_loss,
-                m.q1_mean,
-                m.target_q_mean,
-                m.actor_loss,
-                m.alpha,
-                m.alpha_loss,
-                m.entropy,
-            ]) {
-                *acc += v as f64;
-            }
-        }
-        train.iter_mut().for_each(|x| *x /= cfg.updates_per_epoch as f64);
-        if train.iter().any(|x| !x.is_finite()) {
-            return Err(MapleError::Diverged { epoch, what: "a training loss" });
-        }
-        // 3. Evaluation.
-        let (mut ret_mean, mut ret_std, mut len_mean, mut score) =
-            (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
-        if let Some(v) = venv.as_mut() {
-            let (rets, lens) = evaluate(
-                &agent,
-                v,
-                cfg.eval_episodes,
-                cfg.eval_max_steps,
-                &rng_eval.fork(epoch as u64),
-            );
-            let n = rets.len() as f64;
-            ret_mean = rets.iter().sum::<f64>() / n;
-            ret_std = (rets.iter().map(|r| (r - ret_mean).powi(2)).sum::<f64>() / n).sqrt();
-            len_mean = lens.iter().sum::<usize>() as f64 / n;
-            score = normalized_score(ret_mean, ref_min, ref_max);
-        }
-        // 4. Hidden refresh.
-        let refreshed = epoch % cfg.refresh_every == 0;
-        if refreshed {
-            refresh(&agent, &mut env_pool)?;
-        }
-        // 5. Metrics.
-        let m = EpochMetrics {
-            epoch,
-            updates: agent.updates(),
-            epoch_secs: t0.elapsed().as_secs_f64(),
-            rollout: stats,
-            model_pool_rows: model_pool.len(),
-            train,
-            eval_return_mean: ret_mean,
-            eval_return_std: ret_std,
-            eval_length_mean: len_mean,
-            eval_normalized_score: score,
-            refreshed,
-        };
-        csv.push_str(&m.csv_row());
-        csv.push('\n');
-        write_atomic(&metrics_path, csv.as_bytes())?;
-        observer.on_epoch(&m, cfg);
-        epochs.push(m);
+        m.refresh()?;
+        Ok(m)
     }
 
-    let ck = run_dir.join("checkpoints/agent.safetensors");
-    agent.save(&ck)?;
-    let last = epochs.last();
-    let sidecar = serde_json::json!({
-        "algo": "maple",
-        "epochs": cfg.epochs,
-        "updates": agent.updates(),
-        "seed": cfg.seed,
-        "eval/normalized_score": last.map(|m| m.eval_normalized_score).filter(|x| x.is_finite()),
-        "eval/return_mean": last.map(|m| m.eval_return_mean).filter(|x| x.is_finite()),
-    });
-    let side = run_dir.join("checkpoints/agent.json");
-    write_atomic(&side, serde_json::to_string_pretty(&sidecar).unwrap_or_default().as_bytes())?;
-    Ok(MapleOutcome { agent, epochs, run_dir: run_dir.to_path_buf() })
+    /// The agent.
+    pub fn agent(&self) -> &ContextSac {
+        &self.agent
+    }
+
+    /// Both extractors' hidden states of the env pool, recomputed with the current GRUs.
+    fn refresh(&mut self) -> Result<(), MapleError> {
+        for which in [Extractor::Policy, Extractor::Value] {
+            let mut enc = self.agent.encoder(which);
+            self.env_pool.refresh_hidden(which, REFRESH_BATCH_TRAJECTORIES, &mut enc)?;
+        }
+        Ok(())
+    }
+}
+
+impl Algorithm for MapleAlgorithm<'_> {
+    fn rollouts(&mut self, rngs: &mut RunRngs) -> Result<RolloutStats, MapleError> {
+        self.env_pool.sample_starts(&mut rngs.starts, &mut self.starts)?;
+        let mut policy = ContextSacPolicy::new(&self.agent);
+        let mut model = EnsembleModel::new(self.ensemble, self.cfg.penalty);
+        let stats = rollout(
+            &mut policy,
+            &mut model,
+            &self.starts,
+            &self.rcfg,
+            &self.bounds,
+            &mut rngs.rollout,
+            &mut self.windows,
+        )?;
+        self.model_pool.push(&self.windows)?;
+        Ok(stats)
+    }
+
+    fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, MapleError> {
+        let mut sum = UpdateMeans { target_q_mean: Some(0.0), ..UpdateMeans::default() };
+        for _ in 0..n {
+            sample_mixed(
+                &self.env_pool,
+                &self.model_pool,
+                self.cfg.batch_rows,
+                self.cfg.real_ratio,
+                &mut rngs.batch,
+                &mut self.batch,
+            )?;
+            let m = self.agent.update(&self.batch, &mut rngs.update)?;
+            sum.add(&UpdateMeans {
+                qf1_loss: m.qf1_loss as f64,
+                qf2_loss: m.qf2_loss as f64,
+                q1_mean: m.q1_mean as f64,
+                target_q_mean: Some(m.target_q_mean as f64),
+                actor_loss: m.actor_loss as f64,
+                alpha: m.alpha as f64,
+                alpha_loss: m.alpha_loss as f64,
+                entropy: m.entropy as f64,
+            });
+        }
+        sum.scale(n);
+        Ok(sum)
+    }
+
+    fn evaluate(
+        &self,
+        venv: &mut VecEnv,
+        episodes: usize,
+        max_steps: usize,
+        rng: &Rng,
+    ) -> (Vec<f64>, Vec<usize>) {
+        evaluate(&self.agent, venv, episodes, max_steps, rng)
+    }
+
+    fn end_epoch(&mut self, epoch: usize) -> Result<bool, MapleError> {
+        let refresh = epoch.is_multiple_of(self.cfg.refresh_every);
+        if refresh {
+            self.refresh()?;
+        }
+        Ok(refresh)
+    }
+
+    fn model_rows(&self) -> usize {
+        self.model_pool.len()
+    }
+
+    fn updates_done(&self) -> u64 {
+        self.agent.updates()
+    }
+
+    fn agent_checkpoint(&self) -> Checkpoint {
+        self.agent.checkpoint()
+    }
+
+    fn save_agent(&self, path: &Path) -> Result<(), MapleError> {
+        Ok(self.agent.save(path)?)
+    }
+
+    fn save_state(&self, dir: &Path) -> Result<(), MapleError> {
+        self.save_agent(&dir.join("agent.safetensors"))
+    }
+
+    fn load_state(&mut self, dir: &Path) -> Result<(), MapleError> {
+        Err(MapleError::Mismatch(format!(
+            "resume is not available yet ({} holds only the inference agent)",
+            dir.display()
+        )))
+    }
 }
 
 #[cfg(test)]
@@ -764,30 +639,5 @@ mod tests {
         assert_eq!(field(MapleConfig { rollout_batch: 300_000, ..p.clone() }), "rollout_batch");
         let msg = MapleConfig { real_ratio: 2.0, ..p }.validate().unwrap_err().to_string();
         assert!(msg.contains("real_ratio") && msg.contains("[0, 1]"), "{msg}");
-    }
-
-    #[test]
-    fn resolved_config_round_trips_through_toml() {
-        let cfg = MapleConfig::official().reduced();
-        let task = Task::Hopper;
-        let bounds = RolloutBounds::unbounded(11, -1.0, 3.0);
-        let bounds =
-            RolloutBounds { state_min: vec![-100.0; 11], state_max: vec![100.0; 11], ..bounds };
-        let r = ResolvedConfig {
-            algo: "maple".into(),
-            task,
-            dataset: "x.hdf5".into(),
-            rollout: cfg.rollout_config(task),
-            agent: cfg.agent_config(task, &bounds),
-            maple: cfg,
-            bounds,
-            env: MujocoConfig::new(task),
-        };
-        let text = toml::to_string(&r).unwrap();
-        let back: ResolvedConfig = toml::from_str(&text).unwrap();
-        assert_eq!(back, r);
-        // Q-target clip: [(−1 − 20·0.25)/0.01, 3/0.01].
-        let (lo, hi) = r.agent.q_target_bounds.unwrap();
-        assert!((lo + 600.0).abs() < 1e-2 && (hi - 300.0).abs() < 1e-2, "{lo} {hi}");
     }
 }

@@ -1,37 +1,36 @@
-//! MOPO on the same machinery (a first version): the rollouts of [`crate::rollout`] with a
-//! memoryless SAC policy (no context extractor), flattened into a FIFO transition buffer, and
-//! plain SAC ([`maple_agents::sac`]) on mixed real/model minibatches.
+//! The plain-SAC algorithms of [`crate::run`] ([`SacAlgorithm`]): `mopo` and `mopo-loose` roll
+//! a memoryless SAC policy out in the dynamics ensemble ([`crate::rollout`]), flatten the valid
+//! steps into a FIFO transition buffer of `model_pool_rows · H` transitions (the same number of
+//! imagined steps as MAPLE's window pool), and update plain SAC ([`maple_agents::sac`]) on
+//! batches of `int(batch·real_ratio)` real transitions and the rest model transitions (all real
+//! while the model buffer is empty); `sac-offline` has no model and every batch is real.
 //!
-//! It reuses [`MapleConfig`] for its settings: `epochs`, `updates_per_epoch`, `rollout_batch`,
-//! `horizon`, `lambda`, `penalty_clip`, `penalty`, `model_choice`, `reward_clip`,
-//! `termination`, `real_ratio`, `batch_rows`, `eval_episodes`, `eval_max_steps`, `mlp_hidden`,
-//! `seed`; the model buffer holds `model_pool_rows · horizon` transitions (the same number of
-//! imagined steps as MAPLE's window pool); `rnn_hidden`, `refresh_every`, `target_entropy` and
-//! `freeze_policy_extractor` are not used (SAC's target entropy is `−A`, MOPO's). MOPO's own
-//! per-task constants (H = 5, λ = 1 on hopper, …) are not tabulated yet: pass them explicitly.
-//!
-//! Run directory: as [`crate::maple::train`] (`config.toml` with `algo = "mopo"`,
-//! `metrics.csv` with the same columns — `train/target_q_mean` and `train/alpha_loss` are NaN —,
-//! `checkpoints/agent.safetensors` + `agent.json`). Seed split: `fork(1)` agent init, `fork(2)`
-//! rollout starts, `fork(3)` rollout noise, `fork(4)` batch rows, `fork(5)` update noise,
-//! `fork(6)` evaluation resets (`fork(6).fork(epoch)`).
+//! `mopo` takes MOPO's own constants ([`mopo_config`]: per-task `H` and λ from [`mopo_row`],
+//! no penalty/reward/state clip, MOPO's termination functions, an elite per step, 7 members);
+//! `mopo-loose` keeps MAPLE's ([`MapleConfig`]: `H` = 10, λ = 0.25, the clips, 20 members).
+//! Settings read from [`MapleConfig`]: `epochs`, `updates_per_epoch`, `rollout_batch`, `horizon`,
+//! `lambda`, `penalty_clip`, `penalty`, `model_choice`, `reward_clip`, `termination`,
+//! `state_clip`, `real_ratio`, `batch_rows`, `eval_episodes`, `eval_max_steps`, `mlp_hidden`,
+//! `target_entropy` (−3, MOPO's `base.py`), `seed`; `rnn_hidden`, `refresh_every` and
+//! `freeze_policy_extractor` are MAPLE's only.
 
 use std::path::Path;
-use std::time::Instant;
 
 use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig};
 use maple_core::Rng;
+use maple_data::Trajectories;
 use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch, real_rows};
-use maple_data::{Trajectories, normalized_score};
 use maple_dynamics::Ensemble;
-use maple_env::mujoco::{MujocoConfig, VecEnv};
+use maple_env::Task;
+use maple_env::mujoco::VecEnv;
+use maple_nn::Checkpoint;
 use serde::{Deserialize, Serialize};
 
-use crate::maple::{
-    EpochMetrics, METRIC_COLUMNS, MapleConfig, MapleError, MapleObserver, write_atomic,
+use crate::maple::{MapleConfig, MapleError};
+use crate::rollout::{
+    EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, rollout,
 };
-use crate::rollout::{EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, rollout};
-
+use crate::run::{Algorithm, RunRngs, UpdateMeans};
 /// [`RolloutPolicy`] for plain SAC: sampled actions from [`Sac::act`]; the recurrent state is
 /// passed through unchanged (it is unused).
 pub struct SacPolicy<'a>(pub &'a Sac);
@@ -53,223 +52,214 @@ impl RolloutPolicy for SacPolicy<'_> {
     }
 }
 
-/// What `config.toml` holds for a MOPO run.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MopoResolvedConfig {
-    /// `mopo`, `mopo-loose` or `sac-offline`.
-    pub algo: String,
-    /// The task.
-    pub task: maple_env::Task,
-    /// Where the data came from.
-    pub dataset: String,
-    /// The loop's settings.
-    pub maple: MapleConfig,
-    /// The rollout settings.
-    pub rollout: RolloutConfig,
-    /// The agent's settings.
-    pub agent: SacConfig,
-    /// The data-derived clip ranges.
-    pub bounds: RolloutBounds,
-    /// The evaluation environment.
-    pub env: MujocoConfig,
+/// The plain SAC agent's settings for `task`: `mlp_hidden`, `batch_rows`, `target_entropy`.
+pub fn sac_config(cfg: &MapleConfig, task: Task) -> SacConfig {
+    let mut c = SacConfig::new(task.obs_dim(), task.act_dim());
+    c.hidden = cfg.mlp_hidden.clone();
+    c.batch_size = cfg.batch_rows;
+    c.target_entropy = Some(cfg.target_entropy);
+    c
 }
 
-/// Runs MOPO (see the module docs); returns the trained agent and every epoch's metrics.
-///
-/// `algo` labels `config.toml` (`mopo`, `mopo-loose`, `sac-offline`); without an `ensemble`
-/// no rollouts run and every batch is real (offline SAC).
-#[allow(clippy::too_many_arguments)]
-pub fn train(
-    algo: &str,
-    cfg: &MapleConfig,
-    traj: &Trajectories,
-    ensemble: Option<&Ensemble>,
-    env: &MujocoConfig,
-    dataset: &str,
-    run_dir: &Path,
-    observer: &mut dyn MapleObserver,
-) -> Result<(Sac, Vec<EpochMetrics>), MapleError> {
-    cfg.validate()?;
-    let task = env.task;
-    let (s, a) = match ensemble {
-        Some(e) => crate::maple::check_dims(task, traj, e)?,
-        None => crate::maple::check_data_dims(task, traj)?,
-    };
-    let t = &traj.transitions;
-    std::fs::create_dir_all(run_dir.join("checkpoints"))
-        .map_err(|e| crate::maple::io_err(run_dir, e))?;
-    let root = Rng::new(cfg.seed);
-    let mut rng_init = root.fork(1);
-    let mut rng_starts = root.fork(2);
-    let mut rng_roll = root.fork(3);
-    let mut rng_batch = root.fork(4);
-    let mut rng_update = root.fork(5);
-    let rng_eval = root.fork(6);
+struct Model<'a> {
+    ensemble: &'a Ensemble,
+    rcfg: RolloutConfig,
+    env_pool: EnvPool,
+    starts: RolloutStarts,
+    windows: SequenceBatch,
+}
 
-    let mut bounds = RolloutBounds::from_transitions(t);
-    if !cfg.state_clip {
-        bounds = RolloutBounds::unbounded(s, bounds.reward_min, bounds.reward_max);
+/// `mopo`, `mopo-loose` (with a model) and `sac-offline` (without) inside the run driver.
+pub struct SacAlgorithm<'a> {
+    cfg: MapleConfig,
+    bounds: RolloutBounds,
+    model: Option<Model<'a>>,
+    agent: Sac,
+    real: ReplayBuffer,
+    imagined: ReplayBuffer,
+    part_real: Batch,
+    part_model: Batch,
+    batch: Batch,
+}
+
+impl std::fmt::Debug for SacAlgorithm<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SacAlgorithm")
+            .field("model", &self.model.is_some())
+            .field("updates", &self.agent.updates())
+            .finish()
     }
-    let rcfg = cfg.rollout_config(task);
-    let mut scfg = SacConfig::new(s, a);
-    scfg.hidden = cfg.mlp_hidden.clone();
-    scfg.batch_size = cfg.batch_rows;
-    scfg.target_entropy = Some(cfg.target_entropy);
-    let resolved = MopoResolvedConfig {
-        algo: algo.into(),
-        task,
-        dataset: dataset.into(),
-        maple: cfg.clone(),
-        rollout: rcfg,
-        agent: scfg.clone(),
-        bounds: bounds.clone(),
-        env: env.clone(),
-    };
-    let cfg_path = run_dir.join("config.toml");
-    let text = toml::to_string(&resolved).map_err(|e| crate::maple::io_err(&cfg_path, e))?;
-    write_atomic(&cfg_path, text.as_bytes())?;
+}
 
-    let mut agent = Sac::new(scfg, &mut rng_init)?;
-    let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, cfg.horizon) };
-    let env_pool = EnvPool::new(traj, dims)?;
-    let mut real = ReplayBuffer::new(t.len(), s, a);
-    for i in 0..t.len() {
-        real.push(
-            &t.observations[i * s..(i + 1) * s],
-            &t.actions[i * a..(i + 1) * a],
-            t.rewards[i],
-            &t.next_observations[i * s..(i + 1) * s],
-            t.terminals[i],
-        );
-    }
-    let mut model = ReplayBuffer::new(cfg.model_pool_rows * cfg.horizon, s, a);
-    let mut starts = RolloutStarts::new(dims, cfg.rollout_batch);
-    let mut windows = SequenceBatch::new(dims, cfg.rollout_batch);
-    let n_real = real_rows(cfg.batch_rows, cfg.real_ratio);
-    let mut part_real = Batch::new(cfg.batch_rows, s, a);
-    let mut part_model = Batch::new(cfg.batch_rows, s, a);
-    let mut batch = Batch::new(cfg.batch_rows, s, a);
-    let mut venv = if cfg.eval_episodes > 0 {
-        let mut e = env.clone();
-        e.max_episode_steps = e.max_episode_steps.min(cfg.eval_max_steps);
-        Some(VecEnv::new(&e, cfg.eval_episodes.min(10))?)
-    } else {
-        None
-    };
-    let (ref_min, ref_max) =
-        maple_data::Task::from_name(task.name()).map(|t| t.d4rl_ref_scores()).unwrap_or((0.0, 1.0));
-
-    let metrics_path = run_dir.join("metrics.csv");
-    let mut csv = METRIC_COLUMNS.join(",");
-    csv.push('\n');
-    let mut epochs = Vec::with_capacity(cfg.epochs);
-    for epoch in 0..cfg.epochs {
-        let t0 = Instant::now();
-        let mut stats = crate::rollout::RolloutStats::default();
-        if let Some(ensemble) = ensemble {
-            env_pool.sample_starts(&mut rng_starts, &mut starts)?;
-            let mut m = EnsembleModel::new(ensemble, cfg.penalty);
-            stats = rollout(
-                &mut SacPolicy(&agent),
-                &mut m,
-                &starts,
-                &rcfg,
-                &bounds,
-                &mut rng_roll,
-                &mut windows,
-            )?;
+impl<'a> SacAlgorithm<'a> {
+    /// Builds the agent from `rng_init` and the buffers; `model` = the ensemble and the rollout
+    /// settings (`None`: offline SAC).
+    pub fn new(
+        cfg: &MapleConfig,
+        scfg: SacConfig,
+        model: Option<(&'a Ensemble, RolloutConfig)>,
+        bounds: RolloutBounds,
+        traj: &Trajectories,
+        rng_init: &mut Rng,
+    ) -> Result<Self, MapleError> {
+        let t = &traj.transitions;
+        let (s, a) = (scfg.obs_dim, scfg.act_dim);
+        let agent = Sac::new(scfg, rng_init)?;
+        let mut real = ReplayBuffer::new(t.len().max(1), s, a);
+        for i in 0..t.len() {
+            real.push(
+                &t.observations[i * s..(i + 1) * s],
+                &t.actions[i * a..(i + 1) * a],
+                t.rewards[i],
+                &t.next_observations[i * s..(i + 1) * s],
+                t.terminals[i],
+            );
         }
-        for k in 0..stats.rows * cfg.horizon {
-            if windows.valid[k] > 0.0 {
-                model.push(
-                    &windows.observations[k * s..(k + 1) * s],
-                    &windows.actions[k * a..(k + 1) * a],
-                    windows.rewards[k],
-                    &windows.next_observations[k * s..(k + 1) * s],
-                    windows.terminals[k] > 0.0,
+        let model = match model {
+            Some((ensemble, rcfg)) => {
+                crate::maple::check_dims(rcfg.task, traj, ensemble)?;
+                let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, cfg.horizon) };
+                Some(Model {
+                    ensemble,
+                    rcfg,
+                    env_pool: EnvPool::new(traj, dims)?,
+                    starts: RolloutStarts::new(dims, cfg.rollout_batch),
+                    windows: SequenceBatch::new(dims, cfg.rollout_batch),
+                })
+            }
+            None => None,
+        };
+        let cap = if model.is_some() { cfg.model_pool_rows * cfg.horizon } else { 1 };
+        Ok(SacAlgorithm {
+            cfg: cfg.clone(),
+            bounds,
+            model,
+            agent,
+            real,
+            imagined: ReplayBuffer::new(cap, s, a),
+            part_real: Batch::new(cfg.batch_rows, s, a),
+            part_model: Batch::new(cfg.batch_rows, s, a),
+            batch: Batch::new(cfg.batch_rows, s, a),
+        })
+    }
+
+    /// The agent.
+    pub fn agent(&self) -> &Sac {
+        &self.agent
+    }
+}
+
+impl Algorithm for SacAlgorithm<'_> {
+    fn rollouts(&mut self, rngs: &mut RunRngs) -> Result<RolloutStats, MapleError> {
+        let Some(m) = self.model.as_mut() else {
+            return Ok(RolloutStats::default());
+        };
+        m.env_pool.sample_starts(&mut rngs.starts, &mut m.starts)?;
+        let mut model = EnsembleModel::new(m.ensemble, self.cfg.penalty);
+        let stats = rollout(
+            &mut SacPolicy(&self.agent),
+            &mut model,
+            &m.starts,
+            &m.rcfg,
+            &self.bounds,
+            &mut rngs.rollout,
+            &mut m.windows,
+        )?;
+        let (s, a, w) = (self.agent.config().obs_dim, self.agent.config().act_dim, &m.windows);
+        for k in 0..stats.rows * self.cfg.horizon {
+            if w.valid[k] > 0.0 {
+                self.imagined.push(
+                    &w.observations[k * s..(k + 1) * s],
+                    &w.actions[k * a..(k + 1) * a],
+                    w.rewards[k],
+                    &w.next_observations[k * s..(k + 1) * s],
+                    w.terminals[k] > 0.0,
                 );
             }
         }
-        let mut train = [0.0f64; 8];
-        for _ in 0..cfg.updates_per_epoch {
-            let nr = if model.is_empty() { cfg.batch_rows } else { n_real };
-            real.sample(nr, &mut rng_batch, &mut part_real);
-            if nr < cfg.batch_rows {
-                model.sample(cfg.batch_rows - nr, &mut rng_batch, &mut part_model);
-            }
-            for r in 0..cfg.batch_rows {
-                let (src, j) = if r < nr { (&part_real, r) } else { (&part_model, r - nr) };
-                batch.obs[r * s..(r + 1) * s].copy_from_slice(&src.obs[j * s..(j + 1) * s]);
-                batch.act[r * a..(r + 1) * a].copy_from_slice(&src.act[j * a..(j + 1) * a]);
-                batch.rew[r] = src.rew[j];
-                batch.next_obs[r * s..(r + 1) * s]
-                    .copy_from_slice(&src.next_obs[j * s..(j + 1) * s]);
-                batch.done[r] = src.done[j];
-            }
-            batch.len = cfg.batch_rows;
-            let m = agent.update(&batch, &mut rng_update);
-            for (acc, v) in train.iter_mut().zip([
-                m.qf1_loss,
-                m.qf2_loss,
-                m.q1_mean,
-                f32::NAN,
-                m.actor_loss,
-                m.alpha,
-                m.alpha_loss,
-                m.entropy,
-            ]) {
-                *acc += v as f64;
-            }
-        }
-        train.iter_mut().for_each(|x| *x /= cfg.updates_per_epoch as f64);
-        if [0, 1, 4].iter().any(|&i| !train[i].is_finite()) {
-            return Err(MapleError::Diverged { epoch, what: "a training loss" });
-        }
-        let (mut ret_mean, mut ret_std, mut len_mean, mut score) =
-            (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
-        if let Some(v) = venv.as_mut() {
-            let rep = crate::online_sac::evaluate(
-                &agent,
-                v,
-                cfg.eval_episodes,
-                &rng_eval.fork(epoch as u64),
-            );
-            ret_mean = rep.mean();
-            ret_std = rep.std();
-            len_mean = rep.lengths.iter().sum::<usize>() as f64 / rep.lengths.len() as f64;
-            score = normalized_score(ret_mean, ref_min, ref_max);
-        }
-        let m = EpochMetrics {
-            epoch,
-            updates: agent.updates(),
-            epoch_secs: t0.elapsed().as_secs_f64(),
-            rollout: stats,
-            model_pool_rows: model.len(),
-            train,
-            eval_return_mean: ret_mean,
-            eval_return_std: ret_std,
-            eval_length_mean: len_mean,
-            eval_normalized_score: score,
-            refreshed: false,
-        };
-        csv.push_str(&m.csv_row());
-        csv.push('\n');
-        write_atomic(&metrics_path, csv.as_bytes())?;
-        observer.on_epoch(&m, cfg);
-        epochs.push(m);
+        Ok(stats)
     }
-    agent.save(&run_dir.join("checkpoints/agent.safetensors"))?;
-    let last = epochs.last();
-    let sidecar = serde_json::json!({
-        "algo": algo,
-        "epochs": cfg.epochs,
-        "updates": agent.updates(),
-        "seed": cfg.seed,
-        "eval/normalized_score": last.map(|m| m.eval_normalized_score).filter(|x| x.is_finite()),
-    });
-    let side = run_dir.join("checkpoints/agent.json");
-    write_atomic(&side, serde_json::to_string_pretty(&sidecar).unwrap_or_default().as_bytes())?;
-    Ok((agent, epochs))
+
+    fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, MapleError> {
+        let rows = self.cfg.batch_rows;
+        let (s, a) = (self.agent.config().obs_dim, self.agent.config().act_dim);
+        let n_real = real_rows(rows, self.cfg.real_ratio);
+        let mut sum = UpdateMeans::default();
+        for _ in 0..n {
+            let nr = if self.imagined.is_empty() { rows } else { n_real };
+            self.real.sample(nr, &mut rngs.batch, &mut self.part_real);
+            if nr < rows {
+                self.imagined.sample(rows - nr, &mut rngs.batch, &mut self.part_model);
+            }
+            let b = &mut self.batch;
+            for r in 0..rows {
+                let (src, j) =
+                    if r < nr { (&self.part_real, r) } else { (&self.part_model, r - nr) };
+                b.obs[r * s..(r + 1) * s].copy_from_slice(&src.obs[j * s..(j + 1) * s]);
+                b.act[r * a..(r + 1) * a].copy_from_slice(&src.act[j * a..(j + 1) * a]);
+                b.rew[r] = src.rew[j];
+                b.next_obs[r * s..(r + 1) * s].copy_from_slice(&src.next_obs[j * s..(j + 1) * s]);
+                b.done[r] = src.done[j];
+            }
+            b.len = rows;
+            let m = self.agent.update(b, &mut rngs.update);
+            sum.add(&UpdateMeans {
+                qf1_loss: m.qf1_loss as f64,
+                qf2_loss: m.qf2_loss as f64,
+                q1_mean: m.q1_mean as f64,
+                target_q_mean: None,
+                actor_loss: m.actor_loss as f64,
+                alpha: m.alpha as f64,
+                alpha_loss: m.alpha_loss as f64,
+                entropy: m.entropy as f64,
+            });
+        }
+        sum.scale(n);
+        Ok(sum)
+    }
+
+    fn evaluate(
+        &self,
+        venv: &mut VecEnv,
+        episodes: usize,
+        _max_steps: usize,
+        rng: &Rng,
+    ) -> (Vec<f64>, Vec<usize>) {
+        // The driver caps the environments' episodes at `max_steps`.
+        let rep = crate::online_sac::evaluate(&self.agent, venv, episodes, rng);
+        (rep.returns.clone(), rep.lengths.clone())
+    }
+
+    fn end_epoch(&mut self, _epoch: usize) -> Result<bool, MapleError> {
+        Ok(false)
+    }
+
+    fn model_rows(&self) -> usize {
+        if self.model.is_some() { self.imagined.len() } else { 0 }
+    }
+
+    fn updates_done(&self) -> u64 {
+        self.agent.updates()
+    }
+
+    fn agent_checkpoint(&self) -> Checkpoint {
+        self.agent.checkpoint()
+    }
+
+    fn save_agent(&self, path: &Path) -> Result<(), MapleError> {
+        Ok(self.agent.save(path)?)
+    }
+
+    fn save_state(&self, dir: &Path) -> Result<(), MapleError> {
+        self.save_agent(&dir.join("agent.safetensors"))
+    }
+
+    fn load_state(&mut self, dir: &Path) -> Result<(), MapleError> {
+        Err(MapleError::Mismatch(format!(
+            "resume is not available yet ({} holds only the inference agent)",
+            dir.display()
+        )))
+    }
 }
 
 /// A D4RL dataset kind that MOPO's per-task table has a row for.
