@@ -33,6 +33,14 @@
 //! Every buffer is allocated at construction for `batch_rows × horizon` entries; an update
 //! allocates nothing.
 //!
+//! **Work.** Only the GRUs run over every `(row, column)` of the window; everything after them
+//! (embeddings, target, critics, actor, their backward passes) runs on the valid entries only,
+//! gathered into dense buffers (padding contributes exactly zero to every loss and gradient, so
+//! this removes work, not terms). The two extractors' forward passes run in parallel, and so do
+//! the twin critics (target, critic loss, actor loss), each critic training on its own slice
+//! of the value arena; `gemm` splits the remaining large products by output. Results do not
+//! depend on the thread count.
+//!
 //! ```
 //! use maple_agents::context_sac::{ContextSac, ContextSacConfig};
 //! use maple_core::Rng;
@@ -276,12 +284,28 @@ struct Scratch {
     /// `[N, Hd]` GRU outputs, policy and value.
     y_p: Vec<f32>,
     y_v: Vec<f32>,
-    /// `[B, Hd]` extra-step state.
+    /// `[B, Hd]` extra-step state, policy and value.
     h_extra: Vec<f32>,
-    /// `[N, Hd]` next-step states.
-    hn_p: Vec<f32>,
-    hn_v: Vec<f32>,
-    /// `[N, E]` embeddings now / next.
+    h_extra_v: Vec<f32>,
+    /// `[V]` the valid entries `r·T + k` in row-major order (`V = n_valid`): everything after
+    /// the GRUs runs on these entries only (padding contributes exactly zero).
+    vidx: Vec<usize>,
+    /// `[V, Hd]` GRU outputs and next-step states of the valid entries.
+    yc_p: Vec<f32>,
+    yc_v: Vec<f32>,
+    hnc_p: Vec<f32>,
+    hnc_v: Vec<f32>,
+    /// `[V, ·]` the batch's valid entries: `s`, `a`, `s′`, `r`, `d`, and the two noises.
+    obs_c: Vec<f32>,
+    act_c: Vec<f32>,
+    next_c: Vec<f32>,
+    rew_c: Vec<f32>,
+    term_c: Vec<f32>,
+    eps_next_c: Vec<f32>,
+    eps_pi_c: Vec<f32>,
+    /// `[V, Hd]` embedding-input gradient of the valid entries (scattered into `dh`).
+    dh_c: Vec<f32>,
+    /// `[V, E]` embeddings now / next.
     zp: Vec<f32>,
     zv: Vec<f32>,
     zpn: Vec<f32>,
@@ -324,8 +348,20 @@ impl Scratch {
             y_p: z(n * hd),
             y_v: z(n * hd),
             h_extra: z(b * hd),
-            hn_p: z(n * hd),
-            hn_v: z(n * hd),
+            h_extra_v: z(b * hd),
+            vidx: Vec::with_capacity(n),
+            yc_p: z(n * hd),
+            yc_v: z(n * hd),
+            hnc_p: z(n * hd),
+            hnc_v: z(n * hd),
+            obs_c: z(n * s),
+            act_c: z(n * a),
+            next_c: z(n * s),
+            rew_c: z(n),
+            term_c: z(n),
+            eps_next_c: z(n * a),
+            eps_pi_c: z(n * a),
+            dh_c: z(n * hd),
             zp: z(n * e),
             zv: z(n * e),
             zpn: z(n * e),
@@ -367,6 +403,10 @@ struct Nets {
     v_gru: Gru,
     v_emb: Mlp,
     q: [Mlp; 2],
+    /// The critics with slots relative to their own parameter range `q_range[j]` (so the two
+    /// can be trained in parallel on disjoint slices of the value arena).
+    q_local: [Mlp; 2],
+    q_range: [std::ops::Range<usize>; 2],
     /// First parameter of the actor MLP in the policy arena (the extractor lies before it).
     actor_start: usize,
     /// First parameter of the critics in the value arena (both critics lie after it).
@@ -377,9 +417,11 @@ struct Caches {
     p_gru: GruCache,
     v_gru: GruCache,
     step: GruCache,
+    step_v: GruCache,
     p_emb: MlpCache,
     v_emb: MlpCache,
     emb_next: MlpCache,
+    emb_next_v: MlpCache,
     actor: MlpCache,
     q: [MlpCache; 2],
     head: GaussianCache,
@@ -461,6 +503,100 @@ fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [
     }
 }
 
+/// `m` with every slot shifted down by `start` (its parameters seen as a slice from `start`).
+fn localise(m: &Mlp, start: usize) -> Mlp {
+    let mut m = m.clone();
+    for l in &mut m.layers {
+        l.weight.offset -= start;
+        l.bias.offset -= start;
+    }
+    m
+}
+
+/// One extractor's part of [`ContextSac::forward_extractors`]: its buffers and caches.
+struct Side<'a> {
+    gru: Gru,
+    emb: &'a Mlp,
+    p: &'a [f32],
+    h0: &'a [f32],
+    gc: &'a mut GruCache,
+    step: &'a mut GruCache,
+    ec: &'a mut MlpCache,
+    enc: &'a mut MlpCache,
+    y: &'a mut [f32],
+    h_extra: &'a mut [f32],
+    yc: &'a mut [f32],
+    hnc: &'a mut [f32],
+    z: &'a mut [f32],
+    zn: &'a mut [f32],
+}
+
+/// What both sides read: the GRU inputs, mask, lengths and the valid entries.
+struct Shared<'a> {
+    x: &'a [f32],
+    x_extra: &'a [f32],
+    mask: &'a [f32],
+    lens: &'a [usize],
+    vidx: &'a [usize],
+    rows: usize,
+    steps: usize,
+    hd: usize,
+    e: usize,
+}
+
+/// The GRU over the window from the stored state, the extra step from the final state, the
+/// valid entries' outputs `yc` and next-step states `hnc` (the output of column k + 1 inside
+/// the valid prefix, the extra step at the last valid column), and their embeddings.
+fn run_side(io: Side<'_>, sh: &Shared<'_>) {
+    let (b, t, hd, e) = (sh.rows, sh.steps, sh.hd, sh.e);
+    let (n, inw, nv) = (b * t, sh.x.len() / (b * t), sh.vidx.len());
+    io.gru.forward(
+        io.p,
+        sh.x,
+        Some(&io.h0[..b * hd]),
+        Some(sh.mask),
+        b,
+        t,
+        &mut io.y[..n * hd],
+        io.gc,
+    );
+    io.gru.step(
+        io.p,
+        &sh.x_extra[..b * inw],
+        io.gc.final_hidden(),
+        b,
+        &mut io.h_extra[..b * hd],
+        io.step,
+    );
+    for (i, &o) in sh.vidx.iter().enumerate() {
+        let (r, k) = (o / t, o % t);
+        io.yc[i * hd..(i + 1) * hd].copy_from_slice(&io.y[o * hd..(o + 1) * hd]);
+        let src = if k + 1 < sh.lens[r] {
+            &io.y[(o + 1) * hd..(o + 2) * hd]
+        } else {
+            &io.h_extra[r * hd..(r + 1) * hd]
+        };
+        io.hnc[i * hd..(i + 1) * hd].copy_from_slice(src);
+    }
+    io.z[..nv * e].copy_from_slice(io.emb.forward(io.p, &io.yc[..nv * hd], nv, io.ec));
+    io.zn[..nv * e].copy_from_slice(io.emb.forward(io.p, &io.hnc[..nv * hd], nv, io.enc));
+}
+
+/// `out` = zero rows except `out[idx[i]] = src[i]`, rows of width `w`.
+fn scatter_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
+    out.fill(0.0);
+    for (i, &o) in idx.iter().enumerate() {
+        out[o * w..(o + 1) * w].copy_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
+
+/// `out[i] = src[idx[i]]` for rows of width `w`.
+fn gather(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
+    for (i, &o) in idx.iter().enumerate() {
+        out[i * w..(i + 1) * w].copy_from_slice(&src[o * w..(o + 1) * w]);
+    }
+}
+
 impl ContextSac {
     /// Validates `cfg`, builds and initialises the networks (targets = critics), and allocates
     /// every buffer an update needs.
@@ -488,7 +624,12 @@ impl ContextSac {
         let mk = |arena: &mut ParamArena, name: &str| {
             Mlp::new(arena, name, e + s + a, &csizes, Activation::Relu, Activation::Identity)
         };
-        let q = [mk(&mut value, "q1"), mk(&mut value, "q2")];
+        let q1_start = value.len();
+        let q1 = mk(&mut value, "q1");
+        let q2_start = value.len();
+        let q2 = mk(&mut value, "q2");
+        let q = [q1, q2];
+        let q_range = [q1_start..q2_start, q2_start..value.len()];
         // Initialisation order: policy GRU, policy embedding, actor, value GRU, value embedding,
         // Q1, Q2 — each from the caller's generator.
         p_gru.init_torch_default(&mut policy.data, rng);
@@ -504,9 +645,11 @@ impl ContextSac {
             p_gru: p_gru.cache(b, t),
             v_gru: v_gru.cache(b, t),
             step: p_gru.cache(b, 1),
+            step_v: v_gru.cache(b, 1),
             p_emb: p_emb.cache(n),
             v_emb: v_emb.cache(n),
             emb_next: p_emb.cache(n),
+            emb_next_v: v_emb.cache(n),
             actor: actor.cache(n),
             q: [q[0].cache(n), q[1].cache(n)],
             head: GaussianCache::new(n, a),
@@ -520,7 +663,18 @@ impl ContextSac {
             log_alpha: cfg.init_alpha.ln(),
             updates: 0,
             sc: Scratch::new(&cfg),
-            nets: Nets { p_gru, p_emb, actor, v_gru, v_emb, q, actor_start, critic_start },
+            nets: Nets {
+                q_local: [localise(&q[0], q_range[0].start), localise(&q[1], q_range[1].start)],
+                q_range,
+                p_gru,
+                p_emb,
+                actor,
+                v_gru,
+                v_emb,
+                q,
+                actor_start,
+                critic_start,
+            },
             policy,
             value,
             target,
@@ -730,7 +884,9 @@ impl ContextSac {
     }
 
     /// Step 1: both GRUs over the window from the stored start states, the extra step, the
-    /// embeddings now and next. Fills `x`, `y_*`, `hn_*`, `zp`, `zv`, `zpn`, `zvn`, `mask`.
+    /// embeddings now and next of the valid entries (the two extractors in parallel). Fills
+    /// `x`, `mask`, `lens`, `vidx`, `y_*`, `yc_*`, `hnc_*`, `zp`, `zv`, `zpn`, `zvn` and the
+    /// valid entries' batch data and noise (`*_c`).
     fn forward_extractors(&mut self, batch: &SequenceBatch) {
         let (s, a, hd, e) =
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
@@ -741,10 +897,12 @@ impl ContextSac {
         let ca = &mut self.caches;
         concat(&[(&batch.observations, s), (&batch.last_actions, a)], n, &mut sc.x);
         sc.n_valid = 0;
+        sc.vidx.clear();
         for r in 0..b {
             let l = batch.valid[r * t..(r + 1) * t].iter().filter(|&&v| v > 0.0).count();
             sc.lens[r] = l;
             sc.n_valid += l;
+            sc.vidx.extend(r * t..r * t + l);
             let c = l.max(1) - 1;
             let o = r * t + c;
             sc.x_extra[r * inw..r * inw + s]
@@ -755,74 +913,70 @@ impl ContextSac {
         for (m, &v) in sc.mask[..n].iter_mut().zip(&batch.valid[..n]) {
             *m = if v > 0.0 { 1.0 } else { 0.0 };
         }
-        let sides = [
-            (
-                self.nets.p_gru,
-                &self.nets.p_emb,
-                &self.policy.data,
-                &batch.policy_hidden,
-                &mut ca.p_gru,
-                &mut ca.p_emb,
-                &mut sc.y_p,
-                &mut sc.hn_p,
-                &mut sc.zp,
-                &mut sc.zpn,
-            ),
-            (
-                self.nets.v_gru,
-                &self.nets.v_emb,
-                &self.value.data,
-                &batch.value_hidden,
-                &mut ca.v_gru,
-                &mut ca.v_emb,
-                &mut sc.y_v,
-                &mut sc.hn_v,
-                &mut sc.zv,
-                &mut sc.zvn,
-            ),
-        ];
-        for (gru, emb, p, h0, gc, ec, y, hn, z, zn) in sides {
-            gru.forward(
-                p,
-                &sc.x[..n * inw],
-                Some(&h0[..b * hd]),
-                Some(&sc.mask[..n]),
-                b,
-                t,
-                &mut y[..n * hd],
-                gc,
-            );
-            gru.step(
-                p,
-                &sc.x_extra[..b * inw],
-                gc.final_hidden(),
-                b,
-                &mut sc.h_extra[..b * hd],
-                &mut ca.step,
-            );
-            // Next-step states: the output of column k + 1 inside the valid prefix, the extra
-            // step at the last valid column (and, unused, on padding).
-            for r in 0..b {
-                for k in 0..t {
-                    let dst = &mut hn[(r * t + k) * hd..(r * t + k + 1) * hd];
-                    if k + 1 < sc.lens[r] {
-                        dst.copy_from_slice(&y[(r * t + k + 1) * hd..(r * t + k + 2) * hd]);
-                    } else {
-                        dst.copy_from_slice(&sc.h_extra[r * hd..(r + 1) * hd]);
-                    }
-                }
-            }
-            z[..n * e].copy_from_slice(emb.forward(p, &y[..n * hd], n, ec));
-            zn[..n * e].copy_from_slice(emb.forward(p, &hn[..n * hd], n, &mut ca.emb_next));
-        }
+        let vidx = &sc.vidx;
+        gather(&batch.observations, vidx, s, &mut sc.obs_c);
+        gather(&batch.actions, vidx, a, &mut sc.act_c);
+        gather(&batch.next_observations, vidx, s, &mut sc.next_c);
+        gather(&batch.rewards, vidx, 1, &mut sc.rew_c);
+        gather(&batch.terminals, vidx, 1, &mut sc.term_c);
+        gather(&sc.eps_next, vidx, a, &mut sc.eps_next_c);
+        gather(&sc.eps_pi, vidx, a, &mut sc.eps_pi_c);
+        let shared = Shared {
+            x: &sc.x[..n * inw],
+            x_extra: &sc.x_extra,
+            mask: &sc.mask[..n],
+            lens: &sc.lens,
+            vidx,
+            rows: b,
+            steps: t,
+            hd,
+            e,
+        };
+        let policy = Side {
+            gru: self.nets.p_gru,
+            emb: &self.nets.p_emb,
+            p: &self.policy.data,
+            h0: &batch.policy_hidden,
+            gc: &mut ca.p_gru,
+            step: &mut ca.step,
+            ec: &mut ca.p_emb,
+            enc: &mut ca.emb_next,
+            y: &mut sc.y_p,
+            h_extra: &mut sc.h_extra,
+            yc: &mut sc.yc_p,
+            hnc: &mut sc.hnc_p,
+            z: &mut sc.zp,
+            zn: &mut sc.zpn,
+        };
+        let value = Side {
+            gru: self.nets.v_gru,
+            emb: &self.nets.v_emb,
+            p: &self.value.data,
+            h0: &batch.value_hidden,
+            gc: &mut ca.v_gru,
+            step: &mut ca.step_v,
+            ec: &mut ca.v_emb,
+            enc: &mut ca.emb_next_v,
+            y: &mut sc.y_v,
+            h_extra: &mut sc.h_extra_v,
+            yc: &mut sc.yc_v,
+            hnc: &mut sc.hnc_v,
+            z: &mut sc.zv,
+            zn: &mut sc.zvn,
+        };
+        let sh = &shared;
+        maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
     }
 
-    /// Runs the actor on `[z, s]` for `n` entries and samples with `eps` into `(a_out, logp_out)`;
-    /// the actor cache and head cache keep what backward needs.
-    fn policy_sample(&mut self, z_is_next: bool, obs: &[f32], n: usize, eps_is_next: bool) {
+    /// Runs the actor on `[z, s]` for the valid entries (`next`: `z^π_{t+1}`, `s′` and the
+    /// next-state noise; else `z^π_t`, `s` and the current-state noise) and samples into
+    /// `(a_next, logp_next)` or `(a_pi, logp)`; the actor cache and head cache keep what
+    /// backward needs.
+    fn policy_sample(&mut self, next: bool) {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
         let sc = &mut self.sc;
-        let z = if z_is_next { &sc.zpn } else { &sc.zp };
+        let n = sc.vidx.len();
+        let (z, obs) = if next { (&sc.zpn, &sc.next_c) } else { (&sc.zp, &sc.obs_c) };
         concat(&[(z, e), (obs, s)], n, &mut sc.actor_in);
         let out = self.nets.actor.forward(
             &self.policy.data,
@@ -831,10 +985,10 @@ impl ContextSac {
             &mut self.caches.actor,
         );
         split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
-        let (eps, act, logp) = if eps_is_next {
-            (&sc.eps_next, &mut sc.a_next, &mut sc.logp_next)
+        let (eps, act, logp) = if next {
+            (&sc.eps_next_c, &mut sc.a_next, &mut sc.logp_next)
         } else {
-            (&sc.eps_pi, &mut sc.a_pi, &mut sc.logp)
+            (&sc.eps_pi_c, &mut sc.a_pi, &mut sc.logp)
         };
         self.head.sample(
             &sc.mean[..n * a],
@@ -847,112 +1001,119 @@ impl ContextSac {
         );
     }
 
-    /// Step 2: the clipped Bellman target into `sc.y` (needs [`Self::forward_extractors`] and
-    /// `sc.eps_next`). Returns its masked mean.
-    fn compute_target(&mut self, batch: &SequenceBatch) -> f32 {
+    /// Step 2: the clipped Bellman target of the valid entries into `sc.y` (needs
+    /// [`Self::forward_extractors`]). Returns its mean.
+    fn compute_target(&mut self, _batch: &SequenceBatch) -> f32 {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
-        let n = batch.rows * batch.dims.horizon;
-        self.policy_sample(true, &batch.next_observations, n, true);
+        self.policy_sample(true);
         let alpha = self.alpha();
         let sc = &mut self.sc;
+        let n = sc.vidx.len();
         let w = e + s + a;
-        concat(
-            &[(&sc.zvn, e), (&batch.next_observations, s), (&sc.a_next, a)],
-            n,
-            &mut sc.critic_in,
+        concat(&[(&sc.zvn, e), (&sc.next_c, s), (&sc.a_next, a)], n, &mut sc.critic_in);
+        let cin = &sc.critic_in[..n * w];
+        let [c0, c1] = &mut self.caches.q;
+        let [q0, q1] = &mut sc.q;
+        let (nets, tp) = (&self.nets, &self.target.data);
+        maple_nn::parallel::join(
+            || q0[..n].copy_from_slice(nets.q[0].forward(tp, cin, n, c0)),
+            || q1[..n].copy_from_slice(nets.q[1].forward(tp, cin, n, c1)),
         );
-        for j in 0..2 {
-            let q = self.nets.q[j].forward(
-                &self.target.data,
-                &sc.critic_in[..n * w],
-                n,
-                &mut self.caches.q[j],
-            );
-            sc.q[j][..n].copy_from_slice(q);
-        }
         let mut sum = 0.0f64;
         for i in 0..n {
             let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp_next[i];
-            let mut y = batch.rewards[i] + self.cfg.gamma * (1.0 - batch.terminals[i]) * v;
+            let mut y = sc.rew_c[i] + self.cfg.gamma * (1.0 - sc.term_c[i]) * v;
             if let Some((lo, hi)) = self.cfg.q_target_bounds {
                 y = y.clamp(lo, hi);
             }
-            sc.y[i] = y * sc.mask[i];
-            sum += sc.y[i] as f64;
+            sc.y[i] = y;
+            sum += y as f64;
         }
         (sum / sc.n_valid as f64) as f32
     }
 
     /// Step 3 without the optimiser: zeroes the value gradients, then accumulates
-    /// `∂[½(L1 + L2)]/∂θ_value` through both critics, the value embedding and the value GRU.
-    /// Returns `(L1, L2, masked mean Q1)`.
-    fn critic_backward(&mut self, batch: &SequenceBatch) -> (f32, f32, f32) {
+    /// `∂[½(L1 + L2)]/∂θ_value` through both critics (in parallel), the value embedding and the
+    /// value GRU. Returns `(L1, L2, mean Q1)` over the valid entries.
+    fn critic_backward(&mut self, _batch: &SequenceBatch) -> (f32, f32, f32) {
         let (s, a, e, hd) =
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
-        let n = batch.rows * batch.dims.horizon;
-        let w = e + s + a;
         let sc = &mut self.sc;
+        let n = sc.vidx.len();
+        let w = e + s + a;
         let inv = 1.0 / sc.n_valid as f32;
-        concat(&[(&sc.zv, e), (&batch.observations, s), (&batch.actions, a)], n, &mut sc.critic_in);
+        concat(&[(&sc.zv, e), (&sc.obs_c, s), (&sc.act_c, a)], n, &mut sc.critic_in);
         self.value.zero_grad();
-        let (p, g) = self.value.split();
-        let mut losses = [0.0f64; 2];
-        let mut q1_sum = 0.0f64;
-        for j in 0..2 {
-            let q = self.nets.q[j].forward(p, &sc.critic_in[..n * w], n, &mut self.caches.q[j]);
+        let ParamArena { data, grad, .. } = &mut self.value;
+        let nets = &self.nets;
+        let (cin, y) = (&sc.critic_in[..n * w], &sc.y[..n]);
+        // One critic: forward, loss, backward into its own gradient slice. Returns
+        // (Σ (Q − y)², Σ Q).
+        let one = |j: usize,
+                   g: &mut [f32],
+                   cache: &mut MlpCache,
+                   dq: &mut [f32],
+                   dcin: &mut [f32]|
+         -> (f64, f64) {
+            let p = &data[nets.q_range[j].clone()];
+            let q = nets.q_local[j].forward(p, cin, n, cache);
+            let (mut loss, mut qsum) = (0.0f64, 0.0f64);
             for i in 0..n {
-                let d = (q[i] - sc.y[i]) * sc.mask[i];
-                losses[j] += (d as f64) * (d as f64);
-                // ∂½(L1 + L2)/∂Q_j = m (Q_j − y) / N_valid.
-                sc.dq[j][i] = d * inv;
-                if j == 0 {
-                    q1_sum += (q[i] * sc.mask[i]) as f64;
-                }
+                let d = q[i] - y[i];
+                loss += (d as f64) * (d as f64);
+                // ∂½(L1 + L2)/∂Q_j = (Q_j − y) / N_valid.
+                dq[i] = d * inv;
+                qsum += q[i] as f64;
             }
-            self.nets.q[j].backward(
-                p,
-                g,
-                &sc.critic_in[..n * w],
-                &sc.dq[j][..n],
-                &mut self.caches.q[j],
-                Some(&mut sc.dcin[j][..n * w]),
-            );
-        }
+            nets.q_local[j].backward(p, g, cin, &dq[..n], cache, Some(&mut dcin[..n * w]));
+            (loss, qsum)
+        };
+        let (_, g_critics) = grad.split_at_mut(nets.q_range[0].start);
+        let (g0, g1) = g_critics.split_at_mut(nets.q_range[0].len());
+        let [c0, c1] = &mut self.caches.q;
+        let [dq0, dq1] = &mut sc.dq;
+        let [dc0, dc1] = &mut sc.dcin;
+        let ((l1, q1_sum), (l2, _)) = maple_nn::parallel::join(
+            || one(0, g0, c0, dq0, dc0),
+            || one(1, &mut g1[..nets.q_range[1].len()], c1, dq1, dc1),
+        );
         for i in 0..n {
             for k in 0..e {
                 sc.dz[i * e + k] = sc.dcin[0][i * w + k] + sc.dcin[1][i * w + k];
             }
         }
+        let (p, g) = (&data[..], &mut grad[..]);
         self.nets.v_emb.backward(
             p,
             g,
-            &sc.y_v[..n * hd],
+            &sc.yc_v[..n * hd],
             &sc.dz[..n * e],
             &mut self.caches.v_emb,
-            Some(&mut sc.dh[..n * hd]),
+            Some(&mut sc.dh_c[..n * hd]),
         );
+        scatter_rows(&sc.dh_c, &sc.vidx, hd, &mut sc.dh[..sc.mask.len() * hd]);
+        let nt = self.caches.v_gru.batch() * self.caches.v_gru.steps();
         self.nets.v_gru.backward(
             p,
             g,
-            &sc.x[..n * (s + a)],
-            &sc.dh[..n * hd],
+            &sc.x[..nt * (s + a)],
+            &sc.dh[..nt * hd],
             None,
             &mut self.caches.v_gru,
             None,
             None,
         );
         let nv = sc.n_valid as f64;
-        ((losses[0] / nv) as f32, (losses[1] / nv) as f32, (q1_sum / nv) as f32)
+        ((l1 / nv) as f32, (l2 / nv) as f32, (q1_sum / nv) as f32)
     }
 
-    /// Step 4: samples `ã` for the batch states (with `sc.eps_pi`), then the temperature update.
-    /// Returns `(α loss, masked mean log π)`.
-    fn alpha_step(&mut self, batch: &SequenceBatch) -> (f32, f32) {
-        let n = batch.rows * batch.dims.horizon;
-        self.policy_sample(false, &batch.observations, n, false);
+    /// Step 4: samples `ã` for the batch states (with the current-state noise), then the
+    /// temperature update. Returns `(α loss, mean log π)` over the valid entries.
+    fn alpha_step(&mut self, _batch: &SequenceBatch) -> (f32, f32) {
+        self.policy_sample(false);
         let sc = &self.sc;
-        let mean_logp =
-            (0..n).map(|i| (sc.logp[i] * sc.mask[i]) as f64).sum::<f64>() / sc.n_valid as f64;
+        let n = sc.vidx.len();
+        let mean_logp = sc.logp[..n].iter().map(|&l| l as f64).sum::<f64>() / sc.n_valid as f64;
         let h_bar = self.cfg.target_entropy as f64;
         let alpha_loss = (-(self.log_alpha as f64) * (mean_logp + h_bar)) as f32;
         if self.cfg.auto_alpha {
@@ -967,41 +1128,43 @@ impl ContextSac {
     /// Step 5 without the optimiser (needs [`Self::alpha_step`]'s sample still in the caches):
     /// zeroes the policy gradients and accumulates the actor loss's gradient through the actor,
     /// and (unless frozen) the policy embedding and GRU. Returns the actor loss.
-    fn actor_backward(&mut self, batch: &SequenceBatch) -> f32 {
+    fn actor_backward(&mut self, _batch: &SequenceBatch) -> f32 {
         let (s, a, e, hd) =
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
-        let n = batch.rows * batch.dims.horizon;
         let w = e + s + a;
         let alpha = self.alpha();
         let sc = &mut self.sc;
+        let n = sc.vidx.len();
         let inv = 1.0 / sc.n_valid as f32;
         // z^v from step 1 (pre-critic-update), detached; the critics just updated.
-        concat(&[(&sc.zv, e), (&batch.observations, s), (&sc.a_pi, a)], n, &mut sc.critic_in);
-        for j in 0..2 {
-            let q = self.nets.q[j].forward(
-                &self.value.data,
-                &sc.critic_in[..n * w],
-                n,
-                &mut self.caches.q[j],
+        concat(&[(&sc.zv, e), (&sc.obs_c, s), (&sc.a_pi, a)], n, &mut sc.critic_in);
+        {
+            let cin = &sc.critic_in[..n * w];
+            let [c0, c1] = &mut self.caches.q;
+            let [q0, q1] = &mut sc.q;
+            let (nets, vp) = (&self.nets, &self.value.data);
+            maple_nn::parallel::join(
+                || q0[..n].copy_from_slice(nets.q[0].forward(vp, cin, n, c0)),
+                || q1[..n].copy_from_slice(nets.q[1].forward(vp, cin, n, c1)),
             );
-            sc.q[j][..n].copy_from_slice(q);
         }
         let mut loss = 0.0f64;
         for i in 0..n {
-            let m = sc.mask[i];
             let (q1, q2) = (sc.q[0][i], sc.q[1][i]);
-            loss += (m * (alpha * sc.logp[i] - q1.min(q2))) as f64;
+            loss += (alpha * sc.logp[i] - q1.min(q2)) as f64;
             let first = q1 <= q2;
-            sc.dq[0][i] = if first { -m * inv } else { 0.0 };
-            sc.dq[1][i] = if first { 0.0 } else { -m * inv };
-            sc.dlogp[i] = alpha * m * inv;
+            sc.dq[0][i] = if first { -inv } else { 0.0 };
+            sc.dq[1][i] = if first { 0.0 } else { -inv };
+            sc.dlogp[i] = alpha * inv;
         }
-        for j in 0..2 {
-            self.nets.q[j].backward_input_only(
-                &self.value.data,
-                &sc.dq[j][..n],
-                &mut self.caches.q[j],
-                &mut sc.dcin[j][..n * w],
+        {
+            let [c0, c1] = &mut self.caches.q;
+            let [dq0, dq1] = &sc.dq;
+            let [dc0, dc1] = &mut sc.dcin;
+            let (nets, vp) = (&self.nets, &self.value.data);
+            maple_nn::parallel::join(
+                || nets.q[0].backward_input_only(vp, &dq0[..n], c0, &mut dc0[..n * w]),
+                || nets.q[1].backward_input_only(vp, &dq1[..n], c1, &mut dc1[..n * w]),
             );
         }
         for i in 0..n {
@@ -1041,16 +1204,18 @@ impl ContextSac {
             self.nets.p_emb.backward(
                 p,
                 g,
-                &sc.y_p[..n * hd],
+                &sc.yc_p[..n * hd],
                 &sc.dz[..n * e],
                 &mut self.caches.p_emb,
-                Some(&mut sc.dh[..n * hd]),
+                Some(&mut sc.dh_c[..n * hd]),
             );
+            let nt = self.caches.p_gru.batch() * self.caches.p_gru.steps();
+            scatter_rows(&sc.dh_c, &sc.vidx, hd, &mut sc.dh[..nt * hd]);
             self.nets.p_gru.backward(
                 p,
                 g,
-                &sc.x[..n * (s + a)],
-                &sc.dh[..n * hd],
+                &sc.x[..nt * (s + a)],
+                &sc.dh[..nt * hd],
                 None,
                 &mut self.caches.p_gru,
                 None,

@@ -324,9 +324,8 @@ fn actor_gradient_matches_finite_differences() {
     let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
     let b = batch(&cfg, &mut rng);
     draw_noise(&mut ag, &b, &mut rng);
-    let n = b.rows * b.dims.horizon;
     ag.forward_extractors(&b);
-    ag.policy_sample(false, &b.observations, n, false);
+    ag.policy_sample(false);
     ag.actor_backward(&b);
     let analytic = ag.policy.grad.clone();
     let idx = policy_indices(&ag);
@@ -337,7 +336,7 @@ fn actor_gradient_matches_finite_differences() {
         |x| {
             ag.policy.data.copy_from_slice(x);
             ag.forward_extractors(&b);
-            ag.policy_sample(false, &b.observations, n, false);
+            ag.policy_sample(false);
             ag.actor_backward(&b) as f64
         },
         3e-3,
@@ -379,12 +378,11 @@ fn padding_contributes_exactly_zero_gradient() {
     let grads = |b: &SequenceBatch| {
         let mut ag = ContextSac::new(cfg.clone(), &mut Rng::new(1)).unwrap();
         draw_noise(&mut ag, b, &mut Rng::new(2));
-        let n = b.rows * b.dims.horizon;
         ag.forward_extractors(b);
         let y = ag.compute_target(b);
         let (l1, l2, q) = ag.critic_backward(b);
         let vg = ag.value.grad.clone();
-        ag.policy_sample(false, &b.observations, n, false);
+        ag.policy_sample(false);
         let la = ag.actor_backward(b);
         (vg, ag.policy.grad.clone(), [y, l1, l2, q, la])
     };
