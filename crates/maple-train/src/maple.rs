@@ -158,6 +158,9 @@ pub struct MapleConfig {
     /// the last). Default 10.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Adam learning rate of the actor, the critics and α (both agents). Reference: 3e-4.
+    #[serde(default = "default_lr")]
+    pub lr: f32,
     /// Divergence bound on `|train/q1_mean|` and `|train/target_q_mean|`. Default 1e6: with
     /// γ = 0.99 a Q of 1e6 needs per-step rewards near 1e4, far beyond any D4RL locomotion
     /// reward (≤ 10) minus its penalty (λ·clip ≤ 200).
@@ -167,6 +170,10 @@ pub struct MapleConfig {
 
 fn default_checkpoint_every() -> usize {
     10
+}
+
+fn default_lr() -> f32 {
+    3e-4
 }
 
 fn default_q_abs_limit() -> f64 {
@@ -211,6 +218,7 @@ impl MapleConfig {
             freeze_policy_extractor: false,
             seed: 88,
             checkpoint_every: default_checkpoint_every(),
+            lr: default_lr(),
             q_abs_limit: default_q_abs_limit(),
         }
     }
@@ -291,6 +299,9 @@ impl MapleConfig {
                 "must not exceed model_pool_rows (one epoch's rollouts would overwrite themselves)",
             );
         }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad("lr", self.lr.to_string(), "must be finite and > 0");
+        }
         if self.q_abs_limit.is_nan() || self.q_abs_limit <= 0.0 {
             return bad("q_abs_limit", self.q_abs_limit.to_string(), "must be positive");
         }
@@ -324,6 +335,7 @@ impl MapleConfig {
         c.horizon = self.horizon;
         c.target_entropy = self.target_entropy;
         c.freeze_policy_extractor = self.freeze_policy_extractor;
+        (c.actor_lr, c.critic_lr, c.alpha_lr) = (self.lr, self.lr, self.lr);
         let b = match self.reward_clip {
             RewardClip::Official { lower_scale } => lower_scale,
             _ => 1.0,
@@ -449,6 +461,13 @@ pub fn evaluate(
     }
     (returns, lengths)
 }
+
+/// The agent's training state in a checkpoint folder.
+pub const AGENT_STATE: &str = "agent_state.safetensors";
+/// The model pool in a checkpoint folder.
+pub const MODEL_POOL: &str = "model_pool.safetensors";
+/// The env pool's hidden states in a checkpoint folder.
+pub const ENV_POOL_HIDDEN: &str = "env_pool_hidden.safetensors";
 
 /// MAPLE inside the run driver: the context-aware SAC, the env pool with its hidden states, the
 /// model pool and the preallocated batches.
@@ -597,14 +616,24 @@ impl Algorithm for MapleAlgorithm<'_> {
     }
 
     fn save_state(&self, dir: &Path) -> Result<(), MapleError> {
-        self.save_agent(&dir.join("agent.safetensors"))
+        self.agent.save_state(&dir.join(AGENT_STATE))?;
+        self.model_pool.save(&dir.join(MODEL_POOL))?;
+        self.env_pool.save_hidden(&dir.join(ENV_POOL_HIDDEN))?;
+        Ok(())
     }
 
     fn load_state(&mut self, dir: &Path) -> Result<(), MapleError> {
-        Err(MapleError::Mismatch(format!(
-            "resume is not available yet ({} holds only the inference agent)",
-            dir.display()
-        )))
+        let agent = ContextSac::load_state(&dir.join(AGENT_STATE))?;
+        if agent.config() != self.agent.config() {
+            return Err(MapleError::Mismatch(format!(
+                "{}: the saved agent's config differs from the run's",
+                dir.display()
+            )));
+        }
+        self.agent = agent;
+        self.model_pool = SequencePool::load(&dir.join(MODEL_POOL))?;
+        self.env_pool.load_hidden(&dir.join(ENV_POOL_HIDDEN))?;
+        Ok(())
     }
 }
 

@@ -26,7 +26,7 @@ use maple_env::mujoco::VecEnv;
 use maple_nn::Checkpoint;
 use serde::{Deserialize, Serialize};
 
-use crate::maple::{MapleConfig, MapleError};
+use crate::maple::{AGENT_STATE, MODEL_POOL, MapleConfig, MapleError};
 use crate::rollout::{
     EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, rollout,
 };
@@ -52,12 +52,14 @@ impl RolloutPolicy for SacPolicy<'_> {
     }
 }
 
-/// The plain SAC agent's settings for `task`: `mlp_hidden`, `batch_rows`, `target_entropy`.
+/// The plain SAC agent's settings for `task`: `mlp_hidden`, `batch_rows`, `target_entropy`,
+/// `lr`.
 pub fn sac_config(cfg: &MapleConfig, task: Task) -> SacConfig {
     let mut c = SacConfig::new(task.obs_dim(), task.act_dim());
     c.hidden = cfg.mlp_hidden.clone();
     c.batch_size = cfg.batch_rows;
     c.target_entropy = Some(cfg.target_entropy);
+    (c.actor_lr, c.critic_lr, c.alpha_lr) = (cfg.lr, cfg.lr, cfg.lr);
     c
 }
 
@@ -251,14 +253,26 @@ impl Algorithm for SacAlgorithm<'_> {
     }
 
     fn save_state(&self, dir: &Path) -> Result<(), MapleError> {
-        self.save_agent(&dir.join("agent.safetensors"))
+        self.agent.save_state(&dir.join(AGENT_STATE))?;
+        if self.model.is_some() {
+            self.imagined.save(&dir.join(MODEL_POOL))?;
+        }
+        Ok(())
     }
 
     fn load_state(&mut self, dir: &Path) -> Result<(), MapleError> {
-        Err(MapleError::Mismatch(format!(
-            "resume is not available yet ({} holds only the inference agent)",
-            dir.display()
-        )))
+        let agent = Sac::load_state(&dir.join(AGENT_STATE))?;
+        if agent.config() != self.agent.config() {
+            return Err(MapleError::Mismatch(format!(
+                "{}: the saved agent's config differs from the run's",
+                dir.display()
+            )));
+        }
+        self.agent = agent;
+        if self.model.is_some() {
+            self.imagined = ReplayBuffer::load(&dir.join(MODEL_POOL))?;
+        }
+        Ok(())
     }
 }
 

@@ -548,6 +548,8 @@ pub struct RunOutcome {
     pub status: Status,
     /// The run directory.
     pub run_dir: PathBuf,
+    /// The agent's parameters at the end of this invocation.
+    pub final_params: Checkpoint,
 }
 
 /// The config every algorithm resolves to, validated (data and ensemble dims included).
@@ -926,7 +928,13 @@ fn epochs(
     if status == Status::Finished {
         save_final(resolved, algo, dir, out.last())?;
     }
-    Ok(RunOutcome { epochs: out, epochs_done: meta.epochs_done, status, run_dir: dir.root.clone() })
+    Ok(RunOutcome {
+        epochs: out,
+        epochs_done: meta.epochs_done,
+        status,
+        run_dir: dir.root.clone(),
+        final_params: algo.agent_checkpoint(),
+    })
 }
 
 /// The inference checkpoint `checkpoints/agent.safetensors` and its sidecar `agent.json`.
