@@ -4,7 +4,8 @@
 //! windows, with their valid masks and start hidden states, as [`SequenceBatch`] rows ready
 //! for the model pool.
 //!
-//! Per step `i` (always `H` steps for every start; finished rows are only masked):
+//! Per step `i` (always `H` steps; a row that has terminated is masked from then on and no
+//! longer computed: the policy and the model see only the live rows, gathered):
 //! 1. the policy acts **stochastically** on `(s, a_{i−1}, h)` ([`RolloutPolicy`]);
 //! 2. the model ([`RolloutModel`]) samples `(r, s′)` from the member chosen for each row
 //!    ([`ModelChoice`]: one uniformly random elite per trajectory drawn at step 0, or a fresh
@@ -19,7 +20,9 @@
 //! Random draws, in this order, all from the caller's `rng`: per step, the policy's action
 //! noise, then (step 0 only for [`ModelChoice::PerTrajectory`], every step for
 //! [`ModelChoice::PerStep`]) one `below(E)` per row for the member, then the model's sample
-//! noise.
+//! noise — each for the live rows only, in row order. The masked columns of a terminated row
+//! hold its last state as `s` and `s′`, action 0, reward 0 (the references keep simulating
+//! such rows; no loss reads them).
 //!
 //! ```
 //! use maple_core::Rng;
@@ -369,6 +372,39 @@ impl RolloutModel for EnsembleModel<'_> {
     }
 }
 
+/// The live rows' inputs and outputs of one step, gathered (see [`rollout`]).
+#[derive(Default)]
+struct Compact {
+    obs: Vec<f32>,
+    last: Vec<f32>,
+    hid: Vec<f32>,
+    act: Vec<f32>,
+    new_hid: Vec<f32>,
+    members: Vec<usize>,
+    rew: Vec<f32>,
+    next: Vec<f32>,
+    pen: Vec<f32>,
+}
+
+impl Compact {
+    /// Sizes every buffer for `k` rows (they only shrink after the first resize).
+    fn resize(&mut self, k: usize, s: usize, a: usize, d: usize) {
+        for (v, w) in [
+            (&mut self.obs, s),
+            (&mut self.last, a),
+            (&mut self.hid, d),
+            (&mut self.act, a),
+            (&mut self.new_hid, d),
+            (&mut self.rew, 1),
+            (&mut self.next, s),
+            (&mut self.pen, 1),
+        ] {
+            v.resize(k * w, 0.0);
+        }
+        self.members.resize(k, 0);
+    }
+}
+
 /// What one rollout produced (over valid steps unless said otherwise).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RolloutStats {
@@ -445,6 +481,9 @@ pub fn rollout(
     let mut pen = vec![0.0f32; n];
     let mut members = vec![0usize; n];
     let mut alive = vec![true; n];
+    // The live rows once some have terminated, and their gathered inputs and outputs.
+    let mut live: Vec<usize> = Vec::with_capacity(n);
+    let mut c = Compact::default();
 
     let (lam, clip) = (cfg.lambda, cfg.penalty_clip);
     let (r_lo, r_hi) = match cfg.reward_clip {
@@ -457,13 +496,48 @@ pub fn rollout(
     let mut st = RolloutStats { rows: n, ..RolloutStats::default() };
 
     for i in 0..h {
-        policy.act_batch(&obs, &last, &hid, n, rng, &mut act, &mut new_hid);
-        if i == 0 || cfg.model_choice == ModelChoice::PerStep {
-            for m in members.iter_mut() {
-                *m = elites[rng.below(elites.len())];
+        live.clear();
+        live.extend((0..n).filter(|&r| alive[r]));
+        if live.len() == n {
+            policy.act_batch(&obs, &last, &hid, n, rng, &mut act, &mut new_hid);
+            if i == 0 || cfg.model_choice == ModelChoice::PerStep {
+                for m in members.iter_mut() {
+                    *m = elites[rng.below(elites.len())];
+                }
+            }
+            model.step(&obs, &act, &members, rng, &mut rew, &mut next, &mut pen)?;
+        } else {
+            let k = live.len();
+            c.resize(k, s, a, d);
+            for (j, &r) in live.iter().enumerate() {
+                c.obs[j * s..(j + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
+                c.last[j * a..(j + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
+                c.hid[j * d..(j + 1) * d].copy_from_slice(&hid[r * d..(r + 1) * d]);
+            }
+            if k > 0 {
+                policy.act_batch(&c.obs, &c.last, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
+                for (j, &r) in live.iter().enumerate() {
+                    if cfg.model_choice == ModelChoice::PerStep {
+                        members[r] = elites[rng.below(elites.len())];
+                    }
+                    c.members[j] = members[r];
+                }
+                model.step(&c.obs, &c.act, &c.members, rng, &mut c.rew, &mut c.next, &mut c.pen)?;
+            }
+            // Terminated rows stand still: s′ = s, a = 0, r = 0, U = 0 (all masked).
+            act.fill(0.0);
+            rew.fill(0.0);
+            pen.fill(0.0);
+            next.copy_from_slice(&obs);
+            new_hid.copy_from_slice(&hid);
+            for (j, &r) in live.iter().enumerate() {
+                act[r * a..(r + 1) * a].copy_from_slice(&c.act[j * a..(j + 1) * a]);
+                new_hid[r * d..(r + 1) * d].copy_from_slice(&c.new_hid[j * d..(j + 1) * d]);
+                next[r * s..(r + 1) * s].copy_from_slice(&c.next[j * s..(j + 1) * s]);
+                rew[r] = c.rew[j];
+                pen[r] = c.pen[j];
             }
         }
-        model.step(&obs, &act, &members, rng, &mut rew, &mut next, &mut pen)?;
         for r in 0..n {
             let valid = alive[r];
             let done = terminated(cfg.task, cfg.termination, &next[r * s..(r + 1) * s]);
@@ -647,6 +721,13 @@ mod tests {
         assert!((st.penalty_mean - 3.0).abs() < 1e-12);
         assert_eq!(st.penalty_max, 3.0);
         assert_eq!(model.seen.len(), h);
+        // After its termination row 1 is no longer computed: step 3 queried only row 0, and
+        // row 1's masked column stands still at its last state with action and reward 0.
+        assert_eq!(model.seen.iter().map(Vec::len).collect::<Vec<_>>(), [2, 2, 2, 1]);
+        let c = h + 3;
+        assert_eq!(out.observations[2 * c], 101.0);
+        assert_eq!(out.next_observations[2 * c], 101.0);
+        assert_eq!((out.actions[c], out.rewards[c]), (0.0, 0.0));
     }
 
     #[test]
