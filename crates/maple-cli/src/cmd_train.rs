@@ -126,6 +126,33 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+#[cfg(test)]
+impl TrainArgs {
+    /// `--resume dir` with every other flag at its default.
+    fn resume(dir: PathBuf, quiet: bool) -> Self {
+        TrainArgs {
+            algo: Algo::Maple,
+            dataset: None,
+            env: None,
+            preset: PresetArg::Paper,
+            reduced: false,
+            epochs: None,
+            updates: None,
+            rollout_batch: None,
+            eval_episodes: None,
+            checkpoint_every: None,
+            models: None,
+            kind: None,
+            dynamics_max_epochs: None,
+            seed: 88,
+            dynamics_seed: None,
+            out: None,
+            resume: Some(dir),
+            quiet,
+        }
+    }
+}
+
 /// The per-epoch progress: a bar on a terminal, one line per epoch otherwise, nothing with
 /// `--quiet`.
 struct Progress {
@@ -515,6 +542,45 @@ mod tests {
         // MOPO needs a dataset kind it has a row for.
         let e = run(&TrainArgs { kind: Some("expert".into()), ..mopo.clone() }).unwrap_err();
         assert!(e.to_string().contains("unknown --kind"), "{e}");
+        // --resume after a kill: a 3-epoch run killed after its epoch-2 checkpoint (simulated
+        // by deleting what came later), resumed, ends like the uninterrupted run.
+        let three = TrainArgs { epochs: Some(3), checkpoint_every: Some(1), ..args.clone() };
+        let straight = dir.join("straight");
+        reuse(&straight);
+        run(&TrainArgs { out: Some(straight.clone()), ..three.clone() }).unwrap();
+        let killed = dir.join("killed");
+        reuse(&killed);
+        run(&TrainArgs { out: Some(killed.clone()), ..three.clone() }).unwrap();
+        let ck = killed.join("checkpoints");
+        std::fs::remove_dir_all(ck.join("epoch-0003")).unwrap();
+        std::fs::remove_file(ck.join("agent.safetensors")).unwrap();
+        std::fs::write(killed.join("metrics.csv"), "truncated").unwrap();
+        run(&TrainArgs::resume(killed.clone(), true)).unwrap();
+        let a = std::fs::read_to_string(straight.join("metrics.csv")).unwrap();
+        let b = std::fs::read_to_string(killed.join("metrics.csv")).unwrap();
+        assert_eq!(no_time(&a), no_time(&b));
+        let params = |d: &std::path::Path| {
+            maple_agents::context_sac::ContextSac::load(&d.join("checkpoints/agent.safetensors"))
+                .unwrap()
+                .checkpoint()
+                .tensors
+        };
+        assert_eq!(params(&straight), params(&killed));
+        let meta = std::fs::read_to_string(killed.join("meta.json")).unwrap();
+        assert!(meta.contains("\"resumes\": 1") && meta.contains("\"finished\""), "{meta}");
+        // --resume takes every setting from config.toml: other flags are refused.
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: TrainArgs,
+        }
+        use clap::Parser;
+        assert!(Cli::try_parse_from(["maple", "--resume", "runs/R"]).is_ok());
+        let e = Cli::try_parse_from(["maple", "--resume", "runs/R", "--epochs", "5"]);
+        assert!(e.is_err_and(|e| e.to_string().contains("cannot be used with")));
+        assert!(Cli::try_parse_from(["maple", "--env", "hopper"]).is_err());
+        let e = run(&TrainArgs::resume(dir.join("nothing"), true)).unwrap_err();
+        assert!(format!("{e:#}").contains("config.toml"), "{e:#}");
         // Bad inputs are refused with a clear message.
         let bad = TrainArgs { env: Some("ant".into()), ..args };
         let e = run(&bad).unwrap_err().to_string();
