@@ -459,7 +459,8 @@ pub struct RunInfo {
     pub dataset: String,
     /// The evaluation environment (`env`, else the task's default).
     pub env: MujocoConfig,
-    /// The run's seed (top-level `seed`, else the first `seed` of a table), if recorded.
+    /// The run's seed (top-level `seed`, else `maple.seed`, else another table's `seed` but not
+    /// `dynamics.seed`), if recorded.
     pub seed: Option<u64>,
     /// The whole `config.toml`.
     pub config: toml::Value,
@@ -546,10 +547,14 @@ impl RunInfo {
 fn find_seed(v: &toml::Value) -> Option<u64> {
     let as_u64 = |x: &toml::Value| x.as_integer().and_then(|i| u64::try_from(i).ok());
     let t = v.as_table()?;
-    if let Some(s) = t.get("seed").and_then(as_u64) {
-        return Some(s);
-    }
-    t.values().filter_map(|x| x.as_table()).find_map(|x| x.get("seed").and_then(as_u64))
+    let in_table = |name: &str| t.get(name).and_then(|x| x.get("seed")).and_then(as_u64);
+    // The run's seed: top level, else the loop's `[maple]`, else another table's — never the
+    // `[dynamics]` fit seed, which several runs may share.
+    t.get("seed").and_then(as_u64).or_else(|| in_table("maple")).or_else(|| {
+        t.iter()
+            .filter(|(k, _)| k.as_str() != "dynamics")
+            .find_map(|(_, x)| x.get("seed").and_then(as_u64))
+    })
 }
 
 /// A finished evaluation of a run directory (what `eval.json` holds).
@@ -748,6 +753,9 @@ mod tests {
         let mut maple = toml::Table::new();
         maple.insert("seed".into(), toml::Value::Integer(5));
         t.insert("maple".into(), maple.into());
+        let mut dynamics = toml::Table::new();
+        dynamics.insert("seed".into(), toml::Value::Integer(99));
+        t.insert("dynamics".into(), dynamics.into());
         t.insert("env".into(), env.into());
         std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
         let info = RunInfo::read(&dir).unwrap();
