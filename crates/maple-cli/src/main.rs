@@ -6,7 +6,10 @@ mod bench;
 mod cmd_bench;
 mod cmd_collect;
 mod cmd_dynamics;
+mod cmd_eval;
 mod cmd_inspect;
+mod cmd_quickstart;
+mod cmd_report;
 mod cmd_train;
 mod cmd_treasure;
 mod plot;
@@ -32,8 +35,14 @@ enum Command {
     Collect(cmd_collect::CollectArgs),
     /// The probabilistic dynamics ensemble: `maple dynamics fit --dataset D --out runs/R`.
     Dynamics(cmd_dynamics::DynamicsArgs),
+    /// Evaluate a trained run in the real task: `maple eval runs/R [--episodes 10] [--perturb gravity=1.5]`.
+    Eval(cmd_eval::EvalArgs),
     /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
     Inspect(cmd_inspect::InspectArgs),
+    /// MAPLE vs MOPO end to end on the built-in hopper dataset in minutes (start here).
+    Quickstart(cmd_quickstart::QuickstartArgs),
+    /// Learning curves (PNG/SVG) and a table of final scores over runs: `maple report runs/A runs/B`.
+    Report(cmd_report::ReportArgs),
     /// Train an offline agent end to end: `maple train --algo maple --dataset D --env hopper --out runs/R`.
     Train(cmd_train::TrainArgs),
     /// Appendix B: Treasure Explorer, adaptable vs conservative PPO policies, Theorem 1.
@@ -47,7 +56,10 @@ fn main() {
         Command::Bench(a) => cmd_bench::run(a, threads),
         Command::Collect(a) => cmd_collect::run(a),
         Command::Dynamics(a) => cmd_dynamics::run(a),
+        Command::Eval(a) => cmd_eval::run(a),
         Command::Inspect(a) => cmd_inspect::run(a),
+        Command::Quickstart(a) => cmd_quickstart::run(a),
+        Command::Report(a) => cmd_report::run(a),
         Command::Train(a) => cmd_train::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
     };

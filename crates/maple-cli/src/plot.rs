@@ -93,7 +93,8 @@ pub struct LinePlot {
     pub y_range: Option<(f64, f64)>,
     /// Legend position.
     pub legend: LegendPos,
-    /// Integer x ticks at every integer (e.g. time steps) instead of automatic ticks.
+    /// Integer x ticks (e.g. time steps, epochs) instead of automatic ticks: at every integer up
+    /// to 11 ticks, at a round integer step beyond.
     pub integer_x: bool,
 }
 
@@ -261,7 +262,9 @@ fn draw_line<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePlot) ->
         .map_err(err)?;
     let mut mesh = chart.configure_mesh();
     if p.integer_x {
-        mesh.x_labels((x1 - x0).round() as usize + 1).x_label_formatter(&|x| format!("{x:.0}"));
+        // At most 11 ticks: plotters then steps by 1, 2, 5, 10, … — integers for any range.
+        let ticks = ((x1 - x0).round() as usize + 1).min(11);
+        mesh.x_labels(ticks).x_label_formatter(&|x| format!("{x:.0}"));
     }
     mesh.x_desc(&p.x_label)
         .y_desc(&p.y_label)

@@ -1,0 +1,283 @@
+//! `maple quickstart [--out runs/quickstart]`: MAPLE against MOPO end to end in minutes.
+//!
+//! 1. The built-in dataset `OUT/hopper-quickstart.hdf5` (`cmd_collect::quickstart_args`:
+//!    deterministic, about two minutes), reused when present.
+//! 2. `maple train --algo maple` into `OUT/maple` with a reduced budget ([`Budget`]); its
+//!    first step fits the small dynamics ensemble into `OUT/maple/dynamics`
+//!    (`maple_dynamics::fit_or_load`, so a second quickstart reuses it).
+//! 3. The same ensemble copied to `OUT/mopo/dynamics`, then `maple train --algo mopo` with the
+//!    same budget (it loads the ensemble: same data, members and dynamics seed).
+//! 4. `maple eval` of both (10 episodes, deterministic), `maple report` of both into
+//!    `OUT/report` (curves PNG/SVG, `report.md`), and a short table.
+//!
+//! The training runs go through exactly `maple train`'s code path: their arguments are parsed
+//! from the command line printed before each run, which reproduces it.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use maple_train::eval::{EvalSettings, RunEvaluation, evaluate_run};
+
+use crate::cmd_train::{self, TrainArgs};
+use crate::{cmd_collect, cmd_report};
+
+/// Arguments of `maple quickstart`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct QuickstartArgs {
+    /// Output folder: the dataset, the two runs and the report.
+    #[arg(long, default_value = "runs/quickstart")]
+    pub out: PathBuf,
+}
+
+/// The reduced budget of both training runs (the rest is `maple train --reduced`: 64-wide
+/// networks, a 10,000-window model pool, evaluation episodes of at most 200 steps).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Budget {
+    /// Ensemble members.
+    pub models: usize,
+    /// Cap on the ensemble's fitting epochs.
+    pub dynamics_max_epochs: usize,
+    /// Training epochs.
+    pub epochs: usize,
+    /// SAC updates per epoch.
+    pub updates: usize,
+    /// Model rollouts per epoch.
+    pub rollout_batch: usize,
+    /// Evaluation episodes per training epoch.
+    pub eval_episodes: usize,
+    /// Episodes of the final `maple eval`.
+    pub final_episodes: usize,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget {
+            models: 5,
+            dynamics_max_epochs: 8,
+            epochs: 10,
+            updates: 150,
+            rollout_batch: 2000,
+            eval_episodes: 5,
+            final_episodes: 10,
+        }
+    }
+}
+
+/// The file name of the built-in dataset inside `OUT`.
+pub const DATASET: &str = "hopper-quickstart.hdf5";
+
+#[derive(Parser)]
+#[command(name = "maple")]
+struct TrainCli {
+    #[command(flatten)]
+    args: TrainArgs,
+}
+
+/// `maple train`'s arguments parsed from `argv` (what follows `maple train`), exactly as the
+/// command line would give them.
+pub fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
+    let all = std::iter::once("maple".to_string()).chain(argv.iter().cloned());
+    let cli = TrainCli::try_parse_from(all)
+        .with_context(|| format!("parsing `maple {}`", argv.join(" ")))?;
+    Ok(cli.args)
+}
+
+/// The `maple train` arguments of one quickstart run.
+pub fn train_argv(algo: &str, data: &Path, out: &Path, b: &Budget) -> Vec<String> {
+    let mut v: Vec<String> = vec!["--algo".into(), algo.into()];
+    let s = |x: &dyn std::fmt::Display| x.to_string();
+    for (k, val) in [
+        ("--dataset", s(&data.display())),
+        ("--env", "hopper".into()),
+        ("--epochs", s(&b.epochs)),
+        ("--updates", s(&b.updates)),
+        ("--rollout-batch", s(&b.rollout_batch)),
+        ("--eval-episodes", s(&b.eval_episodes)),
+        ("--models", s(&b.models)),
+        ("--dynamics-max-epochs", s(&b.dynamics_max_epochs)),
+        ("--seed", "0".into()),
+        ("--dynamics-seed", "0".into()),
+        ("--out", s(&out.display())),
+    ] {
+        v.push(k.into());
+        v.push(val);
+    }
+    v.push("--reduced".into());
+    if algo == "mopo" {
+        // MOPO's per-task (H, λ) row: the quickstart data is a medium-replay-like stream.
+        v.extend(["--kind".into(), "medium-replay".into()]);
+    }
+    v
+}
+
+/// Copies the files (not the folders) of `from` into `to`, creating it.
+pub fn copy_files(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
+    for e in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
+        let p = e?.path();
+        if p.is_file() {
+            let dst = to.join(p.file_name().unwrap_or_default());
+            std::fs::copy(&p, &dst)
+                .with_context(|| format!("copying {} to {}", p.display(), dst.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// What a quickstart produced.
+#[derive(Debug)]
+pub struct Outcome {
+    /// `maple eval` of the MAPLE and the MOPO run.
+    pub evals: Vec<RunEvaluation>,
+    /// The report folder.
+    pub report: PathBuf,
+    /// Wall seconds per phase: dataset, MAPLE (with the ensemble fit), MOPO, eval + report.
+    pub secs: [f64; 4],
+}
+
+/// Runs the quickstart into `out` with budget `b`.
+pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
+    let t0 = Instant::now();
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let data = out.join(DATASET);
+    if data.is_file() {
+        eprintln!("quickstart: reusing the dataset {}", data.display());
+    } else {
+        eprintln!(
+            "quickstart: generating the built-in dataset {} (about two minutes)",
+            data.display()
+        );
+        cmd_collect::run(&cmd_collect::quickstart_args(data.clone()))
+            .context("generating the quickstart dataset")?;
+    }
+    let t_data = t0.elapsed().as_secs_f64();
+    let mut secs = [t_data, 0.0, 0.0, 0.0];
+    let dirs = [out.join("maple"), out.join("mopo")];
+    for (i, (algo, dir)) in ["maple", "mopo"].iter().zip(&dirs).enumerate() {
+        let t = Instant::now();
+        if i == 1 {
+            copy_files(&dirs[0].join("dynamics"), &dir.join("dynamics"))?;
+        }
+        let argv = train_argv(algo, &data, dir, b);
+        eprintln!("quickstart: maple train {}", argv.join(" "));
+        cmd_train::run(&parse_train_args(&argv)?).with_context(|| format!("training {algo}"))?;
+        secs[1 + i] = t.elapsed().as_secs_f64();
+    }
+    let t = Instant::now();
+    let settings = EvalSettings { episodes: b.final_episodes, ..EvalSettings::default() };
+    let mut evals = Vec::new();
+    for dir in &dirs {
+        let (ev, _) = evaluate_run(dir, &settings)
+            .with_context(|| format!("evaluating {}", dir.display()))?;
+        evals.push(ev);
+    }
+    let report = out.join("report");
+    let c = cmd_report::collect(&dirs);
+    for (d, why) in &c.skipped {
+        eprintln!("quickstart: the report leaves out {}: {why}", d.display());
+    }
+    std::fs::create_dir_all(&report).with_context(|| format!("creating {}", report.display()))?;
+    cmd_report::figure(&c).save(&report.join("curves"))?;
+    let md = cmd_report::markdown(&c, &report);
+    maple_core::atomic_write(&report.join("report.md"), md.as_bytes())
+        .with_context(|| format!("writing {}", report.join("report.md").display()))?;
+    secs[3] = t.elapsed().as_secs_f64();
+    Ok(Outcome { evals, report, secs })
+}
+
+/// The short table `maple quickstart` prints.
+pub fn summary(o: &Outcome, b: &Budget) -> String {
+    let mut s = format!(
+        "\nquickstart: hopper, built-in dataset, {}-member ensemble, {} epochs × {} updates, \
+         {} evaluation episodes\n\n\
+         | algo | return | normalised score | episode length |\n|---|---:|---:|---:|\n",
+        b.models, b.epochs, b.updates, b.final_episodes
+    );
+    for ev in &o.evals {
+        let m = &ev.summary;
+        s.push_str(&format!(
+            "| {} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.1} |\n",
+            ev.algo,
+            m.return_mean,
+            m.return_std,
+            m.normalized_score,
+            m.normalized_score_std,
+            m.length_mean
+        ));
+    }
+    let total: f64 = o.secs.iter().sum();
+    s.push_str(&format!(
+        "\nplots: {} and .svg; report: {}; evaluations: eval.json in each run\n\
+         time: {:.0} s (dataset {:.0} s, MAPLE with the ensemble fit {:.0} s, MOPO {:.0} s, \
+         evaluation and report {:.0} s)\n",
+        o.report.join("curves.png").display(),
+        o.report.join("report.md").display(),
+        total,
+        o.secs[0],
+        o.secs[1],
+        o.secs[2],
+        o.secs[3]
+    ));
+    s
+}
+
+/// Runs `maple quickstart`.
+pub fn run(a: &QuickstartArgs) -> Result<()> {
+    let b = Budget::default();
+    let o = run_with(&a.out, &b)?;
+    print!("{}", summary(&o, &b));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quickstart_flow_at_a_tiny_budget_reuses_dataset_and_ensemble() {
+        let out = std::env::temp_dir().join(format!("maple-cli-qs-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&out).unwrap();
+        // A tiny dataset in place of the built-in one: it is reused, not regenerated.
+        crate::cmd_eval::tests::tiny_dataset(&out.join(DATASET));
+        let b = Budget {
+            models: 3,
+            dynamics_max_epochs: 2,
+            epochs: 2,
+            updates: 20,
+            rollout_batch: 200,
+            eval_episodes: 2,
+            final_episodes: 3,
+        };
+        let o = run_with(&out, &b).unwrap();
+        assert_eq!(o.evals.len(), 2);
+        assert_eq!((o.evals[0].algo.as_str(), o.evals[1].algo.as_str()), ("maple", "mopo"));
+        for (ev, dir) in o.evals.iter().zip(["maple", "mopo"]) {
+            assert_eq!(ev.summary.returns.len(), 3);
+            assert_eq!(ev.updates, 40);
+            assert!(out.join(dir).join("eval.json").is_file());
+            let csv = std::fs::read_to_string(out.join(dir).join("metrics.csv")).unwrap();
+            assert_eq!(csv.lines().count(), 3, "{csv}");
+        }
+        // MOPO loaded MAPLE's ensemble instead of fitting its own.
+        let ens =
+            |d: &str| std::fs::read(out.join(d).join("dynamics/ensemble.safetensors")).unwrap();
+        assert_eq!(ens("maple"), ens("mopo"));
+        let mopo_cfg = std::fs::read_to_string(out.join("mopo/config.toml")).unwrap();
+        assert!(mopo_cfg.contains("algo = \"mopo\""), "{mopo_cfg}");
+        let md = std::fs::read_to_string(o.report.join("report.md")).unwrap();
+        assert!(md.contains("| hopper | hopper-quickstart | maple | 1 | 2 |"), "{md}");
+        assert!(md.contains("| hopper | hopper-quickstart | mopo | 1 | 2 |"), "{md}");
+        assert!(o.report.join("curves.png").is_file() && o.report.join("curves.svg").is_file());
+        let table = summary(&o, &b);
+        assert!(table.contains("| maple |") && table.contains("| mopo |"), "{table}");
+        assert!(table.contains("curves.png"), "{table}");
+        // The printed command lines parse as `maple train` arguments.
+        let argv = train_argv("mopo", &out.join(DATASET), &out.join("mopo"), &b);
+        let a = parse_train_args(&argv).unwrap();
+        assert_eq!((a.epochs, a.updates, a.seed), (Some(2), Some(20), 0));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+}

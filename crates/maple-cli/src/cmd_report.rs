@@ -1,0 +1,463 @@
+//! `maple report runs/A runs/B … [--out DIR]`: learning curves and a table of final scores over
+//! run directories written by `maple train`.
+//!
+//! Each argument is a run directory (it holds `config.toml`) or a folder searched for run
+//! directories (three levels deep). Runs are grouped by `(task, dataset, algo)` — the seeds of
+//! one configuration. From each `metrics.csv` the column `eval/normalized_score` against
+//! `epoch` is read (non-finite values skipped). Per group:
+//! - the learning curve: at every epoch the mean ± std (population) over the runs that reached
+//!   it, so runs of different lengths are all drawn (a shorter run just stops contributing);
+//! - the final score per run: the last evaluated epoch's score, and the mean over the last 10 %
+//!   of the evaluated epochs (at least one); then mean ± std over the group's runs; plus the
+//!   mean ± std of `eval.json` (`maple eval`) where runs have one.
+//!
+//! Writes `DIR/curves.png`, `DIR/curves.svg` (one panel per task and dataset, one curve per
+//! algorithm) and `DIR/report.md` (also printed). Runs without evaluation columns or values, and
+//! unreadable run directories, are listed with the reason and left out.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use maple_train::eval::{RunEvaluation, RunInfo};
+
+use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, Series};
+
+/// The metrics column the report reads.
+pub const SCORE_COLUMN: &str = "eval/normalized_score";
+
+/// Arguments of `maple report`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ReportArgs {
+    /// Run directories, or folders holding run directories.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Where the plots and `report.md` go.
+    #[arg(long, default_value = "runs/report")]
+    pub out: PathBuf,
+}
+
+/// One run's curve and identity.
+#[derive(Clone, Debug)]
+pub struct RunCurve {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Its seed, if recorded.
+    pub seed: Option<u64>,
+    /// Rows of `metrics.csv`.
+    pub epochs: usize,
+    /// `(epoch, score)` for every evaluated epoch, in order.
+    pub scores: Vec<(f64, f64)>,
+    /// The `maple eval` score (`eval.json`), if present.
+    pub eval_score: Option<f64>,
+}
+
+impl RunCurve {
+    /// The last evaluated epoch's score.
+    pub fn last(&self) -> f64 {
+        self.scores.last().map_or(f64::NAN, |p| p.1)
+    }
+
+    /// The mean score over the last 10 % of the evaluated epochs (at least one).
+    pub fn last_tenth(&self) -> f64 {
+        let n = self.scores.len();
+        let k = n.div_ceil(10).max(1).min(n);
+        if k == 0 {
+            return f64::NAN;
+        }
+        self.scores[n - k..].iter().map(|p| p.1).sum::<f64>() / k as f64
+    }
+}
+
+/// `(task, dataset label, algo)`.
+pub type GroupKey = (String, String, String);
+
+/// Mean and population std (NaN for none).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (m, (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt())
+}
+
+/// Reads `metrics.csv`: `(rows, [(epoch, score)])`, or why it has no scores.
+pub fn read_scores(path: &Path) -> Result<(usize, Vec<(f64, f64)>), String> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("cannot read metrics.csv: {e}"))?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header: Vec<&str> = lines.next().ok_or("metrics.csv is empty")?.split(',').collect();
+    let col = |name: &str| header.iter().position(|h| h.trim() == name);
+    let ep = col("epoch").ok_or("metrics.csv has no `epoch` column")?;
+    let Some(sc) = col(SCORE_COLUMN) else {
+        return Err(format!("metrics.csv has no `{SCORE_COLUMN}` column (no evaluation columns)"));
+    };
+    let mut rows = 0;
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != header.len() {
+            return Err(format!(
+                "metrics.csv row {} has {} fields, the header {}",
+                i + 1,
+                f.len(),
+                header.len()
+            ));
+        }
+        rows += 1;
+        let num = |j: usize| f[j].trim().parse::<f64>().ok();
+        let (Some(e), Some(s)) = (num(ep), num(sc)) else {
+            return Err(format!("metrics.csv row {}: not a number in epoch or score", i + 1));
+        };
+        if s.is_finite() {
+            out.push((e, s));
+        }
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "metrics.csv has {rows} rows but no finite `{SCORE_COLUMN}` (trained with \
+             --eval-episodes 0?)"
+        ));
+    }
+    Ok((rows, out))
+}
+
+/// Finds run directories under `p` (itself, or up to three levels down).
+pub fn discover(p: &Path, out_dir: &Path, found: &mut Vec<PathBuf>) -> Result<()> {
+    fn walk(p: &Path, depth: usize, out_dir: &Path, found: &mut Vec<PathBuf>) {
+        if p.join("config.toml").is_file() {
+            found.push(p.to_path_buf());
+            return;
+        }
+        if depth == 0 || p == out_dir {
+            return;
+        }
+        let Ok(rd) = std::fs::read_dir(p) else { return };
+        let mut subs: Vec<PathBuf> =
+            rd.filter_map(|e| e.ok()).map(|e| e.path()).filter(|q| q.is_dir()).collect();
+        subs.sort();
+        for q in subs {
+            walk(&q, depth - 1, out_dir, found);
+        }
+    }
+    if !p.is_dir() {
+        bail!("{}: no such directory", p.display());
+    }
+    let before = found.len();
+    walk(p, 3, out_dir, found);
+    if found.len() == before {
+        bail!(
+            "{}: no run directory (a folder with config.toml) in it or three levels below",
+            p.display()
+        );
+    }
+    Ok(())
+}
+
+/// The report's data: groups of runs and the runs left out with their reasons.
+#[derive(Debug, Default)]
+pub struct Collected {
+    /// Runs per group.
+    pub groups: BTreeMap<GroupKey, Vec<RunCurve>>,
+    /// `(run, why)` for every run left out.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// The short dataset label: the file (or folder) stem of the recorded path.
+pub fn dataset_label(d: &str) -> String {
+    let p = Path::new(d);
+    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| d.to_string())
+}
+
+/// Reads every run of `dirs` (see the module docs).
+pub fn collect(dirs: &[PathBuf]) -> Collected {
+    let mut c = Collected::default();
+    for dir in dirs {
+        let info = match RunInfo::read(dir) {
+            Ok(i) => i,
+            Err(e) => {
+                c.skipped.push((dir.clone(), e.to_string()));
+                continue;
+            }
+        };
+        let (epochs, scores) = match read_scores(&dir.join("metrics.csv")) {
+            Ok(x) => x,
+            Err(why) => {
+                c.skipped.push((dir.clone(), why));
+                continue;
+            }
+        };
+        let eval_score = std::fs::read_to_string(dir.join("eval.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<RunEvaluation>(&t).ok())
+            .map(|e| e.summary.normalized_score);
+        let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.clone());
+        c.groups.entry(key).or_default().push(RunCurve {
+            dir: dir.clone(),
+            seed: info.seed,
+            epochs,
+            scores,
+            eval_score,
+        });
+    }
+    c
+}
+
+/// Mean ± std over the group's runs at every epoch some run evaluated: `(epoch, mean, std, n)`.
+pub fn curve(runs: &[RunCurve]) -> Vec<(f64, f64, f64, usize)> {
+    let mut at: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+    for r in runs {
+        for &(e, s) in &r.scores {
+            at.entry(e.round() as i64).or_default().push(s);
+        }
+    }
+    at.into_iter()
+        .map(|(e, v)| {
+            let (m, s) = mean_std(&v);
+            (e as f64, m, s, v.len())
+        })
+        .collect()
+}
+
+fn pm(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "–".into();
+    }
+    let (m, s) = mean_std(v);
+    format!("{m:.1} ± {s:.1}")
+}
+
+/// The markdown table of final scores.
+pub fn table(c: &Collected) -> String {
+    let mut t = String::from(
+        "| task | dataset | algo | seeds | epochs | last epoch | last 10 % of epochs | maple eval |\n\
+         |---|---|---|---:|---:|---:|---:|---:|\n",
+    );
+    for ((task, data, algo), runs) in &c.groups {
+        let last: Vec<f64> = runs.iter().map(RunCurve::last).collect();
+        let tenth: Vec<f64> = runs.iter().map(RunCurve::last_tenth).collect();
+        let evals: Vec<f64> = runs.iter().filter_map(|r| r.eval_score).collect();
+        let (lo, hi) =
+            runs.iter().fold((usize::MAX, 0), |(a, b), r| (a.min(r.epochs), b.max(r.epochs)));
+        let epochs = if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") };
+        let eval = if evals.is_empty() {
+            "–".to_string()
+        } else if evals.len() == runs.len() {
+            pm(&evals)
+        } else {
+            format!("{} ({} of {})", pm(&evals), evals.len(), runs.len())
+        };
+        let _ = writeln!(
+            t,
+            "| {task} | {} | {algo} | {} | {epochs} | {} | {} | {eval} |",
+            dataset_label(data),
+            runs.len(),
+            pm(&last),
+            pm(&tenth),
+        );
+    }
+    t
+}
+
+/// The learning-curve figure: one panel per `(task, dataset)`, one curve per algorithm.
+pub fn figure(c: &Collected) -> Figure {
+    let algos: Vec<&String> = {
+        let mut v: Vec<&String> = c.groups.keys().map(|k| &k.2).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let mut panels: BTreeMap<(String, String), Vec<Series>> = BTreeMap::new();
+    for ((task, data, algo), runs) in &c.groups {
+        let pts = curve(runs);
+        let color = PALETTE[algos.iter().position(|a| *a == algo).unwrap_or(0) % PALETTE.len()];
+        let mut s = Series::line(
+            format!("{algo} ({} seed{})", runs.len(), if runs.len() == 1 { "" } else { "s" }),
+            pts.iter().map(|p| (p.0, p.1)).collect(),
+            color,
+        );
+        s.band = Some(pts.iter().map(|p| (p.1 - p.2, p.1 + p.2)).collect());
+        s.markers = pts.len() < 30;
+        panels.entry((task.clone(), data.clone())).or_default().push(s);
+    }
+    let n = panels.len();
+    Figure {
+        title: "normalised score vs epoch (mean ± std over seeds)".into(),
+        cols: n.clamp(1, 2),
+        panel_size: (640, 420),
+        panels: panels
+            .into_iter()
+            .map(|((task, data), series)| {
+                Panel::Line(LinePlot {
+                    title: format!("{task} · {}", dataset_label(&data)),
+                    x_label: "epoch".into(),
+                    y_label: "D4RL normalised score".into(),
+                    series,
+                    ref_lines: vec![],
+                    y_range: None,
+                    legend: LegendPos::UpperLeft,
+                    integer_x: true,
+                })
+            })
+            .collect(),
+    }
+}
+
+/// The whole `report.md`.
+pub fn markdown(c: &Collected, out: &Path) -> String {
+    let runs: usize = c.groups.values().map(Vec::len).sum();
+    let mut md = format!(
+        "# Report\n\n{runs} run(s) in {} group(s) (task, dataset, algo). Scores are `{SCORE_COLUMN}` \
+         of `metrics.csv` (D4RL-normalised, ×100); `last 10 %` is the mean over the last tenth \
+         of the evaluated epochs; `maple eval` is `eval.json`; every cell is mean ± std \
+         (population) over the group's runs.\n\n",
+        c.groups.len()
+    );
+    md.push_str(&table(c));
+    let _ = writeln!(
+        md,
+        "\nLearning curves: `{}` and `{}`.\n",
+        out.join("curves.png").display(),
+        out.join("curves.svg").display()
+    );
+    md.push_str("## Runs\n\n");
+    for ((task, data, algo), rs) in &c.groups {
+        for r in rs {
+            let seed = r.seed.map_or("?".into(), |s| s.to_string());
+            let _ = writeln!(
+                md,
+                "- `{}`: {task}, {}, {algo}, seed {seed}, {} epochs ({} evaluated)",
+                r.dir.display(),
+                dataset_label(data),
+                r.epochs,
+                r.scores.len()
+            );
+        }
+    }
+    if !c.skipped.is_empty() {
+        md.push_str("\n## Left out\n\n");
+        for (d, why) in &c.skipped {
+            let _ = writeln!(md, "- `{}`: {why}", d.display());
+        }
+    }
+    md
+}
+
+/// Runs `maple report`.
+pub fn run(a: &ReportArgs) -> Result<()> {
+    let mut dirs = Vec::new();
+    for p in &a.runs {
+        discover(p, &a.out, &mut dirs)?;
+    }
+    dirs.sort();
+    dirs.dedup();
+    let c = collect(&dirs);
+    for (d, why) in &c.skipped {
+        eprintln!("report: leaving out {}: {why}", d.display());
+    }
+    if c.groups.is_empty() {
+        bail!(
+            "no evaluation scores to report in the {} run(s) found (see the reasons above)",
+            dirs.len()
+        );
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    figure(&c).save(&a.out.join("curves"))?;
+    let md = markdown(&c, &a.out);
+    let path = a.out.join("report.md");
+    maple_core::atomic_write(&path, md.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
+    print!("{md}");
+    println!("-> {}", path.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fake_run(dir: &Path, algo: &str, seed: u64, scores: &[&str]) {
+        std::fs::create_dir_all(dir).unwrap();
+        let cfg = format!(
+            "algo = \"{algo}\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
+             [maple]\nseed = {seed}\n"
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        let mut csv = String::from("epoch,updates,eval/return_mean,eval/normalized_score\n");
+        for (e, s) in scores.iter().enumerate() {
+            csv.push_str(&format!("{e},{},1.0,{s}\n", 10 * (e + 1)));
+        }
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    }
+
+    #[test]
+    fn report_groups_seeds_handles_lengths_and_missing_scores() {
+        let root = std::env::temp_dir().join(format!("maple-report-unit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        // MAPLE: two seeds of different lengths; MOPO: one seed with a NaN epoch.
+        fake_run(&root.join("a"), "maple", 0, &["10", "20", "30"]);
+        fake_run(
+            &root.join("b"),
+            "maple",
+            1,
+            &["20", "40", "50", "60", "70", "80", "90", "100", "110", "120", "130"],
+        );
+        fake_run(&root.join("c"), "mopo", 0, &["5", "NaN", "15"]);
+        fake_run(&root.join("noeval"), "mopo", 1, &["NaN", "NaN"]);
+        std::fs::create_dir_all(root.join("nocol")).unwrap();
+        std::fs::write(root.join("nocol/config.toml"), "algo = \"maple\"\ntask = \"hopper\"\n")
+            .unwrap();
+        std::fs::write(root.join("nocol/metrics.csv"), "epoch,updates\n0,1\n").unwrap();
+        std::fs::create_dir_all(root.join("bad")).unwrap();
+        std::fs::write(root.join("bad/config.toml"), "algo = [").unwrap();
+        let mut dirs = Vec::new();
+        discover(&root, &root.join("out"), &mut dirs).unwrap();
+        assert_eq!(dirs.len(), 6, "{dirs:?}");
+        let c = collect(&dirs);
+        assert_eq!(c.groups.len(), 2);
+        let key = |a: &str| ("hopper".to_string(), "/d/hopper-medium.hdf5".to_string(), a.into());
+        let maple = &c.groups[&key("maple")];
+        assert_eq!(maple.len(), 2);
+        // Last epoch: 30 and 130; last tenth: 1 of 3 → 30, 2 of 11 → 125.
+        assert_eq!((maple[0].last(), maple[1].last()), (30.0, 130.0));
+        assert_eq!((maple[0].last_tenth(), maple[1].last_tenth()), (30.0, 125.0));
+        let cv = curve(maple);
+        assert_eq!(cv.len(), 11);
+        assert_eq!(cv[0], (0.0, 15.0, 5.0, 2));
+        assert_eq!(cv[10], (10.0, 130.0, 0.0, 1));
+        let mopo = &c.groups[&key("mopo")];
+        assert_eq!(mopo[0].scores, vec![(0.0, 5.0), (2.0, 15.0)]);
+        let why: Vec<&str> = c.skipped.iter().map(|s| s.1.as_str()).collect();
+        assert_eq!(why.len(), 3, "{why:?}");
+        assert!(why.iter().any(|w| w.contains("no finite") && w.contains("--eval-episodes 0")));
+        assert!(why.iter().any(|w| w.contains("no `eval/normalized_score` column")));
+        assert!(why.iter().any(|w| w.contains("not valid TOML")));
+        let t = table(&c);
+        assert!(
+            t.contains(
+                "| hopper | hopper-medium | maple | 2 | 3–11 | 80.0 ± 50.0 | 77.5 ± 47.5 | – |"
+            ),
+            "{t}"
+        );
+        assert!(
+            t.contains("| hopper | hopper-medium | mopo | 1 | 3 | 15.0 ± 0.0 | 15.0 ± 0.0 | – |"),
+            "{t}"
+        );
+        // The whole command: files written, the out folder not mistaken for a run.
+        let out = root.join("out");
+        run(&ReportArgs { runs: vec![root.clone()], out: out.clone() }).unwrap();
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("## Left out") && md.contains("noeval"), "{md}");
+        assert!(
+            std::fs::read_to_string(out.join("curves.svg")).unwrap().contains("maple (2 seeds)")
+        );
+        assert_eq!(&std::fs::read(out.join("curves.png")).unwrap()[1..4], b"PNG");
+        // Nothing to report is an error that says why.
+        let e = run(&ReportArgs { runs: vec![root.join("noeval")], out: out.clone() })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no evaluation scores"), "{e}");
+        let e = run(&ReportArgs { runs: vec![root.join("missing")], out }).unwrap_err();
+        assert!(e.to_string().contains("no such directory"), "{e}");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}
