@@ -590,6 +590,41 @@ fn scatter_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
     }
 }
 
+/// Rows per block below which [`encode_rows`] stops splitting.
+const ENCODE_MIN_ROWS: usize = 64;
+
+/// The refresh encoder's work on the rows of `x[B, T, inw]` → `out[B, T, hd]`: halves of at
+/// least [`ENCODE_MIN_ROWS`] rows in parallel, each stepping through the `T` columns.
+fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: usize, hd: usize) {
+    let b = x.len() / (t * inw).max(1);
+    if b >= 2 * ENCODE_MIN_ROWS {
+        let half = b / 2;
+        let (xa, xb) = x.split_at(half * t * inw);
+        let (oa, ob) = out.split_at_mut(half * t * hd);
+        maple_nn::parallel::join(
+            || encode_rows(gru, p, xa, oa, t, inw, hd),
+            || encode_rows(gru, p, xb, ob, t, inw, hd),
+        );
+        return;
+    }
+    let mut cache = gru.cache(b, 1);
+    let mut xt = vec![0.0f32; b * inw];
+    let mut h = vec![0.0f32; b * hd];
+    let mut hn = vec![0.0f32; b * hd];
+    for k in 0..t {
+        for r in 0..b {
+            let o = (r * t + k) * inw;
+            xt[r * inw..(r + 1) * inw].copy_from_slice(&x[o..o + inw]);
+        }
+        gru.step(p, &xt, &h, b, &mut hn, &mut cache);
+        for r in 0..b {
+            let o = (r * t + k) * hd;
+            out[o..o + hd].copy_from_slice(&hn[r * hd..(r + 1) * hd]);
+        }
+        std::mem::swap(&mut h, &mut hn);
+    }
+}
+
 /// `out[i] = src[idx[i]]` for rows of width `w`.
 fn gather(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
     for (i, &o) in idx.iter().enumerate() {
@@ -813,7 +848,8 @@ impl ContextSac {
 
     /// A [`SequenceEncoder`] running `which` extractor's GRU from zero over padded whole
     /// trajectories, for [`maple_data::EnvPool::refresh_hidden`]. It steps one column at a
-    /// time, so its memory is `O(B·Hd)` whatever the trajectory length.
+    /// time, so its memory is `O(B·Hd)` whatever the trajectory length; blocks of rows run in
+    /// parallel (rows are independent; each block steps through all columns on its own).
     pub fn encoder(&self, which: Extractor) -> impl SequenceEncoder + '_ {
         let (gru, p) = match which {
             Extractor::Policy => (self.nets.p_gru, &self.policy.data),
@@ -821,22 +857,7 @@ impl ContextSac {
         };
         let (inw, hd) = (self.cfg.obs_dim + self.cfg.act_dim, self.cfg.rnn_hidden);
         move |x: &[f32], _lengths: &[usize], b: usize, t: usize, out: &mut [f32]| {
-            let mut cache = gru.cache(b, 1);
-            let mut xt = vec![0.0f32; b * inw];
-            let mut h = vec![0.0f32; b * hd];
-            let mut hn = vec![0.0f32; b * hd];
-            for k in 0..t {
-                for r in 0..b {
-                    let o = (r * t + k) * inw;
-                    xt[r * inw..(r + 1) * inw].copy_from_slice(&x[o..o + inw]);
-                }
-                gru.step(p, &xt, &h, b, &mut hn, &mut cache);
-                for r in 0..b {
-                    let o = (r * t + k) * hd;
-                    out[o..o + hd].copy_from_slice(&hn[r * hd..(r + 1) * hd]);
-                }
-                std::mem::swap(&mut h, &mut hn);
-            }
+            encode_rows(gru, p, &x[..b * t * inw], &mut out[..b * t * hd], t, inw, hd);
         }
     }
 

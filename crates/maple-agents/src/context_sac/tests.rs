@@ -591,3 +591,29 @@ fn learns_a_context_only_visible_through_history() {
     let after = policy_score(&ag);
     assert!(after > 0.8, "worst-context reward {before} → {after}");
 }
+
+#[test]
+fn encoder_blocks_of_rows_match_rows_encoded_alone() {
+    // 131 rows are split into two blocks of 65 and 66 rows encoded in parallel: every row
+    // must equal that row encoded alone.
+    let cfg = tiny();
+    let ag = ContextSac::new(cfg.clone(), &mut Rng::new(3)).unwrap();
+    let (b, t, inw, hd) = (131, 4, S + A, cfg.rnn_hidden);
+    let mut rng = Rng::new(9);
+    let x: Vec<f32> = (0..b * t * inw).map(|_| rng.normal()).collect();
+    let mut all = vec![0.0; b * t * hd];
+    ag.encoder(Extractor::Value).encode(&x, &vec![t; b], b, t, &mut all);
+    for r in [0, 64, 65, 130] {
+        let mut one = vec![0.0; t * hd];
+        ag.encoder(Extractor::Value).encode(
+            &x[r * t * inw..(r + 1) * t * inw],
+            &[t],
+            1,
+            t,
+            &mut one,
+        );
+        let got = &all[r * t * hd..(r + 1) * t * hd];
+        assert!(got.iter().zip(&one).all(|(u, v)| (u - v).abs() < 1e-6), "row {r}");
+        assert!(got.iter().any(|&v| v != 0.0));
+    }
+}
