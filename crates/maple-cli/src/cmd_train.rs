@@ -574,7 +574,8 @@ mod tests {
             #[command(flatten)]
             args: TrainArgs,
         }
-        use clap::Parser;
+        use clap::{CommandFactory, Parser};
+        Cli::command().debug_assert();
         assert!(Cli::try_parse_from(["maple", "--resume", "runs/R"]).is_ok());
         let e = Cli::try_parse_from(["maple", "--resume", "runs/R", "--epochs", "5"]);
         assert!(e.is_err_and(|e| e.to_string().contains("cannot be used with")));

@@ -925,7 +925,9 @@ fn epochs(
             break;
         }
     }
-    if status == Status::Finished {
+    // (A resume of a finished run keeps its inference checkpoint and sidecar.)
+    let already = out.is_empty() && dir.checkpoints().join("agent.safetensors").is_file();
+    if status == Status::Finished && !already {
         save_final(resolved, algo, dir, out.last())?;
     }
     Ok(RunOutcome {

@@ -319,6 +319,12 @@ fn resume_equals_an_uninterrupted_run_for_every_algorithm() {
             .collect();
         kept.sort();
         assert_eq!(kept, ["epoch-0003", "epoch-0004"], "{}", algo.name());
+        // Resuming a finished run does nothing and keeps its final agent.
+        let side = read(&cut.join("checkpoints/agent.json"));
+        let again = fx.run(algo, &cfg, &cut, &mut Quiet, &resume).unwrap();
+        assert_eq!((again.epochs.len(), again.epochs_done), (0, 4));
+        assert_eq!(read(&cut.join("checkpoints/agent.json")), side);
+        assert_eq!(without_time(&read(&cut.join("metrics.csv"))), without_time(&a));
         // A resume with other settings is refused before any training.
         let other = MapleConfig { updates_per_epoch: 7, ..cfg.clone() };
         let e = fx.run(algo, &other, &cut, &mut Quiet, &resume).unwrap_err().to_string();
