@@ -624,6 +624,33 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 
+    /// The quickstart recipe (`quickstart_args`: full replay of a small SAC run) at a tiny
+    /// budget: two runs with one seed write identical files, another seed does not.
+    #[test]
+    fn quickstart_recipe_is_deterministic_for_a_seed() {
+        let dir = std::env::temp_dir().join(format!("maple-collect-qs-{}", std::process::id()));
+        let tiny = |out: PathBuf, seed: u64| {
+            let mut a = quickstart_args(out);
+            a.train_steps = 600;
+            a.start_steps = 200;
+            a.eval_every = 300;
+            a.seed = seed;
+            a
+        };
+        let (a, b, c) = (dir.join("a/q.hdf5"), dir.join("b/q.hdf5"), dir.join("c/q.hdf5"));
+        run(&tiny(a.clone(), 0)).unwrap();
+        run(&tiny(b.clone(), 0)).unwrap();
+        run(&tiny(c.clone(), 1)).unwrap();
+        let (da, db, dc) = (read(&a), read(&b), read(&c));
+        assert_eq!(da.len(), 600);
+        assert_eq!(da.observations(), db.observations());
+        assert_eq!(da.actions(), db.actions());
+        assert_eq!(da.rewards(), db.rewards());
+        assert_eq!(da.terminals(), db.terminals());
+        assert_ne!(da.actions(), dc.actions());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     #[test]
     fn collect_medium_replay_and_medium_expert_from_one_short_training() {
         let dir = std::env::temp_dir().join(format!("maple-collect-me-{}", std::process::id()));
