@@ -1,9 +1,10 @@
 //! Times `ContextSac::update` at MAPLE's reference sizes (Hopper dims, GRU 128, embedding 16,
-//! [256, 256], 256 windows × 10) on random windows with random valid prefixes, and prints a
+//! [256, 256], 256 windows × 10) on random windows (`s′_t = s_{t+1}` inside each valid prefix; prefix lengths uniform in
+//! 1..=10 (VALID = 10: all valid)), and prints a
 //! bit-level checksum of every parameter afterwards, so that a speed change can be checked to
 //! leave the arithmetic bitwise unchanged.
 //!
-//! `cargo run --release -p maple-agents --example context_sac_speed -- [UPDATES] [THREADS]`
+//! `cargo run --release -p maple-agents --example context_sac_speed -- [UPDATES] [THREADS] [VALID]`
 
 use std::time::Instant;
 
@@ -31,6 +32,7 @@ fn main() {
     let updates = args.first().copied().unwrap_or(30);
     let threads = args.get(1).copied().unwrap_or(0);
     let threads = maple_nn::parallel::set_threads(threads);
+    let all_valid = args.get(2) == Some(&10);
     let (s, a, h, b) = (11, 3, 10, 256);
     let mut cfg = ContextSacConfig::new(s, a);
     cfg.q_target_bounds = Some((-500.0, 500.0));
@@ -47,12 +49,18 @@ fn main() {
     fill(&mut batch.policy_hidden, 0.3);
     fill(&mut batch.value_hidden, 0.3);
     for r in 0..b {
-        let len = 1 + rng.below(h);
+        let len = if all_valid { h } else { 1 + rng.below(h) };
         for t in 0..h {
             batch.valid[r * h + t] = if t < len { 1.0 } else { 0.0 };
         }
         if rng.uniform() < 0.2 {
             batch.terminals[r * h + len - 1] = 1.0;
+        }
+        // Windows as rollouts write them: s′_t = s_{t+1} inside the valid prefix.
+        for t in 0..len - 1 {
+            let (o, nx) = (r * h + t, r * h + t + 1);
+            let next = batch.observations[nx * s..(nx + 1) * s].to_vec();
+            batch.next_observations[o * s..(o + 1) * s].copy_from_slice(&next);
         }
     }
     let mut rng_u = Rng::new(5);

@@ -305,6 +305,13 @@ struct Scratch {
     eps_pi_c: Vec<f32>,
     /// `[V, Hd]` embedding-input gradient of the valid entries (scattered into `dh`).
     dh_c: Vec<f32>,
+    /// `[V, A]` actor outputs at the next-state inputs.
+    mean_n: Vec<f32>,
+    log_std_n: Vec<f32>,
+    /// Valid entries whose next-state actor input is not the next entry's current one, and
+    /// their inputs `[·, E + S]`.
+    extra: Vec<usize>,
+    actor_in_x: Vec<f32>,
     /// `[V, E]` embeddings now / next.
     zp: Vec<f32>,
     zv: Vec<f32>,
@@ -362,6 +369,10 @@ impl Scratch {
             eps_next_c: z(n * a),
             eps_pi_c: z(n * a),
             dh_c: z(n * hd),
+            mean_n: z(n * a),
+            log_std_n: z(n * a),
+            extra: Vec::with_capacity(n),
+            actor_in_x: z(n * (e + s)),
             zp: z(n * e),
             zv: z(n * e),
             zpn: z(n * e),
@@ -423,6 +434,7 @@ struct Caches {
     emb_next: MlpCache,
     emb_next_v: MlpCache,
     actor: MlpCache,
+    actor_next: MlpCache,
     q: [MlpCache; 2],
     head: GaussianCache,
 }
@@ -625,6 +637,11 @@ fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: u
     }
 }
 
+/// Whether two slices hold the same bits.
+fn bits_eq(x: &[f32], y: &[f32]) -> bool {
+    x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits())
+}
+
 /// `out[i] = src[idx[i]]` for rows of width `w`.
 fn gather(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
     for (i, &o) in idx.iter().enumerate() {
@@ -686,6 +703,7 @@ impl ContextSac {
             emb_next: p_emb.cache(n),
             emb_next_v: v_emb.cache(n),
             actor: actor.cache(n),
+            actor_next: actor.cache(n),
             q: [q[0].cache(n), q[1].cache(n)],
             head: GaussianCache::new(n, a),
         };
@@ -987,18 +1005,18 @@ impl ContextSac {
         };
         let sh = &shared;
         maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
+        // The actor on the current inputs: the policy's parameters do not change before step 5,
+        // and the target reuses most of its rows.
+        self.actor_forward_current();
     }
 
-    /// Runs the actor on `[z, s]` for the valid entries (`next`: `z^π_{t+1}`, `s′` and the
-    /// next-state noise; else `z^π_t`, `s` and the current-state noise) and samples into
-    /// `(a_next, logp_next)` or `(a_pi, logp)`; the actor cache and head cache keep what
-    /// backward needs.
-    fn policy_sample(&mut self, next: bool) {
+    /// The actor on `[z^π_t, s_t]` of every valid entry (cache `actor` and `actor_in` kept for
+    /// the actor's backward), split into `mean` / `log_std`.
+    fn actor_forward_current(&mut self) {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
         let sc = &mut self.sc;
         let n = sc.vidx.len();
-        let (z, obs) = if next { (&sc.zpn, &sc.next_c) } else { (&sc.zp, &sc.obs_c) };
-        concat(&[(z, e), (obs, s)], n, &mut sc.actor_in);
+        concat(&[(&sc.zp, e), (&sc.obs_c, s)], n, &mut sc.actor_in);
         let out = self.nets.actor.forward(
             &self.policy.data,
             &sc.actor_in[..n * (e + s)],
@@ -1006,14 +1024,69 @@ impl ContextSac {
             &mut self.caches.actor,
         );
         split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
-        let (eps, act, logp) = if next {
-            (&sc.eps_next_c, &mut sc.a_next, &mut sc.logp_next)
+    }
+
+    /// The actor's `(μ, log σ)` at `[z^π_{t+1}, s′_t]` of every valid entry into `mean_n` /
+    /// `log_std_n`. Inside a row's valid prefix that input is usually the next column's
+    /// current input (`z^π_{t+1}` is the embedding of the same GRU output, and `s′_t = s_{t+1}`
+    /// in rollout windows and real chunks); where it is bitwise equal the current output is
+    /// reused, and only the others (each row's last valid column at least) run the actor.
+    fn actor_forward_next(&mut self) {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let sc = &mut self.sc;
+        let n = sc.vidx.len();
+        sc.extra.clear();
+        for i in 0..n {
+            let same = i + 1 < n
+                && sc.vidx[i + 1] == sc.vidx[i] + 1
+                && bits_eq(&sc.next_c[i * s..(i + 1) * s], &sc.obs_c[(i + 1) * s..(i + 2) * s])
+                && bits_eq(&sc.zpn[i * e..(i + 1) * e], &sc.zp[(i + 1) * e..(i + 2) * e]);
+            if same {
+                sc.mean_n[i * a..(i + 1) * a].copy_from_slice(&sc.mean[(i + 1) * a..(i + 2) * a]);
+                sc.log_std_n[i * a..(i + 1) * a]
+                    .copy_from_slice(&sc.log_std[(i + 1) * a..(i + 2) * a]);
+            } else {
+                sc.extra.push(i);
+            }
+        }
+        let k = sc.extra.len();
+        if k == 0 {
+            return;
+        }
+        for (j, &i) in sc.extra.iter().enumerate() {
+            let row = &mut sc.actor_in_x[j * (e + s)..(j + 1) * (e + s)];
+            row[..e].copy_from_slice(&sc.zpn[i * e..(i + 1) * e]);
+            row[e..].copy_from_slice(&sc.next_c[i * s..(i + 1) * s]);
+        }
+        let out = self.nets.actor.forward(
+            &self.policy.data,
+            &sc.actor_in_x[..k * (e + s)],
+            k,
+            &mut self.caches.actor_next,
+        );
+        for (j, &i) in sc.extra.iter().enumerate() {
+            let o = &out[j * 2 * a..(j + 1) * 2 * a];
+            sc.mean_n[i * a..(i + 1) * a].copy_from_slice(&o[..a]);
+            sc.log_std_n[i * a..(i + 1) * a].copy_from_slice(&o[a..]);
+        }
+    }
+
+    /// Samples from the actor outputs of the valid entries (`next`: `(mean_n, log_std_n)` with
+    /// the next-state noise into `(a_next, logp_next)`; else `(mean, log_std)` with the
+    /// current-state noise into `(a_pi, logp)`, the head cache keeping what backward needs).
+    /// Needs [`Self::forward_extractors`] (and [`Self::actor_forward_next`] for `next`).
+    fn policy_sample(&mut self, next: bool) {
+        let a = self.cfg.act_dim;
+        let sc = &mut self.sc;
+        let n = sc.vidx.len();
+        let (mean, log_std, eps, act, logp) = if next {
+            (&sc.mean_n, &sc.log_std_n, &sc.eps_next_c, &mut sc.a_next, &mut sc.logp_next)
         } else {
-            (&sc.eps_pi_c, &mut sc.a_pi, &mut sc.logp)
+            (&sc.mean, &sc.log_std, &sc.eps_pi_c, &mut sc.a_pi, &mut sc.logp)
         };
         self.head.sample(
-            &sc.mean[..n * a],
-            &sc.log_std[..n * a],
+            &mean[..n * a],
+            &log_std[..n * a],
             &eps[..n * a],
             n,
             &mut act[..n * a],
@@ -1026,6 +1099,7 @@ impl ContextSac {
     /// [`Self::forward_extractors`]). Returns its mean.
     fn compute_target(&mut self, _batch: &SequenceBatch) -> f32 {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        self.actor_forward_next();
         self.policy_sample(true);
         let alpha = self.alpha();
         let sc = &mut self.sc;

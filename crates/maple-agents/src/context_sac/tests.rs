@@ -617,3 +617,46 @@ fn encoder_blocks_of_rows_match_rows_encoded_alone() {
         assert!(got.iter().any(|&v| v != 0.0));
     }
 }
+
+#[test]
+fn next_state_actor_outputs_reuse_the_next_columns_and_match_a_direct_forward() {
+    // Consistent windows (s′_t = s_{t+1} inside each valid prefix): only each row's last valid
+    // column runs the actor again; every reused output equals a direct forward.
+    let mut cfg = tiny();
+    (cfg.batch_rows, cfg.horizon) = (3, 4);
+    let mut rng = Rng::new(21);
+    let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let mut b = batch(&cfg, &mut rng);
+    let h = cfg.horizon;
+    b.valid.fill(1.0);
+    b.valid[h + 2..2 * h].fill(0.0); // row 1: two valid columns
+    for r in 0..b.rows {
+        for t in 0..h - 1 {
+            let (o, nx) = (r * h + t, r * h + t + 1);
+            let next = b.observations[nx * S..(nx + 1) * S].to_vec();
+            b.next_observations[o * S..(o + 1) * S].copy_from_slice(&next);
+        }
+    }
+    draw_noise(&mut ag, &b, &mut rng);
+    ag.forward_extractors(&b);
+    ag.actor_forward_next();
+    assert_eq!(ag.sc.extra, vec![h - 1, h + 1, h + 2 + h - 1], "one extra per row");
+    let n = ag.sc.vidx.len();
+    let (e, a) = (cfg.embed_dim, A);
+    let mut inp = vec![0.0; n * (e + S)];
+    concat(&[(&ag.sc.zpn, e), (&ag.sc.next_c, S)], n, &mut inp);
+    let mut cache = ag.nets.actor.cache(n);
+    let out = ag.nets.actor.forward(&ag.policy.data, &inp, n, &mut cache).to_vec();
+    for i in 0..n {
+        for j in 0..a {
+            let (m, l) = (out[i * 2 * a + j], out[i * 2 * a + a + j]);
+            assert!((ag.sc.mean_n[i * a + j] - m).abs() < 1e-6, "entry {i}");
+            assert!((ag.sc.log_std_n[i * a + j] - l).abs() < 1e-6, "entry {i}");
+        }
+    }
+    // Inconsistent windows (the other tests' random s′) reuse nothing.
+    let b2 = batch(&cfg, &mut rng);
+    ag.forward_extractors(&b2);
+    ag.actor_forward_next();
+    assert_eq!(ag.sc.extra.len(), ag.sc.vidx.len());
+}
