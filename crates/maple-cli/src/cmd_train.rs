@@ -94,6 +94,9 @@ pub struct TrainArgs {
     /// Evaluation episodes per epoch (preset: 10; 0 = none).
     #[arg(long, conflicts_with = "resume")]
     pub eval_episodes: Option<usize>,
+    /// Evaluate after every N epochs and after the last (default 1).
+    #[arg(long, conflicts_with = "resume")]
+    pub eval_every: Option<usize>,
     /// Write a resume checkpoint every N epochs (default 10; 0 = only after the last).
     #[arg(long, conflicts_with = "resume")]
     pub checkpoint_every: Option<usize>,
@@ -140,6 +143,7 @@ impl TrainArgs {
             updates: None,
             rollout_batch: None,
             eval_episodes: None,
+            eval_every: None,
             checkpoint_every: None,
             models: None,
             kind: None,
@@ -288,6 +292,9 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
     }
     if let Some(v) = a.eval_episodes {
         cfg.eval_episodes = v;
+    }
+    if let Some(v) = a.eval_every {
+        cfg.eval_every = v;
     }
     if let Some(v) = a.checkpoint_every {
         cfg.checkpoint_every = v;
@@ -454,6 +461,7 @@ mod tests {
             updates: Some(20),
             rollout_batch: Some(200),
             eval_episodes: Some(2),
+            eval_every: None,
             checkpoint_every: None,
             models: Some(3),
             kind: None,
@@ -622,6 +630,7 @@ mod sanity {
             updates: Some(5),
             rollout_batch: Some(500),
             eval_episodes: Some(0),
+            eval_every: None,
             checkpoint_every: None,
             models: Some(5),
             kind: None,

@@ -133,6 +133,10 @@ pub struct MapleConfig {
     pub refresh_every: usize,
     /// Deterministic evaluation episodes per epoch (0 = no evaluation). Reference: 10.
     pub eval_episodes: usize,
+    /// Evaluate after every this many epochs and after the last (other rows have NaN `eval/*`).
+    /// Reference: 1 (every epoch).
+    #[serde(default = "default_eval_every")]
+    pub eval_every: usize,
     /// Step cap of an evaluation episode. Reference: 1000.
     pub eval_max_steps: usize,
     /// Dynamics member per trajectory (paper) or per step (official).
@@ -172,6 +176,10 @@ fn default_checkpoint_every() -> usize {
     10
 }
 
+fn default_eval_every() -> usize {
+    1
+}
+
 fn default_lr() -> f32 {
     3e-4
 }
@@ -207,6 +215,7 @@ impl MapleConfig {
             batch_rows: 256,
             refresh_every: 4,
             eval_episodes: 10,
+            eval_every: default_eval_every(),
             eval_max_steps: 1000,
             model_choice: ModelChoice::PerTrajectory,
             reward_clip: RewardClip::Official { lower_scale: 1.0 },
@@ -270,6 +279,7 @@ impl MapleConfig {
             ("batch_rows", self.batch_rows),
             ("refresh_every", self.refresh_every),
             ("eval_max_steps", self.eval_max_steps),
+            ("eval_every", self.eval_every),
             ("rnn_hidden", self.rnn_hidden),
         ] {
             if v == 0 {

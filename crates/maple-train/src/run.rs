@@ -8,7 +8,8 @@
 //! 1. [`Algorithm::rollouts`]: model rollouts into the model buffer (none for `sac-offline`);
 //! 2. [`Algorithm::updates`]: `updates_per_epoch` updates, epoch means of the update metrics;
 //!    the **divergence guard** checks them ([`check_updates`]);
-//! 3. [`Algorithm::evaluate`]: `eval_episodes` deterministic episodes in the real task (episode
+//! 3. [`Algorithm::evaluate`] (after every `eval_every` epochs and the last):
+//!    `eval_episodes` deterministic episodes in the real task (episode
 //!    `e` of epoch `k` reset from `Rng::new(seed).fork(6).fork(k).fork(e)`), the D4RL score; a
 //!    non-finite return is divergence too;
 //! 4. [`Algorithm::end_epoch`] (MAPLE: the env pool's hidden refresh every `refresh_every`
@@ -860,7 +861,8 @@ fn epochs(
         let t2 = Instant::now();
         let (mut ret_mean, mut ret_std, mut len_mean, mut score) =
             (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
-        if let Some(v) = venv.as_mut() {
+        let due = (epoch + 1).is_multiple_of(cfg.eval_every) || epoch + 1 == cfg.epochs;
+        if let Some(v) = venv.as_mut().filter(|_| due) {
             let (rets, lens) = algo.evaluate(
                 v,
                 cfg.eval_episodes,

@@ -406,3 +406,15 @@ fn a_huge_learning_rate_is_caught_by_the_guard() {
     assert!(meta.contains("\"status\": \"diverged\""), "{meta}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn evaluation_follows_eval_every_and_always_ends_the_run() {
+    let fx = Fixture::new();
+    let cfg = MapleConfig { eval_every: 2, ..tiny(Algo::SacOffline, 3) };
+    let dir = tmp("eval-every");
+    let o = fx.run(Algo::SacOffline, &cfg, &dir, &mut Quiet, &RunOptions::default()).unwrap();
+    let scored: Vec<bool> = o.epochs.iter().map(|m| m.eval_return_mean.is_finite()).collect();
+    assert_eq!(scored, [false, true, true]);
+    assert!(o.epochs[0].eval_normalized_score.is_nan());
+    std::fs::remove_dir_all(dir).unwrap();
+}
