@@ -18,7 +18,8 @@
 //!   warm-up updates, then `N` timed ones; the epoch's 1,000 are **extrapolated** as
 //!   `1000 × mean`.
 //!
-//! Peak RSS is the process's `VmHWM` after all phases.
+//! Peak RSS is the process's `VmHWM` after all phases, with the model pool filled to its
+//! 250,000 rows (as from the fifth epoch on).
 
 use std::time::Instant;
 
@@ -366,6 +367,11 @@ pub fn run(
                 (out.starts_s, out.rollout_s, out.push_s, out.rollout_valid_frac) =
                     (st, ro, pu, frac);
                 (out.policy_step_s, out.ensemble_step_s) = b.step_parts()?;
+                // Fill the model pool as after five epochs (250,000 rows), so that the peak
+                // RSS is the steady state's (untouched pool pages are not resident).
+                while b.model_pool.len() < b.model_pool.capacity() {
+                    b.model_pool.push(&b.windows)?;
+                }
             }
             Phase::Updates => {
                 if b.model_pool.is_empty() {
