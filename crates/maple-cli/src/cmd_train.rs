@@ -120,6 +120,15 @@ pub struct TrainArgs {
     /// The run directory.
     #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
     pub out: Option<PathBuf>,
+    /// A TOML file of loop settings (any keys of the `[maple]` table that `config.toml`
+    /// shows, e.g. `eval_max_steps = 1000`), applied after the preset and `--reduced` and
+    /// before the flags above.
+    #[arg(long, conflicts_with = "resume")]
+    pub config: Option<PathBuf>,
+    /// `key=value` for one loop setting (a key of the `[maple]` table, dotted for nested
+    /// tables; the value in TOML syntax), applied last. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
+    pub set: Vec<String>,
     /// Continue the run in this directory from its newest checkpoint; every setting comes
     /// from its `config.toml`.
     #[arg(long)]
@@ -151,6 +160,8 @@ impl TrainArgs {
             seed: 88,
             dynamics_seed: None,
             out: None,
+            config: None,
+            set: Vec::new(),
             resume: Some(dir),
             quiet,
         }
@@ -280,6 +291,15 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
     if a.reduced {
         cfg = cfg.reduced();
     }
+    if let Some(path) = &a.config {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading --config {}", path.display()))?;
+        let file: toml::Table =
+            text.parse().with_context(|| format!("parsing --config {}", path.display()))?;
+        let mut pairs = Vec::new();
+        flatten("", &toml::Value::Table(file), &mut pairs);
+        cfg = with_settings(cfg, &pairs).with_context(|| format!("in {}", path.display()))?;
+    }
     if let Some(v) = a.epochs {
         cfg.epochs = v;
     }
@@ -300,7 +320,57 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
         cfg.checkpoint_every = v;
     }
     cfg.seed = a.seed;
-    Ok(cfg)
+    let mut pairs = Vec::with_capacity(a.set.len());
+    for kv in &a.set {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--set {kv:?}: expected KEY=VALUE");
+        };
+        let (k, v) = (k.trim(), v.trim());
+        // A TOML value (number, boolean, array, quoted string); a bare word is a string.
+        let value = format!("x = {v}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("x"))
+            .unwrap_or_else(|| toml::Value::String(v.to_string()));
+        pairs.push((k.to_string(), value));
+    }
+    with_settings(cfg, &pairs).context("in --set")
+}
+
+/// `(dotted key, leaf value)` pairs of a TOML tree.
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&key, v, out);
+            }
+        }
+        leaf => out.push((prefix.to_string(), leaf.clone())),
+    }
+}
+
+/// `cfg` with each `(dotted key, value)` replaced. A key the config does not have, or a value
+/// of the wrong type, is an error naming the key (nothing is silently ignored).
+fn with_settings(cfg: MapleConfig, pairs: &[(String, toml::Value)]) -> Result<MapleConfig> {
+    if pairs.is_empty() {
+        return Ok(cfg);
+    }
+    let mut root = toml::Value::try_from(&cfg).context("serialising the loop config")?;
+    for (key, value) in pairs {
+        let mut at = &mut root;
+        for part in key.split('.') {
+            at = at.as_table_mut().and_then(|t| t.get_mut(part)).with_context(|| {
+                format!("unknown setting {key:?} (see the [maple] table of a run's config.toml)")
+            })?;
+        }
+        *at = match (&*at, value) {
+            // `penalty_clip = 20` for a float field.
+            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
+            _ => value.clone(),
+        };
+    }
+    root.try_into().map_err(|e| anyhow::anyhow!("invalid setting: {e}"))
 }
 
 /// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
@@ -434,6 +504,35 @@ fn fit(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn config_file_and_set_override_loop_settings() {
+        let dir = std::env::temp_dir().join(format!("maple-cli-set-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "eval_max_steps = 1000\nlambda = 0.5\n").unwrap();
+        let mut a = TrainArgs::resume(dir.clone(), true);
+        a.resume = None;
+        a.reduced = true;
+        a.updates = Some(7);
+        a.config = Some(file.clone());
+        a.set = vec!["penalty_clip=20".into(), "mlp_hidden = [32, 16]".into(), "lambda=1".into()];
+        let c = config(&a, Task::Hopper).unwrap();
+        // --reduced's 200-step cap replaced by the file, the flag after it, --set last.
+        assert_eq!((c.eval_max_steps, c.updates_per_epoch, c.rnn_hidden), (1000, 7, 64));
+        assert_eq!((c.penalty_clip, c.lambda, c.mlp_hidden.clone()), (20.0, 1.0, vec![32, 16]));
+        let err = |set: &str| {
+            let b = TrainArgs { set: vec![set.into()], config: None, ..a.clone() };
+            format!("{:#}", config(&b, Task::Hopper).unwrap_err())
+        };
+        assert!(err("no_such_key=1").contains("unknown setting \"no_such_key\""));
+        assert!(err("epochs=\"many\"").contains("invalid setting"));
+        assert!(err("epochs").contains("expected KEY=VALUE"));
+        std::fs::write(&file, "horizon = [\n").unwrap();
+        let e = format!("{:#}", config(&a, Task::Hopper).unwrap_err());
+        assert!(e.contains("parsing --config"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
     use crate::cmd_collect;
 
     #[test]
@@ -469,6 +568,8 @@ mod tests {
             seed: 1,
             dynamics_seed: None,
             out: Some(out.clone()),
+            config: None,
+            set: Vec::new(),
             resume: None,
             quiet: true,
         };
@@ -638,6 +739,8 @@ mod sanity {
             seed: 1,
             dynamics_seed: None,
             out: Some(out.clone()),
+            config: None,
+            set: Vec::new(),
             resume: None,
             quiet: false,
         };
