@@ -22,6 +22,7 @@ use maple_train::mopo::{DatasetKind, MOPO_MEMBERS, mopo_config};
 use maple_train::run::{
     self, Control, EpochMetrics, Observer, ResolvedConfig, RunInputs, RunOptions, Status,
 };
+use maple_train::tasks::{Scale, task_row};
 
 /// The training algorithm.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -103,8 +104,12 @@ pub struct TrainArgs {
     /// Ensemble members K (default: MAPLE's 20; MOPO's 7 with --algo mopo).
     #[arg(long, conflicts_with = "resume")]
     pub models: Option<usize>,
-    /// The dataset kind picking MOPO's per-task row (random, medium, medium-replay,
-    /// medium-expert); default: read from the dataset's file name.
+    /// MAPLE-200: 200 members (142 elites) and the MAPLE-200 rows of the per-task table
+    /// (H = 20, hopper λ = 1.0, ...).
+    #[arg(long, conflicts_with = "resume")]
+    pub maple_200: bool,
+    /// The dataset kind picking the per-task row of MOPO's and MAPLE's tables (random,
+    /// medium, medium-replay, medium-expert); default: read from the dataset's file name.
     #[arg(long, conflicts_with = "resume")]
     pub kind: Option<String>,
     /// Cap on the dynamics fit's epochs (default: until early stopping).
@@ -155,6 +160,7 @@ impl TrainArgs {
             eval_every: None,
             checkpoint_every: None,
             models: None,
+            maple_200: false,
             kind: None,
             dynamics_max_epochs: None,
             seed: 88,
@@ -274,7 +280,15 @@ pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
 
 /// Ensemble members K: `--models`, else MOPO's 7 for `mopo` and MAPLE's 20 otherwise.
 pub fn members(a: &TrainArgs) -> usize {
-    a.models.unwrap_or(if a.algo == Algo::Mopo { MOPO_MEMBERS } else { 20 })
+    a.models.unwrap_or(match a.algo {
+        Algo::Mopo => MOPO_MEMBERS,
+        _ => scale(a).members(),
+    })
+}
+
+/// MAPLE (20 members) or MAPLE-200.
+fn scale(a: &TrainArgs) -> Scale {
+    if a.maple_200 { Scale::Maple200 } else { Scale::Maple20 }
 }
 
 /// The resolved loop config of `a` (preset, then MOPO's table for `--algo mopo`, then
@@ -285,6 +299,18 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
         PresetArg::Official => Preset::Official,
     };
     let mut cfg = MapleConfig::from_preset(preset);
+    if matches!(a.algo, Algo::Maple | Algo::MopoLoose) {
+        // The task's row of MAPLE's table (MOPO-loose shares MAPLE's constraints).
+        let kind = match &a.kind {
+            Some(k) => Some(DatasetKind::parse(k).with_context(|| {
+                format!(
+                    "unknown --kind {k:?}: expected random, medium, medium-replay or medium-expert"
+                )
+            })?),
+            None => a.dataset.as_deref().and_then(DatasetKind::from_file_name),
+        };
+        cfg = cfg.with_task_row(task_row(preset, scale(a), task, kind)?);
+    }
     if a.algo == Algo::Mopo {
         cfg = mopo_config(&cfg, task, dataset_kind(a)?);
     }
@@ -506,6 +532,30 @@ mod tests {
     use super::*;
 
     #[test]
+    fn per_task_rows_for_maple_and_mopo_loose() {
+        let mut a = TrainArgs::resume(PathBuf::from("x"), true);
+        a.resume = None;
+        a.dataset = Some(PathBuf::from("data/halfcheetah-medium-expert-v2.hdf5"));
+        a.preset = PresetArg::Official;
+        let c = config(&a, Task::HalfCheetah).unwrap();
+        assert_eq!((c.lambda, c.epochs, c.penalty_clip), (5.0, 2000, 20.0));
+        a.algo = Algo::MopoLoose;
+        a.preset = PresetArg::Paper;
+        assert_eq!(config(&a, Task::HalfCheetah).unwrap().lambda, 4.0);
+        a.algo = Algo::Maple;
+        a.maple_200 = true;
+        a.dataset = Some(PathBuf::from("hopper-medium-v2.hdf5"));
+        let c = config(&a, Task::Hopper).unwrap();
+        assert_eq!((c.horizon, c.lambda, members(&a)), (20, 1.0, 200));
+        // Halfcheetah without a kind in the name needs --kind.
+        a.dataset = Some(PathBuf::from("cheetah.hdf5"));
+        let e = format!("{:#}", config(&a, Task::HalfCheetah).unwrap_err());
+        assert!(e.contains("--kind"), "{e}");
+        a.kind = Some("medium-replay".into());
+        assert_eq!(config(&a, Task::HalfCheetah).unwrap().horizon, 20);
+    }
+
+    #[test]
     fn config_file_and_set_override_loop_settings() {
         let dir = std::env::temp_dir().join(format!("maple-cli-set-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -563,6 +613,7 @@ mod tests {
             eval_every: None,
             checkpoint_every: None,
             models: Some(3),
+            maple_200: false,
             kind: None,
             dynamics_max_epochs: Some(2),
             seed: 1,
@@ -734,6 +785,7 @@ mod sanity {
             eval_every: None,
             checkpoint_every: None,
             models: Some(5),
+            maple_200: false,
             kind: None,
             dynamics_max_epochs: Some(60),
             seed: 1,

@@ -7,6 +7,7 @@
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
 //! | [`run`] | the run driver every offline algorithm shares: run directory (`config.toml`, `meta.json`, `metrics.csv`, checkpoints), the epoch schedule of Algorithm 1, the divergence guard, resume; the [`run::Algorithm`] trait |
 //! | [`maple`] | MAPLE (Algorithm 1) on the driver, its config and presets (shared by every algorithm) |
+//! | [`tasks`] | MAPLE's per-task table (H, λ, clip, epochs, bound scale) for MAPLE and MAPLE-200 under the paper and official presets |
 //! | [`mopo`] | `mopo`, `mopo-loose` and `sac-offline` on the driver (plain SAC); MOPO's per-task table |
 //! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
@@ -31,6 +32,7 @@ pub mod mopo;
 pub mod online_sac;
 pub mod rollout;
 pub mod run;
+pub mod tasks;
 pub mod treasure;
 
 pub use error::TrainError;
