@@ -275,8 +275,9 @@ impl SequencePool {
     }
 
     /// Appends the first `rows.rows` rows of `rows` in order, overwriting the oldest rows once
-    /// full. Returns the storage slots written, in order.
-    pub fn push(&mut self, rows: &SequenceBatch) -> Result<std::ops::Range<usize>, PoolError> {
+    /// full. Returns the first storage slot written: row `j` went to slot
+    /// `(start + j) % capacity()` (the slots wrap around the ring).
+    pub fn push(&mut self, rows: &SequenceBatch) -> Result<usize, PoolError> {
         if rows.dims != self.store.dims {
             return Err(PoolError::Shape {
                 what: "pushed rows' dims (S·A·H·hidden)",
@@ -292,7 +293,7 @@ impl SequencePool {
             self.len = (self.len + 1).min(self.capacity());
         }
         self.store.rows = self.len;
-        Ok(start..start + rows.rows)
+        Ok(start)
     }
 
     /// Fills rows `at .. at + n` of `out` with rows drawn uniformly with replacement, and sets
@@ -749,10 +750,10 @@ mod tests {
     #[test]
     fn fifo_overwrites_oldest_first() {
         let mut pool = SequencePool::new(dims(), 5).unwrap();
-        assert_eq!(pool.push(&rows_with_tag(3, 0.0)).unwrap(), 0..3);
+        assert_eq!(pool.push(&rows_with_tag(3, 0.0)).unwrap(), 0);
         assert_eq!(pool.len(), 3);
         // 4 more rows tagged 3..6: slots 3, 4, then 0, 1 are overwritten (oldest first).
-        pool.push(&rows_with_tag(4, 3.0)).unwrap();
+        assert_eq!(pool.push(&rows_with_tag(4, 3.0)).unwrap(), 3);
         assert_eq!(pool.len(), 5);
         assert_eq!(pool.head(), 2);
         let tags: Vec<f32> = (0..5).map(|r| pool.storage().rewards[r * 3]).collect();
