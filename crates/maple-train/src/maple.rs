@@ -6,7 +6,7 @@
 //!    ([`crate::rollout`]) pushed into the FIFO model pool;
 //! 2. `updates_per_epoch` context-SAC updates on mixed batches (`int(rows·real_ratio)` real
 //!    rows, the rest model rows);
-//! 3. a deterministic evaluation in the real task ([`evaluate`]: recurrent state and previous
+//! 3. a deterministic evaluation in the real task ([`crate::eval::evaluate`]: recurrent state and previous
 //!    action zero at every reset);
 //! 4. when `epoch % refresh_every == 0`, both extractors' hidden states of the env pool are
 //!    recomputed with the current GRUs (also once before epoch 0, with the initial GRUs).
@@ -23,9 +23,9 @@ use maple_data::pools::{
     SequenceBatch, SequencePool, sample_mixed,
 };
 use maple_dynamics::{Ensemble, MemberSet, Penalty};
-use maple_env::mujoco::{MujocoError, VecEnv};
+use maple_env::Task;
+use maple_env::mujoco::MujocoError;
 use maple_env::termination::Variant;
-use maple_env::{Env, Task};
 use serde::{Deserialize, Serialize};
 
 use maple_nn::Checkpoint;
@@ -401,77 +401,6 @@ pub(crate) fn check_dims(
     Ok((s, a))
 }
 
-/// Deterministic evaluation of `agent` on `episodes` episodes of at most `max_steps` steps:
-/// `tanh(μ)` actions, hidden state and previous action zero at every reset, carried step to
-/// step; episode `e` resets from `rng.fork(e)`. Returns `(returns, lengths)`.
-pub fn evaluate(
-    agent: &ContextSac,
-    venv: &mut VecEnv,
-    episodes: usize,
-    max_steps: usize,
-    rng: &Rng,
-) -> (Vec<f64>, Vec<usize>) {
-    let c = agent.config();
-    let (s, a, d) = (c.obs_dim, c.act_dim, c.rnn_hidden);
-    let mut returns = vec![0.0; episodes];
-    let mut lengths = vec![0usize; episodes];
-    let k_max = venv.len().max(1);
-    let mut sc = agent.act_scratch(k_max);
-    let mut noise = Rng::new(0); // deterministic acting draws nothing
-    let mut next = 0;
-    while next < episodes {
-        let k = k_max.min(episodes - next);
-        let mut obs: Vec<Vec<f32>> = Vec::with_capacity(k);
-        for (i, env) in venv.envs_mut()[..k].iter_mut().enumerate() {
-            obs.push(env.reset(&mut rng.fork((next + i) as u64)));
-        }
-        let mut last = vec![0.0f32; k * a];
-        let mut hid = vec![0.0f32; k * d];
-        let mut live: Vec<usize> = (0..k).collect();
-        let (mut xo, mut xl, mut xh) = (Vec::new(), Vec::new(), Vec::new());
-        let mut act = vec![0.0f32; k * a];
-        let mut nh = vec![0.0f32; k * d];
-        while !live.is_empty() {
-            let m = live.len();
-            xo.clear();
-            xl.clear();
-            xh.clear();
-            for &i in &live {
-                xo.extend_from_slice(&obs[i]);
-                xl.extend_from_slice(&last[i * a..(i + 1) * a]);
-                xh.extend_from_slice(&hid[i * d..(i + 1) * d]);
-            }
-            debug_assert_eq!(xo.len(), m * s);
-            agent.act_into(
-                &xo,
-                &xl,
-                &xh,
-                m,
-                true,
-                &mut noise,
-                &mut sc,
-                &mut act[..m * a],
-                &mut nh[..m * d],
-            );
-            let results = venv.step_some(&live, &act[..m * a]);
-            let mut still = Vec::with_capacity(m);
-            for (j, (&i, r)) in live.iter().zip(results).enumerate() {
-                returns[next + i] += r.reward;
-                lengths[next + i] += 1;
-                last[i * a..(i + 1) * a].copy_from_slice(&act[j * a..(j + 1) * a]);
-                hid[i * d..(i + 1) * d].copy_from_slice(&nh[j * d..(j + 1) * d]);
-                if !r.done() && lengths[next + i] < max_steps {
-                    still.push(i);
-                }
-                obs[i] = r.obs;
-            }
-            live = still;
-        }
-        next += k;
-    }
-    (returns, lengths)
-}
-
 /// The agent's training state in a checkpoint folder.
 pub const AGENT_STATE: &str = "agent_state.safetensors";
 /// The model pool in a checkpoint folder.
@@ -591,14 +520,8 @@ impl Algorithm for MapleAlgorithm<'_> {
         Ok(sum)
     }
 
-    fn evaluate(
-        &self,
-        venv: &mut VecEnv,
-        episodes: usize,
-        max_steps: usize,
-        rng: &Rng,
-    ) -> (Vec<f64>, Vec<usize>) {
-        evaluate(&self.agent, venv, episodes, max_steps, rng)
+    fn policy(&self) -> crate::eval::Policy<'_> {
+        crate::eval::Policy::Context(&self.agent)
     }
 
     fn end_epoch(&mut self, epoch: usize) -> Result<bool, MapleError> {

@@ -22,7 +22,6 @@ use maple_data::Trajectories;
 use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch, real_rows};
 use maple_dynamics::Ensemble;
 use maple_env::Task;
-use maple_env::mujoco::VecEnv;
 use maple_nn::Checkpoint;
 use serde::{Deserialize, Serialize};
 
@@ -220,16 +219,8 @@ impl Algorithm for SacAlgorithm<'_> {
         Ok(sum)
     }
 
-    fn evaluate(
-        &self,
-        venv: &mut VecEnv,
-        episodes: usize,
-        _max_steps: usize,
-        rng: &Rng,
-    ) -> (Vec<f64>, Vec<usize>) {
-        // The driver caps the environments' episodes at `max_steps`.
-        let rep = crate::online_sac::evaluate(&self.agent, venv, episodes, rng);
-        (rep.returns.clone(), rep.lengths.clone())
+    fn policy(&self) -> crate::eval::Policy<'_> {
+        crate::eval::Policy::Plain(&self.agent)
     }
 
     fn end_epoch(&mut self, _epoch: usize) -> Result<bool, MapleError> {

@@ -375,15 +375,8 @@ pub trait Algorithm {
     fn rollouts(&mut self, rngs: &mut RunRngs) -> Result<RolloutStats, MapleError>;
     /// Phase 2: `n` updates; the epoch means.
     fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, MapleError>;
-    /// Phase 3: the deterministic evaluation policy on `episodes` episodes of at most
-    /// `max_steps` steps, episode `e` reset from `rng.fork(e)`: `(returns, lengths)`.
-    fn evaluate(
-        &self,
-        venv: &mut VecEnv,
-        episodes: usize,
-        max_steps: usize,
-        rng: &Rng,
-    ) -> (Vec<f64>, Vec<usize>);
+    /// Phase 3: the policy the driver evaluates deterministically ([`crate::eval::evaluate`]).
+    fn policy(&self) -> crate::eval::Policy<'_>;
     /// Phase 4: work after the evaluation of `epoch`; returns whether the env pool's hidden
     /// states were refreshed.
     fn end_epoch(&mut self, epoch: usize) -> Result<bool, MapleError>;
@@ -863,12 +856,14 @@ fn epochs(
             (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
         let due = (epoch + 1).is_multiple_of(cfg.eval_every) || epoch + 1 == cfg.epochs;
         if let Some(v) = venv.as_mut().filter(|_| due) {
-            let (rets, lens) = algo.evaluate(
+            let crate::eval::Episodes { returns: rets, lengths: lens } = crate::eval::evaluate(
+                algo.policy(),
                 v,
                 cfg.eval_episodes,
                 cfg.eval_max_steps,
                 &rng_eval.fork(epoch as u64),
-            );
+            )
+            .map_err(|e| MapleError::Mismatch(format!("evaluation: {e}")))?;
             let n = rets.len() as f64;
             ret_mean = rets.iter().sum::<f64>() / n;
             ret_std = (rets.iter().map(|r| (r - ret_mean).powi(2)).sum::<f64>() / n).sqrt();
