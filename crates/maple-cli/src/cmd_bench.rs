@@ -295,8 +295,9 @@ pub fn run(args: &BenchArgs, threads: usize) -> Result<()> {
     }
     let mut rows = Vec::new();
     for name in &names {
-        let mut w = bench::make(name, 0)
-            .with_context(|| format!("unknown workload {name}; known: {:?}", bench::NAMES))?;
+        let mut w = bench::make(name, 0).with_context(|| {
+            format!("unknown workload {name}; known: {:?} and {MAPLE_NAMES:?}", bench::NAMES)
+        })?;
         let (steps, warmup) = if name == "ensemble20_epoch" {
             (args.steps.min(3), 1)
         } else {
