@@ -204,16 +204,7 @@ impl Algorithm for SacAlgorithm<'_> {
             }
             b.len = rows;
             let m = self.agent.update(b, &mut rngs.update);
-            sum.add(&UpdateMeans {
-                qf1_loss: m.qf1_loss as f64,
-                qf2_loss: m.qf2_loss as f64,
-                q1_mean: m.q1_mean as f64,
-                target_q_mean: None,
-                actor_loss: m.actor_loss as f64,
-                alpha: m.alpha as f64,
-                alpha_loss: m.alpha_loss as f64,
-                entropy: m.entropy as f64,
-            });
+            sum.add(&UpdateMeans::from(&m));
         }
         sum.scale(n);
         Ok(sum)

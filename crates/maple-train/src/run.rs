@@ -165,6 +165,36 @@ pub struct UpdateMeans {
     pub entropy: f64,
 }
 
+impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
+    fn from(m: &maple_agents::context_sac::ContextSacMetrics) -> Self {
+        UpdateMeans {
+            qf1_loss: m.qf1_loss as f64,
+            qf2_loss: m.qf2_loss as f64,
+            q1_mean: m.q1_mean as f64,
+            target_q_mean: Some(m.target_q_mean as f64),
+            actor_loss: m.actor_loss as f64,
+            alpha: m.alpha as f64,
+            alpha_loss: m.alpha_loss as f64,
+            entropy: m.entropy as f64,
+        }
+    }
+}
+
+impl From<&maple_agents::sac::SacMetrics> for UpdateMeans {
+    fn from(m: &maple_agents::sac::SacMetrics) -> Self {
+        UpdateMeans {
+            qf1_loss: m.qf1_loss as f64,
+            qf2_loss: m.qf2_loss as f64,
+            q1_mean: m.q1_mean as f64,
+            target_q_mean: None,
+            actor_loss: m.actor_loss as f64,
+            alpha: m.alpha as f64,
+            alpha_loss: m.alpha_loss as f64,
+            entropy: m.entropy as f64,
+        }
+    }
+}
+
 impl UpdateMeans {
     /// `(column, value)` of every reported metric, in [`METRIC_COLUMNS`] order.
     pub fn named(&self) -> Vec<(&'static str, f64)> {
