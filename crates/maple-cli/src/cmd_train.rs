@@ -583,7 +583,6 @@ mod tests {
         assert!(e.contains("parsing --config"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
-    use crate::cmd_collect;
 
     #[test]
     fn train_maple_and_mopo_smoke_on_collected_hopper_data() {
@@ -591,14 +590,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("hopper-random-v2.hdf5");
-        let mut c = cmd_collect::quickstart_args(data.clone());
-        c.kind = Some(cmd_collect::Kind::Random);
-        c.steps = 1200;
-        c.policy = None;
-        c.expert_policy = None;
-        c.seed = 5;
-        c.train_steps = 400;
-        cmd_collect::run(&c).unwrap();
+        crate::cmd_eval::tests::tiny_dataset(&data);
         let out = dir.join("run");
         let args = TrainArgs {
             algo: Algo::Maple,
