@@ -22,6 +22,7 @@ use maple_train::mopo::{DatasetKind, MOPO_MEMBERS, mopo_config};
 use maple_train::run::{
     self, Control, EpochMetrics, Observer, ResolvedConfig, RunInputs, RunOptions, Status,
 };
+use maple_train::run_id::{self, Existing, RunRequest};
 use maple_train::tasks::{Scale, task_row};
 
 /// The training algorithm.
@@ -122,8 +123,10 @@ pub struct TrainArgs {
     /// them share one fitted ensemble (copy its `dynamics/` folder into each run directory).
     #[arg(long, conflicts_with = "resume")]
     pub dynamics_seed: Option<u64>,
-    /// The run directory.
-    #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
+    /// The run directory (default `runs/<algo>-<dataset>-s<seed>-<hash of the settings>`). A
+    /// directory holding the same run is resumed (or reported finished); one holding a
+    /// different run is refused, never overwritten.
+    #[arg(long, conflicts_with = "resume")]
     pub out: Option<PathBuf>,
     /// A TOML file of loop settings (any keys of the `[maple]` table that `config.toml`
     /// shows, e.g. `eval_max_steps = 1000`), applied after the preset and `--reduced` and
@@ -409,6 +412,8 @@ struct Plan {
     mopo_kind: Option<DatasetKind>,
     out: PathBuf,
     resume: bool,
+    /// The run directory already holds this run with all its epochs done (their count).
+    finished: Option<usize>,
 }
 
 fn plan(a: &TrainArgs) -> Result<Plan> {
@@ -427,6 +432,7 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
             mopo_kind: r.mopo_kind,
             out: dir.clone(),
             resume: true,
+            finished: None,
         });
     }
     let env = a.env.as_deref().context("--env is required")?;
@@ -434,7 +440,6 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
         bail!("unknown --env {env:?}: expected hopper, halfcheetah or walker2d");
     };
     let dataset = a.dataset.clone().context("--dataset is required")?;
-    let out = a.out.clone().context("--out is required")?;
     let cfg = config(a, task)?;
     let k = members(a);
     let algo = a.algo.to_run();
@@ -447,12 +452,47 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
     });
     let label = std::fs::canonicalize(&dataset).unwrap_or_else(|_| dataset.clone());
     let mopo_kind = if a.algo == Algo::Mopo { Some(dataset_kind(a)?) } else { None };
-    Ok(Plan { algo, task, dataset: label, cfg, dynamics, mopo_kind, out, resume: false })
+    let request = RunRequest {
+        algo,
+        task,
+        dataset: label.to_string_lossy().to_string(),
+        mopo_kind,
+        dynamics: dynamics.clone(),
+        maple: cfg.clone(),
+    };
+    let out = a.out.clone().unwrap_or_else(|| default_out(&request));
+    let (resume, finished) = match run_id::inspect(&out, &request)? {
+        Existing::Fresh => (false, None),
+        Existing::Resume { epochs_done } => {
+            eprintln!(
+                "{} holds this run ({epochs_done} of {} epochs done): resuming it",
+                out.display(),
+                cfg.epochs
+            );
+            (true, None)
+        }
+        Existing::Finished { epochs_done } => (false, Some(epochs_done)),
+    };
+    Ok(Plan { algo, task, dataset: label, cfg, dynamics, mopo_kind, out, resume, finished })
+}
+
+/// `runs/<run id>` for a request ([`run_id::run_id`]).
+pub fn default_out(request: &RunRequest) -> PathBuf {
+    PathBuf::from("runs").join(run_id::run_id(request))
 }
 
 /// Runs `maple train`.
 pub fn run(a: &TrainArgs) -> Result<()> {
     let p = plan(a)?;
+    if let Some(n) = p.finished {
+        println!(
+            "{} already holds this run, finished ({n} epochs); nothing to train (`maple eval {}` \
+             evaluates it; another --out trains it again)",
+            p.out.display(),
+            p.out.display()
+        );
+        return Ok(());
+    }
     let task = p.task;
     p.cfg.validate()?;
     let data = read_dataset(&p.dataset, &ReadOptions::default())
@@ -707,7 +747,10 @@ mod tests {
         std::fs::remove_dir_all(ck.join("epoch-0003")).unwrap();
         std::fs::remove_file(ck.join("agent.safetensors")).unwrap();
         std::fs::write(killed.join("metrics.csv"), "truncated").unwrap();
+        // A kill during the next checkpoint's write leaves a partial folder: removed on resume.
+        std::fs::create_dir_all(ck.join(".epoch-0003.tmp")).unwrap();
         run(&TrainArgs::resume(killed.clone(), true)).unwrap();
+        assert!(!ck.join(".epoch-0003.tmp").exists());
         let a = std::fs::read_to_string(straight.join("metrics.csv")).unwrap();
         let b = std::fs::read_to_string(killed.join("metrics.csv")).unwrap();
         assert_eq!(no_time(&a), no_time(&b));
@@ -720,6 +763,31 @@ mod tests {
         assert_eq!(params(&straight), params(&killed));
         let meta = std::fs::read_to_string(killed.join("meta.json")).unwrap();
         assert!(meta.contains("\"resumes\": 1") && meta.contains("\"finished\""), "{meta}");
+        let m: maple_train::run::Meta = serde_json::from_str(&meta).unwrap();
+        assert_eq!(m.git_revision, maple_train::run_id::GIT_REVISION);
+        assert!(m.finished_at.is_some_and(|t| t >= m.started_at) && !m.machine.is_empty());
+        // The same command again, without --resume: a killed run is resumed (to the same
+        // result), a finished one is left alone, a different one is refused before any compute.
+        std::fs::remove_dir_all(ck.join("epoch-0003")).unwrap();
+        std::fs::remove_file(ck.join("agent.safetensors")).unwrap();
+        std::fs::write(killed.join("meta.json"), meta.replace("\"finished\"", "\"running\""))
+            .unwrap();
+        run(&TrainArgs { out: Some(killed.clone()), ..three.clone() }).unwrap();
+        assert_eq!(params(&straight), params(&killed));
+        let meta = std::fs::read_to_string(killed.join("meta.json")).unwrap();
+        assert!(meta.contains("\"resumes\": 2") && meta.contains("\"finished\""), "{meta}");
+        run(&TrainArgs { out: Some(killed.clone()), ..three.clone() }).unwrap();
+        assert_eq!(std::fs::read_to_string(killed.join("meta.json")).unwrap(), meta);
+        let four = TrainArgs { epochs: Some(4), out: Some(killed.clone()), ..three.clone() };
+        let e = format!("{:#}", run(&four).unwrap_err());
+        assert!(e.contains("already holds a different run (maple.epochs differs)"), "{e}");
+        assert_eq!(std::fs::read_to_string(killed.join("meta.json")).unwrap(), meta);
+        // Without --out: runs/<algo>-<dataset>-s<seed>-<hash>, one per setting.
+        let p = plan(&TrainArgs { out: None, ..three.clone() }).unwrap();
+        let id = p.out.strip_prefix("runs").unwrap().to_string_lossy().to_string();
+        assert!(id.starts_with("maple-hopper-random-v2-s"), "{id}");
+        let p4 = plan(&TrainArgs { out: None, epochs: Some(4), ..three.clone() }).unwrap();
+        assert_ne!(p.out, p4.out);
         // --resume takes every setting from config.toml: other flags are refused.
         #[derive(clap::Parser)]
         struct Cli {

@@ -6,6 +6,7 @@
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
 //! | [`run`] | the run driver every offline algorithm shares: run directory (`config.toml`, `meta.json`, `metrics.csv`, checkpoints), the epoch schedule of Algorithm 1, the divergence guard, resume; the [`run::Algorithm`] trait |
+//! | [`run_id`] | run identity: the run id from the request's hash, what an existing run directory holds (resume, finished, or a different run), the git revision and machine in `meta.json` |
 //! | [`maple`] | MAPLE (Algorithm 1) on the driver, its config and presets (shared by every algorithm) |
 //! | [`tasks`] | MAPLE's per-task table (H, λ, clip, epochs, bound scale) for MAPLE and MAPLE-200 under the paper and official presets |
 //! | [`mopo`] | `mopo`, `mopo-loose` and `sac-offline` on the driver (plain SAC); MOPO's per-task table |
@@ -32,6 +33,7 @@ pub mod mopo;
 pub mod online_sac;
 pub mod rollout;
 pub mod run;
+pub mod run_id;
 pub mod tasks;
 pub mod treasure;
 

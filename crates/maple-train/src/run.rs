@@ -509,6 +509,15 @@ pub struct Meta {
     pub updated_at: u64,
     /// Times the run was resumed.
     pub resumes: usize,
+    /// The commit the binary was built from ([`crate::run_id::GIT_REVISION`]).
+    #[serde(default)]
+    pub git_revision: String,
+    /// The machine ([`crate::run_id::machine`]).
+    #[serde(default)]
+    pub machine: String,
+    /// Unix seconds when the last epoch finished (all epochs done).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished_at: Option<u64>,
 }
 
 /// Resume checkpoints kept (the newest; older ones are deleted after a new one is complete).
@@ -627,6 +636,19 @@ struct RunDir {
 impl RunDir {
     fn checkpoints(&self) -> PathBuf {
         self.root.join("checkpoints")
+    }
+
+    /// Removes checkpoint folders a killed invocation left half-written (`.epoch-NNNN.tmp`);
+    /// complete checkpoints are only ever renamed into place, so these hold nothing needed.
+    fn remove_partial_checkpoints(&self) -> Result<(), MapleError> {
+        let ck = self.checkpoints();
+        for e in std::fs::read_dir(&ck).map_err(|e| io_err(&ck, e))?.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.starts_with('.') && name.ends_with(".tmp") {
+                std::fs::remove_dir_all(e.path()).map_err(|err| io_err(&e.path(), err))?;
+            }
+        }
+        Ok(())
     }
 
     fn write_meta(&self, meta: &mut Meta) -> Result<(), MapleError> {
@@ -757,6 +779,7 @@ pub fn train(
     let resolved = resolve(algo, cfg, inputs)?;
     let dir = RunDir { root: run_dir.to_path_buf() };
     std::fs::create_dir_all(dir.checkpoints()).map_err(|e| io_err(run_dir, e))?;
+    dir.remove_partial_checkpoints()?;
     let cfg_path = run_dir.join("config.toml");
     let text = toml::to_string(&resolved).map_err(|e| io_err(&cfg_path, e))?;
     let mut resumes = 0;
@@ -811,6 +834,9 @@ pub fn train(
         started_at: now(),
         updated_at: 0,
         resumes,
+        git_revision: crate::run_id::GIT_REVISION.into(),
+        machine: crate::run_id::machine(),
+        finished_at: None,
     };
     dir.write_meta(&mut meta)?;
     observer.on_start(start, cfg.epochs);
@@ -826,7 +852,12 @@ pub fn train(
         opts,
     );
     match &result {
-        Ok(o) => meta.status = o.status,
+        Ok(o) => {
+            meta.status = o.status;
+            if o.status == Status::Finished {
+                meta.finished_at = Some(now());
+            }
+        }
         Err(e @ MapleError::Diverged { .. }) => {
             meta.status = Status::Diverged;
             meta.error = Some(e.to_string());
