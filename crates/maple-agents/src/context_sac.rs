@@ -439,19 +439,88 @@ struct Caches {
     head: GaussianCache,
 }
 
-/// Acting buffers for up to `capacity` rows ([`ContextSac::act_scratch`]).
+/// Rows one acting task computes at a time: the block's products and gate loops stay in the
+/// core's caches (about 1 MB of activations at MAPLE's sizes). Blocks start at multiples of
+/// this count whatever the thread count, so the results do not depend on it.
+pub const ACT_BLOCK_ROWS: usize = 256;
+
+/// Acting buffers for up to `capacity` rows ([`ContextSac::act_scratch`]): the draws and
+/// log-probabilities of all rows, and one block's buffers per acting task.
 pub struct ContextActScratch {
     capacity: usize,
+    eps: Vec<f32>,
+    logp: Vec<f32>,
+    blocks: Vec<ActBlock>,
+}
+
+/// The inputs and outputs of some rows of one [`ContextSac::act_into`] call.
+struct ActRows<'a> {
+    obs: &'a [f32],
+    last_action: &'a [f32],
+    hidden: &'a [f32],
+    /// The normal draws (`None`: deterministic actions).
+    eps: Option<&'a [f32]>,
+    action: &'a mut [f32],
+    new_hidden: &'a mut [f32],
+    logp: &'a mut [f32],
+}
+
+impl<'a> ActRows<'a> {
+    /// The first `k` rows and the rest.
+    fn split_at(self, k: usize, s: usize, a: usize, hd: usize) -> (ActRows<'a>, ActRows<'a>) {
+        let (o0, o1) = self.obs.split_at(k * s);
+        let (l0, l1) = self.last_action.split_at(k * a);
+        let (h0, h1) = self.hidden.split_at(k * hd);
+        let (e0, e1) = match self.eps {
+            Some(e) => {
+                let (x, y) = e.split_at(k * a);
+                (Some(x), Some(y))
+            }
+            None => (None, None),
+        };
+        let (a0, a1) = self.action.split_at_mut(k * a);
+        let (n0, n1) = self.new_hidden.split_at_mut(k * hd);
+        let (p0, p1) = self.logp.split_at_mut(k);
+        (
+            ActRows {
+                obs: o0,
+                last_action: l0,
+                hidden: h0,
+                eps: e0,
+                action: a0,
+                new_hidden: n0,
+                logp: p0,
+            },
+            ActRows {
+                obs: o1,
+                last_action: l1,
+                hidden: h1,
+                eps: e1,
+                action: a1,
+                new_hidden: n1,
+                logp: p1,
+            },
+        )
+    }
+}
+
+/// One task's buffers for [`ACT_BLOCK_ROWS`] rows.
+struct ActBlock {
     x: Vec<f32>,
     actor_in: Vec<f32>,
     mean: Vec<f32>,
     log_std: Vec<f32>,
-    eps: Vec<f32>,
-    logp: Vec<f32>,
     gru: GruCache,
     emb: MlpCache,
     actor: MlpCache,
     head: GaussianCache,
+}
+
+impl ContextActScratch {
+    /// `log π(a|·)` of each row of the last [`ContextSac::act_into`].
+    pub fn log_probs(&self) -> &[f32] {
+        &self.logp
+    }
 }
 
 impl std::fmt::Debug for ContextActScratch {
@@ -769,21 +838,32 @@ impl ContextSac {
 
     // ---------------------------------------------------------------- acting
 
-    /// Buffers for acting on up to `capacity` rows at once.
+    /// Buffers for acting on up to `capacity` rows at once: one block of
+    /// [`ACT_BLOCK_ROWS`] rows per thread of the pool (as many as `capacity` needs).
     pub fn act_scratch(&self, capacity: usize) -> ContextActScratch {
-        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let a = self.cfg.act_dim;
+        let rows = capacity.clamp(1, ACT_BLOCK_ROWS);
+        let tasks =
+            maple_nn::parallel::threads().clamp(1, capacity.div_ceil(ACT_BLOCK_ROWS).max(1));
         ContextActScratch {
             capacity,
-            x: vec![0.0; capacity * (s + a)],
-            actor_in: vec![0.0; capacity * (e + s)],
-            mean: vec![0.0; capacity * a],
-            log_std: vec![0.0; capacity * a],
             eps: vec![0.0; capacity * a],
             logp: vec![0.0; capacity],
-            gru: self.nets.p_gru.cache(capacity, 1),
-            emb: self.nets.p_emb.cache(capacity),
-            actor: self.nets.actor.cache(capacity),
-            head: GaussianCache::new(capacity, a),
+            blocks: (0..tasks).map(|_| self.act_block(rows)).collect(),
+        }
+    }
+
+    fn act_block(&self, rows: usize) -> ActBlock {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        ActBlock {
+            x: vec![0.0; rows * (s + a)],
+            actor_in: vec![0.0; rows * (e + s)],
+            mean: vec![0.0; rows * a],
+            log_std: vec![0.0; rows * a],
+            gru: self.nets.p_gru.cache(rows, 1),
+            emb: self.nets.p_emb.cache(rows),
+            actor: self.nets.actor.cache(rows),
+            head: GaussianCache::new(rows, a),
         }
     }
 
@@ -810,30 +890,70 @@ impl ContextSac {
         action: &mut [f32],
         new_hidden: &mut [f32],
     ) {
-        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let (s, a, hd) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden);
         assert!(n <= sc.capacity, "act_into: {n} rows, scratch holds {}", sc.capacity);
-        let p = &self.policy.data;
-        concat(&[(obs, s), (last_action, a)], n, &mut sc.x);
-        self.nets.p_gru.step(p, &sc.x[..n * (s + a)], hidden, n, new_hidden, &mut sc.gru);
-        let z = self.nets.p_emb.forward(p, &new_hidden[..n * self.cfg.rnn_hidden], n, &mut sc.emb);
-        concat(&[(z, e), (obs, s)], n, &mut sc.actor_in);
-        let out = self.nets.actor.forward(p, &sc.actor_in[..n * (e + s)], n, &mut sc.actor);
-        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
-        let (mean, log_std) = (&sc.mean[..n * a], &sc.log_std[..n * a]);
-        if deterministic {
-            self.head.deterministic(mean, &mut action[..n * a]);
-            self.head.log_prob(mean, log_std, &action[..n * a], n, a, &mut sc.logp);
+        let eps = if deterministic {
+            None
         } else {
             rng.fill_normal(&mut sc.eps[..n * a]);
-            self.head.sample(
-                mean,
-                log_std,
-                &sc.eps[..n * a],
-                n,
-                &mut action[..n * a],
-                &mut sc.logp[..n],
-                &mut sc.head,
-            );
+            Some(&sc.eps[..n * a])
+        };
+        let rows = ActRows {
+            obs: &obs[..n * s],
+            last_action: &last_action[..n * a],
+            hidden: &hidden[..n * hd],
+            eps,
+            action: &mut action[..n * a],
+            new_hidden: &mut new_hidden[..n * hd],
+            logp: &mut sc.logp[..n],
+        };
+        self.act_rows(rows, &mut sc.blocks);
+    }
+
+    /// Acts on `r` with one task per block buffer: the rows are split between the tasks at
+    /// block boundaries, and each task goes through its rows one block at a time.
+    fn act_rows(&self, r: ActRows<'_>, blocks: &mut [ActBlock]) {
+        let (s, a, hd) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden);
+        let n = r.logp.len();
+        let nb = n.div_ceil(ACT_BLOCK_ROWS);
+        let left_blocks = nb * (blocks.len() / 2) / blocks.len().max(1);
+        if blocks.len() > 1 && left_blocks > 0 {
+            let k = left_blocks * ACT_BLOCK_ROWS;
+            let (bl, br) = blocks.split_at_mut(blocks.len() / 2);
+            let (left, right) = r.split_at(k, s, a, hd);
+            maple_nn::parallel::join(|| self.act_rows(left, bl), || self.act_rows(right, br));
+            return;
+        }
+        let blk = &mut blocks[0];
+        let mut r = r;
+        while !r.logp.is_empty() {
+            let k = ACT_BLOCK_ROWS.min(r.logp.len());
+            let (head, rest) = r.split_at(k, s, a, hd);
+            self.act_one_block(head, blk);
+            r = rest;
+        }
+    }
+
+    /// One block (at most [`ACT_BLOCK_ROWS`] rows): GRU step, embedding, actor, head.
+    fn act_one_block(&self, r: ActRows<'_>, blk: &mut ActBlock) {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let n = r.logp.len();
+        let p = &self.policy.data;
+        concat(&[(r.obs, s), (r.last_action, a)], n, &mut blk.x);
+        self.nets.p_gru.step(p, &blk.x[..n * (s + a)], r.hidden, n, r.new_hidden, &mut blk.gru);
+        let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
+        concat(&[(z, e), (r.obs, s)], n, &mut blk.actor_in);
+        let out = self.nets.actor.forward(p, &blk.actor_in[..n * (e + s)], n, &mut blk.actor);
+        split_head(out, a, n, &mut blk.mean, &mut blk.log_std);
+        let (mean, log_std) = (&blk.mean[..n * a], &blk.log_std[..n * a]);
+        match r.eps {
+            None => {
+                self.head.deterministic(mean, r.action);
+                self.head.log_prob(mean, log_std, r.action, n, a, r.logp);
+            }
+            Some(eps) => {
+                self.head.sample(mean, log_std, eps, n, r.action, r.logp, &mut blk.head);
+            }
         }
     }
 

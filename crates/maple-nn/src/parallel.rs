@@ -20,3 +20,8 @@ pub fn join<A: FnOnce() -> RA + Send, B: FnOnce() -> RB + Send, RA: Send, RB: Se
 ) -> (RA, RB) {
     rayon::join(a, b)
 }
+
+/// The number of threads parallel work is split between (the calling pool's size).
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}

@@ -540,6 +540,48 @@ fn acting_matches_the_training_forward_and_the_encoder() {
     assert!(near(&out[hd..], &h2));
 }
 
+#[test]
+fn acting_in_blocks_matches_rows_alone_and_does_not_depend_on_threads() {
+    // 600 rows = two full blocks and a partial one; sampled and deterministic actions.
+    let cfg = tiny();
+    let mut rng = Rng::new(9);
+    let ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+    let (n, hd) = (2 * ACT_BLOCK_ROWS + 88, cfg.rnn_hidden);
+    let mut draw = |len: usize| (0..len).map(|_| rng.normal()).collect::<Vec<f32>>();
+    let (obs, last, h) = (draw(n * S), draw(n * A), draw(n * hd));
+    let act_on = |threads: usize, deterministic: bool| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut sc = ag.act_scratch(n);
+            let (mut a, mut hn) = (vec![0.0; n * A], vec![0.0; n * hd]);
+            let mut noise = Rng::new(3);
+            ag.act_into(&obs, &last, &h, n, deterministic, &mut noise, &mut sc, &mut a, &mut hn);
+            (a, hn, sc.log_probs()[..n].to_vec())
+        })
+    };
+    for deterministic in [false, true] {
+        let one = act_on(1, deterministic);
+        assert_eq!(one, act_on(2, deterministic), "deterministic = {deterministic}");
+        assert_eq!(one, act_on(3, deterministic), "deterministic = {deterministic}");
+    }
+    // Row by row (deterministic: no draws to line up), equal up to rounding.
+    let (a_all, h_all, lp_all) = act_on(2, true);
+    for r in [0, 1, ACT_BLOCK_ROWS - 1, ACT_BLOCK_ROWS, n - 1] {
+        let (a, hn) = ag.act(
+            &obs[r * S..(r + 1) * S],
+            &last[r * A..(r + 1) * A],
+            &h[r * hd..(r + 1) * hd],
+            1,
+            true,
+            &mut rng,
+        );
+        let near = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(u, v)| (u - v).abs() < 1e-5);
+        assert!(near(&a, &a_all[r * A..(r + 1) * A]), "row {r}");
+        assert!(near(&hn, &h_all[r * hd..(r + 1) * hd]), "row {r}");
+        assert!(lp_all[r].is_finite());
+    }
+}
+
 /// A two-context task whose context is visible only in an earlier transition: step 0 shows
 /// `s_0 = c ∈ {−1, +1}` (reward 0), step 1 shows `s_1 = 0` and pays `r_1 = c·a_1` (terminal).
 /// The data's actions are uniform; a policy must carry `c` through its GRU to earn `≈ 1`.
