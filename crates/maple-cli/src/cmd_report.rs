@@ -9,7 +9,9 @@
 //!   it, so runs of different lengths are all drawn (a shorter run just stops contributing);
 //! - the final score per run: the last evaluated epoch's score, and the mean over the last 10 %
 //!   of the evaluated epochs (at least one); then mean ± std over the group's runs; plus the
-//!   mean ± std of `eval.json` (`maple eval`) where runs have one.
+//!   mean ± std of `eval.json` (`maple eval`) where runs have one;
+//! - where runs have `maple eval --perturb` files (`eval-<scales>.json`), a table of those
+//!   scores beside the nominal one, one column per perturbation.
 //!
 //! Writes `DIR/curves.png`, `DIR/curves.svg` (one panel per task and dataset, one curve per
 //! algorithm) and `DIR/report.md` (also printed). Runs without evaluation columns or values, and
@@ -51,6 +53,8 @@ pub struct RunCurve {
     pub scores: Vec<(f64, f64)>,
     /// The `maple eval` score (`eval.json`), if present.
     pub eval_score: Option<f64>,
+    /// `maple eval --perturb` scores: `eval-<label>.json` files by label (e.g. `mass1.2`).
+    pub perturbed: BTreeMap<String, f64>,
 }
 
 impl RunCurve {
@@ -186,10 +190,17 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
                 continue;
             }
         };
-        let eval_score = std::fs::read_to_string(dir.join("eval.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<RunEvaluation>(&t).ok())
-            .map(|e| e.summary.normalized_score);
+        let eval_score = read_eval_score(&dir.join("eval.json"));
+        let perturbed = std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let label = name.strip_prefix("eval-")?.strip_suffix(".json")?.to_string();
+                Some((label, read_eval_score(&e.path())?))
+            })
+            .collect();
         let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.clone());
         c.groups.entry(key).or_default().push(RunCurve {
             dir: dir.clone(),
@@ -197,9 +208,16 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             epochs,
             scores,
             eval_score,
+            perturbed,
         });
     }
     c
+}
+
+/// The normalised score of a `maple eval` file (`None` if missing or unreadable).
+fn read_eval_score(path: &Path) -> Option<f64> {
+    let t = std::fs::read_to_string(path).ok()?;
+    Some(serde_json::from_str::<RunEvaluation>(&t).ok()?.summary.normalized_score)
 }
 
 /// Mean ± std over the group's runs at every epoch some run evaluated: `(epoch, mean, std, n)`.
@@ -239,13 +257,7 @@ pub fn table(c: &Collected) -> String {
         let (lo, hi) =
             runs.iter().fold((usize::MAX, 0), |(a, b), r| (a.min(r.epochs), b.max(r.epochs)));
         let epochs = if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") };
-        let eval = if evals.is_empty() {
-            "–".to_string()
-        } else if evals.len() == runs.len() {
-            pm(&evals)
-        } else {
-            format!("{} ({} of {})", pm(&evals), evals.len(), runs.len())
-        };
+        let eval = pm_of(runs.len(), &evals);
         let _ = writeln!(
             t,
             "| {task} | {} | {algo} | {} | {epochs} | {} | {} | {eval} |",
@@ -302,6 +314,48 @@ pub fn figure(c: &Collected) -> Figure {
     }
 }
 
+/// `mean ± std` of the runs' values, with `(k of n)` when only some runs have one.
+fn pm_of(runs: usize, v: &[f64]) -> String {
+    match v.len() {
+        0 => "–".into(),
+        k if k == runs => pm(v),
+        k => format!("{} ({k} of {runs})", pm(v)),
+    }
+}
+
+/// The table of `maple eval` scores under nominal and perturbed dynamics (`None` when no run
+/// has a perturbed evaluation): one column per perturbation label found.
+pub fn robustness_table(c: &Collected) -> Option<String> {
+    let labels: std::collections::BTreeSet<&String> =
+        c.groups.values().flatten().flat_map(|r| r.perturbed.keys()).collect();
+    if labels.is_empty() {
+        return None;
+    }
+    let mut t = String::from("| task | dataset | algo | seeds | nominal |");
+    for l in &labels {
+        let _ = write!(t, " {l} |");
+    }
+    t.push_str("\n|---|---|---|---:|---:|");
+    t.push_str(&"---:|".repeat(labels.len()));
+    t.push('\n');
+    for ((task, data, algo), runs) in &c.groups {
+        let nominal: Vec<f64> = runs.iter().filter_map(|r| r.eval_score).collect();
+        let _ = write!(
+            t,
+            "| {task} | {} | {algo} | {} | {} |",
+            dataset_label(data),
+            runs.len(),
+            pm_of(runs.len(), &nominal)
+        );
+        for l in &labels {
+            let v: Vec<f64> = runs.iter().filter_map(|r| r.perturbed.get(*l).copied()).collect();
+            let _ = write!(t, " {} |", pm_of(runs.len(), &v));
+        }
+        t.push('\n');
+    }
+    Some(t)
+}
+
 /// The whole `report.md`.
 pub fn markdown(c: &Collected, out: &Path) -> String {
     let runs: usize = c.groups.values().map(Vec::len).sum();
@@ -319,6 +373,15 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
         out.join("curves.png").display(),
         out.join("curves.svg").display()
     );
+    if let Some(t) = robustness_table(c) {
+        md.push_str(
+            "## Perturbed dynamics\n\n`maple eval --perturb` scores (`eval-<scales>.json`; the \
+             label names the scales of gravity, friction and body masses that differ from 1) \
+             beside the nominal `eval.json`, D4RL-normalised, mean ± std over the group's runs.\n\n",
+        );
+        md.push_str(&t);
+        md.push('\n');
+    }
     md.push_str("## Runs\n\n");
     for ((task, data, algo), rs) in &c.groups {
         for r in rs {
@@ -387,6 +450,64 @@ mod tests {
             csv.push_str(&format!("{e},{},1.0,{s}\n", 10 * (e + 1)));
         }
         std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    }
+
+    fn fake_eval(dir: &Path, file: &str, score: f64) {
+        use maple_train::eval::{EvalSettings, EvalSummary};
+        let summary = EvalSummary {
+            task: maple_env::Task::Hopper,
+            settings: EvalSettings::default(),
+            returns: vec![],
+            lengths: vec![],
+            return_mean: 0.0,
+            return_std: 0.0,
+            length_mean: 0.0,
+            normalized_score: score,
+            normalized_score_std: 0.0,
+            ref_scores: (0.0, 1.0),
+        };
+        let ev = RunEvaluation {
+            run: dir.into(),
+            algo: "maple".into(),
+            dataset: "d".into(),
+            updates: 1,
+            secs: 0.0,
+            summary,
+        };
+        std::fs::write(dir.join(file), serde_json::to_string(&ev).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn report_tabulates_perturbed_evaluations() {
+        let root = std::env::temp_dir().join(format!("maple-report-pert-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        for (d, algo, seed) in [("a", "maple", 0), ("b", "maple", 1), ("c", "mopo", 0)] {
+            fake_run(&root.join(d), algo, seed, &["1", "2"]);
+        }
+        fake_eval(&root.join("a"), "eval.json", 40.0);
+        fake_eval(&root.join("b"), "eval.json", 60.0);
+        fake_eval(&root.join("a"), "eval-mass1.2.json", 30.0);
+        fake_eval(&root.join("b"), "eval-mass1.2.json", 10.0);
+        fake_eval(&root.join("c"), "eval-gravity0.5.json", 7.0);
+        std::fs::write(root.join("c/eval-friction2.json"), "{ not json").unwrap();
+        let mut dirs = Vec::new();
+        discover(&root, &root.join("out"), &mut dirs).unwrap();
+        let c = collect(&dirs);
+        let t = robustness_table(&c).unwrap();
+        assert!(
+            t.starts_with("| task | dataset | algo | seeds | nominal | gravity0.5 | mass1.2 |")
+        );
+        assert!(
+            t.contains("| hopper | hopper-medium | maple | 2 | 50.0 ± 10.0 | – | 20.0 ± 10.0 |")
+        );
+        assert!(t.contains("| hopper | hopper-medium | mopo | 1 | – | 7.0 ± 0.0 | – |"), "{t}");
+        assert!(markdown(&c, &root).contains("## Perturbed dynamics"));
+        // Without perturbed files there is no such table.
+        std::fs::remove_file(root.join("c/eval-gravity0.5.json")).unwrap();
+        std::fs::remove_file(root.join("a/eval-mass1.2.json")).unwrap();
+        std::fs::remove_file(root.join("b/eval-mass1.2.json")).unwrap();
+        assert!(robustness_table(&collect(&dirs)).is_none());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
