@@ -91,7 +91,8 @@ impl Checkpoint {
             .collect::<Result<_, _>>()?;
         let mut meta: HashMap<String, String> = self.metadata.clone().into_iter().collect();
         meta.insert(FORMAT_KEY.into(), FORMAT_VERSION.into());
-        safetensors::tensor::serialize(views, Some(meta)).map_err(|e| e.to_string())
+        let bytes = safetensors::tensor::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
+        canonical_header(bytes)
     }
 
     /// Writes the checkpoint atomically (temporary file, fsync, rename).
@@ -130,9 +131,53 @@ impl Checkpoint {
     }
 }
 
+/// Rewrites a safetensors header with its keys sorted (the `safetensors` crate writes the
+/// metadata in hash-map order, which differs between processes), so the same checkpoint is the
+/// same bytes every time. Offsets are relative to the data section, which is unchanged.
+fn canonical_header(bytes: Vec<u8>) -> Result<Vec<u8>, String> {
+    let bad = || "safetensors header out of bounds".to_string();
+    let n =
+        u64::from_le_bytes(bytes.get(..8).ok_or_else(bad)?.try_into().map_err(|_| bad())?) as usize;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    // serde_json's map is a BTreeMap (no `preserve_order`): keys come out sorted, nested too.
+    let v: serde_json::Value = serde_json::from_slice(header).map_err(|e| e.to_string())?;
+    let mut h = serde_json::to_vec(&v).map_err(|e| e.to_string())?;
+    h.resize(h.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + h.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_same_checkpoint_is_the_same_bytes() {
+        // Several metadata keys: hash-map order would differ between serialisations.
+        let mut ck = Checkpoint::new();
+        for k in ["z", "config", "elites", "obs_dim", "act_dim", "a", "m"] {
+            ck.metadata.insert(k.into(), format!("value of {k}"));
+        }
+        ck.tensors.insert("w".into(), (vec![3], vec![1.0, 2.0, 3.0]));
+        ck.tensors.insert("b".into(), (vec![1], vec![-1.0]));
+        let first = ck.to_bytes().unwrap();
+        for _ in 0..8 {
+            assert_eq!(ck.to_bytes().unwrap(), first);
+        }
+        assert_eq!(first.len() % 8, 0);
+        let header_len = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+        assert_eq!(header_len % 8, 0);
+        let path = std::env::temp_dir().join(format!("maple-nn-canon-{}.st", std::process::id()));
+        ck.save(&path).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), first);
+        let back = Checkpoint::load(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(back.tensors, ck.tensors);
+        assert_eq!(back.metadata.get("elites").map(String::as_str), Some("value of elites"));
+    }
 
     #[test]
     fn round_trip_bitwise_with_metadata_and_errors() {
