@@ -2,6 +2,7 @@
 # perturbed dynamics (`maple eval --perturb`), 10 episodes each, then `maple report` with its
 # perturbed-dynamics table. Usage: bash scripts/perturb_eval.sh [ROOT] [SCALES...]
 # (default scales: mass=0.7 mass=1.3 friction=0.5 gravity=1.3). M overrides the binary.
+# Runs already evaluated (marked `evaluated`) are skipped.
 set -u
 M=${M:-./target/release/maple}
 ROOT=${1:-runs/res-x4}
@@ -9,10 +10,11 @@ shift || true
 SCALES=${*:-mass=0.7 mass=1.3 friction=0.5 gravity=1.3}
 for run in $ROOT/*/*-s[0-9]*; do
   [ -f $run/done ] || continue
+  [ -f $run/evaluated ] && continue
   $M eval $run --episodes 10 > /dev/null || echo "eval failed: $run"
   for p in $SCALES; do
     $M eval $run --episodes 10 --perturb $p > /dev/null || echo "eval --perturb $p failed: $run"
   done
-  echo "evaluated $run"
+  touch $run/evaluated; echo "evaluated $run"
 done
 $M report $ROOT --out $ROOT/report
