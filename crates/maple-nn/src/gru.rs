@@ -86,6 +86,93 @@ impl GruCache {
     }
 }
 
+/// Gate loops over at least this many `(row, unit)` elements split their rows in two parallel
+/// halves (below it the task hand-off costs more than it saves).
+const GATE_PAR_MIN_ELEMS: usize = 16 * 1024;
+
+/// The forward pass's values for some rows at one step, read by the gate backward loop: `mask`,
+/// `dy` batch-major from the first row (`[rows, T]`, `[rows, T, H]`), the rest `[rows, H]`.
+struct GateRows<'a> {
+    mask: &'a [f32],
+    dy: &'a [f32],
+    r: &'a [f32],
+    z: &'a [f32],
+    n: &'a [f32],
+    ghn: &'a [f32],
+    hprev: &'a [f32],
+    dh: &'a [f32],
+}
+
+impl<'a> GateRows<'a> {
+    /// The first `k` rows and the rest.
+    fn split_at(&self, k: usize, steps: usize, h: usize) -> (GateRows<'a>, GateRows<'a>) {
+        let two = |x: &'a [f32], w: usize| x.split_at(k * w);
+        let (m0, m1) = two(self.mask, steps);
+        let (y0, y1) = two(self.dy, steps * h);
+        let (r0, r1) = two(self.r, h);
+        let (z0, z1) = two(self.z, h);
+        let (n0, n1) = two(self.n, h);
+        let (g0, g1) = two(self.ghn, h);
+        let (p0, p1) = two(self.hprev, h);
+        let (d0, d1) = two(self.dh, h);
+        (
+            GateRows { mask: m0, dy: y0, r: r0, z: z0, n: n0, ghn: g0, hprev: p0, dh: d0 },
+            GateRows { mask: m1, dy: y1, r: r1, z: z1, n: n1, ghn: g1, hprev: p1, dh: d1 },
+        )
+    }
+
+    /// Step `t`'s gate gradients for these rows: `dgi` (rows of `[rows, T, 3H]`), `dgh_t`
+    /// (`[rows, 3H]`) and the direct part of `dh_{t−1}` (`[rows, H]`).
+    fn backward(
+        &self,
+        t: usize,
+        steps: usize,
+        h: usize,
+        dgi: &mut [f32],
+        dgh_t: &mut [f32],
+        dnext_all: &mut [f32],
+    ) {
+        for b in 0..self.dh.len() / h {
+            let m = self.mask[b * steps + t];
+            let gi_row = (b * steps + t) * 3 * h;
+            let dyb = &self.dy[(b * steps + t) * h..(b * steps + t + 1) * h];
+            let k0 = b * h;
+            let (rr, zz, nn, gg) = (
+                &self.r[k0..k0 + h],
+                &self.z[k0..k0 + h],
+                &self.n[k0..k0 + h],
+                &self.ghn[k0..k0 + h],
+            );
+            let hp = &self.hprev[k0..k0 + h];
+            let dhb = &self.dh[k0..k0 + h];
+            let dnext = &mut dnext_all[k0..k0 + h];
+            let (dgi_r, dgi_zn) = dgi[gi_row..gi_row + 3 * h].split_at_mut(h);
+            let (dgi_z, dgi_n) = dgi_zn.split_at_mut(h);
+            let (dgh_r, dgh_zn) = dgh_t[b * 3 * h..(b + 1) * 3 * h].split_at_mut(h);
+            let (dgh_z, dgh_n) = dgh_zn.split_at_mut(h);
+            for j in 0..h {
+                let dh = dhb[j] + dyb[j];
+                let (r, z, n, ghn) = (rr[j], zz[j], nn[j], gg[j]);
+                let dh_new = m * dh;
+                let dn = dh_new * (1.0 - z);
+                let dz = dh_new * (hp[j] - n);
+                let dan = dn * (1.0 - n * n);
+                let dr = dan * ghn;
+                let dar = dr * r * (1.0 - r);
+                let daz = dz * z * (1.0 - z);
+                dgi_r[j] = dar;
+                dgi_z[j] = daz;
+                dgi_n[j] = dan;
+                dgh_r[j] = dar;
+                dgh_z[j] = daz;
+                dgh_n[j] = dan * r;
+                // Direct paths to h_{t−1}: the carried state (masked) and z ⊙ h_{t−1}.
+                dnext[j] = (1.0 - m) * dh + dh_new * z;
+            }
+        }
+    }
+}
+
 impl Gru {
     /// Allocates `name.weight_ih`, `name.weight_hh`, `name.bias_ih`, `name.bias_hh`.
     pub fn new(arena: &mut ParamArena, name: &str, in_dim: usize, hidden: usize) -> Self {
@@ -244,39 +331,31 @@ impl Gru {
             let o = t * bh;
             let hprev = &c.hs[t * bh..(t + 1) * bh];
             let dgh_t = &mut c.dgh[t * batch * 3 * h..(t + 1) * batch * 3 * h];
-            for b in 0..batch {
-                let m = c.mask[b * steps + t];
-                let gi_row = (b * steps + t) * 3 * h;
-                let dyb = &dy[(b * steps + t) * h..(b * steps + t + 1) * h];
-                let k0 = o + b * h;
-                let (rr, zz, nn, gg) =
-                    (&c.r[k0..k0 + h], &c.z[k0..k0 + h], &c.n[k0..k0 + h], &c.ghn[k0..k0 + h]);
-                let hp = &hprev[b * h..(b + 1) * h];
-                let dhb = &c.dh[b * h..(b + 1) * h];
-                let dnext = &mut c.dh_next[b * h..(b + 1) * h];
-                let (dgi_r, dgi_zn) = c.gi[gi_row..gi_row + 3 * h].split_at_mut(h);
-                let (dgi_z, dgi_n) = dgi_zn.split_at_mut(h);
-                let (dgh_r, dgh_zn) = dgh_t[b * 3 * h..(b + 1) * 3 * h].split_at_mut(h);
-                let (dgh_z, dgh_n) = dgh_zn.split_at_mut(h);
-                for j in 0..h {
-                    let dh = dhb[j] + dyb[j];
-                    let (r, z, n, ghn) = (rr[j], zz[j], nn[j], gg[j]);
-                    let dh_new = m * dh;
-                    let dn = dh_new * (1.0 - z);
-                    let dz = dh_new * (hp[j] - n);
-                    let dan = dn * (1.0 - n * n);
-                    let dr = dan * ghn;
-                    let dar = dr * r * (1.0 - r);
-                    let daz = dz * z * (1.0 - z);
-                    dgi_r[j] = dar;
-                    dgi_z[j] = daz;
-                    dgi_n[j] = dan;
-                    dgh_r[j] = dar;
-                    dgh_z[j] = daz;
-                    dgh_n[j] = dan * r;
-                    // Direct paths to h_{t−1}: the carried state (masked) and z ⊙ h_{t−1}.
-                    dnext[j] = (1.0 - m) * dh + dh_new * z;
-                }
+            let rows = GateRows {
+                mask: &c.mask[..batch * steps],
+                dy: &dy[..batch * steps * h],
+                r: &c.r[o..o + bh],
+                z: &c.z[o..o + bh],
+                n: &c.n[o..o + bh],
+                ghn: &c.ghn[o..o + bh],
+                hprev,
+                dh: &c.dh[..bh],
+            };
+            let (gi, dnext) = (&mut c.gi[..batch * steps * 3 * h], &mut c.dh_next[..bh]);
+            // The gate loop's rows are independent: two halves in parallel when large enough
+            // (each element's arithmetic is the same either way).
+            let half = batch / 2;
+            if batch * h >= GATE_PAR_MIN_ELEMS && half > 0 {
+                let (ra, rb) = rows.split_at(half, steps, h);
+                let (gia, gib) = gi.split_at_mut(half * steps * 3 * h);
+                let (dga, dgb) = dgh_t.split_at_mut(half * 3 * h);
+                let (dna, dnb) = dnext.split_at_mut(half * h);
+                crate::parallel::join(
+                    || ra.backward(t, steps, h, gia, dga, dna),
+                    || rb.backward(t, steps, h, gib, dgb, dnb),
+                );
+            } else {
+                rows.backward(t, steps, h, gi, dgh_t, dnext);
             }
             // Through the recurrent product: dh_{t−1} += dGH_t · W_hh.
             matmul(&mut c.dh_next[..bh], dgh_t, Trans::N, whh, Trans::N, batch, 3 * h, h, true);

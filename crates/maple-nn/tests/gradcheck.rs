@@ -230,6 +230,49 @@ fn gru_bptt_matches_finite_differences_with_mask_h0_and_final_state() {
 }
 
 #[test]
+fn gru_backward_of_a_large_batch_matches_its_rows_alone() {
+    // 130 rows × 128 units: the gate loop splits its rows in two parallel halves (65 + 65);
+    // every row's input and initial-state gradients must equal those of the row run alone, and
+    // the parameter gradients their sum.
+    let mut rng = Rng::new(11);
+    let (b, t, i, h) = (130, 3, 5, 128);
+    let mut arena = ParamArena::new();
+    let gru = Gru::new(&mut arena, "gru", i, h);
+    gru.init(&mut arena.data, Init::Uniform { bound: 0.3 }, &mut rng);
+    let x = randn(&mut rng, b * t * i, 1.0);
+    let h0 = randn(&mut rng, b * h, 0.5);
+    let mask: Vec<f32> = (0..b * t).map(|k| if k % 7 == 3 { 0.0 } else { 1.0 }).collect();
+    let wy = randn(&mut rng, b * t * h, 1.0);
+    let wh = randn(&mut rng, b * h, 1.0);
+    let run = |arena: &mut ParamArena, rows: std::ops::Range<usize>| {
+        let n = rows.len();
+        let (xs, h0s) =
+            (&x[rows.start * t * i..rows.end * t * i], &h0[rows.start * h..rows.end * h]);
+        let (ms, wys) =
+            (&mask[rows.start * t..rows.end * t], &wy[rows.start * t * h..rows.end * t * h]);
+        let mut cache = gru.cache(n, t);
+        let mut y = vec![0.0; n * t * h];
+        gru.forward(&arena.data, xs, Some(h0s), Some(ms), n, t, &mut y, &mut cache);
+        let (mut dx, mut dh0) = (vec![0.0; n * t * i], vec![0.0; n * h]);
+        let (p, g) = arena.split();
+        let whs = &wh[rows.start * h..rows.end * h];
+        gru.backward(p, g, xs, wys, Some(whs), &mut cache, Some(&mut dx), Some(&mut dh0));
+        (dx, dh0)
+    };
+    let (dx, dh0) = run(&mut arena, 0..b);
+    let all = arena.grad.clone();
+    arena.grad.fill(0.0);
+    let near = |a: &[f32], b: &[f32], tol: f32| a.iter().zip(b).all(|(u, v)| (u - v).abs() <= tol);
+    for r in 0..b {
+        let (dxr, dh0r) = run(&mut arena, r..r + 1);
+        assert!(near(&dxr, &dx[r * t * i..(r + 1) * t * i], 1e-5), "dx of row {r}");
+        assert!(near(&dh0r, &dh0[r * h..(r + 1) * h], 1e-5), "dh0 of row {r}");
+    }
+    let scale = all.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 1.0 && near(&arena.grad, &all, 1e-4 * scale), "parameter gradients");
+}
+
+#[test]
 fn gru_two_steps_hand_computed() {
     // H = 1, in = 1. Gate order r, z, n. Expected values written out by hand:
     // step 1 (x = 1, h0 = 0.5): r = σ(0.5+0.1+0.2·0.5) = σ(0.7) = 0.668188,
