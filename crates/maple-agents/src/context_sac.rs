@@ -439,9 +439,10 @@ struct Caches {
     head: GaussianCache,
 }
 
-/// Rows one acting task computes at a time: the block's products and gate loops stay in the
-/// core's caches (about 1 MB of activations at MAPLE's sizes). Blocks start at multiples of
-/// this count whatever the thread count, so the results do not depend on it.
+/// Rows one acting task computes at a time, so that a block's buffers stay small (the GRU step
+/// touches about 1.6 MB for 256 rows at MAPLE's sizes, by its buffer sizes; 128, 512 and 1,024
+/// rows measured no faster). Blocks start at multiples of this count whatever the thread
+/// count, so the results do not depend on it.
 pub const ACT_BLOCK_ROWS: usize = 256;
 
 /// Acting buffers for up to `capacity` rows ([`ContextSac::act_scratch`]): the draws and
@@ -517,7 +518,8 @@ struct ActBlock {
 }
 
 impl ContextActScratch {
-    /// `log π(a|·)` of each row of the last [`ContextSac::act_into`].
+    /// `log π(a|·)` per row, `[capacity]`: the first `n` entries are the last
+    /// [`ContextSac::act_into`]'s rows.
     pub fn log_probs(&self) -> &[f32] {
         &self.logp
     }

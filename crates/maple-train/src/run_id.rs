@@ -222,7 +222,8 @@ mod tests {
     }
 
     #[test]
-    fn git_revision_is_recorded() {
-        assert!(!GIT_REVISION.is_empty());
+    fn git_revision_is_a_short_hash_or_unknown() {
+        let hex = GIT_REVISION.len() == 12 && GIT_REVISION.chars().all(|c| c.is_ascii_hexdigit());
+        assert!(hex || GIT_REVISION == "unknown", "{GIT_REVISION:?}");
     }
 }
