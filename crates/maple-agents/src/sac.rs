@@ -732,7 +732,12 @@ impl Sac {
 
     /// Loads an agent saved by [`Sac::save`] (fresh optimiser state).
     pub fn load(path: &Path) -> Result<Self, SacError> {
-        let ck = Checkpoint::load(path)?;
+        Self::from_checkpoint(&Checkpoint::load(path)?, path)
+    }
+
+    /// Builds an agent from an in-memory [`Sac::checkpoint`] (fresh optimiser state); `path`
+    /// names the checkpoint's origin in errors.
+    pub fn from_checkpoint(ck: &Checkpoint, path: &Path) -> Result<Self, SacError> {
         let cfg_json = ck.metadata.get("sac_config").ok_or_else(|| SacError::Config {
             field: "sac_config",
             reason: format!("{} has no sac_config metadata", path.display()),

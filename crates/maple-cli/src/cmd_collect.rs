@@ -5,15 +5,17 @@
 //! |---|---|
 //! | `random` | a randomly initialised SAC actor (sampled actions) |
 //! | `medium` | a SAC policy trained online until its deterministic evaluation first reaches `--medium-return` (default: one third of D4RL's expert reference score) |
-//! | `expert` | a SAC policy trained for `--train-steps` |
+//! | `expert` | the best-evaluated snapshot of a SAC run of `--train-steps` (not its last iterate) |
 //! | `medium-replay` | every transition SAC collected while training up to the medium policy |
 //! | `medium-expert` | `--steps` of medium followed by `--steps` of expert |
 //!
 //! `--policy CKPT` (and `--expert-policy CKPT` for medium-expert) skip training and roll out the
 //! given checkpoints. Trained behaviour policies and the learning curve are saved beside the
-//! data, in `<out stem>.policies/`. Everything is deterministic for `--seed` and `--threads`.
+//! data, in `<out stem>.policies/` (`medium`, `best` and `final.safetensors`, `curve.csv`).
+//! Training checkpoints its whole state into `<out stem>.policies/train/` every
+//! `--checkpoint-every` steps: the same command after a kill continues from there to the same
+//! bits as an uninterrupted run. Everything is deterministic for `--seed` and `--threads`.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -23,7 +25,8 @@ use maple_core::Rng;
 use maple_data::{Column, Columns, Dataset, InfoArray, MetaEntry, MetaValue, Provenance};
 use maple_env::mujoco::{MujocoConfig, Task, Version};
 use maple_train::online_sac::{
-    self, Control, Event, OnlineSacConfig, RolloutPolicy, TransitionLog,
+    self, Checkpointing, Control, EvalRecord, Event, OnlineSacConfig, RolloutPolicy, Snapshot,
+    TransitionLog,
 };
 
 /// Which D4RL dataset kind to make.
@@ -33,7 +36,7 @@ pub enum Kind {
     Random,
     /// A policy at about one third of expert return.
     Medium,
-    /// A fully trained policy.
+    /// The best-evaluated policy of a `--train-steps` SAC run.
     Expert,
     /// The training stream up to the medium policy.
     MediumReplay,
@@ -109,6 +112,11 @@ pub struct CollectArgs {
     /// Environment steps between SAC updates (reference 1).
     #[arg(long, default_value_t = 1)]
     pub update_every: usize,
+    /// Save the whole training state (agent, replay buffer, generators, evaluations) into
+    /// `<out stem>.policies/train/` at the first episode end after every this many steps; the
+    /// same command again continues from it to the same result (0 = no checkpoints).
+    #[arg(long, default_value_t = 25_000)]
+    pub checkpoint_every: usize,
 }
 
 /// The built-in quickstart dataset: Hopper-v4, the whole stream (150,000 transitions) of a small,
@@ -134,6 +142,7 @@ pub fn quickstart_args(out: PathBuf) -> CollectArgs {
         hidden: vec![64, 64],
         batch_size: 128,
         update_every: 2,
+        checkpoint_every: 25_000,
     }
 }
 
@@ -153,8 +162,10 @@ fn policy_dir(out: &Path) -> PathBuf {
 
 /// Results of one online training run.
 struct Training {
+    /// The medium policy, the step it was taken at and its evaluation.
     medium: Option<(Sac, usize, f64)>,
-    final_agent: Sac,
+    /// The best evaluated policy (the expert), its step and evaluation.
+    best: Option<(Sac, usize, f64)>,
     /// The whole recorded stream, when recorded.
     replay: Option<TransitionLog>,
     task: Task,
@@ -170,8 +181,42 @@ impl Training {
     }
 }
 
-/// Trains SAC, saving the medium snapshot and the final agent into `dir`, and the learning
-/// curve into `dir/curve.csv`. Stops at the medium policy when `stop_at_medium`.
+/// Writes the learning curve (rewritten whole, so a resumed run's file has no repeated rows).
+fn write_curve(path: &Path, curve: &[EvalRecord]) -> std::io::Result<()> {
+    let mut out =
+        String::from("step,wall_s,eval_mean,eval_std,alpha,qf1_loss,actor_loss,train_return\n");
+    for e in curve {
+        out.push_str(&format!(
+            "{},{:.1},{:.2},{:.2},{:.4},{:.4},{:.4},{:.2}\n",
+            e.step, e.wall_s, e.mean, e.std, e.alpha, e.qf1_loss, e.actor_loss, e.train_return
+        ));
+    }
+    maple_core::atomic_write(path, out.as_bytes()).map_err(std::io::Error::other)
+}
+
+/// The medium policy and, when the stream is recorded, the medium-replay data up to `step`,
+/// into `dir` (the same files the end of training writes).
+fn write_medium_now(
+    args: &CollectArgs,
+    env_cfg: &MujocoConfig,
+    dir: &Path,
+    agent: &Sac,
+    step: usize,
+    log: Option<&TransitionLog>,
+) -> anyhow::Result<()> {
+    agent.save(&dir.join("medium.safetensors"))?;
+    if let Some(l) = log {
+        let mut l = l.clone();
+        truncate(&mut l, step, env_cfg.task);
+        l.close();
+        write(args, &dir.join("medium-replay.hdf5"), env_cfg, &l, "medium-replay", None)?;
+    }
+    Ok(())
+}
+
+/// Trains SAC (resumably, checkpointing into `dir/train/`), saving the medium, best and final
+/// policies into `dir` and the learning curve into `dir/curve.csv`. Stops at the medium policy
+/// when `stop_at_medium`.
 fn train(
     args: &CollectArgs,
     env_cfg: &MujocoConfig,
@@ -181,16 +226,17 @@ fn train(
 ) -> anyhow::Result<Training> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let task = env_cfg.task;
-    let target = args.medium_return.unwrap_or(ref_max(task) / 3.0);
     let mut cfg = OnlineSacConfig::new(args.train_steps, args.seed);
     cfg.eval_every = args.eval_every;
     cfg.start_steps = args.start_steps;
     cfg.update_every = args.update_every;
     cfg.sac.hidden = args.hidden.clone();
     cfg.sac.batch_size = args.batch_size;
+    cfg.medium_return = Some(args.medium_return.unwrap_or(ref_max(task) / 3.0));
     std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
-    let mut curve = std::fs::File::create(dir.join("curve.csv"))?;
-    writeln!(curve, "step,wall_s,eval_mean,eval_std,alpha,qf1_loss,actor_loss,train_return")?;
+    let checkpointing = (args.checkpoint_every > 0)
+        .then(|| Checkpointing { dir: dir.join("train"), every: args.checkpoint_every });
+    let curve_path = dir.join("curve.csv");
     let bar = indicatif::ProgressBar::new(args.train_steps as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -199,81 +245,72 @@ fn train(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let start = Instant::now();
-    let mut medium: Option<(Sac, usize, f64)> = None;
-    let mut last_train_return = f64::NAN;
-    let mut last_metrics = None;
     let mut io_err: Option<std::io::Error> = None;
     let mut observer = |ev: Event<'_>| -> Control {
         match ev {
-            Event::Step { step, episode_return, metrics } => {
-                if let Some(r) = episode_return {
-                    last_train_return = r;
-                }
-                last_metrics = metrics.copied();
+            Event::Resumed { step } => {
+                bar.set_position(step as u64);
+                bar.reset_eta();
+                bar.println(format!("continuing the training checkpoint at step {step}"));
+            }
+            Event::Step { step, .. } => {
                 if step % 100 == 0 {
                     bar.set_position(step as u64);
                 }
-                Control::Continue
             }
-            Event::Eval { step, report, agent } => {
-                let m = last_metrics.unwrap_or_default();
-                let line = writeln!(
-                    curve,
-                    "{step},{:.1},{:.2},{:.2},{:.4},{:.4},{:.4},{:.2}",
-                    start.elapsed().as_secs_f64(),
-                    report.mean(),
-                    report.std(),
-                    m.alpha,
-                    m.qf1_loss,
-                    m.actor_loss,
-                    last_train_return
-                )
-                .and_then(|()| curve.flush());
-                if let Err(e) = line {
+            Event::Eval { step, report, curve, new_medium, agent, log, .. } => {
+                if let Err(e) = write_curve(&curve_path, curve) {
                     io_err = Some(e);
                     return Control::Stop;
                 }
                 bar.set_message(format!("eval {:.0} ± {:.0}", report.mean(), report.std()));
-                if medium.is_none() && report.mean() >= target {
-                    let path = dir.join("medium.safetensors");
-                    if let Err(e) = agent.save(&path) {
-                        io_err = Some(std::io::Error::other(e.to_string()));
-                        return Control::Stop;
-                    }
+                if new_medium {
                     bar.println(format!(
-                        "medium policy at step {step}: eval {:.1} >= {target:.1}, saved {}",
+                        "medium policy at step {step}: eval {:.1} >= {:.1}",
                         report.mean(),
-                        path.display()
+                        cfg.medium_return.unwrap_or_default()
                     ));
-                    // Reload = an exact copy of the actor and critics at this point.
-                    match Sac::load(&path) {
-                        Ok(a) => medium = Some((a, step, report.mean())),
-                        Err(e) => {
-                            io_err = Some(std::io::Error::other(e.to_string()));
-                            return Control::Stop;
-                        }
+                    // Written at once, so the medium data can be used while training goes on.
+                    if let Err(e) = write_medium_now(args, env_cfg, dir, agent, step, log) {
+                        bar.println(format!("could not write the medium outputs: {e:#}"));
+                        io_err = Some(std::io::Error::other(format!("{e:#}")));
+                        return Control::Stop;
                     }
                     if stop_at_medium {
                         return Control::Stop;
                     }
                 }
-                Control::Continue
             }
+            Event::Checkpoint { .. } => {}
         }
+        Control::Continue
     };
-    let trained = online_sac::train(env_cfg, &cfg, record, &mut observer)?;
+    let trained = online_sac::train(env_cfg, &cfg, record, checkpointing.as_ref(), &mut observer)?;
     bar.finish_and_clear();
     if let Some(e) = io_err {
         return Err(e).context("writing the training outputs");
     }
+    write_curve(&curve_path, &trained.curve).context("writing curve.csv")?;
     trained.agent.save(&dir.join("final.safetensors"))?;
+    let keep = |snap: &Option<Snapshot>, name: &str| -> anyhow::Result<Option<(Sac, usize, f64)>> {
+        let Some(sn) = snap else { return Ok(None) };
+        let path = dir.join(format!("{name}.safetensors"));
+        sn.checkpoint.save(&path).with_context(|| format!("writing {}", path.display()))?;
+        Ok(Some((sn.agent()?, sn.step, sn.mean)))
+    };
+    let medium = keep(&trained.medium, "medium")?;
+    let best = keep(&trained.best, "best")?;
+    if let Some((_, step, mean)) = &best {
+        eprintln!("best policy at step {step}: eval {mean:.1}");
+    }
     eprintln!(
-        "trained {} steps in {:.0} s; checkpoints and curve.csv in {}",
+        "trained {} steps ({}{:.0} s in this process); policies and curve.csv in {}",
         trained.steps,
+        trained.resumed_at.map_or(String::new(), |s| format!("from the checkpoint at {s}, ")),
         start.elapsed().as_secs_f64(),
         dir.display()
     );
-    Ok(Training { medium, final_agent: trained.agent, replay: trained.log, task })
+    Ok(Training { medium, best, replay: trained.log, task })
 }
 
 /// Keeps the first `n` rows of a log (closing the last episode).
@@ -509,7 +546,7 @@ pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
         (Some(Kind::Expert), None) => {
             let t = train(args, &env_cfg, false, true, &dir)?;
             write_replay_beside(args, &env_cfg, &t, &dir)?;
-            let p = t.final_agent;
+            let (p, _, _) = t.best.context("no evaluation ran: give --eval-every > 0")?;
             let log = online_sac::rollout(
                 &env_cfg,
                 RolloutPolicy::Sample(&p),
@@ -539,13 +576,13 @@ pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
                 _ => {
                     let t = train(args, &env_cfg, false, true, &dir)?;
                     write_replay_beside(args, &env_cfg, &t, &dir)?;
-                    let Some((med, _, _)) = t.medium else {
+                    let (Some((med, _, _)), Some((best, _, _))) = (t.medium, t.best) else {
                         bail!(
                             "SAC did not reach the medium return within --train-steps {}",
                             args.train_steps
                         )
                     };
-                    (med, t.final_agent)
+                    (med, best)
                 }
             };
             let mut log = online_sac::rollout(
@@ -588,6 +625,7 @@ mod tests {
             hidden: vec![256, 256],
             batch_size: 256,
             update_every: 1,
+            checkpoint_every: 0,
         }
     }
 
@@ -659,7 +697,13 @@ mod tests {
         let me = read(&out);
         assert_eq!(me.len(), 3000);
         let pol = policy_dir(&out);
-        for f in ["medium.safetensors", "final.safetensors", "curve.csv", "medium-replay.hdf5"] {
+        for f in [
+            "medium.safetensors",
+            "best.safetensors",
+            "final.safetensors",
+            "curve.csv",
+            "medium-replay.hdf5",
+        ] {
             assert!(pol.join(f).exists(), "{f}");
         }
         // The medium level (−1e9) is reached at the first evaluation, step 200.

@@ -3,11 +3,15 @@
 //! (`shared/spec/reference-implementations.md` §6.5), selected by [`Variant`]. `h = s′[0]` is
 //! the height and `θ = s′[1]` the torso angle (observations exclude the x position).
 //!
-//! | task | [`Variant::Mopo`] (and OfflineRL-Kit for Hopper) | [`Variant::MapleOfficial`] | [`Variant::Polixir`] |
-//! |---|---|---|---|
-//! | hopper | finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 |
-//! | walker2d | 0.8 < h < 2 ∧ −1 < θ < 1 | the same ∧ s′ ∈ (−100, 100) | as MAPLE |
-//! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE |
+//! | task | [`Variant::Mopo`] (and OfflineRL-Kit for Hopper) | [`Variant::MapleOfficial`] | [`Variant::Polixir`] | [`Variant::Paper`] |
+//! |---|---|---|---|---|
+//! | hopper | finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ ∈ (−100, 100) ∧ h > 0.7 ∧ \|θ\| < 0.2 |
+//! | walker2d | 0.8 < h < 2 ∧ −1 < θ < 1 | the same ∧ s′ ∈ (−100, 100) | as MAPLE | as MAPLE |
+//! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE | as MAPLE |
+//!
+//! [`Variant::Paper`] is Appendix D.2 read literally ("truncate trajectories when the predicted
+//! next states are out of range of [−100, 100]") on top of the task's posture test; for Hopper
+//! it accepts exactly the states [`Variant::Polixir`] accepts.
 //!
 //! The Hopper "< 100" tests are one-sided on purpose: the references take `abs` of a boolean
 //! (`np.abs(next_obs[:, 1:] < 100)`), so the intended `|s′| < 100` is really an upper bound
@@ -40,11 +44,14 @@ pub enum Variant {
     MapleOfficial,
     /// polixir's PyTorch MAPLE port.
     Polixir,
+    /// Appendix D.2 literally: every dimension of s′ in (−100, 100), plus the posture test.
+    Paper,
 }
 
 impl Variant {
     /// All variants.
-    pub const ALL: [Variant; 3] = [Variant::Mopo, Variant::MapleOfficial, Variant::Polixir];
+    pub const ALL: [Variant; 4] =
+        [Variant::Mopo, Variant::MapleOfficial, Variant::Polixir, Variant::Paper];
 }
 
 fn bounded(s: &[f32]) -> bool {
@@ -71,6 +78,7 @@ pub fn alive(task: Task, variant: Variant, s: &[f32]) -> bool {
                 Variant::Mopo => finite && below_100(&s[1..]) && posture,
                 Variant::MapleOfficial => finite && below_100(s) && posture,
                 Variant::Polixir => bounded(s) && finite && below_100(&s[1..]) && posture,
+                Variant::Paper => finite && bounded(s) && posture,
             }
         }
         Task::Walker2d => {
@@ -78,13 +86,13 @@ pub fn alive(task: Task, variant: Variant, s: &[f32]) -> bool {
             let posture = h > 0.8 && h < 2.0 && theta > -1.0 && theta < 1.0;
             match variant {
                 Variant::Mopo => posture,
-                Variant::MapleOfficial | Variant::Polixir => posture && bounded(s),
+                Variant::MapleOfficial | Variant::Polixir | Variant::Paper => posture && bounded(s),
             }
         }
         Task::HalfCheetah => match variant {
             Variant::Mopo => true,
             // "terminates if any dim ≥ 100 or ≤ −100": NaN is neither, so it stays alive.
-            Variant::MapleOfficial | Variant::Polixir => {
+            Variant::MapleOfficial | Variant::Polixir | Variant::Paper => {
                 !s.iter().any(|&x| x >= 100.0 || x <= -100.0)
             }
         },
@@ -146,6 +154,12 @@ mod tests {
         assert!(alive(Task::Hopper, Variant::Mopo, &s));
         assert!(alive(Task::Hopper, Variant::MapleOfficial, &s));
         assert!(!alive(Task::Hopper, Variant::Polixir, &s));
+        assert!(!alive(Task::Hopper, Variant::Paper, &s));
+        // −100 exactly is outside the paper's open range too; −99.99 is inside.
+        s[7] = -100.0;
+        assert!(!alive(Task::Hopper, Variant::Paper, &s));
+        s[7] = -99.99;
+        assert!(alive(Task::Hopper, Variant::Paper, &s));
         // 100 exactly fails everywhere ("< 100").
         s[7] = 100.0;
         for v in Variant::ALL {
@@ -160,6 +174,25 @@ mod tests {
         assert!(alive(Task::Hopper, Variant::Mopo, &s));
         assert!(!alive(Task::Hopper, Variant::MapleOfficial, &s));
         assert!(!alive(Task::Hopper, Variant::Polixir, &s));
+        assert!(!alive(Task::Hopper, Variant::Paper, &s));
+    }
+
+    /// On Hopper the paper's rule accepts exactly what polixir's accepts.
+    #[test]
+    fn hopper_paper_equals_polixir() {
+        let mut rng = maple_core::Rng::new(4);
+        for _ in 0..20_000 {
+            let s: Vec<f32> = (0..11).map(|_| 260.0 * (rng.uniform() - 0.5)).collect();
+            let mut t = s.clone();
+            t[0] = 0.7 + rng.uniform();
+            t[1] = 0.4 * (rng.uniform() - 0.5);
+            for x in [&s, &t] {
+                assert_eq!(
+                    alive(Task::Hopper, Variant::Paper, x),
+                    alive(Task::Hopper, Variant::Polixir, x)
+                );
+            }
+        }
     }
 
     #[test]

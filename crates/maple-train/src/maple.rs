@@ -199,7 +199,8 @@ impl Default for MapleConfig {
 }
 
 impl MapleConfig {
-    /// The paper preset: clip 40, a member per trajectory, the rest as the official code.
+    /// The paper preset: clip 40, a member per trajectory, the penalty over the elites, the
+    /// two-sided state bound of D.2; the rest as the official code.
     pub fn paper() -> Self {
         MapleConfig {
             preset: Preset::Paper,
@@ -209,7 +210,8 @@ impl MapleConfig {
             horizon: 10,
             lambda: 0.25,
             penalty_clip: 40.0,
-            penalty: Penalty::MaxStdNorm { members: MemberSet::All },
+            // Appendix E: 20 models are trained and "the 14 selected models" learn the policy.
+            penalty: Penalty::MaxStdNorm { members: MemberSet::Elites },
             model_pool_rows: maple_data::pools::MODEL_POOL_ROWS,
             real_ratio: 0.05,
             batch_rows: 256,
@@ -219,7 +221,8 @@ impl MapleConfig {
             eval_max_steps: 1000,
             model_choice: ModelChoice::PerTrajectory,
             reward_clip: RewardClip::Official { lower_scale: 1.0 },
-            termination: Variant::MapleOfficial,
+            // D.2: truncate outside [−100, 100], two-sided for every task.
+            termination: Variant::Paper,
             state_clip: true,
             rnn_hidden: 128,
             mlp_hidden: vec![256, 256],
@@ -232,12 +235,15 @@ impl MapleConfig {
         }
     }
 
-    /// The official preset: clip 20, a fresh elite per step.
+    /// The official preset: clip 20, a fresh elite per step, the penalty over all 20 members
+    /// and the official termination test (Hopper's bound one-sided).
     pub fn official() -> Self {
         MapleConfig {
             preset: Preset::Official,
             penalty_clip: 20.0,
             model_choice: ModelChoice::PerStep,
+            penalty: Penalty::MaxStdNorm { members: MemberSet::All },
+            termination: Variant::MapleOfficial,
             ..MapleConfig::paper()
         }
     }
