@@ -33,10 +33,17 @@ bin="$root/bin/collect-$task/maple"
 if [[ ! -x "$bin" ]]; then
   scripts/setup_mujoco.sh
   cargo build --release --locked -p maple-cli
-  mkdir -p "$(dirname "$bin")" "$root/third_party"
-  mkdir -p "$root/third_party/mujoco"
-  cp -r third_party/mujoco/lib third_party/mujoco/assets "$root/third_party/mujoco/"
-  cp target/release/maple "$bin"
+  # Copied once and never overwritten: a running job has the library mapped.
+  if [[ ! -d "$root/third_party/mujoco" ]]; then
+    tmp="$(mktemp -d "$root/.mujoco.XXXXXX")"
+    mkdir -p "$tmp/mujoco"
+    cp -r third_party/mujoco/lib third_party/mujoco/assets "$tmp/mujoco/"
+    mkdir -p "$root/third_party"
+    mv -T "$tmp/mujoco" "$root/third_party/mujoco" 2>/dev/null || true
+    rm -rf "$tmp"
+  fi
+  mkdir -p "$(dirname "$bin")"
+  cp target/release/maple "$bin.tmp" && mv "$bin.tmp" "$bin"
   git rev-parse --short=12 HEAD > "$(dirname "$bin")/revision"
 fi
 export MAPLE_MUJOCO_ASSETS="$root/third_party/mujoco/assets"

@@ -716,4 +716,38 @@ mod tests {
         assert_eq!(again.observations(), &me.observations()[..1500 * 11]);
         std::fs::remove_dir_all(&dir).ok();
     }
+
+    /// A collection stopped after its checkpoints (here: medium-replay stops at the medium
+    /// policy, after the checkpoints of steps 200 and 400 and without a final one) continues
+    /// from the newest checkpoint when run again, and writes the same bytes as a run without
+    /// checkpoints; a different seed in the same folder is refused.
+    #[test]
+    fn collect_resumes_from_its_checkpoint_to_the_same_file() {
+        let dir = std::env::temp_dir().join(format!("maple-collect-rs-{}", std::process::id()));
+        let tiny = |out: PathBuf, every: usize| {
+            let mut a = args(Kind::MediumReplay, out);
+            a.train_steps = 900;
+            a.eval_every = 300;
+            a.start_steps = 100;
+            a.hidden = vec![32, 32];
+            a.batch_size = 32;
+            a.checkpoint_every = every;
+            a.medium_return = Some(f64::MIN);
+            a.eval_every = 500;
+            a
+        };
+        let (a, b) = (dir.join("a/h.hdf5"), dir.join("b/h.hdf5"));
+        run(&tiny(a.clone(), 0)).unwrap();
+        run(&tiny(b.clone(), 200)).unwrap();
+        let state = policy_dir(&b).join("train/state");
+        assert!(state.join("progress.safetensors").exists());
+        run(&tiny(b.clone(), 200)).unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        assert_eq!(read(&a).len(), 500);
+        let mut other = tiny(b.clone(), 200);
+        other.seed = 4;
+        let err = run(&other).unwrap_err();
+        assert!(format!("{err:#}").contains("different training run"), "{err:#}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

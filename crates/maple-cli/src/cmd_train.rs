@@ -141,6 +141,11 @@ pub struct TrainArgs {
     /// from its `config.toml`.
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Stop, with a checkpoint, once this many epochs are done. Not a setting of the run (its
+    /// identity and `config.toml` do not change): the same command with a larger value, or
+    /// without it, continues the run. For budget stages of long campaigns.
+    #[arg(long)]
+    pub until_epoch: Option<usize>,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -172,6 +177,7 @@ impl TrainArgs {
             config: None,
             set: Vec::new(),
             resume: Some(dir),
+            until_epoch: None,
             quiet,
         }
     }
@@ -181,6 +187,8 @@ impl TrainArgs {
 /// `--quiet`.
 struct Progress {
     quiet: bool,
+    /// `--until-epoch`: ask the driver to stop after this many epochs.
+    until: Option<usize>,
     bar: Option<ProgressBar>,
     t0: Instant,
     start: usize,
@@ -188,8 +196,8 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(quiet: bool) -> Self {
-        Progress { quiet, bar: None, t0: Instant::now(), start: 0, last_updates: None }
+    fn new(quiet: bool, until: Option<usize>) -> Self {
+        Progress { quiet, until, bar: None, t0: Instant::now(), start: 0, last_updates: None }
     }
 
     /// The per-epoch line: epoch/total, updates/s, rollout seconds, score, ETA.
@@ -243,8 +251,12 @@ impl Observer for Progress {
     }
 
     fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
+        let control = match self.until {
+            Some(u) if m.epoch + 1 >= u => Control::Stop,
+            _ => Control::Continue,
+        };
         if self.quiet {
-            return Control::Continue;
+            return control;
         }
         let line = self.line(m, epochs);
         match &self.bar {
@@ -257,7 +269,12 @@ impl Observer for Progress {
             }
             None => eprintln!("{line}"),
         }
-        Control::Continue
+        if control == Control::Stop
+            && let Some(bar) = &self.bar
+        {
+            bar.finish_and_clear();
+        }
+        control
     }
 }
 
@@ -414,6 +431,8 @@ struct Plan {
     resume: bool,
     /// The run directory already holds this run with all its epochs done (their count).
     finished: Option<usize>,
+    /// Epochs the run directory records as done (0 for a new run).
+    epochs_done: usize,
 }
 
 fn plan(a: &TrainArgs) -> Result<Plan> {
@@ -430,6 +449,7 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
             cfg: r.maple,
             dynamics: r.dynamics,
             mopo_kind: r.mopo_kind,
+            epochs_done: run_id::epochs_done(dir),
             out: dir.clone(),
             resume: true,
             finished: None,
@@ -461,19 +481,32 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
         maple: cfg.clone(),
     };
     let out = a.out.clone().unwrap_or_else(|| default_out(&request));
-    let (resume, finished) = match run_id::inspect(&out, &request)? {
-        Existing::Fresh => (false, None),
+    let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
+        Existing::Fresh => (false, None, 0),
         Existing::Resume { epochs_done } => {
-            eprintln!(
-                "{} holds this run ({epochs_done} of {} epochs done): resuming it",
-                out.display(),
-                cfg.epochs
-            );
-            (true, None)
+            if a.until_epoch.is_none_or(|u| epochs_done < u) {
+                eprintln!(
+                    "{} holds this run ({epochs_done} of {} epochs done): resuming it",
+                    out.display(),
+                    cfg.epochs
+                );
+            }
+            (true, None, epochs_done)
         }
-        Existing::Finished { epochs_done } => (false, Some(epochs_done)),
+        Existing::Finished { epochs_done } => (false, Some(epochs_done), epochs_done),
     };
-    Ok(Plan { algo, task, dataset: label, cfg, dynamics, mopo_kind, out, resume, finished })
+    Ok(Plan {
+        algo,
+        task,
+        dataset: label,
+        cfg,
+        dynamics,
+        mopo_kind,
+        out,
+        resume,
+        finished,
+        epochs_done,
+    })
 }
 
 /// `runs/<run id>` for a request ([`run_id::run_id`]).
@@ -490,6 +523,17 @@ pub fn run(a: &TrainArgs) -> Result<()> {
              evaluates it; another --out trains it again)",
             p.out.display(),
             p.out.display()
+        );
+        return Ok(());
+    }
+    if let Some(u) = a.until_epoch
+        && p.epochs_done >= u
+    {
+        println!(
+            "{} holds this run with {} of {} epochs done (--until-epoch {u}); nothing to train",
+            p.out.display(),
+            p.epochs_done,
+            p.cfg.epochs
         );
         return Ok(());
     }
@@ -524,7 +568,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         dynamics: p.dynamics.clone(),
         mopo_kind: p.mopo_kind,
     };
-    let mut progress = Progress::new(a.quiet);
+    let mut progress = Progress::new(a.quiet, a.until_epoch);
     let opts = RunOptions { resume: p.resume, ..RunOptions::default() };
     let o = run::train(p.algo, &p.cfg, &inputs, &p.out, &mut progress, &opts)
         .with_context(|| format!("training {} into {}", p.algo.name(), p.out.display()))?;
@@ -654,6 +698,7 @@ mod tests {
             config: None,
             set: Vec::new(),
             resume: None,
+            until_epoch: None,
             quiet: true,
         };
         run(&args).unwrap();
@@ -782,6 +827,25 @@ mod tests {
         let e = format!("{:#}", run(&four).unwrap_err());
         assert!(e.contains("already holds a different run (maple.epochs differs)"), "{e}");
         assert_eq!(std::fs::read_to_string(killed.join("meta.json")).unwrap(), meta);
+        // --until-epoch: budget stages of one run. It stops after 2 of 3 epochs (resumable,
+        // same identity), the same stage again trains nothing, the next ends like the
+        // uninterrupted run.
+        let staged = dir.join("staged");
+        reuse(&staged);
+        let stage = |u: Option<usize>| TrainArgs {
+            out: Some(staged.clone()),
+            until_epoch: u,
+            ..three.clone()
+        };
+        run(&stage(Some(2))).unwrap();
+        let meta = std::fs::read_to_string(staged.join("meta.json")).unwrap();
+        assert!(meta.contains("\"status\": \"stopped\"") && meta.contains("\"epochs_done\": 2"));
+        run(&stage(Some(2))).unwrap();
+        assert_eq!(std::fs::read_to_string(staged.join("meta.json")).unwrap(), meta);
+        run(&stage(Some(5))).unwrap();
+        assert_eq!(params(&straight), params(&staged));
+        let meta = std::fs::read_to_string(staged.join("meta.json")).unwrap();
+        assert!(meta.contains("\"status\": \"finished\""), "{meta}");
         // Without --out: runs/<algo>-<dataset>-s<seed>-<hash>, one per setting.
         let p = plan(&TrainArgs { out: None, ..three.clone() }).unwrap();
         let id = p.out.strip_prefix("runs").unwrap().to_string_lossy().to_string();
@@ -854,6 +918,7 @@ mod sanity {
             config: None,
             set: Vec::new(),
             resume: None,
+            until_epoch: None,
             quiet: false,
         };
         let t0 = std::time::Instant::now();

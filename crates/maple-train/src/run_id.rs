@@ -154,6 +154,15 @@ pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, MapleEr
     }
 }
 
+/// Epochs a run directory's `meta.json` records as done (0 when it has none or cannot be
+/// read).
+pub fn epochs_done(run_dir: &Path) -> usize {
+    std::fs::read_to_string(run_dir.join("meta.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Meta>(&t).ok())
+        .map_or(0, |m| m.epochs_done)
+}
+
 /// The machine, in words: CPU model, hardware threads, OS and architecture.
 pub fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
