@@ -261,6 +261,11 @@ pub struct ContextSacMetrics {
     pub q1_mean: f32,
     /// Masked mean of the (clipped) target `y`.
     pub target_q_mean: f32,
+    /// Share of the valid entries whose target was raised to the lower bound of
+    /// `q_target_bounds` (0 without bounds).
+    pub target_clipped_low: f32,
+    /// Share whose target was lowered to the upper bound.
+    pub target_clipped_high: f32,
     /// `losses/actor_loss`.
     pub actor_loss: f32,
     /// `losses/alpha` after the update.
@@ -1218,8 +1223,9 @@ impl ContextSac {
     }
 
     /// Step 2: the clipped Bellman target of the valid entries into `sc.y` (needs
-    /// [`Self::forward_extractors`]). Returns its mean.
-    fn compute_target(&mut self, _batch: &SequenceBatch) -> f32 {
+    /// [`Self::forward_extractors`]). Returns its mean and the shares of entries clipped up to
+    /// the lower bound and down to the upper bound.
+    fn compute_target(&mut self, _batch: &SequenceBatch) -> (f32, f32, f32) {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
         self.actor_forward_next();
         self.policy_sample(true);
@@ -1237,16 +1243,20 @@ impl ContextSac {
             || q1[..n].copy_from_slice(nets.q[1].forward(tp, cin, n, c1)),
         );
         let mut sum = 0.0f64;
+        let (mut low, mut high) = (0usize, 0usize);
         for i in 0..n {
             let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp_next[i];
             let mut y = sc.rew_c[i] + self.cfg.gamma * (1.0 - sc.term_c[i]) * v;
             if let Some((lo, hi)) = self.cfg.q_target_bounds {
+                low += usize::from(y < lo);
+                high += usize::from(y > hi);
                 y = y.clamp(lo, hi);
             }
             sc.y[i] = y;
             sum += y as f64;
         }
-        (sum / sc.n_valid as f64) as f32
+        let k = sc.n_valid as f64;
+        ((sum / k) as f32, (low as f64 / k) as f32, (high as f64 / k) as f32)
     }
 
     /// Step 3 without the optimiser: zeroes the value gradients, then accumulates
@@ -1461,7 +1471,7 @@ impl ContextSac {
         // 1. Context: both extractors over the window.
         self.forward_extractors(batch);
         // 2. Target y (stop-gradient).
-        let target_q_mean = self.compute_target(batch);
+        let (target_q_mean, target_clipped_low, target_clipped_high) = self.compute_target(batch);
         // 3. Critics + value extractor.
         let (qf1_loss, qf2_loss, q1_mean) = self.critic_backward(batch);
         let ParamArena { data, grad, .. } = &mut self.value;
@@ -1485,6 +1495,8 @@ impl ContextSac {
             qf2_loss,
             q1_mean,
             target_q_mean,
+            target_clipped_low,
+            target_clipped_high,
             actor_loss,
             alpha: self.alpha(),
             alpha_loss,

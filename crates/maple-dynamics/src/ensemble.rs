@@ -68,6 +68,10 @@ pub struct Prediction {
     pub mean: Vec<f32>,
     /// `[K, N, 1 + S]`: bounded log-variances of the same.
     pub logvar: Vec<f32>,
+    /// `[K]`: which members the last prediction computed (all, unless it was
+    /// [`Ensemble::predict_members_into`]; empty = all); sampling from or penalising over
+    /// another member is an error.
+    pub computed: Vec<bool>,
 }
 
 impl Prediction {
@@ -80,6 +84,21 @@ impl Prediction {
             inputs: Vec::with_capacity(rows * in_dim),
             mean: Vec::with_capacity(members * rows * out_dim),
             logvar: Vec::with_capacity(members * rows * out_dim),
+            computed: Vec::with_capacity(members),
+        }
+    }
+
+    /// An error unless every member in `members` was computed by the last prediction.
+    fn check_computed(&self, members: &[usize], what: &str) -> Result<()> {
+        let missing =
+            |k: usize| !self.computed.is_empty() && !self.computed.get(k).copied().unwrap_or(false);
+        match members.iter().find(|&&k| k < self.members && missing(k)) {
+            None => Ok(()),
+            Some(k) => Err(DynamicsError::Shape {
+                what: what.to_string(),
+                expected: "members computed by the last prediction".into(),
+                found: format!("member {k}, which was not computed"),
+            }),
         }
     }
 
@@ -110,6 +129,7 @@ impl Prediction {
         check_len("members", members.len(), n)?;
         check_len("reward", reward.len(), n)?;
         check_len("next_obs", next_obs.len(), n * s)?;
+        self.check_computed(members, "sampled member")?;
         for r in 0..n {
             let k = members[r];
             if k >= self.members {
@@ -254,6 +274,43 @@ impl Ensemble {
         n: usize,
         out: &mut Prediction,
     ) -> Result<()> {
+        self.predict_where(obs, act, n, &vec![true; self.members()], out)
+    }
+
+    /// [`Ensemble::predict_into`] for the listed members only (for a rollout whose samples
+    /// and penalty use the elites alone): the listed members' outputs are bitwise those of the
+    /// all-member call; the others are marked not computed in [`Prediction::computed`] and
+    /// filled with NaN.
+    pub fn predict_members_into(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        n: usize,
+        members: &[usize],
+        out: &mut Prediction,
+    ) -> Result<()> {
+        let mut which = vec![false; self.members()];
+        for &k in members {
+            if k >= self.members() {
+                return Err(DynamicsError::Shape {
+                    what: "predicted members".into(),
+                    expected: format!("indices < {}", self.members()),
+                    found: format!("{members:?}"),
+                });
+            }
+            which[k] = true;
+        }
+        self.predict_where(obs, act, n, &which, out)
+    }
+
+    fn predict_where(
+        &self,
+        obs: &[f32],
+        act: &[f32],
+        n: usize,
+        which: &[bool],
+        out: &mut Prediction,
+    ) -> Result<()> {
         self.check_inputs(obs, act, n)?;
         let (k, o, s) = (self.members(), self.out_dim(), self.obs_dim);
         self.standardise(obs, act, n, &mut out.inputs);
@@ -262,13 +319,24 @@ impl Ensemble {
         out.out_dim = o;
         out.mean.resize(k * n * o, 0.0);
         out.logvar.resize(k * n * o, 0.0);
-        self.net.infer_normalized(&out.inputs, n, &mut out.mean, &mut out.logvar);
-        // Δs → s′ = s + Δs.
-        out.mean.par_chunks_mut(n * o).for_each(|m| {
-            for (row, so) in m.chunks_exact_mut(o).zip(obs.chunks_exact(s)) {
-                row[1..].iter_mut().zip(so).for_each(|(v, x)| *v += x);
-            }
-        });
+        out.computed.clear();
+        out.computed.extend_from_slice(which);
+        self.net.infer_normalized_where(&out.inputs, n, which, &mut out.mean, &mut out.logvar);
+        // Δs → s′ = s + Δs; members not computed are NaN.
+        out.mean
+            .par_chunks_mut(n * o)
+            .zip(out.logvar.par_chunks_mut(n * o))
+            .zip(which.par_iter())
+            .for_each(|((m, v), &on)| {
+                if !on {
+                    m.fill(f32::NAN);
+                    v.fill(f32::NAN);
+                    return;
+                }
+                for (row, so) in m.chunks_exact_mut(o).zip(obs.chunks_exact(s)) {
+                    row[1..].iter_mut().zip(so).for_each(|(v, x)| *v += x);
+                }
+            });
         Ok(())
     }
 
@@ -389,6 +457,7 @@ pub fn penalty_of(
             found: format!("{members:?}"),
         });
     }
+    pred.check_computed(members, "penalty member")?;
     let at = |k: usize, r: usize| (k * n + r) * o;
     out.par_iter_mut().enumerate().for_each(|(r, u)| {
         *u = match penalty {

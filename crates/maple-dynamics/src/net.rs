@@ -209,10 +209,25 @@ impl Net {
     /// runs the whole network on cache-resident buffers. Results do not depend on the thread
     /// count (every task is computed the same way whatever runs it).
     pub fn infer_normalized(&self, x: &[f32], n: usize, mean: &mut [f32], logvar: &mut [f32]) {
+        self.infer_normalized_where(x, n, &vec![true; self.members], mean, logvar);
+    }
+
+    /// [`Net::infer_normalized`] for the members `k` with `which[k]` only: their slots of
+    /// `mean` / `logvar` are written exactly as by the all-member call, the others are left
+    /// untouched (the rollout with a penalty over the elites needs no other member).
+    pub fn infer_normalized_where(
+        &self,
+        x: &[f32],
+        n: usize,
+        which: &[bool],
+        mean: &mut [f32],
+        logvar: &mut [f32],
+    ) {
         let lay = &self.layout;
         let (i, h, o) = (lay.in_dim, lay.hidden, lay.out_dim);
         let e = self.members;
         assert!(x.len() >= n * i && mean.len() >= e * n * o && logvar.len() >= e * n * o);
+        assert_eq!(which.len(), e, "one flag per member");
         if n == 0 {
             return;
         }
@@ -221,6 +236,7 @@ impl Net {
         mean.par_chunks_mut(n * o)
             .zip(logvar.par_chunks_mut(n * o))
             .enumerate()
+            .filter(|(k, _)| which[*k])
             .flat_map(|(k, (m, v))| {
                 m.par_chunks_mut(INFER_BLOCK * o)
                     .zip(v.par_chunks_mut(INFER_BLOCK * o))

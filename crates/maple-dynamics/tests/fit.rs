@@ -332,3 +332,44 @@ fn per_row_prediction_and_sampling() {
     penalty_of(&pred, p, m.elites(), &mut u2).unwrap();
     assert_eq!(u1, u2);
 }
+
+/// The elites-only prediction (a rollout whose samples and penalty use the elites): the listed
+/// members' outputs, samples and penalty are bitwise those of the all-member prediction; the
+/// other members are marked not computed, and sampling from or penalising over them is an
+/// error, never a silent NaN.
+#[test]
+fn elites_only_prediction_equals_the_full_one_on_the_elites() {
+    let f = fitted();
+    let m = &f.model;
+    let n = 1000;
+    let t = SYS.sample(n, 9);
+    let full = m.predict(&t.observations, &t.actions, n).unwrap();
+    let mut part = maple_dynamics::Prediction::default();
+    m.predict_members_into(&t.observations, &t.actions, n, m.elites(), &mut part).unwrap();
+    for k in 0..m.members() {
+        if m.elites().contains(&k) {
+            assert_eq!(bits(part.member_mean(k)), bits(full.member_mean(k)), "member {k}");
+            assert_eq!(bits(part.member_logvar(k)), bits(full.member_logvar(k)), "member {k}");
+        } else {
+            assert!(!part.computed[k] && part.member_mean(k).iter().all(|x| x.is_nan()));
+        }
+    }
+    let mut members = vec![0usize; n];
+    m.random_elites(&mut Rng::new(3), &mut members);
+    let sample = |p: &maple_dynamics::Prediction, members: &[usize]| {
+        let (mut rew, mut next) = (vec![0.0; n], vec![0.0; n * 3]);
+        p.sample(members, &mut Rng::new(5), &mut rew, &mut next).map(|()| (rew, next))
+    };
+    assert_eq!(sample(&part, &members).unwrap(), sample(&full, &members).unwrap());
+    let elites = Penalty::MaxStdNorm { members: MemberSet::Elites };
+    let (mut u1, mut u2) = (vec![0.0; n], vec![0.0; n]);
+    m.penalty(&full, elites, &mut u1).unwrap();
+    m.penalty(&part, elites, &mut u2).unwrap();
+    assert_eq!(bits(&u1), bits(&u2));
+    let outsider = (0..m.members()).find(|k| !m.elites().contains(k)).unwrap();
+    let e = sample(&part, &vec![outsider; n]).unwrap_err();
+    assert!(e.to_string().contains("not computed"), "{e}");
+    let all = Penalty::MaxStdNorm { members: MemberSet::All };
+    assert!(m.penalty(&part, all, &mut u2).is_err());
+    assert!(m.predict_members_into(&t.observations, &t.actions, n, &[99], &mut part).is_err());
+}

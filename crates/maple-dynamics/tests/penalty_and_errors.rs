@@ -23,6 +23,7 @@ fn hand_prediction() -> Prediction {
         // State means (1, 2), (3, 2), (2, 5); the reward column must not matter.
         mean: vec![10.0, 1.0, 2.0, -7.0, 3.0, 2.0, 0.5, 2.0, 5.0],
         logvar,
+        computed: Vec::new(),
     }
 }
 

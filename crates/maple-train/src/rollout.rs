@@ -65,7 +65,7 @@
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_core::Rng;
 use maple_data::{RolloutStarts, SequenceBatch, Transitions};
-use maple_dynamics::{Ensemble, Penalty, Prediction};
+use maple_dynamics::{Ensemble, MemberSet, Penalty, Prediction};
 use maple_env::Task;
 use maple_env::termination::{Variant, terminated};
 use serde::{Deserialize, Serialize};
@@ -334,8 +334,9 @@ pub trait RolloutModel {
 }
 
 /// [`RolloutModel`] for the fitted ensemble: every member on every row
-/// ([`Ensemble::predict_into`], the blocked fast path, into reused buffers), one Gaussian
-/// sample per row from its member, and the configured [`Penalty`] over all members' outputs.
+/// ([`Ensemble::predict_into`], the blocked fast path, into reused buffers) — only the elites
+/// when the penalty is over the elites ([`Ensemble::predict_members_into`]) — one Gaussian
+/// sample per row from its member, and the configured [`Penalty`].
 pub struct EnsembleModel<'a> {
     ensemble: &'a Ensemble,
     penalty: Penalty,
@@ -365,7 +366,19 @@ impl RolloutModel for EnsembleModel<'_> {
         penalty: &mut [f32],
     ) -> Result<(), RolloutError> {
         let n = members.len();
-        self.ensemble.predict_into(obs, act, n, &mut self.pred)?;
+        // Trajectories are assigned elites; a penalty over the elites then needs no other member.
+        let elites_only = matches!(
+            self.penalty,
+            Penalty::MaxStdNorm { members: MemberSet::Elites }
+                | Penalty::Disagreement { members: MemberSet::Elites }
+                | Penalty::EnsembleStd { members: MemberSet::Elites }
+        );
+        if elites_only {
+            let elites = self.ensemble.elites();
+            self.ensemble.predict_members_into(obs, act, n, elites, &mut self.pred)?;
+        } else {
+            self.ensemble.predict_into(obs, act, n, &mut self.pred)?;
+        }
         self.pred.sample(members, rng, reward, next_obs)?;
         self.ensemble.penalty(&self.pred, self.penalty, penalty)?;
         Ok(())
@@ -424,6 +437,10 @@ pub struct RolloutStats {
     pub reward_mean: f64,
     /// Entries whose `s′` was changed by the state clip (NaN included).
     pub state_clipped: usize,
+    /// Rows whose rollout was ended by the state bound: terminated with some dimension of the
+    /// predicted `s′` outside (−100, 100) or not finite (the other terminations are posture).
+    #[serde(default)]
+    pub bound_cut: usize,
 }
 
 /// Rolls `policy` for `cfg.horizon` steps in `model` from every start in `starts`, writing
@@ -541,6 +558,8 @@ pub fn rollout(
         for r in 0..n {
             let valid = alive[r];
             let done = terminated(cfg.task, cfg.termination, &next[r * s..(r + 1) * s]);
+            let raw_out_of_bound =
+                next[r * s..(r + 1) * s].iter().any(|x| !x.is_finite() || x.abs() >= 100.0);
             let u = pen[r].clamp(0.0, clip);
             let u = if u.is_nan() { clip } else { u };
             let raw = rew[r];
@@ -579,6 +598,9 @@ pub fn rollout(
                 if done {
                     st.terminated += 1;
                     alive[r] = false;
+                    if raw_out_of_bound {
+                        st.bound_cut += 1;
+                    }
                 }
             }
         }
@@ -718,6 +740,7 @@ mod tests {
         assert_eq!(out.policy_hidden[..2], [7.0, 8.0]);
         assert_eq!(out.value_hidden[..2], [-1.0, -2.0]);
         assert_eq!((st.valid_steps, st.terminated), (7, 1));
+        assert_eq!(st.bound_cut, 1, "row 1 was cut by the state bound (101 ≥ 100)");
         assert!((st.penalty_mean - 3.0).abs() < 1e-12);
         assert_eq!(st.penalty_max, 3.0);
         assert_eq!(model.seen.len(), h);

@@ -163,6 +163,11 @@ pub struct UpdateMeans {
     pub alpha_loss: f64,
     /// `train/entropy`.
     pub entropy: f64,
+    /// `train/target_clipped_low`: share of Bellman targets raised to the Q lower bound
+    /// (context SAC only; NaN in the CSV otherwise).
+    pub target_clipped_low: Option<f64>,
+    /// `train/target_clipped_high`: share lowered to the Q upper bound.
+    pub target_clipped_high: Option<f64>,
 }
 
 impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
@@ -176,6 +181,8 @@ impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
             alpha: m.alpha as f64,
             alpha_loss: m.alpha_loss as f64,
             entropy: m.entropy as f64,
+            target_clipped_low: Some(m.target_clipped_low as f64),
+            target_clipped_high: Some(m.target_clipped_high as f64),
         }
     }
 }
@@ -191,7 +198,18 @@ impl From<&maple_agents::sac::SacMetrics> for UpdateMeans {
             alpha: m.alpha as f64,
             alpha_loss: m.alpha_loss as f64,
             entropy: m.entropy as f64,
+            target_clipped_low: None,
+            target_clipped_high: None,
         }
+    }
+}
+
+/// Sum of two optional means (a missing one counts as absent, not zero).
+fn add_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a + b),
+        (None, b) => b,
+        (a, None) => a,
     }
 }
 
@@ -212,6 +230,12 @@ impl UpdateMeans {
             ("train/alpha_loss", self.alpha_loss),
             ("train/entropy", self.entropy),
         ]);
+        if let Some(x) = self.target_clipped_low {
+            v.push(("train/target_clipped_low", x));
+        }
+        if let Some(x) = self.target_clipped_high {
+            v.push(("train/target_clipped_high", x));
+        }
         v
     }
 
@@ -220,11 +244,9 @@ impl UpdateMeans {
         self.qf1_loss += x.qf1_loss;
         self.qf2_loss += x.qf2_loss;
         self.q1_mean += x.q1_mean;
-        self.target_q_mean = match (self.target_q_mean, x.target_q_mean) {
-            (Some(a), Some(b)) => Some(a + b),
-            (None, b) => b,
-            (a, None) => a,
-        };
+        self.target_q_mean = add_opt(self.target_q_mean, x.target_q_mean);
+        self.target_clipped_low = add_opt(self.target_clipped_low, x.target_clipped_low);
+        self.target_clipped_high = add_opt(self.target_clipped_high, x.target_clipped_high);
         self.actor_loss += x.actor_loss;
         self.alpha += x.alpha;
         self.alpha_loss += x.alpha_loss;
@@ -245,7 +267,11 @@ impl UpdateMeans {
         ] {
             *x *= k;
         }
-        if let Some(t) = self.target_q_mean.as_mut() {
+        for t in
+            [&mut self.target_q_mean, &mut self.target_clipped_low, &mut self.target_clipped_high]
+                .into_iter()
+                .flatten()
+        {
             *t *= k;
         }
     }
@@ -253,7 +279,7 @@ impl UpdateMeans {
 
 /// `metrics.csv`'s header, one entry per column; the order never changes (new columns are only
 /// ever appended to a group). `time/*` are wall seconds (they differ between identical runs).
-pub const METRIC_COLUMNS: [&str; 29] = [
+pub const METRIC_COLUMNS: [&str; 32] = [
     "epoch",
     "updates",
     "time/epoch_secs",
@@ -269,6 +295,7 @@ pub const METRIC_COLUMNS: [&str; 29] = [
     "rollout/reward_raw_mean",
     "rollout/reward_mean",
     "rollout/state_clipped",
+    "rollout/bound_cut_frac",
     "model_pool/rows",
     "train/qf1_loss",
     "train/qf2_loss",
@@ -278,6 +305,8 @@ pub const METRIC_COLUMNS: [&str; 29] = [
     "train/alpha",
     "train/alpha_loss",
     "train/entropy",
+    "train/target_clipped_low",
+    "train/target_clipped_high",
     "eval/return_mean",
     "eval/return_std",
     "eval/length_mean",
@@ -340,6 +369,7 @@ impl EpochMetrics {
             r.reward_raw_mean.to_string(),
             r.reward_mean.to_string(),
             r.state_clipped.to_string(),
+            (r.bound_cut as f64 / rows).to_string(),
             self.model_pool_rows.to_string(),
             t.qf1_loss.to_string(),
             t.qf2_loss.to_string(),
@@ -349,6 +379,8 @@ impl EpochMetrics {
             t.alpha.to_string(),
             t.alpha_loss.to_string(),
             t.entropy.to_string(),
+            t.target_clipped_low.unwrap_or(f64::NAN).to_string(),
+            t.target_clipped_high.unwrap_or(f64::NAN).to_string(),
             self.eval_return_mean.to_string(),
             self.eval_return_std.to_string(),
             self.eval_length_mean.to_string(),

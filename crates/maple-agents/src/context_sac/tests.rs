@@ -201,6 +201,7 @@ fn masked_losses_match_a_naive_reference() {
     assert_eq!(zp.len(), 3, "three valid entries");
     let nv = zp.len() as f64;
     let (mut l1, mut l2, mut ymean, mut logp_sum) = (0.0, 0.0, 0.0, 0.0);
+    let (mut low, mut high) = (0.0, 0.0);
     let mut samples = Vec::new();
     for ((i, zpt, zpn), (_, zvt, zvn)) in zp.iter().zip(&zv) {
         let i = *i;
@@ -209,8 +210,10 @@ fn masked_losses_match_a_naive_reference() {
         let a = f64s(&b.actions[i * A..(i + 1) * A]);
         let (a2, lp2) = naive_sample(&p0, l, zpn, &s2, &eps_next[i * A..(i + 1) * A], cfg.head);
         let qn = naive_q(&t0, 0, lq, zvn, &s2, &a2).min(naive_q(&t0, 1, lq, zvn, &s2, &a2));
-        let y = (b.rewards[i] as f64 + 0.99 * (1.0 - b.terminals[i] as f64) * (qn - alpha0 * lp2))
-            .clamp(-30.0, 30.0);
+        let raw = b.rewards[i] as f64 + 0.99 * (1.0 - b.terminals[i] as f64) * (qn - alpha0 * lp2);
+        low += f64::from(u8::from(raw < -30.0)) / nv;
+        high += f64::from(u8::from(raw > 30.0)) / nv;
+        let y = raw.clamp(-30.0, 30.0);
         ymean += y / nv;
         l1 += (naive_q(&v0, 0, lq, zvt, &s, &a) - y).powi(2) / nv;
         l2 += (naive_q(&v0, 1, lq, zvt, &s, &a) - y).powi(2) / nv;
@@ -236,6 +239,8 @@ fn masked_losses_match_a_naive_reference() {
     close(m.qf1_loss, l1, "qf1_loss");
     close(m.qf2_loss, l2, "qf2_loss");
     close(m.target_q_mean, ymean, "target_q_mean");
+    close(m.target_clipped_low, low, "target_clipped_low");
+    close(m.target_clipped_high, high, "target_clipped_high");
     close(m.entropy, -logp_sum / nv, "entropy");
     // α init 1 ⇒ log α = 0 ⇒ L_α = 0 exactly; its gradient moved α by one Adam step (lr).
     close(m.alpha_loss, alpha_loss, "alpha_loss");
@@ -379,7 +384,7 @@ fn padding_contributes_exactly_zero_gradient() {
         let mut ag = ContextSac::new(cfg.clone(), &mut Rng::new(1)).unwrap();
         draw_noise(&mut ag, b, &mut Rng::new(2));
         ag.forward_extractors(b);
-        let y = ag.compute_target(b);
+        let (y, _, _) = ag.compute_target(b);
         let (l1, l2, q) = ag.critic_backward(b);
         let vg = ag.value.grad.clone();
         ag.policy_sample(false);
@@ -701,4 +706,22 @@ fn next_state_actor_outputs_reuse_the_next_columns_and_match_a_direct_forward() 
     ag.forward_extractors(&b2);
     ag.actor_forward_next();
     assert_eq!(ag.sc.extra.len(), ag.sc.vidx.len());
+}
+
+/// Bounds narrower than every target clip every valid entry to one side: the two shares add up
+/// to one, and the clipped mean lies inside the bounds; without bounds nothing is clipped.
+#[test]
+fn target_clip_shares_count_the_clipped_entries() {
+    let tight = ContextSacConfig { q_target_bounds: Some((-1e-6, 1e-6)), ..tiny() };
+    for (cfg, clipped) in [(tight, 1.0), (tiny(), 0.0)] {
+        let mut rng = Rng::new(12);
+        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+        let b = batch(&cfg, &mut rng);
+        draw_noise(&mut ag, &b, &mut rng);
+        let m = ag.update_with_noise(&b);
+        assert_eq!(m.target_clipped_low + m.target_clipped_high, clipped);
+        if clipped > 0.0 {
+            assert!(m.target_q_mean.abs() <= 1e-6, "{}", m.target_q_mean);
+        }
+    }
 }
