@@ -186,6 +186,7 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
     if has(Phase::Rollout) {
         let r = "maple_rollout";
         table.push((format!("rollout {rows} x 10 (s)"), rust.rollout_s, py(r, "rollout_s")));
+        table.push(("  the same, all 20 members (s)".into(), rust.rollout_all_members_s, None));
         table.push((
             "  starts + push (s)".into(),
             rust.starts_s + rust.push_s,
@@ -201,6 +202,7 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
             rust.ensemble_step_s,
             py(r, "ensemble_step_s"),
         ));
+        table.push(("  the same, elites only (s)".into(), rust.ensemble_elites_step_s, None));
     }
     if has(Phase::Updates) {
         let u = "maple_updates";

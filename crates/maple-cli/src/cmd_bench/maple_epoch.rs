@@ -11,9 +11,11 @@
 //! * `refresh` — both extractors' hidden states recomputed over every whole trajectory (the
 //!   loop does it before epoch 0 and every 4 epochs; the epoch total counts a quarter of it);
 //! * `rollout` — 50,000 starts drawn from the env pool, rolled `H = 10` steps (policy GRU
-//!   step + embedding + actor, then all 20 members on every row, the max-std-norm penalty over
-//!   all members, clips, termination), pushed into the model pool. Also timed alone: one
-//!   policy step and one ensemble prediction on all rows (the two products of a step);
+//!   step + embedding + actor, then the 14 elites on every row, the max-std-norm penalty over
+//!   the elites, clips, termination: the `paper` preset), pushed into the model pool; then the
+//!   same rollout with every member predicted and the penalty over all 20 (`official`). Also
+//!   timed alone: one policy step and one ensemble prediction on all rows, all members and
+//!   elites only (the products of a step);
 //! * `updates` — `mixed batch (5 % real) + ContextSac::update`, batch 256 windows × 10. A few
 //!   warm-up updates, then `N` timed ones; the epoch's 1,000 are **extrapolated** as
 //!   `1000 × mean`.
@@ -31,7 +33,9 @@ use maple_data::{
     EnvPool, Extractor, PoolDims, RolloutStarts, SegmentOptions, SequenceBatch, SequencePool,
     Trajectories, Transitions, sample_mixed, segment,
 };
-use maple_dynamics::{DynamicsConfig, Ensemble, Prediction, Silent, TrainingData, fit};
+use maple_dynamics::{
+    DynamicsConfig, Ensemble, MemberSet, Penalty, Prediction, Silent, TrainingData, fit,
+};
 use maple_env::Task;
 use maple_train::maple::MapleConfig;
 use maple_train::rollout::{
@@ -76,6 +80,11 @@ pub struct EpochTimes {
     pub policy_step_s: f64,
     /// One all-member ensemble prediction on all rollout rows, alone.
     pub ensemble_step_s: f64,
+    /// The same prediction for the elites only (what the `paper` preset's rollout computes).
+    pub ensemble_elites_step_s: f64,
+    /// The rollout again with the penalty over all members (the `official` preset's
+    /// `MemberSet::All`, every member predicted), in the same process.
+    pub rollout_all_members_s: f64,
     /// Median ms of one `sample_mixed` + update.
     pub update_median_ms: f64,
     /// Mean ms of the same.
@@ -229,7 +238,7 @@ impl Bench {
     /// Starts, rollout, push into the model pool, with `self`'s buffers or, for `small`, a
     /// 2,000-row rollout in fresh ones; returns (starts, rollout, push) seconds and the valid
     /// fraction.
-    fn rollout(&mut self, small: bool) -> Result<(f64, f64, f64, f64)> {
+    fn rollout(&mut self, small: bool, penalty: Penalty) -> Result<(f64, f64, f64, f64)> {
         let rcfg = self.cfg.rollout_config(Task::Hopper);
         let dims = self.windows.dims;
         let (mut own_starts, mut own_windows);
@@ -245,7 +254,7 @@ impl Bench {
         let t1 = Instant::now();
         let stats = {
             let mut policy = ContextSacPolicy::new(&self.agent);
-            let mut model = EnsembleModel::new(&self.ensemble, self.cfg.penalty);
+            let mut model = EnsembleModel::new(&self.ensemble, penalty);
             rollout(
                 &mut policy,
                 &mut model,
@@ -263,8 +272,9 @@ impl Bench {
         Ok(((t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), (t3 - t2).as_secs_f64(), frac))
     }
 
-    /// One policy step and one ensemble prediction on all starts, alone.
-    fn step_parts(&mut self) -> Result<(f64, f64)> {
+    /// One policy step, one all-member and one elites-only ensemble prediction on all starts,
+    /// alone.
+    fn step_parts(&mut self) -> Result<(f64, f64, f64)> {
         let n = self.starts.n;
         let (a, d) = (3, self.cfg.rnn_hidden);
         let mut act = vec![0.0f32; n * a];
@@ -284,7 +294,16 @@ impl Bench {
         let t1 = Instant::now();
         let mut pred = Prediction::with_capacity(self.ensemble.members(), n, 14, 12);
         self.ensemble.predict_into(&self.starts.observations, &act, n, &mut pred)?;
-        Ok(((t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64()))
+        let t2 = Instant::now();
+        let elites = self.ensemble.elites().to_vec();
+        self.ensemble.predict_members_into(
+            &self.starts.observations,
+            &act,
+            n,
+            &elites,
+            &mut pred,
+        )?;
+        Ok(((t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64()))
     }
 
     /// `warmup` then `timed` updates; returns (median ms, mean ms, mean sampling ms, mean
@@ -363,10 +382,13 @@ pub fn run(
         match ph {
             Phase::Refresh => out.refresh_s = b.refresh()?,
             Phase::Rollout => {
-                let (st, ro, pu, frac) = b.rollout(false)?;
+                let (st, ro, pu, frac) = b.rollout(false, b.cfg.penalty)?;
                 (out.starts_s, out.rollout_s, out.push_s, out.rollout_valid_frac) =
                     (st, ro, pu, frac);
-                (out.policy_step_s, out.ensemble_step_s) = b.step_parts()?;
+                let all = Penalty::MaxStdNorm { members: MemberSet::All };
+                out.rollout_all_members_s = b.rollout(false, all)?.1;
+                (out.policy_step_s, out.ensemble_step_s, out.ensemble_elites_step_s) =
+                    b.step_parts()?;
                 // Fill the model pool as after five epochs (250,000 rows), so that the peak
                 // RSS is the steady state's (untouched pool pages are not resident).
                 while b.model_pool.len() < b.model_pool.capacity() {
@@ -376,7 +398,7 @@ pub fn run(
             Phase::Updates => {
                 if b.model_pool.is_empty() {
                     // Updates alone: fill the model pool from a small rollout (not timed).
-                    b.rollout(true)?;
+                    b.rollout(true, b.cfg.penalty)?;
                 }
                 let (med, mean, samp, q) = b.updates(sizes.warmup_updates, sizes.timed_updates)?;
                 (out.update_median_ms, out.update_mean_ms, out.sample_mean_ms, out.qf1_loss_mean) =
