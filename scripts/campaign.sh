@@ -29,6 +29,13 @@ shift
 root=${MAPLE_CAMPAIGN:-$HOME/maple-campaign}
 threads=${THREADS:-1}
 all=${ALL:-1}
+seeds=${SEEDS:-0 1 2}
+maple_models=${MAPLE_MODELS:-20}   # MAPLE and MOPO-loose (the paper's 20 / 14 elites)
+mopo_models=${MOPO_MODELS:-7}      # MOPO (its 7 / 5)
+# Smoke tests and custom budgets only (they change the runs' identity): extra `maple train`
+# arguments, and the matching `maple dynamics fit` ones (e.g. --dynamics-max-epochs 2 / --max-epochs 2).
+read -r -a extra <<< "${EXTRA:-}"
+read -r -a fit_extra <<< "${FIT_EXTRA:-}"
 mkdir -p "$root/locks" "$root/logs" "$root/ens" "$root/runs"
 bin="$root/bin/campaign/maple"
 if [[ ! -x "$bin" ]]; then
@@ -60,14 +67,14 @@ ensure_ensemble() {
   echo "campaign: fitting the $k-member ensemble of $ds"
   flock "$root/locks/ens-$ds-m$k.lock" \
     "$bin" --threads "$threads" dynamics fit --dataset "$root/data/$ds.hdf5" --models "$k" \
-    --seed 0 --out "$dir" --quiet
+    --seed 0 --out "$dir" --quiet "${fit_extra[@]}"
 }
 
 # cell DATASET ALGO SEED: one run up to the stage, unless another copy holds it.
 cell() {
   local ds=$1 algo=$2 seed=$3
-  local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=20
-  [[ $algo == mopo ]] && k=7
+  local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=$maple_models
+  [[ $algo == mopo ]] && k=$mopo_models
   if [[ $algo != sac-offline ]]; then
     ensure_ensemble "$ds" "$k"
     if [[ ! -f "$out/dynamics/ensemble.safetensors" ]]; then
@@ -77,18 +84,25 @@ cell() {
   fi
   mkdir -p "$out"
   echo "campaign: $ds $algo seed $seed -> epoch $stage ($(date -u +%H:%M:%S))"
-  flock -n "$root/locks/run-$ds-$algo-s$seed.lock" \
+  local rc=0
+  flock -n -E 75 "$root/locks/run-$ds-$algo-s$seed.lock" \
     "$bin" --threads "$threads" train --algo "$algo" --env "$env" \
     --dataset "$root/data/$ds.hdf5" --seed "$seed" --dynamics-seed 0 --checkpoint-every 5 \
-    --out "$out" --until-epoch "$stage" \
-    || echo "campaign: $ds $algo seed $seed skipped or failed (exit $?)"
+    --models "$k" \
+    --out "$out" --until-epoch "$stage" "${extra[@]}" \
+    || rc=$?
+  case $rc in
+    0) ;;
+    75) echo "campaign: $ds $algo seed $seed is being trained by another copy: skipped" ;;
+    *) echo "campaign: $ds $algo seed $seed FAILED (exit $rc); going on" ;;
+  esac
 }
 
 for ds in "$@"; do
   [[ -f "$root/data/$ds.hdf5" ]] || { echo "campaign: $root/data/$ds.hdf5 missing (scripts/collect_d4rl.sh)"; continue; }
-  for algo in maple mopo; do for seed in 0 1 2; do cell "$ds" "$algo" "$seed"; done; done
+  for algo in maple mopo; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
   if [[ $all == 1 ]]; then
-    for algo in mopo-loose sac-offline; do for seed in 0 1 2; do cell "$ds" "$algo" "$seed"; done; done
+    for algo in mopo-loose sac-offline; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
   fi
 done
 echo "campaign: stage $stage done for $* ($(date -u +%H:%M:%S))"
