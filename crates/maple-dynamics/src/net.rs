@@ -438,6 +438,7 @@ impl MemberWork {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maple_nn::check_gradient;
 
     #[test]
     fn fast_softplus_matches_the_definition() {
@@ -465,5 +466,83 @@ mod tests {
         }
         // In the middle it is nearly the identity.
         assert!((clamp_logvar(-4.0, mx, mn) - -4.0).abs() < 0.02);
+    }
+
+    /// The objective the training step differentiates, in f64 over the f32 forward:
+    /// `loss(p, max, min) + Σ_weights wd·½‖W‖²` (hidden layers, mean rows, log-variance rows).
+    fn objective(
+        lay: &Layout,
+        w: &mut MemberWork,
+        p: &[f32],
+        (max, min): (&[f32], &[f32]),
+        decay: &[f32],
+        b: usize,
+    ) -> f64 {
+        w.forward(lay, p, max, min, b);
+        let mut l = w.loss(lay, max, min, b) as f64;
+        let slots =
+            lay.layers.iter().map(|l| l.weight).chain([lay.mean_weight(), lay.logvar_weight()]);
+        for (s, &wd) in slots.zip(decay) {
+            let sq: f64 = p[s.range()].iter().map(|&v| f64::from(v) * f64::from(v)).sum();
+            l += 0.5 * f64::from(wd) * sq;
+        }
+        l
+    }
+
+    /// The training backward (`MemberWork::loss` + `backward`) against Richardson central
+    /// differences: every parameter with non-zero per-layer decays, and the learned log-variance
+    /// bounds, with raw log-variances driven into the upper soft bound, the lower one, and the
+    /// middle (so both sides of the clamp's backward are exercised).
+    #[test]
+    fn training_backward_matches_finite_differences() {
+        let lay = Layout::new(4, 3, 6, 2);
+        let b = 7;
+        let mut rng = Rng::new(3);
+        let mut p: Vec<f32> = (0..lay.member_len).map(|_| 0.4 * rng.normal()).collect();
+        let lb = lay.logvar_bias();
+        p[lb.offset..lb.offset + 3].copy_from_slice(&[1.5, -5.0, -1.0]);
+        let (max, min) = (vec![0.5f32, 0.2, 0.4], vec![-3.0f32, -3.5, -5.0]);
+        let decay = [0.05f32, 0.1, 0.2, 0.3];
+        let mut w = MemberWork::new(&lay, b);
+        w.x.iter_mut().for_each(|v| *v = rng.normal());
+        w.y.iter_mut().for_each(|v| *v = rng.normal());
+        objective(&lay, &mut w, &p, (&max, &min), &decay, b);
+        w.backward(&lay, &p, &decay, b);
+        let (grad, dmax, dmin) = (w.grad.clone(), w.dmax.clone(), w.dmin.clone());
+        // The bounds are active: some raw log-variances sit beyond each soft bound.
+        let raw: Vec<f32> = w.head.chunks_exact(6).flat_map(|r| r[3..].to_vec()).collect();
+        assert!(raw.iter().step_by(3).any(|&r| r > max[0]), "{raw:?}");
+        assert!(raw.iter().skip(1).step_by(3).any(|&r| r < min[1]), "{raw:?}");
+        let mut x = p.clone();
+        let r = check_gradient(
+            &mut x,
+            &grad,
+            |x| objective(&lay, &mut w, x, (&max, &min), &decay, b),
+            1e-2,
+            None,
+            1e-3,
+        );
+        assert!(r.passes(2e-4, 2e-3), "parameters: {r:?}");
+        let mut m = max.clone();
+        let r = check_gradient(
+            &mut m,
+            &dmax,
+            |m| objective(&lay, &mut w, &p, (m, &min), &decay, b),
+            1e-2,
+            None,
+            1e-3,
+        );
+        assert!(r.passes(2e-4, 2e-3), "max bound: {r:?}");
+        let mut m = min.clone();
+        let r = check_gradient(
+            &mut m,
+            &dmin,
+            |m| objective(&lay, &mut w, &p, (&max, m), &decay, b),
+            1e-2,
+            None,
+            1e-3,
+        );
+        assert!(r.passes(2e-4, 2e-3), "min bound: {r:?}");
+        assert!(dmax.iter().chain(&dmin).all(|g| g.abs() > 1e-6), "{dmax:?} {dmin:?}");
     }
 }
