@@ -17,13 +17,14 @@ use maple_data::{NextObsView, ReadOptions, SegmentOptions, read_dataset, segment
 use maple_dynamics::{DynamicsConfig, Silent, default_elites, fit_or_load};
 use maple_env::Task;
 use maple_env::mujoco::MujocoConfig;
+use maple_train::config::{self, Layers, LoopFlags};
 use maple_train::maple::{MapleConfig, Preset};
-use maple_train::mopo::{DatasetKind, MOPO_MEMBERS, mopo_config};
+use maple_train::mopo::{DatasetKind, MOPO_MEMBERS};
 use maple_train::run::{
     self, Control, EpochMetrics, Observer, ResolvedConfig, RunInputs, RunOptions, Status,
 };
 use maple_train::run_id::{self, Existing, RunRequest};
-use maple_train::tasks::{Scale, task_row};
+use maple_train::tasks::Scale;
 
 /// The training algorithm.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -311,112 +312,60 @@ fn scale(a: &TrainArgs) -> Scale {
     if a.maple_200 { Scale::Maple200 } else { Scale::Maple20 }
 }
 
-/// The resolved loop config of `a` (preset, then MOPO's table for `--algo mopo`, then
-/// `--reduced`, then the overrides).
+/// The resolved loop config of `a`: the flags turned into [`Layers`] and resolved by the
+/// library ([`config::resolve_loop`]: preset → task row → `--reduced` → `--config` → flags →
+/// `--seed` → `--set`).
 pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
     let preset = match a.preset {
         PresetArg::Paper => Preset::Paper,
         PresetArg::Official => Preset::Official,
     };
-    let mut cfg = MapleConfig::from_preset(preset);
-    if matches!(a.algo, Algo::Maple | Algo::MopoLoose) {
-        // The task's row of MAPLE's table (MOPO-loose shares MAPLE's constraints).
-        let kind = match &a.kind {
+    // The kind picks the per-task rows: MAPLE's table needs it only for halfcheetah (a name
+    // it does not recognise is then left to the table's error), MOPO's always.
+    let kind = match a.algo {
+        Algo::Mopo => Some(dataset_kind(a)?),
+        _ => match &a.kind {
             Some(k) => Some(DatasetKind::parse(k).with_context(|| {
                 format!(
                     "unknown --kind {k:?}: expected random, medium, medium-replay or medium-expert"
                 )
             })?),
             None => a.dataset.as_deref().and_then(DatasetKind::from_file_name),
-        };
-        cfg = cfg.with_task_row(task_row(preset, scale(a), task, kind)?);
-    }
-    if a.algo == Algo::Mopo {
-        cfg = mopo_config(&cfg, task, dataset_kind(a)?);
-    }
-    if a.reduced {
-        cfg = cfg.reduced();
-    }
-    if let Some(path) = &a.config {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading --config {}", path.display()))?;
-        let file: toml::Table =
-            text.parse().with_context(|| format!("parsing --config {}", path.display()))?;
-        let mut pairs = Vec::new();
-        flatten("", &toml::Value::Table(file), &mut pairs);
-        cfg = with_settings(cfg, &pairs).with_context(|| format!("in {}", path.display()))?;
-    }
-    if let Some(v) = a.epochs {
-        cfg.epochs = v;
-    }
-    if let Some(v) = a.updates {
-        cfg.updates_per_epoch = v;
-    }
-    if let Some(v) = a.rollout_batch {
-        cfg.rollout_batch = v;
-        cfg.model_pool_rows = cfg.model_pool_rows.max(v);
-    }
-    if let Some(v) = a.eval_episodes {
-        cfg.eval_episodes = v;
-    }
-    if let Some(v) = a.eval_every {
-        cfg.eval_every = v;
-    }
-    if let Some(v) = a.checkpoint_every {
-        cfg.checkpoint_every = v;
-    }
-    cfg.seed = a.seed;
-    let mut pairs = Vec::with_capacity(a.set.len());
-    for kv in &a.set {
-        let Some((k, v)) = kv.split_once('=') else {
-            bail!("--set {kv:?}: expected KEY=VALUE");
-        };
-        let (k, v) = (k.trim(), v.trim());
-        // A TOML value (number, boolean, array, quoted string); a bare word is a string.
-        let value = format!("x = {v}")
-            .parse::<toml::Table>()
-            .ok()
-            .and_then(|mut t| t.remove("x"))
-            .unwrap_or_else(|| toml::Value::String(v.to_string()));
-        pairs.push((k.to_string(), value));
-    }
-    with_settings(cfg, &pairs).context("in --set")
-}
-
-/// `(dotted key, leaf value)` pairs of a TOML tree.
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
-    match v {
-        toml::Value::Table(t) => {
-            for (k, v) in t {
-                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                flatten(&key, v, out);
-            }
+        },
+    };
+    let file = match &a.config {
+        None => Vec::new(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading --config {}", path.display()))?;
+            config::settings_from_toml(&text)
+                .with_context(|| format!("parsing --config {}", path.display()))?
         }
-        leaf => out.push((prefix.to_string(), leaf.clone())),
-    }
-}
-
-/// `cfg` with each `(dotted key, value)` replaced. A key the config does not have, or a value
-/// of the wrong type, is an error naming the key (nothing is silently ignored).
-fn with_settings(cfg: MapleConfig, pairs: &[(String, toml::Value)]) -> Result<MapleConfig> {
-    if pairs.is_empty() {
-        return Ok(cfg);
-    }
-    let mut root = toml::Value::try_from(&cfg).context("serialising the loop config")?;
-    for (key, value) in pairs {
-        let mut at = &mut root;
-        for part in key.split('.') {
-            at = at.as_table_mut().and_then(|t| t.get_mut(part)).with_context(|| {
-                format!("unknown setting {key:?} (see the [maple] table of a run's config.toml)")
-            })?;
-        }
-        *at = match (&*at, value) {
-            // `penalty_clip = 20` for a float field.
-            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
-            _ => value.clone(),
-        };
-    }
-    root.try_into().map_err(|e| anyhow::anyhow!("invalid setting: {e}"))
+    };
+    let overrides = a
+        .set
+        .iter()
+        .map(|kv| config::setting_from_assignment(kv))
+        .collect::<Result<Vec<_>, _>>()
+        .context("--set")?;
+    let layers = Layers {
+        preset,
+        scale: scale(a),
+        kind,
+        reduced: a.reduced,
+        file,
+        flags: LoopFlags {
+            epochs: a.epochs,
+            updates: a.updates,
+            rollout_batch: a.rollout_batch,
+            eval_episodes: a.eval_episodes,
+            eval_every: a.eval_every,
+            checkpoint_every: a.checkpoint_every,
+        },
+        seed: a.seed,
+        overrides,
+    };
+    Ok(config::resolve_loop(a.algo.to_run(), task, &layers)?)
 }
 
 /// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
+//! | [`config`] | the loop settings resolved in one place for every caller: preset → task row (MAPLE's or MOPO's) → reduced → file → flags → seed → overrides |
 //! | [`run`] | the run driver every offline algorithm shares: run directory (`config.toml`, `meta.json`, `metrics.csv`, checkpoints), the epoch schedule of Algorithm 1, the divergence guard, resume; the [`run::Algorithm`] trait |
 //! | [`run_id`] | run identity: the run id from the request's hash, what an existing run directory holds (resume, finished, or a different run), the git revision and machine in `meta.json` |
 //! | [`maple`] | MAPLE (Algorithm 1) on the driver, its config and presets (shared by every algorithm) |
@@ -26,6 +27,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod config;
 mod error;
 pub mod eval;
 pub mod maple;

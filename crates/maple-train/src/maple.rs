@@ -49,6 +49,15 @@ pub enum MapleError {
         /// What a valid value is.
         why: &'static str,
     },
+    /// A setting from a file or an override names no field of the config, or has a value of
+    /// the wrong type ([`crate::config::with_settings`]).
+    #[error("{reason}")]
+    Setting {
+        /// The dotted key (empty when the whole text is wrong).
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// The data, the ensemble and the environment disagree.
     #[error("inputs do not fit together: {0}")]
     Mismatch(String),

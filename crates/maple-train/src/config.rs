@@ -1,0 +1,267 @@
+//! The loop settings of a run, resolved in one place for every caller (`maple train`,
+//! `maple quickstart`, a Rust program): the layers apply in this order, each over the last.
+//!
+//! 1. the preset ([`MapleConfig::from_preset`]: `paper` or `official`);
+//! 2. the task's row of MAPLE's table ([`task_row`]) for `maple` and `mopo-loose`, or MOPO's own
+//!    row ([`mopo_config`]) for `mopo`, picked by the dataset kind;
+//! 3. the reduced budget ([`MapleConfig::reduced`]) when asked for;
+//! 4. settings from a file (`[maple]` keys of a `config.toml`), then the caller's flags
+//!    ([`LoopFlags`]), then the seed, then one-off overrides (`--set key=value`), each a
+//!    `(dotted key, TOML value)` pair checked against the config: an unknown key or a value of
+//!    the wrong type is an error naming the key, never ignored.
+//!
+//! ```
+//! use maple_env::Task;
+//! use maple_train::config::{Layers, resolve_loop};
+//! use maple_train::mopo::DatasetKind;
+//! use maple_train::run::Algo;
+//!
+//! // halfcheetah-medium-expert under the paper preset: the table's λ = 4.0.
+//! let layers = Layers { kind: Some(DatasetKind::MediumExpert), ..Layers::default() };
+//! let cfg = resolve_loop(Algo::Maple, Task::HalfCheetah, &layers)?;
+//! assert_eq!(cfg.lambda, 4.0);
+//! # Ok::<(), maple_train::maple::MapleError>(())
+//! ```
+
+use maple_env::Task;
+
+use crate::maple::{MapleConfig, MapleError, Preset};
+use crate::mopo::{DatasetKind, mopo_config};
+use crate::run::Algo;
+use crate::tasks::{Scale, task_row};
+
+/// The caller's explicit loop flags (`maple train --epochs` …), applied after the file.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LoopFlags {
+    /// Epochs.
+    pub epochs: Option<usize>,
+    /// SAC updates per epoch.
+    pub updates: Option<usize>,
+    /// Model rollouts per epoch (the model pool grows to hold at least one epoch of them).
+    pub rollout_batch: Option<usize>,
+    /// Evaluation episodes per evaluation.
+    pub eval_episodes: Option<usize>,
+    /// Evaluate after every N epochs.
+    pub eval_every: Option<usize>,
+    /// Write a resume checkpoint every N epochs.
+    pub checkpoint_every: Option<usize>,
+}
+
+/// Everything [`resolve_loop`] layers over the preset. `Layers::default()` is the paper preset,
+/// MAPLE's 20-member table, no kind, full budget, no overrides, seed 88.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layers {
+    /// The preset.
+    pub preset: Preset,
+    /// MAPLE (20 members) or MAPLE-200.
+    pub scale: Scale,
+    /// The dataset kind picking the per-task rows (needed for halfcheetah and for `mopo`).
+    pub kind: Option<DatasetKind>,
+    /// Start from the reduced budget.
+    pub reduced: bool,
+    /// Settings from a file, as [`settings_from_toml`] reads them.
+    pub file: Vec<(String, toml::Value)>,
+    /// The explicit flags.
+    pub flags: LoopFlags,
+    /// The run's seed.
+    pub seed: u64,
+    /// One-off overrides, applied last ([`setting_from_assignment`]).
+    pub overrides: Vec<(String, toml::Value)>,
+}
+
+impl Default for Layers {
+    fn default() -> Self {
+        Layers {
+            preset: Preset::Paper,
+            scale: Scale::Maple20,
+            kind: None,
+            reduced: false,
+            file: Vec::new(),
+            flags: LoopFlags::default(),
+            seed: MapleConfig::paper().seed,
+            overrides: Vec::new(),
+        }
+    }
+}
+
+/// The resolved loop settings of `algo` on `task` (see the module docs for the order).
+pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<MapleConfig, MapleError> {
+    let mut cfg = MapleConfig::from_preset(l.preset);
+    match algo {
+        // MOPO-loose shares MAPLE's constraints, so MAPLE's row.
+        Algo::Maple | Algo::MopoLoose => {
+            cfg = cfg.with_task_row(task_row(l.preset, l.scale, task, l.kind)?);
+        }
+        Algo::Mopo => {
+            let kind = l.kind.ok_or(MapleError::Config {
+                field: "dataset kind",
+                value: "unknown".into(),
+                why: "MOPO's per-task row needs the dataset kind (random, medium, \
+                      medium-replay or medium-expert)",
+            })?;
+            cfg = mopo_config(&cfg, task, kind);
+        }
+        Algo::SacOffline => {}
+    }
+    if l.reduced {
+        cfg = cfg.reduced();
+    }
+    cfg = with_settings(cfg, &l.file)?;
+    let f = &l.flags;
+    if let Some(v) = f.epochs {
+        cfg.epochs = v;
+    }
+    if let Some(v) = f.updates {
+        cfg.updates_per_epoch = v;
+    }
+    if let Some(v) = f.rollout_batch {
+        cfg.rollout_batch = v;
+        cfg.model_pool_rows = cfg.model_pool_rows.max(v);
+    }
+    if let Some(v) = f.eval_episodes {
+        cfg.eval_episodes = v;
+    }
+    if let Some(v) = f.eval_every {
+        cfg.eval_every = v;
+    }
+    if let Some(v) = f.checkpoint_every {
+        cfg.checkpoint_every = v;
+    }
+    cfg.seed = l.seed;
+    with_settings(cfg, &l.overrides)
+}
+
+/// The `(dotted key, value)` pairs of a TOML text of `[maple]` keys (nested tables become
+/// dotted keys, e.g. `penalty.members`).
+pub fn settings_from_toml(text: &str) -> Result<Vec<(String, toml::Value)>, MapleError> {
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| MapleError::Setting {
+        key: String::new(),
+        reason: format!("not a TOML table: {e}"),
+    })?;
+    let mut pairs = Vec::new();
+    flatten("", &toml::Value::Table(table), &mut pairs);
+    Ok(pairs)
+}
+
+/// One `key=value` assignment; the value in TOML syntax (number, boolean, array, quoted
+/// string), a bare word being a string.
+pub fn setting_from_assignment(kv: &str) -> Result<(String, toml::Value), MapleError> {
+    let Some((k, v)) = kv.split_once('=') else {
+        return Err(MapleError::Setting {
+            key: kv.into(),
+            reason: format!("{kv:?}: expected KEY=VALUE"),
+        });
+    };
+    let (k, v) = (k.trim(), v.trim());
+    let value = format!("x = {v}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("x"))
+        .unwrap_or_else(|| toml::Value::String(v.to_string()));
+    Ok((k.to_string(), value))
+}
+
+/// `(dotted key, leaf value)` pairs of a TOML tree.
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&key, v, out);
+            }
+        }
+        leaf => out.push((prefix.to_string(), leaf.clone())),
+    }
+}
+
+/// `cfg` with each `(dotted key, value)` replaced. A key the config does not have, or a value
+/// of the wrong type, is an error naming the key.
+pub fn with_settings(
+    cfg: MapleConfig,
+    pairs: &[(String, toml::Value)],
+) -> Result<MapleConfig, MapleError> {
+    if pairs.is_empty() {
+        return Ok(cfg);
+    }
+    let mut root = toml::Value::try_from(&cfg).map_err(|e| MapleError::Setting {
+        key: String::new(),
+        reason: format!("serialising the loop config: {e}"),
+    })?;
+    for (key, value) in pairs {
+        let mut at = &mut root;
+        for part in key.split('.') {
+            at = at.as_table_mut().and_then(|t| t.get_mut(part)).ok_or_else(|| {
+                MapleError::Setting {
+                    key: key.clone(),
+                    reason: format!(
+                        "unknown setting {key:?} (see the [maple] table of a run's config.toml)"
+                    ),
+                }
+            })?;
+        }
+        *at = match (&*at, value) {
+            // `penalty_clip = 20` for a float field.
+            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(*i as f64),
+            _ => value.clone(),
+        };
+    }
+    let keys = pairs.iter().map(|p| p.0.as_str()).collect::<Vec<_>>().join(", ");
+    root.try_into().map_err(|e: toml::de::Error| MapleError::Setting {
+        reason: format!("invalid setting among {keys}: {e}"),
+        key: keys,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The layers in order: the task row, then the file, then a flag, then the override; a
+    /// library caller gets the per-task constants without the CLI.
+    #[test]
+    fn layers_apply_in_order() {
+        let hc = Layers { kind: Some(DatasetKind::MediumExpert), ..Layers::default() };
+        let official = Layers { preset: Preset::Official, ..hc.clone() };
+        let c = resolve_loop(Algo::Maple, Task::HalfCheetah, &official).unwrap();
+        assert_eq!((c.lambda, c.epochs, c.penalty_clip), (5.0, 2000, 20.0));
+        let file = settings_from_toml("epochs = 7\nlambda = 1\n[penalty]\nmembers = \"all\"\n");
+        let l = Layers {
+            file: file.unwrap(),
+            flags: LoopFlags {
+                epochs: Some(9),
+                rollout_batch: Some(300_000),
+                ..LoopFlags::default()
+            },
+            overrides: vec![setting_from_assignment("lambda=0.5").unwrap()],
+            seed: 3,
+            ..hc.clone()
+        };
+        let c = resolve_loop(Algo::Maple, Task::HalfCheetah, &l).unwrap();
+        assert_eq!((c.epochs, c.lambda, c.seed), (9, 0.5, 3));
+        assert_eq!(
+            c.penalty,
+            maple_dynamics::Penalty::MaxStdNorm { members: maple_dynamics::MemberSet::All }
+        );
+        assert_eq!((c.rollout_batch, c.model_pool_rows), (300_000, 300_000));
+        // MOPO takes its own row and needs the kind.
+        let m = resolve_loop(
+            Algo::Mopo,
+            Task::Walker2d,
+            &Layers { kind: Some(DatasetKind::MediumReplay), ..Layers::default() },
+        )
+        .unwrap();
+        assert_eq!((m.horizon, m.lambda), (1, 1.0));
+        assert!(resolve_loop(Algo::Mopo, Task::Walker2d, &Layers::default()).is_err());
+        // Unknown keys and wrong types name the key.
+        let bad = Layers { overrides: vec![setting_from_assignment("lamda=1").unwrap()], ..hc };
+        let e = resolve_loop(Algo::Maple, Task::HalfCheetah, &bad).unwrap_err();
+        assert!(e.to_string().contains("lamda"), "{e}");
+        let bad = Layers {
+            overrides: vec![setting_from_assignment("epochs=\"many\"").unwrap()],
+            ..Layers::default()
+        };
+        let e = resolve_loop(Algo::Maple, Task::Hopper, &bad).unwrap_err();
+        assert!(e.to_string().contains("epochs"), "{e}");
+        assert!(setting_from_assignment("epochs").is_err());
+    }
+}
