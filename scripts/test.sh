@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# The project's whole test suite: MuJoCo setup, formatting, lints, then every crate's tests
+# The project's whole test suite: MuJoCo setup, formatting, lints, docs (broken links are
+# errors), then every crate's tests
 # (optimised test profile). Needs the Rust toolchain, crates.io and pip (PyPI wheels are only
 # unzipped, see scripts/setup_mujoco.sh); idempotent.
 set -euo pipefail
@@ -7,4 +8,5 @@ cd "$(dirname "$0")/.."
 scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wheels; idempotent)
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 cargo test --workspace --locked

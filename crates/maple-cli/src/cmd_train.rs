@@ -13,16 +13,13 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use maple_data::{NextObsView, ReadOptions, SegmentOptions, read_dataset, segment};
-use maple_dynamics::{DynamicsConfig, Silent, default_elites, fit_or_load};
+use maple_dynamics::{DynamicsConfig, default_elites};
 use maple_env::Task;
-use maple_env::mujoco::MujocoConfig;
 use maple_train::config::{self, Layers, LoopFlags};
 use maple_train::maple::{MapleConfig, Preset};
 use maple_train::mopo::{DatasetKind, MOPO_MEMBERS};
-use maple_train::run::{
-    self, Control, EpochMetrics, Observer, ResolvedConfig, RunInputs, RunOptions, Status,
-};
+use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
+use maple_train::run::{self, Control, EpochMetrics, Observer, ResolvedConfig, Status};
 use maple_train::run_id::{self, Existing, RunRequest};
 use maple_train::tasks::Scale;
 
@@ -279,6 +276,25 @@ impl Observer for Progress {
     }
 }
 
+impl OfflineObserver for Progress {
+    fn on_dynamics_start(&mut self, cfg: &DynamicsConfig, dir: &Path) {
+        if !self.quiet {
+            eprintln!(
+                "dynamics: fitting or loading {} members into {}",
+                cfg.members,
+                dir.display()
+            );
+        }
+    }
+
+    fn on_dynamics_done(&mut self, f: &maple_dynamics::FitOutcome) {
+        if !self.quiet {
+            let verb = if f.loaded { "loaded" } else { "fitted" };
+            eprintln!("dynamics: {verb} {}", f.path.display());
+        }
+    }
+}
+
 /// The dataset kind for MOPO's table: `--kind`, else the file name.
 pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
     match &a.kind {
@@ -486,41 +502,18 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         );
         return Ok(());
     }
-    let task = p.task;
-    p.cfg.validate()?;
-    let data = read_dataset(&p.dataset, &ReadOptions::default())
-        .with_context(|| format!("reading {}", p.dataset.display()))?;
-    let t = data.transitions(NextObsView::QLearning)?;
-    if (t.obs_dim, t.act_dim) != (task.obs_dim(), task.act_dim()) {
-        bail!(
-            "{} has observations of {} and actions of {} dims; {} needs {} and {}",
-            p.dataset.display(),
-            t.obs_dim,
-            t.act_dim,
-            task.name(),
-            task.obs_dim(),
-            task.act_dim()
-        );
-    }
-    let traj = segment(t, SegmentOptions::reference());
-    let label = p.dataset.to_string_lossy().to_string();
-    let fitted = match &p.dynamics {
-        None => None,
-        Some(dcfg) => Some(fit(&p.out, &traj.transitions, &label, dcfg, a.quiet)?),
-    };
-    let env = MujocoConfig::new(task);
-    let inputs = RunInputs {
-        traj: &traj,
-        ensemble: fitted.as_ref().map(|f| &f.ensemble),
-        env: &env,
-        dataset: &label,
+    let req = OfflineRequest {
+        algo: p.algo,
+        task: p.task,
+        dataset: p.dataset.clone(),
+        cfg: p.cfg.clone(),
         dynamics: p.dynamics.clone(),
         mopo_kind: p.mopo_kind,
+        out: p.out.clone(),
+        resume: p.resume,
     };
     let mut progress = Progress::new(a.quiet, a.until_epoch);
-    let opts = RunOptions { resume: p.resume, ..RunOptions::default() };
-    let o = run::train(p.algo, &p.cfg, &inputs, &p.out, &mut progress, &opts)
-        .with_context(|| format!("training {} into {}", p.algo.name(), p.out.display()))?;
+    let o = train_offline(&req, &mut progress)?;
     let verb = if o.status == Status::Finished { "trained" } else { "stopped after" };
     match o.epochs.last() {
         Some(m) => println!(
@@ -538,26 +531,6 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-fn fit(
-    out: &Path,
-    t: &maple_data::Transitions,
-    label: &str,
-    dcfg: &DynamicsConfig,
-    quiet: bool,
-) -> Result<maple_dynamics::FitOutcome> {
-    let dir = out.join("dynamics");
-    if !quiet {
-        eprintln!("dynamics: fitting or loading {} members into {}", dcfg.members, dir.display());
-    }
-    let f = fit_or_load(&dir, t, label, dcfg, &mut Silent)
-        .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
-    if !quiet {
-        let verb = if f.loaded { "loaded" } else { "fitted" };
-        eprintln!("dynamics: {verb} {}", f.path.display());
-    }
-    Ok(f)
 }
 
 #[cfg(test)]

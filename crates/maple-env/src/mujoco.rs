@@ -10,9 +10,9 @@
 //!
 //! | | Hopper | HalfCheetah | Walker2d |
 //! |---|---|---|---|
-//! | obs | qpos[1:] ++ clip(qvel, ±10) | qpos[1:] ++ qvel | qpos[1:] ++ clip(qvel, ±10) |
+//! | obs | `qpos[1:] ++ clip(qvel, ±10)` | `qpos[1:] ++ qvel` | `qpos[1:] ++ clip(qvel, ±10)` |
 //! | reward | x_vel + 1 − 1e-3·Σa² | x_vel − 0.1·Σa² | x_vel + 1 − 1e-3·Σa² |
-//! | healthy | z > 0.7, \|θ\| < 0.2, qpos[2:] ++ qvel in (−100, 100) | always | 0.8 < z < 2, −1 < θ < 1 |
+//! | healthy | z > 0.7, \|θ\| < 0.2, `qpos[2:] ++ qvel` in (−100, 100) | always | 0.8 < z < 2, −1 < θ < 1 |
 //! | reset noise | U(±0.005) on qpos, qvel | U(±0.1) on qpos, 0.1·N(0,1) on qvel | U(±0.005) |
 //!
 //! v5 differences: the healthy reward is 0 on the step that terminates, and Walker2d uses

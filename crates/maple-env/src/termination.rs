@@ -5,7 +5,7 @@
 //!
 //! | task | [`Variant::Mopo`] (and OfflineRL-Kit for Hopper) | [`Variant::MapleOfficial`] | [`Variant::Polixir`] | [`Variant::Paper`] |
 //! |---|---|---|---|---|
-//! | hopper | finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ s′[1:] < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ ∈ (−100, 100) ∧ h > 0.7 ∧ \|θ\| < 0.2 |
+//! | hopper | finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ ∈ (−100, 100) ∧ h > 0.7 ∧ \|θ\| < 0.2 |
 //! | walker2d | 0.8 < h < 2 ∧ −1 < θ < 1 | the same ∧ s′ ∈ (−100, 100) | as MAPLE | as MAPLE |
 //! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE | as MAPLE |
 //!

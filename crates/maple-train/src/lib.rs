@@ -11,6 +11,7 @@
 //! | [`maple`] | MAPLE (Algorithm 1) on the driver, its config and presets (shared by every algorithm) |
 //! | [`tasks`] | MAPLE's per-task table (H, λ, clip, epochs, bound scale) for MAPLE and MAPLE-200 under the paper and official presets |
 //! | [`mopo`] | `mopo`, `mopo-loose` and `sac-offline` on the driver (plain SAC); MOPO's per-task table |
+//! | [`offline`] | the library entry point of an offline run: dataset → trajectories → ensemble fitted or reused → the algorithm on the driver ([`offline::train_offline`]) |
 //! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
@@ -32,6 +33,7 @@ mod error;
 pub mod eval;
 pub mod maple;
 pub mod mopo;
+pub mod offline;
 pub mod online_sac;
 pub mod rollout;
 pub mod run;

@@ -8,7 +8,7 @@
 //! 1. [`Algorithm::rollouts`]: model rollouts into the model buffer (none for `sac-offline`);
 //! 2. [`Algorithm::updates`]: `updates_per_epoch` updates, epoch means of the update metrics;
 //!    the **divergence guard** checks them ([`check_updates`]);
-//! 3. [`Algorithm::evaluate`] (after every `eval_every` epochs and the last):
+//! 3. [`crate::eval::evaluate`] of [`Algorithm::policy`] (after every `eval_every` epochs and the last):
 //!    `eval_episodes` deterministic episodes in the real task (episode
 //!    `e` of epoch `k` reset from `Rng::new(seed).fork(6).fork(k).fork(e)`), the D4RL score; a
 //!    non-finite return is divergence too;
