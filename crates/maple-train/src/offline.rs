@@ -49,7 +49,7 @@ pub enum OfflineError {
         /// The dataset.
         path: PathBuf,
         /// The cause.
-        source: DataError,
+        source: Box<DataError>,
     },
     /// The dataset belongs to another task.
     #[error(
@@ -76,7 +76,7 @@ pub enum OfflineError {
         /// `<out>/dynamics`.
         dir: PathBuf,
         /// The cause.
-        source: DynamicsError,
+        source: Box<DynamicsError>,
     },
     /// The run itself failed (settings, divergence, files).
     #[error("training {algo} into {out}: {source}")]
@@ -86,7 +86,7 @@ pub enum OfflineError {
         /// The run directory.
         out: PathBuf,
         /// The cause.
-        source: MapleError,
+        source: Box<MapleError>,
     },
 }
 
@@ -102,7 +102,8 @@ impl OfflineObserver for run::Quiet {}
 
 /// The segmented trajectories of a dataset, checked against the task.
 pub fn load_trajectories(path: &Path, task: Task) -> Result<Trajectories, OfflineError> {
-    let data_err = |source| OfflineError::Data { path: path.to_path_buf(), source };
+    let data_err =
+        |source| OfflineError::Data { path: path.to_path_buf(), source: Box::new(source) };
     let data = read_dataset(path, &ReadOptions::default()).map_err(data_err)?;
     let t = data.transitions(NextObsView::QLearning).map_err(data_err)?;
     if (t.obs_dim, t.act_dim) != (task.obs_dim(), task.act_dim()) {
@@ -123,8 +124,11 @@ pub fn train_offline(
     req: &OfflineRequest,
     observer: &mut dyn OfflineObserver,
 ) -> Result<RunOutcome, OfflineError> {
-    let run_err =
-        |source| OfflineError::Run { algo: req.algo.name(), out: req.out.clone(), source };
+    let run_err = |source| OfflineError::Run {
+        algo: req.algo.name(),
+        out: req.out.clone(),
+        source: Box::new(source),
+    };
     req.cfg.validate().map_err(run_err)?;
     let traj = load_trajectories(&req.dataset, req.task)?;
     let label = req.dataset.to_string_lossy().to_string();
@@ -133,8 +137,9 @@ pub fn train_offline(
         Some(dcfg) => {
             let dir = req.out.join("dynamics");
             observer.on_dynamics_start(dcfg, &dir);
-            let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut Silent)
-                .map_err(|source| OfflineError::Dynamics { dir: dir.clone(), source })?;
+            let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut Silent).map_err(
+                |source| OfflineError::Dynamics { dir: dir.clone(), source: Box::new(source) },
+            )?;
             observer.on_dynamics_done(&f);
             Some(f)
         }
