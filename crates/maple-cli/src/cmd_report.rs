@@ -13,6 +13,13 @@
 //! - where runs have `maple eval --perturb` files (`eval-<scales>.json`), a table of those
 //!   scores beside the nominal one, one column per perturbation.
 //!
+//! - beside the scores: the behaviour data's own score (the dataset's mean episode return,
+//!   normalised; `maple inspect`), also drawn as a dashed line, and the paper's Table 2 number
+//!   for the same task, dataset kind and algorithm where it has one ([`paper::table_2`]);
+//! - a diagnostics table from each run's last `metrics.csv` row (mean rollout length, penalty,
+//!   share of rollouts cut by the state bound, Q1, share of Bellman targets clipped to the Q
+//!   bounds, α) and its ensemble's holdout MSE (`dynamics/fit_report.json`, mean over elites).
+//!
 //! Writes `DIR/curves.png`, `DIR/curves.svg` (one panel per task and dataset, one curve per
 //! algorithm) and `DIR/report.md` (also printed). Runs without evaluation columns or values, and
 //! unreadable run directories, are listed with the reason and left out.
@@ -24,7 +31,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use maple_train::eval::{RunEvaluation, RunInfo};
 
-use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, Series};
+use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, RefLine, Series};
+
+mod paper;
 
 /// The metrics column the report reads.
 pub const SCORE_COLUMN: &str = "eval/normalized_score";
@@ -55,6 +64,10 @@ pub struct RunCurve {
     pub eval_score: Option<f64>,
     /// `maple eval --perturb` scores: `eval-<label>.json` files by label (e.g. `mass1.2`).
     pub perturbed: BTreeMap<String, f64>,
+    /// The last `metrics.csv` row, by column (the diagnostics).
+    pub last_row: BTreeMap<String, f64>,
+    /// Mean final holdout MSE of the ensemble's elites (`dynamics/fit_report.json`).
+    pub holdout_mse: Option<f64>,
 }
 
 impl RunCurve {
@@ -164,6 +177,9 @@ pub struct Collected {
     pub groups: BTreeMap<GroupKey, Vec<RunCurve>>,
     /// `(run, why)` for every run left out.
     pub skipped: Vec<(PathBuf, String)>,
+    /// The behaviour data's normalised score per recorded dataset path (`None`: the file is
+    /// not readable here, or its task has no reference scores).
+    pub data_scores: BTreeMap<String, Option<f64>>,
 }
 
 /// The short dataset label: the file (or folder) stem of the recorded path.
@@ -202,6 +218,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             })
             .collect();
         let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.clone());
+        c.data_scores.entry(info.dataset.clone()).or_insert_with(|| data_score(&info.dataset));
         c.groups.entry(key).or_default().push(RunCurve {
             dir: dir.clone(),
             seed: info.seed,
@@ -209,9 +226,49 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             scores,
             eval_score,
             perturbed,
+            last_row: read_last_row(&dir.join("metrics.csv")),
+            holdout_mse: read_holdout_mse(&dir.join("dynamics/fit_report.json")),
         });
     }
     c
+}
+
+/// The mean normalised episode score of the dataset at `path` (`maple inspect`'s).
+fn data_score(path: &str) -> Option<f64> {
+    let r = maple_data::inspect(path).ok()?;
+    Some(r.normalized_score?.score.mean)
+}
+
+/// The last row of a `metrics.csv`, by column name (empty if unreadable).
+fn read_last_row(path: &Path) -> BTreeMap<String, f64> {
+    let Ok(text) = std::fs::read_to_string(path) else { return BTreeMap::new() };
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let (Some(header), Some(last)) = (lines.next(), lines.next_back()) else {
+        return BTreeMap::new();
+    };
+    header
+        .split(',')
+        .zip(last.split(','))
+        .filter_map(|(h, v)| Some((h.trim().to_string(), v.trim().parse::<f64>().ok()?)))
+        .collect()
+}
+
+/// Mean final holdout MSE over the elites of a `fit_report.json`.
+fn read_holdout_mse(path: &Path) -> Option<f64> {
+    /// The two fields of `maple_dynamics::FitReport` read here.
+    #[derive(serde::Deserialize)]
+    struct Holdout {
+        elites: Vec<usize>,
+        final_holdout_mse: Vec<f32>,
+    }
+    let t = std::fs::read_to_string(path).ok()?;
+    let r: Holdout = serde_json::from_str(&t).ok()?;
+    let v: Vec<f64> = r
+        .elites
+        .iter()
+        .filter_map(|&k| r.final_holdout_mse.get(k).map(|&x| f64::from(x)))
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 /// The normalised score of a `maple eval` file (`None` if missing or unreadable).
@@ -244,11 +301,11 @@ fn pm(v: &[f64]) -> String {
     format!("{m:.1} ± {s:.1}")
 }
 
-/// The markdown table of final scores.
+/// The markdown table of final scores, with the behaviour data's score and the paper's.
 pub fn table(c: &Collected) -> String {
     let mut t = String::from(
-        "| task | dataset | algo | seeds | epochs | last epoch | last 10 % of epochs | maple eval |\n\
-         |---|---|---|---:|---:|---:|---:|---:|\n",
+        "| task | dataset | algo | seeds | epochs | last epoch | last 10 % of epochs | maple eval \
+         | data | paper (Table 2) |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for ((task, data, algo), runs) in &c.groups {
         let last: Vec<f64> = runs.iter().map(RunCurve::last).collect();
@@ -258,14 +315,57 @@ pub fn table(c: &Collected) -> String {
             runs.iter().fold((usize::MAX, 0), |(a, b), r| (a.min(r.epochs), b.max(r.epochs)));
         let epochs = if lo == hi { lo.to_string() } else { format!("{lo}–{hi}") };
         let eval = pm_of(runs.len(), &evals);
+        let own =
+            c.data_scores.get(data).copied().flatten().map_or("–".into(), |v| format!("{v:.1}"));
+        let label = dataset_label(data);
+        let theirs = paper::table_2(task, &label, algo).unwrap_or("–");
         let _ = writeln!(
             t,
-            "| {task} | {} | {algo} | {} | {epochs} | {} | {} | {eval} |",
-            dataset_label(data),
+            "| {task} | {label} | {algo} | {} | {epochs} | {} | {} | {eval} | {own} | {theirs} |",
             runs.len(),
             pm(&last),
             pm(&tenth),
         );
+    }
+    t
+}
+
+/// The diagnostics columns: `(metrics.csv column, header)`.
+const DIAGNOSTICS: [(&str, &str); 7] = [
+    ("rollout/mean_length", "rollout length"),
+    ("rollout/penalty_mean", "penalty U"),
+    ("rollout/bound_cut_frac", "cut by bound"),
+    ("train/q1_mean", "Q1"),
+    ("train/target_clipped_low", "y clipped low"),
+    ("train/target_clipped_high", "y clipped high"),
+    ("train/alpha", "α"),
+];
+
+/// Mean over the group's runs of each diagnostic at the last epoch, and the ensemble's holdout
+/// MSE (`–` where no run has the value, or it is not finite).
+pub fn diagnostics_table(c: &Collected) -> String {
+    let mut t = String::from("| task | dataset | algo |");
+    for (_, h) in DIAGNOSTICS {
+        let _ = write!(t, " {h} |");
+    }
+    t.push_str(" model holdout MSE |\n|---|---|---|");
+    t.push_str(&"---:|".repeat(DIAGNOSTICS.len() + 1));
+    t.push('\n');
+    let mean = |v: Vec<f64>| -> String {
+        let v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return "–".into();
+        }
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        if m != 0.0 && m.abs() < 0.01 { format!("{m:.2e}") } else { format!("{m:.3}") }
+    };
+    for ((task, data, algo), runs) in &c.groups {
+        let _ = write!(t, "| {task} | {} | {algo} |", dataset_label(data));
+        for (col, _) in DIAGNOSTICS {
+            let v = runs.iter().filter_map(|r| r.last_row.get(col).copied()).collect();
+            let _ = write!(t, " {} |", mean(v));
+        }
+        let _ = writeln!(t, " {} |", mean(runs.iter().filter_map(|r| r.holdout_mse).collect()));
     }
     t
 }
@@ -279,6 +379,15 @@ pub fn figure(c: &Collected) -> Figure {
         v
     };
     let mut panels: BTreeMap<(String, String), Vec<Series>> = BTreeMap::new();
+    let data_line = |data: &String| -> Vec<RefLine> {
+        c.data_scores
+            .get(data)
+            .copied()
+            .flatten()
+            .map(|y| RefLine { name: "behaviour data".into(), y, color: crate::plot::GREY })
+            .into_iter()
+            .collect()
+    };
     for ((task, data, algo), runs) in &c.groups {
         let pts = curve(runs);
         let color = PALETTE[algos.iter().position(|a| *a == algo).unwrap_or(0) % PALETTE.len()];
@@ -304,7 +413,7 @@ pub fn figure(c: &Collected) -> Figure {
                     x_label: "epoch".into(),
                     y_label: "D4RL normalised score".into(),
                     series,
-                    ref_lines: vec![],
+                    ref_lines: data_line(&data),
                     y_range: None,
                     legend: LegendPos::UpperLeft,
                     integer_x: true,
@@ -369,10 +478,22 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
     md.push_str(&table(c));
     let _ = writeln!(
         md,
-        "\nLearning curves: `{}` and `{}`.\n",
+        "\n`data` is the behaviour data's own score (mean normalised episode return of the \
+         dataset, also the dashed line of the curves); `paper (Table 2)` is the appendix's \
+         OSI-MAPLE, MOPO or SAC number for the same task and dataset kind (\"mixed\" = \
+         medium-replay).\n\nLearning curves: `{}` and `{}`.\n",
         out.join("curves.png").display(),
         out.join("curves.svg").display()
     );
+    md.push_str(
+        "## Diagnostics (last epoch)\n\nFrom each run's last `metrics.csv` row, mean over the \
+         group's runs: mean rollout length (of H), mean clipped penalty, share of rollouts ended \
+         by the ±100 state bound, mean Q1 on the batches, shares of Bellman targets clipped up to \
+         the lower and down to the upper Q bound (MAPLE only), α; and the mean final holdout MSE \
+         of the ensemble's elites.\n\n",
+    );
+    md.push_str(&diagnostics_table(c));
+    md.push('\n');
     if let Some(t) = robustness_table(c) {
         md.push_str(
             "## Perturbed dynamics\n\n`maple eval --perturb` scores (`eval-<scales>.json`; the \
@@ -580,5 +701,60 @@ mod tests {
         let e = run(&ReportArgs { runs: vec![root.join("missing")], out }).unwrap_err();
         assert!(e.to_string().contains("no such directory"), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// The behaviour data's score (from the dataset file, as `maple inspect` computes it), the
+    /// paper's Table 2 cell, and the diagnostics table from the last metrics row and the
+    /// ensemble's fit report.
+    #[test]
+    fn report_shows_the_data_level_the_paper_and_diagnostics() {
+        let root = std::env::temp_dir().join(format!("maple-report-extra-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
+        let data = root.join("hopper-medium.hdf5");
+        crate::cmd_eval::tests::tiny_dataset(&data);
+        let want = maple_data::inspect(&data).unwrap().normalized_score.unwrap().score.mean;
+        let run = |dir: &Path, task: &str, dataset: &Path, algo: &str| {
+            std::fs::create_dir_all(dir).unwrap();
+            let cfg = format!(
+                "algo = \"{algo}\"\ntask = \"{task}\"\ndataset = \"{}\"\n[maple]\nseed = 0\n",
+                dataset.display()
+            );
+            std::fs::write(dir.join("config.toml"), cfg).unwrap();
+            std::fs::write(
+                dir.join("metrics.csv"),
+                "epoch,rollout/mean_length,train/alpha,train/target_clipped_low,\
+                 eval/normalized_score\n0,9.0,0.5,0.25,10\n1,8.0,0.25,NaN,20\n",
+            )
+            .unwrap();
+        };
+        run(&root.join("h"), "hopper", &data, "maple");
+        run(&root.join("w"), "walker2d", &root.join("walker2d-medium-replay.hdf5"), "maple");
+        std::fs::create_dir_all(root.join("w/dynamics")).unwrap();
+        let json = r#"{"members": 3, "elites": [0, 2], "final_holdout_mse": [1.0, 100.0, 3.0]}"#;
+        std::fs::write(root.join("w/dynamics/fit_report.json"), json).unwrap();
+        let c = collect(&[root.join("h"), root.join("w")]);
+        let t = table(&c);
+        let hopper_row = t.lines().find(|l| l.contains("| hopper |")).unwrap();
+        assert!(hopper_row.ends_with(&format!("| {want:.1} | – |")), "{hopper_row}");
+        let walker_row = t.lines().find(|l| l.contains("| walker2d |")).unwrap();
+        assert!(walker_row.ends_with("| – | 76.7 ± 3.8 |"), "{walker_row}");
+        let d = diagnostics_table(&c);
+        let w = d.lines().find(|l| l.contains("| walker2d |")).unwrap();
+        // Last row: length 8, α 0.25, clipped-low NaN → "–"; holdout over elites (1 + 3) / 2.
+        assert!(w.contains("| 8.000 | – |") && w.contains("| – | 0.250 | 2.000 |"), "{w}");
+        let md = markdown(&c, &root);
+        assert!(md.contains("## Diagnostics (last epoch)"), "{md}");
+        let f = figure(&c);
+        let lines: usize = f
+            .panels
+            .iter()
+            .map(|p| match p {
+                Panel::Line(l) => l.ref_lines.len(),
+                _ => 0,
+            })
+            .sum();
+        assert_eq!(lines, 1, "one dashed data line: hopper's file exists, walker2d's does not");
+        std::fs::remove_dir_all(&root).ok();
     }
 }

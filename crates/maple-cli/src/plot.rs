@@ -26,6 +26,9 @@ pub const PALETTE: [Rgb; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// A neutral grey for reference lines (data levels, bounds).
+pub const GREY: Rgb = RGBColor(110, 110, 110);
+
 /// How a series is drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Style {

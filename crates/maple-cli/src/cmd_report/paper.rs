@@ -1,0 +1,46 @@
+//! The paper's own numbers, to print beside ours: Appendix F.6, Table 2 ("Comparisons of
+//! different variants of MAPLE"), D4RL normalised score, mean ± std over seeds as printed
+//! (`shared/paper/maple-appendix.txt`). The appendix has no Hopper rows in this table; the
+//! dataset "mixed" is D4RL's medium-replay.
+
+use maple_train::mopo::DatasetKind;
+
+/// `(task, kind, OSI-MAPLE, SAC, MOPO)`.
+const TABLE_2: [(&str, DatasetKind, &str, &str, &str); 8] = [
+    ("walker2d", DatasetKind::Random, "21.7 ± 0.3", "4.1", "13.6 ± 2.6"),
+    ("walker2d", DatasetKind::Medium, "56.3 ± 10.6", "0.9", "11.8 ± 19.3"),
+    ("walker2d", DatasetKind::MediumReplay, "76.7 ± 3.8", "3.5", "39.0 ± 9.6"),
+    ("walker2d", DatasetKind::MediumExpert, "73.8 ± 8.0", "-0.1", "44.6 ± 12.9"),
+    ("halfcheetah", DatasetKind::Random, "38.4 ± 1.3", "30.5", "35.4 ± 1.5"),
+    ("halfcheetah", DatasetKind::Medium, "50.4 ± 1.9", "-4.3", "42.3 ± 1.6"),
+    ("halfcheetah", DatasetKind::MediumReplay, "59.0 ± 0.6", "-2.4", "53.1 ± 2.0"),
+    ("halfcheetah", DatasetKind::MediumExpert, "63.5 ± 6.5", "1.8", "63.3 ± 38.0"),
+];
+
+/// Table 2's score for our `algo` (`maple` = OSI-MAPLE, `mopo`, `sac-offline` = SAC) on
+/// `task` and a dataset whose file name gives its kind; `None` where the table has no cell.
+pub fn table_2(task: &str, dataset_label: &str, algo: &str) -> Option<&'static str> {
+    let kind = DatasetKind::from_file_name(std::path::Path::new(dataset_label))?;
+    let row = TABLE_2.iter().find(|r| r.0 == task && r.1 == kind)?;
+    match algo {
+        "maple" => Some(row.2),
+        "sac-offline" => Some(row.3),
+        "mopo" => Some(row.4),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_2_cells() {
+        assert_eq!(table_2("walker2d", "walker2d-medium-replay", "maple"), Some("76.7 ± 3.8"));
+        assert_eq!(table_2("walker2d", "walker2d_mixed", "mopo"), Some("39.0 ± 9.6"));
+        assert_eq!(table_2("halfcheetah", "halfcheetah-medium-v2", "sac-offline"), Some("-4.3"));
+        assert_eq!(table_2("hopper", "hopper-medium", "maple"), None);
+        assert_eq!(table_2("walker2d", "walker2d-medium", "mopo-loose"), None);
+        assert_eq!(table_2("walker2d", "walker2d-quickstart", "maple"), None);
+    }
+}
