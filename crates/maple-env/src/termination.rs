@@ -7,11 +7,12 @@
 //! |---|---|---|---|---|
 //! | hopper | finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ ∈ (−100, 100) ∧ h > 0.7 ∧ \|θ\| < 0.2 |
 //! | walker2d | 0.8 < h < 2 ∧ −1 < θ < 1 | the same ∧ s′ ∈ (−100, 100) | as MAPLE | as MAPLE |
-//! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE | as MAPLE |
+//! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE | terminates unless every dim ∈ (−100, 100) (so NaN terminates) |
 //!
 //! [`Variant::Paper`] is Appendix D.2 read literally ("truncate trajectories when the predicted
 //! next states are out of range of [−100, 100]") on top of the task's posture test; for Hopper
-//! it accepts exactly the states [`Variant::Polixir`] accepts.
+//! it accepts exactly the states [`Variant::Polixir`] accepts, and on every task a non-finite
+//! `s′` ends the rollout (the official HalfCheetah test keeps a NaN alive).
 //!
 //! The Hopper "< 100" tests are one-sided on purpose: the references take `abs` of a boolean
 //! (`np.abs(next_obs[:, 1:] < 100)`), so the intended `|s′| < 100` is really an upper bound
@@ -92,9 +93,12 @@ pub fn alive(task: Task, variant: Variant, s: &[f32]) -> bool {
         Task::HalfCheetah => match variant {
             Variant::Mopo => true,
             // "terminates if any dim ≥ 100 or ≤ −100": NaN is neither, so it stays alive.
-            Variant::MapleOfficial | Variant::Polixir | Variant::Paper => {
+            Variant::MapleOfficial | Variant::Polixir => {
                 !s.iter().any(|&x| x >= 100.0 || x <= -100.0)
             }
+            // D.2 literally: every dimension in (−100, 100) — a NaN is not, so it ends the
+            // rollout instead of becoming a fabricated state.
+            Variant::Paper => bounded(s),
         },
     }
 }
@@ -237,11 +241,22 @@ mod tests {
             assert!(alive(Task::HalfCheetah, Variant::Mopo, &s));
             assert!(!alive(Task::HalfCheetah, Variant::MapleOfficial, &s));
             assert!(!alive(Task::HalfCheetah, Variant::Polixir, &s));
+            assert!(!alive(Task::HalfCheetah, Variant::Paper, &s));
         }
         s[3] = 99.99;
         assert!(alive(Task::HalfCheetah, Variant::MapleOfficial, &s));
+        assert!(alive(Task::HalfCheetah, Variant::Paper, &s));
         s[3] = -99.99;
         assert!(alive(Task::HalfCheetah, Variant::Polixir, &s));
+        // NaN: the official test keeps it alive (it is neither ≥ 100 nor ≤ −100); the paper's
+        // range test ends the rollout, on every task.
+        s[3] = f32::NAN;
+        assert!(alive(Task::HalfCheetah, Variant::MapleOfficial, &s));
+        assert!(!alive(Task::HalfCheetah, Variant::Paper, &s));
+        let mut w = vec![0.0f32; 17];
+        w[0] = 1.25;
+        w[5] = f32::NAN;
+        assert!(!alive(Task::Walker2d, Variant::Paper, &w));
     }
 
     #[test]
