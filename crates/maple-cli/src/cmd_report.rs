@@ -2,8 +2,10 @@
 //! run directories written by `maple train`.
 //!
 //! Each argument is a run directory (it holds `config.toml`) or a folder searched for run
-//! directories (three levels deep). Runs are grouped by `(task, dataset, algo)` — the seeds of
-//! one configuration. From each `metrics.csv` the column `eval/normalized_score` against
+//! directories (three levels deep). Runs are grouped by `(task, dataset, algo)` and their
+//! resolved settings — the seeds of one configuration: runs whose `[maple]` or `[dynamics]`
+//! settings differ in anything but the seed (and the checkpoint cadence) are separate groups,
+//! labelled by the differing values (`maple [horizon=5 lambda=1]`), never averaged. From each `metrics.csv` the column `eval/normalized_score` against
 //! `epoch` is read (non-finite values skipped). Per group:
 //! - the learning curve: at every epoch the mean ± std (population) over the runs that reached
 //!   it, so runs of different lengths are all drawn (a shorter run just stops contributing);
@@ -191,6 +193,7 @@ pub fn dataset_label(d: &str) -> String {
 /// Reads every run of `dirs` (see the module docs).
 pub fn collect(dirs: &[PathBuf]) -> Collected {
     let mut c = Collected::default();
+    let mut read: Vec<(GroupKey, BTreeMap<String, String>, RunCurve)> = Vec::new();
     for dir in dirs {
         let info = match RunInfo::read(dir) {
             Ok(i) => i,
@@ -219,7 +222,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             .collect();
         let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.clone());
         c.data_scores.entry(info.dataset.clone()).or_insert_with(|| data_score(&info.dataset));
-        c.groups.entry(key).or_default().push(RunCurve {
+        let run = RunCurve {
             dir: dir.clone(),
             seed: info.seed,
             epochs,
@@ -228,9 +231,72 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             perturbed,
             last_row: read_last_row(&dir.join("metrics.csv")),
             holdout_mse: read_holdout_mse(&dir.join("dynamics/fit_report.json")),
-        });
+        };
+        read.push((key, settings(&info.config), run));
+    }
+    // Runs of one (task, dataset, algo) that differ in a setting other than the seed are never
+    // averaged together: each distinct setting gets its own group, labelled by the values of
+    // the keys that differ (`maple [horizon=5 lambda=1]`).
+    let mut differing: BTreeMap<GroupKey, std::collections::BTreeSet<String>> = BTreeMap::new();
+    for (key, set, _) in &read {
+        let d = differing.entry(key.clone()).or_default();
+        for (other_key, other, _) in &read {
+            if other_key != key {
+                continue;
+            }
+            for k in set.keys().chain(other.keys()) {
+                if set.get(k) != other.get(k) {
+                    d.insert(k.clone());
+                }
+            }
+        }
+    }
+    for (key, set, run) in read {
+        let keys = &differing[&key];
+        let label = if keys.is_empty() {
+            key.2.clone()
+        } else {
+            let kv: Vec<String> = keys
+                .iter()
+                .map(|k| {
+                    let name = k.strip_prefix("maple.").unwrap_or(k);
+                    format!("{name}={}", set.get(k).map_or("–", String::as_str))
+                })
+                .collect();
+            format!("{} [{}]", key.2, kv.join(" "))
+        };
+        c.groups.entry((key.0, key.1, label)).or_default().push(run);
     }
     c
+}
+
+/// The settings of a run that decide its results, flattened to `table.key = value`: the
+/// `[maple]` loop settings, `[dynamics]` and `mopo_kind`, without the seeds and the
+/// checkpoint cadence (which change no number).
+pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
+    fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    flatten(&format!("{prefix}.{k}"), v, out);
+                }
+            }
+            leaf => {
+                out.insert(prefix.to_string(), leaf.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    for table in ["maple", "dynamics"] {
+        if let Some(v) = config.get(table) {
+            flatten(table, v, &mut out);
+        }
+    }
+    if let Some(v) = config.get("mopo_kind") {
+        out.insert("mopo_kind".into(), v.to_string());
+    }
+    out.retain(|k, _| !k.ends_with(".seed") && k != "maple.checkpoint_every");
+    out
 }
 
 /// The mean normalised episode score of the dataset at `path` (`maple inspect`'s).
@@ -755,6 +821,42 @@ mod tests {
             })
             .sum();
         assert_eq!(lines, 1, "one dashed data line: hopper's file exists, walker2d's does not");
+        std::fs::remove_dir_all(&root).ok();
+    }
+
+    /// Runs that differ in a setting are separate groups labelled by it; runs that differ only
+    /// in the seed or the checkpoint cadence are one group (fidelity audit B1).
+    #[test]
+    fn runs_of_different_settings_are_never_averaged() {
+        let root = std::env::temp_dir().join(format!("maple-report-set-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let run = |name: &str, seed: u64, extra: &str, score: &str| {
+            let dir = root.join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            let cfg = format!(
+                "algo = \"maple\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
+                 [maple]\nseed = {seed}\nlambda = 0.25\n{extra}\n[dynamics]\nmembers = 20\nseed = {seed}\n"
+            );
+            std::fs::write(dir.join("config.toml"), cfg).unwrap();
+            let csv = format!("epoch,eval/normalized_score\n0,{score}\n");
+            std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+            dir
+        };
+        let dirs = [
+            run("a", 0, "horizon = 10\ncheckpoint_every = 10", "10"),
+            run("b", 1, "horizon = 10\ncheckpoint_every = 5", "20"),
+            run("c", 0, "horizon = 5\ncheckpoint_every = 10", "70"),
+        ];
+        let c = collect(&dirs);
+        let labels: Vec<&str> = c.groups.keys().map(|k| k.2.as_str()).collect();
+        assert_eq!(labels, ["maple [horizon=10]", "maple [horizon=5]"], "{:?}", c.groups.keys());
+        let ten = &c.groups
+            [&("hopper".into(), "/d/hopper-medium.hdf5".into(), "maple [horizon=10]".into())];
+        assert_eq!(ten.len(), 2, "seeds 0 and 1 of horizon 10 (checkpoint cadence ignored)");
+        assert_eq!(ten.iter().map(RunCurve::last).sum::<f64>(), 30.0);
+        // Without the horizon-5 run, the two seeds form one plain `maple` group.
+        let c = collect(&dirs[..2]);
+        assert_eq!(c.groups.keys().map(|k| k.2.as_str()).collect::<Vec<_>>(), ["maple"]);
         std::fs::remove_dir_all(&root).ok();
     }
 }
