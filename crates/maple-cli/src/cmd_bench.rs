@@ -3,6 +3,7 @@
 //! workload by workload, and prints both times and their ratio.
 
 mod maple_epoch;
+mod roofline;
 
 use crate::bench;
 use anyhow::{Context, Result, bail};
@@ -239,6 +240,7 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
         .filter_map(|p| py(p, "peak_rss_mb"))
         .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
     table.push(("peak RSS (MB)".into(), rust.peak_rss_mb, torch_rss));
+    let roof = full.then(|| roofline_rows(&rust, &sizes, threads));
     if args.json {
         println!(
             "{}",
@@ -249,6 +251,7 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
                 "rust": rust,
                 "pytorch": torch,
                 "pytorch_epoch_s": torch_epoch,
+                "roofline": roof,
             })
         );
         return Ok(());
@@ -264,6 +267,9 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
             None => println!("{what:<44} {r:>12.3} {:>12} {:>8}", "-", "-"),
         }
     }
+    if let Some(r) = &roof {
+        print_roofline(r);
+    }
     let fl: Vec<String> = torch
         .iter()
         .map(|(k, v)| {
@@ -278,6 +284,116 @@ fn run_maple(args: &BenchArgs, threads: usize, names: &[String]) -> Result<()> {
         if fl.is_empty() { "-".to_string() } else { fl.join(", ") }
     );
     Ok(())
+}
+
+/// The roofline of a full `maple_epoch` run: the FMA ceiling at 1 and `threads` threads, the
+/// engine's product rate at three of the epoch's shapes, and per phase its FLOPs (from the
+/// network sizes, [`roofline::Dims`]), seconds, GFLOP/s and share of the `threads` ceiling.
+fn roofline_rows(
+    rust: &maple_epoch::EpochTimes,
+    sizes: &maple_epoch::EpochSizes,
+    threads: usize,
+) -> serde_json::Value {
+    use maple_nn::Trans;
+    let cfg = maple_train::maple::MapleConfig::paper();
+    let dims = roofline::Dims {
+        obs: 11,
+        act: 3,
+        rnn: cfg.rnn_hidden,
+        embed: maple_agents::context_sac::ContextSacConfig::new(11, 3).embed_dim,
+        mlp: cfg.mlp_hidden[0],
+        ens_hidden: 200,
+        ens_layers: 4,
+        members_predicted: rust.members_predicted,
+        batch: cfg.batch_rows,
+        horizon: cfg.horizon,
+    };
+    let peak1 = roofline::fma_peak_gflops(1, 0.5);
+    let peak = roofline::fma_peak_gflops(threads, 0.5);
+    let gemm: Vec<serde_json::Value> = [
+        ("ensemble layer, 128 rows (NT)", 128, 200, 200, Trans::N, Trans::T),
+        ("MLP layer, 2560 rows (NT)", 2560, 256, 256, Trans::N, Trans::T),
+        ("MLP weight gradient (TN)", 256, 2560, 256, Trans::T, Trans::N),
+        ("GRU input gates, 2560 rows (NT)", 2560, 142, 384, Trans::N, Trans::T),
+    ]
+    .into_iter()
+    .map(|(what, m, k, n, ta, tb)| {
+        serde_json::json!({ "shape": what, "m": m, "k": k, "n": n,
+            "gflops": roofline::gemm_gflops(m, k, n, ta, tb, 0.3) })
+    })
+    .collect();
+    let row_steps = sizes.rollout_rows as f64 * cfg.horizon as f64 * rust.rollout_valid_frac;
+    let phases = [
+        ("rollout", row_steps * dims.rollout_step_flops(), rust.rollout_s),
+        (
+            "updates",
+            sizes.updates_per_epoch as f64 * dims.update_flops(rust.update_valid_mean),
+            rust.updates_s,
+        ),
+        ("refresh / 4", dims.refresh_flops(sizes.transitions as f64) / 4.0, rust.refresh_s / 4.0),
+    ];
+    let total_flop: f64 = phases.iter().map(|p| p.1).sum();
+    let total_s = rust.rollout_s + rust.updates_s + rust.refresh_s / 4.0;
+    let share = |g: f64| peak.map(|p| 100.0 * g / p);
+    let mut rows: Vec<serde_json::Value> = phases
+        .iter()
+        .map(|&(what, flop, s)| {
+            let g = flop / s / 1e9;
+            serde_json::json!({ "phase": what, "gflop": flop / 1e9, "secs": s, "gflops": g,
+                "peak_share_pct": share(g) })
+        })
+        .collect();
+    let g = total_flop / total_s / 1e9;
+    rows.push(serde_json::json!({ "phase": "epoch (products only)", "gflop": total_flop / 1e9,
+        "secs": total_s, "gflops": g, "peak_share_pct": share(g) }));
+    serde_json::json!({
+        "threads": threads,
+        "fma_peak_gflops_1_thread": peak1,
+        "fma_peak_gflops": peak,
+        "gemm": gemm,
+        "phases": rows,
+        "update_valid_mean": rust.update_valid_mean,
+        "update_entries": dims.batch * dims.horizon,
+        "members_predicted": rust.members_predicted,
+    })
+}
+
+fn print_roofline(r: &serde_json::Value) {
+    let f = |v: &serde_json::Value, k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+    println!(
+        "roofline: FMA peak {:.1} GFLOP/s at 1 thread, {:.1} at {} threads (register-only loop)",
+        f(r, "fma_peak_gflops_1_thread"),
+        f(r, "fma_peak_gflops"),
+        r["threads"]
+    );
+    for g in r["gemm"].as_array().into_iter().flatten() {
+        println!(
+            "  gemm {:<36} {:>4}x{:>4}x{:>4} {:>7.1} GFLOP/s",
+            g["shape"].as_str().unwrap_or(""),
+            g["m"],
+            g["k"],
+            g["n"],
+            f(g, "gflops")
+        );
+    }
+    println!("{:<24} {:>10} {:>10} {:>10} {:>8}", "phase", "GFLOP", "s", "GFLOP/s", "% peak");
+    for p in r["phases"].as_array().into_iter().flatten() {
+        println!(
+            "{:<24} {:>10.1} {:>10.2} {:>10.1} {:>7.1}%",
+            p["phase"].as_str().unwrap_or(""),
+            f(p, "gflop"),
+            f(p, "secs"),
+            f(p, "gflops"),
+            f(p, "peak_share_pct")
+        );
+    }
+    println!(
+        "  (products only, 2 FLOP per multiply-add; rollout over live row-steps with {} members \
+         predicted, updates at {:.0} valid of {} entries)",
+        r["members_predicted"],
+        f(r, "update_valid_mean"),
+        r["update_entries"]
+    );
 }
 
 /// Runs the benchmark.

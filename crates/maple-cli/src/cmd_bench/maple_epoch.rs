@@ -103,6 +103,10 @@ pub struct EpochTimes {
     pub rollout_valid_frac: f64,
     /// Mean critic loss of the timed updates (sanity: finite).
     pub qf1_loss_mean: f64,
+    /// Mean valid window entries per timed update (of `batch_rows × horizon`).
+    pub update_valid_mean: f64,
+    /// Ensemble members the rollout predicts per step (the elites under the `paper` preset).
+    pub members_predicted: usize,
 }
 
 fn vm_hwm_mb() -> f64 {
@@ -307,12 +311,12 @@ impl Bench {
     }
 
     /// `warmup` then `timed` updates; returns (median ms, mean ms, mean sampling ms, mean
-    /// qf1 loss).
-    fn updates(&mut self, warmup: usize, timed: usize) -> Result<(f64, f64, f64, f64)> {
+    /// qf1 loss, mean valid entries).
+    fn updates(&mut self, warmup: usize, timed: usize) -> Result<(f64, f64, f64, f64, f64)> {
         let mut rng_batch = self.root.fork(4);
         let mut rng_update = self.root.fork(5);
         let mut times = Vec::with_capacity(timed);
-        let (mut sample_s, mut qf1) = (0.0f64, 0.0f64);
+        let (mut sample_s, mut qf1, mut valid) = (0.0f64, 0.0f64, 0.0f64);
         for k in 0..warmup + timed {
             let t0 = Instant::now();
             sample_mixed(
@@ -329,13 +333,14 @@ impl Bench {
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
                 sample_s += (t1 - t0).as_secs_f64();
                 qf1 += m.qf1_loss as f64;
+                valid += m.valid as f64;
             }
         }
         let n = times.len().max(1) as f64;
         let mean = times.iter().sum::<f64>() / n;
         times.sort_by(f64::total_cmp);
         let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-        Ok((median, mean, sample_s * 1e3 / n, qf1 / n))
+        Ok((median, mean, sample_s * 1e3 / n, qf1 / n, valid / n))
     }
 }
 
@@ -385,6 +390,10 @@ pub fn run(
                 let (st, ro, pu, frac) = b.rollout(false, b.cfg.penalty)?;
                 (out.starts_s, out.rollout_s, out.push_s, out.rollout_valid_frac) =
                     (st, ro, pu, frac);
+                let elites_only =
+                    b.cfg.penalty == Penalty::MaxStdNorm { members: MemberSet::Elites };
+                out.members_predicted =
+                    if elites_only { b.ensemble.elites().len() } else { b.ensemble.members() };
                 let all = Penalty::MaxStdNorm { members: MemberSet::All };
                 out.rollout_all_members_s = b.rollout(false, all)?.1;
                 (out.policy_step_s, out.ensemble_step_s, out.ensemble_elites_step_s) =
@@ -400,9 +409,11 @@ pub fn run(
                     // Updates alone: fill the model pool from a small rollout (not timed).
                     b.rollout(true, b.cfg.penalty)?;
                 }
-                let (med, mean, samp, q) = b.updates(sizes.warmup_updates, sizes.timed_updates)?;
+                let (med, mean, samp, q, valid) =
+                    b.updates(sizes.warmup_updates, sizes.timed_updates)?;
                 (out.update_median_ms, out.update_mean_ms, out.sample_mean_ms, out.qf1_loss_mean) =
                     (med, mean, samp, q);
+                out.update_valid_mean = valid;
                 out.timed_updates = sizes.timed_updates;
                 out.updates_s = mean * sizes.updates_per_epoch as f64 / 1e3;
             }
