@@ -513,36 +513,15 @@ mod tests {
         let raw: Vec<f32> = w.head.chunks_exact(6).flat_map(|r| r[3..].to_vec()).collect();
         assert!(raw.iter().step_by(3).any(|&r| r > max[0]), "{raw:?}");
         assert!(raw.iter().skip(1).step_by(3).any(|&r| r < min[1]), "{raw:?}");
-        let mut x = p.clone();
-        let r = check_gradient(
-            &mut x,
-            &grad,
-            |x| objective(&lay, &mut w, x, (&max, &min), &decay, b),
-            1e-2,
-            None,
-            1e-3,
-        );
-        assert!(r.passes(2e-4, 2e-3), "parameters: {r:?}");
-        let mut m = max.clone();
-        let r = check_gradient(
-            &mut m,
-            &dmax,
-            |m| objective(&lay, &mut w, &p, (m, &min), &decay, b),
-            1e-2,
-            None,
-            1e-3,
-        );
-        assert!(r.passes(2e-4, 2e-3), "max bound: {r:?}");
-        let mut m = min.clone();
-        let r = check_gradient(
-            &mut m,
-            &dmin,
-            |m| objective(&lay, &mut w, &p, (&max, m), &decay, b),
-            1e-2,
-            None,
-            1e-3,
-        );
-        assert!(r.passes(2e-4, 2e-3), "min bound: {r:?}");
+        let check = |what: &str, x0: &[f32], analytic: &[f32], f: &mut dyn FnMut(&[f32]) -> f64| {
+            let r = check_gradient(&mut x0.to_vec(), analytic, f, 1e-2, None, 1e-3);
+            assert!(r.passes(2e-4, 2e-3), "{what}: {r:?}");
+        };
+        check("parameters", &p, &grad, &mut |x| {
+            objective(&lay, &mut w, x, (&max, &min), &decay, b)
+        });
+        check("max bound", &max, &dmax, &mut |m| objective(&lay, &mut w, &p, (m, &min), &decay, b));
+        check("min bound", &min, &dmin, &mut |m| objective(&lay, &mut w, &p, (&max, m), &decay, b));
         assert!(dmax.iter().chain(&dmin).all(|g| g.abs() > 1e-6), "{dmax:?} {dmin:?}");
     }
 }
