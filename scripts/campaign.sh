@@ -99,6 +99,13 @@ cell() {
 }
 
 for ds in "$@"; do
+  # A medium-replay file is final the moment SAC reaches the medium level (collect_d4rl.sh
+  # writes it beside the policies then, and copies it here only after the whole SAC run).
+  task=${ds%%-*}
+  early="$root/data/$task-expert.policies/medium-replay.hdf5"
+  if [[ ! -f "$root/data/$ds.hdf5" && $ds == *-medium-replay && -f $early ]]; then
+    cp "$early" "$root/data/.$ds.tmp" && mv "$root/data/.$ds.tmp" "$root/data/$ds.hdf5"
+  fi
   [[ -f "$root/data/$ds.hdf5" ]] || { echo "campaign: $root/data/$ds.hdf5 missing (scripts/collect_d4rl.sh)"; continue; }
   for algo in maple mopo; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
   if [[ $all == 1 ]]; then

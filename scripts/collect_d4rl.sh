@@ -26,7 +26,13 @@ steps=${STEPS:-1000000}
 train_steps=${TRAIN_STEPS:-1000000}
 threads=${THREADS:-1}
 data="$root/data"
-mkdir -p "$data" "$root/logs" docs/datasets
+mkdir -p "$data" "$root/logs" "$root/locks" docs/datasets
+# One collection per task at a time: a second copy would write the same checkpoint folder.
+exec 8>"$root/locks/collect-$task.lock"
+if ! flock -n 8; then
+  echo "collect_d4rl: $task is being collected by another process; nothing to do"
+  exit 0
+fi
 # The binary finds libmujoco through its rpath ($ORIGIN/../../third_party/mujoco/lib), so it
 # sits two folders below a copy of third_party/mujoco.
 bin="$root/bin/collect-$task/maple"

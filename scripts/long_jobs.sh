@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Every long job of the results campaign (docs/DATASETS.md, docs/RESULTS.md) in two slots, one
+# per core, each a fixed queue of resumable steps: run it at the start of a session and it
+# continues where the last session stopped (finished steps are skipped in seconds, killed ones
+# resume from their checkpoints).
+#
+#   scripts/long_jobs.sh            # starts both slots in the background, niced, logs in
+#                                   # $MAPLE_CAMPAIGN/logs/slot-{a,b}.log
+#   scripts/long_jobs.sh status     # what each slot is doing
+#   scripts/long_jobs.sh stop       # pauses nothing: kills both slots (checkpoints stay)
+#
+# Slot a: walker2d data, then the walker2d-medium-replay campaign stage 100, walker2d-medium,
+# halfcheetah-medium-replay, hopper-medium-replay. Slot b: halfcheetah data, hopper data, then the
+# same campaign stages (the two copies share the cells through campaign.sh's locks). Pause both
+# for benchmarks with `kill -STOP` / `kill -CONT` on their processes.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=${MAPLE_CAMPAIGN:-$HOME/maple-campaign}
+mkdir -p "$root/logs"
+stage=${STAGE:-100}
+datasets="walker2d-medium-replay walker2d-medium halfcheetah-medium-replay hopper-medium-replay"
+case "${1:-start}" in
+  status)
+    for s in a b; do
+      echo "slot $s: $(tail -n 1 "$root/logs/slot-$s.log" 2>/dev/null | tr '\r' '\n' | tail -n 1)"
+    done
+    pgrep -af "maple-campaign/bin" || echo "no maple process running"
+    exit 0 ;;
+  stop)
+    pkill -f "scripts/long_jobs.sh slot" || true
+    pkill -f "maple-campaign/bin" || true
+    exit 0 ;;
+  slot)
+    case $2 in
+      a) scripts/collect_d4rl.sh walker2d ;;
+      b) scripts/collect_d4rl.sh halfcheetah; scripts/collect_d4rl.sh hopper ;;
+    esac
+    # shellcheck disable=SC2086 # the dataset list is meant to split
+    scripts/campaign.sh "$stage" $datasets
+    exit 0 ;;
+  start)
+    for s in a b; do
+      if pgrep -f "scripts/long_jobs.sh slot $s" > /dev/null; then
+        echo "slot $s is already running"
+        continue
+      fi
+      nohup nice -n 19 "$0" slot "$s" >> "$root/logs/slot-$s.log" 2>&1 &
+      echo "slot $s started (log $root/logs/slot-$s.log)"
+    done ;;
+  *) echo "usage: long_jobs.sh [start|status|stop]" >&2; exit 2 ;;
+esac
