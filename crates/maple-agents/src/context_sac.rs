@@ -68,6 +68,7 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
+use maple_nn::rows::{gather_rows, scatter_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Gru, GruCache,
     Init, Mlp, MlpCache, ParamArena, TanhGaussian, polyak,
@@ -583,14 +584,6 @@ fn concat(parts: &[(&[f32], usize)], n: usize, out: &mut [f32]) {
     }
 }
 
-/// Splits the actor output `[n, 2A]` into mean and raw log-std `[n, A]` each.
-fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [f32]) {
-    for r in 0..n {
-        mean[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a..r * 2 * a + a]);
-        log_std[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a + a..(r + 1) * 2 * a]);
-    }
-}
-
 /// `m` with every slot shifted down by `start` (its parameters seen as a slice from `start`).
 fn localise(m: &Mlp, start: usize) -> Mlp {
     let mut m = m.clone();
@@ -670,14 +663,6 @@ fn run_side(io: Side<'_>, sh: &Shared<'_>) {
     io.zn[..nv * e].copy_from_slice(io.emb.forward(io.p, &io.hnc[..nv * hd], nv, io.enc));
 }
 
-/// `out` = zero rows except `out[idx[i]] = src[i]`, rows of width `w`.
-fn scatter_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
-    out.fill(0.0);
-    for (i, &o) in idx.iter().enumerate() {
-        out[o * w..(o + 1) * w].copy_from_slice(&src[i * w..(i + 1) * w]);
-    }
-}
-
 /// Rows per block below which [`encode_rows`] stops splitting.
 const ENCODE_MIN_ROWS: usize = 64;
 
@@ -716,13 +701,6 @@ fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: u
 /// Whether two slices hold the same bits.
 fn bits_eq(x: &[f32], y: &[f32]) -> bool {
     x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits())
-}
-
-/// `out[i] = src[idx[i]]` for rows of width `w`.
-fn gather(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
-    for (i, &o) in idx.iter().enumerate() {
-        out[i * w..(i + 1) * w].copy_from_slice(&src[o * w..(o + 1) * w]);
-    }
 }
 
 impl ContextSac {
@@ -951,7 +929,7 @@ impl ContextSac {
         let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
         concat(&[(z, e), (r.obs, s)], n, &mut blk.actor_in);
         let out = self.nets.actor.forward(p, &blk.actor_in[..n * (e + s)], n, &mut blk.actor);
-        split_head(out, a, n, &mut blk.mean, &mut blk.log_std);
+        split_halves(out, a, n, &mut blk.mean, &mut blk.log_std);
         let (mean, log_std) = (&blk.mean[..n * a], &blk.log_std[..n * a]);
         match r.eps {
             None => {
@@ -1080,13 +1058,13 @@ impl ContextSac {
             *m = if v > 0.0 { 1.0 } else { 0.0 };
         }
         let vidx = &sc.vidx;
-        gather(&batch.observations, vidx, s, &mut sc.obs_c);
-        gather(&batch.actions, vidx, a, &mut sc.act_c);
-        gather(&batch.next_observations, vidx, s, &mut sc.next_c);
-        gather(&batch.rewards, vidx, 1, &mut sc.rew_c);
-        gather(&batch.terminals, vidx, 1, &mut sc.term_c);
-        gather(&sc.eps_next, vidx, a, &mut sc.eps_next_c);
-        gather(&sc.eps_pi, vidx, a, &mut sc.eps_pi_c);
+        gather_rows(&batch.observations, vidx, s, &mut sc.obs_c);
+        gather_rows(&batch.actions, vidx, a, &mut sc.act_c);
+        gather_rows(&batch.next_observations, vidx, s, &mut sc.next_c);
+        gather_rows(&batch.rewards, vidx, 1, &mut sc.rew_c);
+        gather_rows(&batch.terminals, vidx, 1, &mut sc.term_c);
+        gather_rows(&sc.eps_next, vidx, a, &mut sc.eps_next_c);
+        gather_rows(&sc.eps_pi, vidx, a, &mut sc.eps_pi_c);
         let shared = Shared {
             x: &sc.x[..n * inw],
             x_extra: &sc.x_extra,
@@ -1150,7 +1128,7 @@ impl ContextSac {
             n,
             &mut self.caches.actor,
         );
-        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
+        split_halves(out, a, n, &mut sc.mean, &mut sc.log_std);
     }
 
     /// The actor's `(μ, log σ)` at `[z^π_{t+1}, s′_t]` of every valid entry into `mean_n` /

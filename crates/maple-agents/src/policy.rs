@@ -9,6 +9,7 @@
 
 use crate::AgentError;
 use maple_core::Rng;
+use maple_nn::rows::concat_rows;
 use maple_nn::{Activation, Categorical, Gru, GruCache, Init, Mlp, MlpCache, ParamArena};
 
 /// Network family.
@@ -169,15 +170,6 @@ pub struct ActorCritic {
     critic_gru: Option<Gru>,
     actor: Mlp,
     critic: Mlp,
-}
-
-/// Row-wise `[a | b]` into `out`.
-fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, rows: usize, out: &mut [f32]) {
-    let d = da + db;
-    for i in 0..rows {
-        out[i * d..i * d + da].copy_from_slice(&a[i * da..(i + 1) * da]);
-        out[i * d + da..(i + 1) * d].copy_from_slice(&b[i * db..(i + 1) * db]);
-    }
 }
 
 impl ActorCritic {

@@ -39,6 +39,7 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_data::PoolError;
+use maple_nn::rows::{concat_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
     MlpCache, ParamArena, TanhGaussian, loss, parallel, polyak,
@@ -420,22 +421,6 @@ impl Scratch {
     }
 }
 
-/// `out[B, da + db] = [a[B, da], b[B, db]]` row-wise.
-fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, n: usize, out: &mut [f32]) {
-    for (r, o) in out.chunks_exact_mut(da + db).take(n).enumerate() {
-        o[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
-        o[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
-    }
-}
-
-/// Splits the actor output `[B, 2A]` into mean and raw log-std `[B, A]` each.
-fn split_head(out: &[f32], a: usize, n: usize, mean: &mut [f32], log_std: &mut [f32]) {
-    for r in 0..n {
-        mean[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a..r * 2 * a + a]);
-        log_std[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a + a..(r + 1) * 2 * a]);
-    }
-}
-
 impl std::fmt::Debug for Sac {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Sac")
@@ -530,7 +515,7 @@ impl Sac {
         let mut cache = self.actor_net.cache(n);
         let out = self.actor_net.forward(&self.actor.data, obs, n, &mut cache);
         let (mut mean, mut log_std) = (vec![0.0; n * a], vec![0.0; n * a]);
-        split_head(out, a, n, &mut mean, &mut log_std);
+        split_halves(out, a, n, &mut mean, &mut log_std);
         let mut action = vec![0.0; n * a];
         let mut logp = vec![0.0; n];
         if deterministic {
@@ -561,7 +546,7 @@ impl Sac {
         let a = self.cfg.act_dim;
         let sc = &mut self.scratch;
         let out = self.actor_net.forward(&self.actor.data, obs, n, &mut self.actor_cache);
-        split_head(out, a, n, &mut sc.mean, &mut sc.log_std);
+        split_halves(out, a, n, &mut sc.mean, &mut sc.log_std);
         rng.fill_normal(&mut sc.eps[..n * a]);
         self.head.sample(
             &sc.mean[..n * a],

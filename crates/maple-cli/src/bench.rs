@@ -3,6 +3,7 @@
 //! four steps in PyTorch; `maple bench --pytorch PYTHON` runs both side by side.
 
 use maple_core::Rng;
+use maple_nn::rows::concat_rows;
 use maple_nn::{
     Activation, Adam, AdamConfig, EnsembleLinear, GaussianCache, GaussianHeadConfig, Gru, GruCache,
     Init, Linear, Mlp, MlpCache, ParamArena, TanhGaussian, loss, polyak,
@@ -21,14 +22,6 @@ pub trait Workload {
 
 fn randn(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
     (0..n).map(|_| rng.normal() * scale).collect()
-}
-
-/// Concatenates `[a[B, da], b[B, db]]` row-wise into `out[B, da + db]`.
-fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, out: &mut [f32]) {
-    for (r, o) in out.chunks_exact_mut(da + db).enumerate() {
-        o[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
-        o[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
-    }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -199,7 +192,7 @@ impl Workload for SacUpdate {
         let alpha = self.log_alpha.exp();
         // (a) Bellman target y = r + γ(1 − d)(min_j Q̄_j(s', a') − α log π(a'|s')).
         self.policy_sample(true);
-        concat_rows(&self.next_obs, s, &self.a_pi, a, &mut self.sa);
+        concat_rows(&self.next_obs, s, &self.a_pi, a, b, &mut self.sa);
         let sa = &self.sa;
         let [c1, c2] = &mut self.critics;
         let [q1, q2] = &mut self.q;
@@ -212,7 +205,7 @@ impl Workload for SacUpdate {
             self.y[i] = self.rew[i] + self.gamma * (1.0 - self.done[i]) * v;
         }
         // (b) Critic regression on (s, a), both critics in parallel.
-        concat_rows(&self.obs, s, &self.act, a, &mut self.sa);
+        concat_rows(&self.obs, s, &self.act, a, b, &mut self.sa);
         let (sa, y) = (&self.sa, &self.y);
         let [d1, d2] = &mut self.dq;
         let critic_step = |c: &mut Critic, dq: &mut Vec<f32>| {
@@ -228,7 +221,7 @@ impl Workload for SacUpdate {
         let (l1, l2) = rayon::join(|| critic_step(c1, d1), || critic_step(c2, d2));
         // (c) Actor: minimise E[α log π(ã|s) − min_j Q_j(s, ã)].
         self.policy_sample(false);
-        concat_rows(&self.obs, s, &self.a_pi, a, &mut self.sa);
+        concat_rows(&self.obs, s, &self.a_pi, a, b, &mut self.sa);
         let sa = &self.sa;
         let [c1, c2] = &mut self.critics;
         let [q1, q2] = &mut self.q;

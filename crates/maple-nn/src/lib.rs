@@ -67,6 +67,7 @@ mod matmul;
 mod mlp;
 mod optim;
 pub mod parallel;
+pub mod rows;
 
 pub use activation::{Activation, sigmoid, softplus};
 pub use arena::{Entry, ParamArena, Slot, two_mut};

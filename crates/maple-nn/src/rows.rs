@@ -1,0 +1,59 @@
+//! Row-major buffer helpers the agents share: concatenating, splitting, gathering and
+//! scattering rows of `f32` matrices (`[n, w]` stored as `n·w` consecutive values).
+
+/// `out[n, da + db]` = `[a[n, da] | b[n, db]]`, row by row.
+pub fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, n: usize, out: &mut [f32]) {
+    for (r, o) in out.chunks_exact_mut(da + db).take(n).enumerate() {
+        o[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
+        o[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
+    }
+}
+
+/// Splits `src[n, 2w]` into its left halves `left[n, w]` and right halves `right[n, w]` (e.g. a
+/// Gaussian head's output into mean and raw log-std).
+pub fn split_halves(src: &[f32], w: usize, n: usize, left: &mut [f32], right: &mut [f32]) {
+    for r in 0..n {
+        left[r * w..(r + 1) * w].copy_from_slice(&src[r * 2 * w..r * 2 * w + w]);
+        right[r * w..(r + 1) * w].copy_from_slice(&src[r * 2 * w + w..(r + 1) * 2 * w]);
+    }
+}
+
+/// `out[i] = src[idx[i]]` for rows of width `w`.
+pub fn gather_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
+    for (i, &o) in idx.iter().enumerate() {
+        out[i * w..(i + 1) * w].copy_from_slice(&src[o * w..(o + 1) * w]);
+    }
+}
+
+/// `out` all zeros except `out[idx[i]] = src[i]`, rows of width `w` (the inverse of
+/// [`gather_rows`] on the gathered rows).
+pub fn scatter_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
+    out.fill(0.0);
+    for (i, &o) in idx.iter().enumerate() {
+        out[o * w..(o + 1) * w].copy_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_round_trip() {
+        let a = [1.0, 2.0, 3.0, 4.0]; // [2, 2]
+        let b = [9.0, 8.0]; // [2, 1]
+        let mut ab = [0.0; 6];
+        concat_rows(&a, 2, &b, 1, 2, &mut ab);
+        assert_eq!(ab, [1.0, 2.0, 9.0, 3.0, 4.0, 8.0]);
+        let (mut l, mut r) = ([0.0; 2], [0.0; 2]);
+        split_halves(&a, 1, 2, &mut l, &mut r);
+        assert_eq!((l, r), ([1.0, 3.0], [2.0, 4.0]));
+        let src = [1.0, 1.0, 2.0, 2.0, 3.0, 3.0]; // [3, 2]
+        let mut g = [0.0; 4];
+        gather_rows(&src, &[2, 0], 2, &mut g);
+        assert_eq!(g, [3.0, 3.0, 1.0, 1.0]);
+        let mut s = [7.0; 6];
+        scatter_rows(&g, &[2, 0], 2, &mut s);
+        assert_eq!(s, [1.0, 1.0, 0.0, 0.0, 3.0, 3.0]);
+    }
+}
