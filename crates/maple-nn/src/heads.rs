@@ -106,17 +106,7 @@ impl DiagGaussian {
         dmean: &mut [f32],
         dlog_std: &mut [f32],
     ) {
-        let (b, d) = (c.batch, c.dim);
-        for i in 0..b {
-            let gl = dlogp.map_or(0.0, |g| g[i]);
-            for j in 0..d {
-                let k = i * d + j;
-                let gu = du.map_or(0.0, |g| g[k]);
-                // logp = Σ −½ε² − log σ − ½ln2π with ε fixed: ∂logp/∂μ = 0, ∂logp/∂logσ = −1.
-                dmean[k] = gu * c.mean_pass[k];
-                dlog_std[k] = (gu * c.std_eps[k] - gl) * c.ls_pass[k];
-            }
-        }
+        gaussian_core_backward(c, dlogp, |k, _| du.map_or(0.0, |g| g[k]), dmean, dlog_std);
     }
 
     /// Entropy of the Gaussian per row: `Σ_j (log σ_j + ½ + ½ ln 2π)`.
@@ -128,6 +118,28 @@ impl DiagGaussian {
                     clip_with_mask(l, self.0.log_std_min, self.0.log_std_max).0 + 0.5 + HALF_LN_2PI
                 })
                 .sum();
+        }
+    }
+}
+
+/// The backward of [`gaussian_core`] shared by both heads: `gu(k, gl)` is `∂L/∂u` of entry `k`
+/// given its row's `gl = ∂L/∂logp`; the Gaussian part `logp = Σ −½ε² − log σ − ½ln2π` with ε
+/// fixed adds `∂logp/∂μ = 0`, `∂logp/∂logσ = −1`. Clipped inputs pass no gradient.
+fn gaussian_core_backward(
+    c: &GaussianCache,
+    dlogp: Option<&[f32]>,
+    gu: impl Fn(usize, f32) -> f32,
+    dmean: &mut [f32],
+    dlog_std: &mut [f32],
+) {
+    let (b, d) = (c.batch, c.dim);
+    for i in 0..b {
+        let gl = dlogp.map_or(0.0, |g| g[i]);
+        for j in 0..d {
+            let k = i * d + j;
+            let g = gu(k, gl);
+            dmean[k] = g * c.mean_pass[k];
+            dlog_std[k] = (g * c.std_eps[k] - gl) * c.ls_pass[k];
         }
     }
 }
@@ -210,19 +222,13 @@ impl TanhGaussian {
         dmean: &mut [f32],
         dlog_std: &mut [f32],
     ) {
-        let (b, d) = (c.batch, c.dim);
-        for i in 0..b {
-            let gl = dlogp.map_or(0.0, |g| g[i]);
-            for j in 0..d {
-                let k = i * d + j;
-                let a = c.a[k];
-                let ga = daction.map_or(0.0, |g| g[k]);
-                // ∂a/∂u = 1 − a²; −∂log(1 − tanh²u)/∂u = 2 tanh(u) = 2a.
-                let gu = ga * (1.0 - a * a) + gl * 2.0 * a;
-                dmean[k] = gu * c.mean_pass[k];
-                dlog_std[k] = (gu * c.std_eps[k] - gl) * c.ls_pass[k];
-            }
-        }
+        let gu = |k: usize, gl: f32| {
+            let a = c.a[k];
+            let ga = daction.map_or(0.0, |g| g[k]);
+            // ∂a/∂u = 1 − a²; −∂log(1 − tanh²u)/∂u = 2 tanh(u) = 2a.
+            ga * (1.0 - a * a) + gl * 2.0 * a
+        };
+        gaussian_core_backward(c, dlogp, gu, dmean, dlog_std);
     }
 
     /// The deterministic action `tanh(clip(μ))` used for evaluation.
