@@ -203,7 +203,8 @@ pub(crate) mod tests {
         let e = run(&EvalArgs { perturb: Some("wind=2".into()), ..args(&m1) }).unwrap_err();
         assert!(e.to_string().contains("gravity, friction and mass"), "{e}");
 
-        // report: two MAPLE seeds of different lengths, one MOPO run, one run without scores.
+        // report: two MAPLE runs of different planned lengths (so different settings: two
+        // groups, labelled by the setting that differs), one MOPO run, one run without scores.
         let out = dir.join("report");
         cmd_report::run(&cmd_report::ReportArgs { runs: vec![runs.clone()], out: out.clone() })
             .unwrap();
@@ -212,15 +213,23 @@ pub(crate) mod tests {
         let row = |algo: &str| {
             md.lines().find(|l| l.contains(&format!("| {algo} |"))).unwrap_or_default().to_string()
         };
-        let maple_row = row("maple");
-        assert!(maple_row.starts_with("| hopper | hopper-random-v2 | maple | 2 | 2–3 |"), "{md}");
+        let (two, three) = (row("maple [epochs=2]"), row("maple [epochs=3]"));
+        assert!(
+            two.starts_with("| hopper | hopper-random-v2 | maple [epochs=2] | 1 | 2 |"),
+            "{md}"
+        );
+        assert!(
+            three.starts_with("| hopper | hopper-random-v2 | maple [epochs=3] | 1 | 3 |"),
+            "{md}"
+        );
         assert!(row("mopo").starts_with("| hopper | hopper-random-v2 | mopo | 1 | 2 |"), "{md}");
-        // m1 has eval.json, m2 does not.
-        assert!(maple_row.contains("(1 of 2)"), "{maple_row}");
+        // m1 (2 epochs) has eval.json, m2 does not.
+        let eval_cell = |r: &str| r.split('|').nth(8).unwrap_or_default().trim().to_string();
+        assert!(eval_cell(&two) != "–" && eval_cell(&three) == "–", "{two}\n{three}");
         assert!(md.contains("## Left out") && md.contains("noeval"), "{md}");
         assert!(md.contains("--eval-episodes 0"), "{md}");
         let svg = std::fs::read_to_string(out.join("curves.svg")).unwrap();
-        assert!(svg.contains("maple (2 seeds)") && svg.contains("mopo (1 seed)"), "svg");
+        assert!(svg.contains("maple [epochs=2] (1 seed)") && svg.contains("mopo (1 seed)"), "svg");
         assert_eq!(&std::fs::read(out.join("curves.png")).unwrap()[1..4], b"PNG");
         // Only runs without scores: a clear error.
         let e = cmd_report::run(&cmd_report::ReportArgs { runs: vec![quiet], out }).unwrap_err();
