@@ -7,7 +7,8 @@
 #   scripts/long_jobs.sh            # starts both slots in the background, niced, logs in
 #                                   # $MAPLE_CAMPAIGN/logs/slot-{a,b}.log
 #   scripts/long_jobs.sh status     # what each slot is doing
-#   scripts/long_jobs.sh stop       # pauses nothing: kills both slots (checkpoints stay)
+#   scripts/long_jobs.sh stop       # kills both slots and their maple processes (the
+#                                   # checkpoints stay; start continues from them)
 #
 # Slot a: walker2d data, then the walker2d-medium-replay campaign stage 100, walker2d-medium,
 # halfcheetah-medium-replay, hopper-medium-replay. Slot b: halfcheetah data, hopper data, then the
@@ -24,11 +25,17 @@ case "${1:-start}" in
     for s in a b; do
       echo "slot $s: $(tail -n 1 "$root/logs/slot-$s.log" 2>/dev/null | tr '\r' '\n' | tail -n 1)"
     done
-    pgrep -af "maple-campaign/bin" || echo "no maple process running"
+    pgrep -af "$root/bin/" || echo "no maple process of $root running"
     exit 0 ;;
   stop)
-    pkill -f "scripts/long_jobs.sh slot" || true
-    pkill -f "maple-campaign/bin" || true
+    # Each slot runs in its own session (setsid), so its whole tree — the step scripts, a
+    # build, the maple process — is one process group.
+    for s in a b; do
+      if [[ -f "$root/logs/slot-$s.pid" ]]; then
+        kill -TERM -- "-$(cat "$root/logs/slot-$s.pid")" 2>/dev/null || true
+        rm -f "$root/logs/slot-$s.pid"
+      fi
+    done
     exit 0 ;;
   slot)
     case $2 in
@@ -44,7 +51,8 @@ case "${1:-start}" in
         echo "slot $s is already running"
         continue
       fi
-      nohup nice -n 19 "$0" slot "$s" >> "$root/logs/slot-$s.log" 2>&1 &
+      setsid nohup nice -n 19 "$0" slot "$s" >> "$root/logs/slot-$s.log" 2>&1 < /dev/null &
+      echo $! > "$root/logs/slot-$s.pid"
       echo "slot $s started (log $root/logs/slot-$s.log)"
     done ;;
   *) echo "usage: long_jobs.sh [start|status|stop]" >&2; exit 2 ;;
