@@ -457,6 +457,8 @@ pub struct ContextActScratch {
     capacity: usize,
     eps: Vec<f32>,
     logp: Vec<f32>,
+    /// `[capacity, embed_dim]`: the context `z = φ^π(h_t)` each row acted on.
+    z: Vec<f32>,
     blocks: Vec<ActBlock>,
 }
 
@@ -470,11 +472,14 @@ struct ActRows<'a> {
     action: &'a mut [f32],
     new_hidden: &'a mut [f32],
     logp: &'a mut [f32],
+    /// `[rows, embed_dim]` contexts out.
+    z: &'a mut [f32],
 }
 
 impl<'a> ActRows<'a> {
     /// The first `k` rows and the rest.
     fn split_at(self, k: usize, s: usize, a: usize, hd: usize) -> (ActRows<'a>, ActRows<'a>) {
+        let e = self.z.len() / self.logp.len().max(1);
         let (o0, o1) = self.obs.split_at(k * s);
         let (l0, l1) = self.last_action.split_at(k * a);
         let (h0, h1) = self.hidden.split_at(k * hd);
@@ -488,6 +493,7 @@ impl<'a> ActRows<'a> {
         let (a0, a1) = self.action.split_at_mut(k * a);
         let (n0, n1) = self.new_hidden.split_at_mut(k * hd);
         let (p0, p1) = self.logp.split_at_mut(k);
+        let (z0, z1) = self.z.split_at_mut(k * e);
         (
             ActRows {
                 obs: o0,
@@ -497,6 +503,7 @@ impl<'a> ActRows<'a> {
                 action: a0,
                 new_hidden: n0,
                 logp: p0,
+                z: z0,
             },
             ActRows {
                 obs: o1,
@@ -506,6 +513,7 @@ impl<'a> ActRows<'a> {
                 action: a1,
                 new_hidden: n1,
                 logp: p1,
+                z: z1,
             },
         )
     }
@@ -528,6 +536,13 @@ impl ContextActScratch {
     /// [`ContextSac::act_into`]'s rows.
     pub fn log_probs(&self) -> &[f32] {
         &self.logp
+    }
+
+    /// The contexts `z = φ^π(h_t)` (the policy extractor's embedding of the new hidden state)
+    /// the last [`ContextSac::act_into`]'s rows acted on, `[capacity, embed_dim]`: the first
+    /// `n` rows are that call's (the read-out of Appendix F.5).
+    pub fn contexts(&self) -> &[f32] {
+        &self.z
     }
 }
 
@@ -834,6 +849,7 @@ impl ContextSac {
             capacity,
             eps: vec![0.0; capacity * a],
             logp: vec![0.0; capacity],
+            z: vec![0.0; capacity * self.cfg.embed_dim],
             blocks: (0..tasks).map(|_| self.act_block(rows)).collect(),
         }
     }
@@ -850,6 +866,19 @@ impl ContextSac {
             actor: self.nets.actor.cache(rows),
             head: GaussianCache::new(rows, a),
         }
+    }
+
+    /// The policy extractor's context `z = φ^π(h)` of `n` hidden states `[n, rnn_hidden]`
+    /// (`[n, embed_dim]`): the embedding the actor reads.
+    pub fn policy_context(&self, hidden: &[f32], n: usize) -> Vec<f32> {
+        let mut cache = self.nets.p_emb.cache(n);
+        let z = self.nets.p_emb.forward(
+            &self.policy.data,
+            &hidden[..n * self.cfg.rnn_hidden],
+            n,
+            &mut cache,
+        );
+        z[..n * self.cfg.embed_dim].to_vec()
     }
 
     /// Zero hidden states for `n` rows (an episode or trajectory start), `[n, rnn_hidden]`.
@@ -891,6 +920,7 @@ impl ContextSac {
             action: &mut action[..n * a],
             new_hidden: &mut new_hidden[..n * hd],
             logp: &mut sc.logp[..n],
+            z: &mut sc.z[..n * self.cfg.embed_dim],
         };
         self.act_rows(rows, &mut sc.blocks);
     }
@@ -927,6 +957,7 @@ impl ContextSac {
         concat(&[(r.obs, s), (r.last_action, a)], n, &mut blk.x);
         self.nets.p_gru.step(p, &blk.x[..n * (s + a)], r.hidden, n, r.new_hidden, &mut blk.gru);
         let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
+        r.z.copy_from_slice(&z[..n * e]);
         concat(&[(z, e), (r.obs, s)], n, &mut blk.actor_in);
         let out = self.nets.actor.forward(p, &blk.actor_in[..n * (e + s)], n, &mut blk.actor);
         split_halves(out, a, n, &mut blk.mean, &mut blk.log_std);

@@ -371,6 +371,10 @@ pub struct RolloutStarts {
     pub value_hidden: Vec<f32>,
     /// `[n]`: the transition index each start came from.
     pub steps: Vec<usize>,
+    /// `[n]`, optional: the model member each row is rolled out in for all its steps (the
+    /// context read-out of Appendix F.5 fixes one member per trajectory); `None`: the rollout's
+    /// model choice draws them.
+    pub members: Option<Vec<usize>>,
 }
 
 impl RolloutStarts {
@@ -383,6 +387,7 @@ impl RolloutStarts {
             policy_hidden: vec![0.0; n * dims.hidden],
             value_hidden: vec![0.0; n * dims.hidden],
             steps: vec![0; n],
+            members: None,
         }
     }
 }

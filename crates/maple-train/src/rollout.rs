@@ -341,12 +341,14 @@ pub struct EnsembleModel<'a> {
     ensemble: &'a Ensemble,
     penalty: Penalty,
     pred: Prediction,
+    /// The members one step predicts (reused).
+    needed: Vec<usize>,
 }
 
 impl<'a> EnsembleModel<'a> {
     /// Wraps `ensemble` with penalty `penalty`.
     pub fn new(ensemble: &'a Ensemble, penalty: Penalty) -> Self {
-        EnsembleModel { ensemble, penalty, pred: Prediction::default() }
+        EnsembleModel { ensemble, penalty, pred: Prediction::default(), needed: Vec::new() }
     }
 }
 
@@ -374,8 +376,15 @@ impl RolloutModel for EnsembleModel<'_> {
                 | Penalty::EnsembleStd { members: MemberSet::Elites }
         );
         if elites_only {
-            let elites = self.ensemble.elites();
-            self.ensemble.predict_members_into(obs, act, n, elites, &mut self.pred)?;
+            // The elites, and any other member a row was given (`RolloutStarts::members`).
+            self.needed.clear();
+            self.needed.extend_from_slice(self.ensemble.elites());
+            for &m in members {
+                if !self.needed.contains(&m) {
+                    self.needed.push(m);
+                }
+            }
+            self.ensemble.predict_members_into(obs, act, n, &self.needed, &mut self.pred)?;
         } else {
             self.ensemble.predict_into(obs, act, n, &mut self.pred)?;
         }
@@ -467,6 +476,9 @@ pub fn rollout(
     shape("starts.last_actions", n * a, starts.last_actions.len())?;
     shape("starts.policy_hidden", n * d, starts.policy_hidden.len())?;
     shape("starts.value_hidden", n * d, starts.value_hidden.len())?;
+    if let Some(m) = &starts.members {
+        shape("starts.members", n, m.len())?;
+    }
     shape("bounds.state_min", s, bounds.state_min.len())?;
     shape("bounds.state_max", s, bounds.state_max.len())?;
     if out.capacity() < n {
@@ -517,7 +529,11 @@ pub fn rollout(
         live.extend((0..n).filter(|&r| alive[r]));
         if live.len() == n {
             policy.act_batch(&obs, &last, &hid, n, rng, &mut act, &mut new_hid);
-            if i == 0 || cfg.model_choice == ModelChoice::PerStep {
+            if let (0, Some(given)) = (i, &starts.members) {
+                members.copy_from_slice(given);
+            } else if starts.members.is_none()
+                && (i == 0 || cfg.model_choice == ModelChoice::PerStep)
+            {
                 for m in members.iter_mut() {
                     *m = elites[rng.below(elites.len())];
                 }
@@ -534,7 +550,7 @@ pub fn rollout(
             if k > 0 {
                 policy.act_batch(&c.obs, &c.last, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
                 for (j, &r) in live.iter().enumerate() {
-                    if cfg.model_choice == ModelChoice::PerStep {
+                    if cfg.model_choice == ModelChoice::PerStep && starts.members.is_none() {
                         members[r] = elites[rng.below(elites.len())];
                     }
                     c.members[j] = members[r];
@@ -699,6 +715,30 @@ mod tests {
             st.value_hidden[r] = -1.0 - r as f32;
         }
         st
+    }
+
+    /// `RolloutStarts::members` fixes each row's member for every step, whatever the model
+    /// choice (Appendix F.5's per-member rollouts); a list of the wrong length is an error.
+    #[test]
+    fn given_members_are_used_for_every_step() {
+        let h = 3;
+        for choice in [ModelChoice::PerTrajectory, ModelChoice::PerStep] {
+            let mut model = Exact { elites: vec![0], seen: vec![] };
+            let mut out = SequenceBatch::new(dims(h), 2);
+            let mut st = starts(&[0.0, 1.0]);
+            st.members = Some(vec![2, 5]);
+            let bounds = RolloutBounds::unbounded(2, -1e9, 1e9);
+            let cfg = cfg(h, choice);
+            rollout(&mut Counter, &mut model, &st, &cfg, &bounds, &mut Rng::new(3), &mut out)
+                .unwrap();
+            assert_eq!(model.seen, vec![vec![2, 5]; h], "{choice:?}");
+            // Member k adds k to s′[0] (the Exact model): row 0 on member 2 from 0 with a = 1.
+            assert_eq!(out.next_observations[0], 0.0 + 1.0 + 2.0);
+            st.members = Some(vec![2]);
+            let e =
+                rollout(&mut Counter, &mut model, &st, &cfg, &bounds, &mut Rng::new(3), &mut out);
+            assert!(matches!(e, Err(RolloutError::Shape { what: "starts.members", .. })), "{e:?}");
+        }
     }
 
     #[test]
@@ -981,6 +1021,27 @@ mod tests {
         assert_eq!(again.rewards, out.rewards);
         let (per_step, _) = go(ModelChoice::PerStep);
         assert_ne!(per_step.rewards, out.rewards);
+        // With the penalty over the elites only the elites are predicted, plus any other
+        // member a row is given: every member of the ensemble, one per row, runs through.
+        let outsider = (0..3).find(|k| !ens.elites().contains(k)).unwrap();
+        let mut given = st.clone();
+        given.members =
+            Some((0..rows).map(|r| if r % 2 == 0 { outsider } else { ens.elites()[0] }).collect());
+        let mut model =
+            EnsembleModel::new(&ens, Penalty::MaxStdNorm { members: MemberSet::Elites });
+        let mut o = SequenceBatch::new(dims, rows);
+        let stats = rollout(
+            &mut ContextSacPolicy::new(&agent),
+            &mut model,
+            &given,
+            &cfg,
+            &bounds,
+            &mut Rng::new(9),
+            &mut o,
+        )
+        .unwrap();
+        assert_eq!(stats.valid_steps, rows * h);
+        assert!(o.next_observations.iter().all(|x| x.is_finite()));
     }
 
     /// Timing at the reference sizes (hopper dims, 20 × 4 × 200 members, GRU 128, [256, 256],

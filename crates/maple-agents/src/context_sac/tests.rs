@@ -725,3 +725,36 @@ fn target_clip_shares_count_the_clipped_entries() {
         }
     }
 }
+
+/// The contexts the acting path reads out (Appendix F.5's `z`) are the policy extractor's
+/// embedding of the new hidden states (to rounding: `policy_context` runs all rows in one
+/// product, acting runs blocks), for deterministic and sampled actions, over more rows than one
+/// acting block; the same rows acted on alone read out the same contexts (to rounding: a block
+/// of another size takes other product kernels).
+#[test]
+fn acting_reads_out_the_contexts() {
+    let cfg = tiny();
+    let ag = ContextSac::new(cfg.clone(), &mut Rng::new(9)).unwrap();
+    let n = ACT_BLOCK_ROWS + 44;
+    let (e, hd) = (cfg.embed_dim, cfg.rnn_hidden);
+    let mut rng = Rng::new(10);
+    let mut draw = |k: usize| (0..k).map(|_| rng.normal()).collect::<Vec<f32>>();
+    let (obs, last, hid) = (draw(n * S), draw(n * A), draw(n * hd));
+    for det in [true, false] {
+        let mut sc = ag.act_scratch(n);
+        let (mut act, mut h) = (vec![0.0; n * A], vec![0.0; n * hd]);
+        ag.act_into(&obs, &last, &hid, n, det, &mut Rng::new(1), &mut sc, &mut act, &mut h);
+        let z = ag.policy_context(&h, n);
+        let read = &sc.contexts()[..n * e];
+        for (x, y) in read.iter().zip(&z) {
+            assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "deterministic {det}: {x} vs {y}");
+        }
+        assert!(z.iter().any(|&v| v != 0.0));
+        let mut one = ag.act_scratch(3);
+        let (mut a3, mut h3) = (vec![0.0; 3 * A], vec![0.0; 3 * hd]);
+        ag.act_into(&obs, &last, &hid, 3, det, &mut Rng::new(1), &mut one, &mut a3, &mut h3);
+        for (x, y) in one.contexts()[..3 * e].iter().zip(&read[..3 * e]) {
+            assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "3 rows alone: {x} vs {y}");
+        }
+    }
+}
