@@ -38,12 +38,14 @@ case "${1:-start}" in
     done
     exit 0 ;;
   slot)
+    # A failed step is reported and the queue goes on (the campaign skips missing datasets).
+    step() { "$@" || echo "long_jobs: '$*' failed (exit $?); going on"; }
     case $2 in
-      a) scripts/collect_d4rl.sh walker2d ;;
-      b) scripts/collect_d4rl.sh halfcheetah; scripts/collect_d4rl.sh hopper ;;
+      a) step scripts/collect_d4rl.sh walker2d ;;
+      b) step scripts/collect_d4rl.sh halfcheetah; step scripts/collect_d4rl.sh hopper ;;
     esac
     # shellcheck disable=SC2086 # the dataset list is meant to split
-    scripts/campaign.sh "$stage" $datasets
+    step scripts/campaign.sh "$stage" $datasets
     exit 0 ;;
   start)
     for s in a b; do
