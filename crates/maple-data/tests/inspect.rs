@@ -88,3 +88,22 @@ fn report_serialises_to_json_and_prints() {
         assert!(text.contains(needle), "missing {needle:?} in\n{text}");
     }
 }
+
+/// A file whose name names no task still gets its task (and score) from the `metadata/env`
+/// that `maple collect` writes, e.g. `<stem>.policies/medium-replay.hdf5`.
+#[test]
+fn task_from_the_collectors_env_metadata() {
+    let ds = read_d4rl(fixture("hopper-medium-v2.hdf5"), &ReadOptions::default()).unwrap();
+    let mut cols = ds.into_columns();
+    cols.metadata.retain(|m| m.key != "env" && m.key != "env_name");
+    cols.metadata.push(MetaEntry { key: "env".into(), value: MetaValue::Text("Hopper-v4".into()) });
+    let dir = common::temp_dir("inspect-env-meta");
+    let path = dir.join("medium-replay.hdf5");
+    let ds =
+        Dataset::from_columns(cols, Provenance::in_memory(Some("medium-replay".into()))).unwrap();
+    write_d4rl(&path, &ds, &WriteOptions::default()).unwrap();
+    let r = inspect(&path).unwrap();
+    assert_eq!(r.task, Some(Task::Hopper));
+    assert!(r.normalized_score.is_some());
+    std::fs::remove_dir_all(&dir).ok();
+}
