@@ -296,14 +296,16 @@ fn roofline_rows(
 ) -> serde_json::Value {
     use maple_nn::Trans;
     let cfg = maple_train::maple::MapleConfig::paper();
+    // The bench's synthetic Hopper (obs 11, act 3) and its default-sized ensemble.
+    let dyn_cfg = maple_dynamics::DynamicsConfig::default();
     let dims = roofline::Dims {
         obs: 11,
         act: 3,
         rnn: cfg.rnn_hidden,
         embed: maple_agents::context_sac::ContextSacConfig::new(11, 3).embed_dim,
         mlp: cfg.mlp_hidden[0],
-        ens_hidden: 200,
-        ens_layers: 4,
+        ens_hidden: dyn_cfg.hidden_units,
+        ens_layers: dyn_cfg.hidden_layers,
         members_predicted: rust.members_predicted,
         batch: cfg.batch_rows,
         horizon: cfg.horizon,

@@ -206,8 +206,9 @@ fn write_medium_now(
 ) -> anyhow::Result<()> {
     agent.save(&dir.join("medium.safetensors"))?;
     if let Some(l) = log {
+        // At an evaluation the stream holds exactly `step` rows; only its end needs closing.
+        debug_assert_eq!(l.len(), step);
         let mut l = l.clone();
-        truncate(&mut l, step, env_cfg.task);
         l.close();
         write(args, &dir.join("medium-replay.hdf5"), env_cfg, &l, "medium-replay", None)?;
     }
@@ -245,13 +246,16 @@ fn train(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let start = Instant::now();
+    // `ProgressBar::println` prints nothing when the bar is hidden (stderr not a terminal, as in
+    // a background job's log); `suspend` + `eprintln!` prints in both cases.
+    let say = |line: String| bar.suspend(|| eprintln!("{line}"));
     let mut io_err: Option<std::io::Error> = None;
     let mut observer = |ev: Event<'_>| -> Control {
         match ev {
             Event::Resumed { step } => {
                 bar.set_position(step as u64);
                 bar.reset_eta();
-                bar.println(format!("continuing the training checkpoint at step {step}"));
+                say(format!("continuing the training checkpoint at step {step}"));
             }
             Event::Step { step, .. } => {
                 if step % 100 == 0 {
@@ -265,14 +269,14 @@ fn train(
                 }
                 bar.set_message(format!("eval {:.0} ± {:.0}", report.mean(), report.std()));
                 if new_medium {
-                    bar.println(format!(
+                    say(format!(
                         "medium policy at step {step}: eval {:.1} >= {:.1}",
                         report.mean(),
                         cfg.medium_return.unwrap_or_default()
                     ));
                     // Written at once, so the medium data can be used while training goes on.
                     if let Err(e) = write_medium_now(args, env_cfg, dir, agent, step, log) {
-                        bar.println(format!("could not write the medium outputs: {e:#}"));
+                        say(format!("could not write the medium outputs: {e:#}"));
                         io_err = Some(std::io::Error::other(format!("{e:#}")));
                         return Control::Stop;
                     }

@@ -274,22 +274,12 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
 /// `[maple]` loop settings, `[dynamics]` and `mopo_kind`, without the seeds and the
 /// checkpoint cadence (which change no number).
 pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
-    fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
-        match v {
-            toml::Value::Table(t) => {
-                for (k, v) in t {
-                    flatten(&format!("{prefix}.{k}"), v, out);
-                }
-            }
-            leaf => {
-                out.insert(prefix.to_string(), leaf.to_string());
-            }
-        }
-    }
     let mut out = BTreeMap::new();
     for table in ["maple", "dynamics"] {
         if let Some(v) = config.get(table) {
-            flatten(table, v, &mut out);
+            for (k, leaf) in maple_train::config::flatten_settings(v) {
+                out.insert(format!("{table}.{k}"), leaf.to_string());
+            }
         }
     }
     if let Some(v) = config.get("mopo_kind") {

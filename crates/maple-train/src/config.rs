@@ -138,9 +138,14 @@ pub fn settings_from_toml(text: &str) -> Result<Vec<(String, toml::Value)>, Mapl
         key: String::new(),
         reason: format!("not a TOML table: {e}"),
     })?;
-    let mut pairs = Vec::new();
-    flatten("", &toml::Value::Table(table), &mut pairs);
-    Ok(pairs)
+    Ok(flatten_settings(&toml::Value::Table(table)))
+}
+
+/// The `(dotted key, leaf value)` pairs of a TOML tree (`penalty.members = "all"`).
+pub fn flatten_settings(v: &toml::Value) -> Vec<(String, toml::Value)> {
+    let mut out = Vec::new();
+    flatten("", v, &mut out);
+    out
 }
 
 /// One `key=value` assignment; the value in TOML syntax (number, boolean, array, quoted

@@ -341,14 +341,21 @@ pub struct EnsembleModel<'a> {
     ensemble: &'a Ensemble,
     penalty: Penalty,
     pred: Prediction,
-    /// The members one step predicts (reused).
+    /// The members one step predicts, and the per-member flags that build it (reused).
     needed: Vec<usize>,
+    wanted: Vec<bool>,
 }
 
 impl<'a> EnsembleModel<'a> {
     /// Wraps `ensemble` with penalty `penalty`.
     pub fn new(ensemble: &'a Ensemble, penalty: Penalty) -> Self {
-        EnsembleModel { ensemble, penalty, pred: Prediction::default(), needed: Vec::new() }
+        EnsembleModel {
+            ensemble,
+            penalty,
+            pred: Prediction::default(),
+            needed: Vec::new(),
+            wanted: Vec::new(),
+        }
     }
 }
 
@@ -377,13 +384,20 @@ impl RolloutModel for EnsembleModel<'_> {
         );
         if elites_only {
             // The elites, and any other member a row was given (`RolloutStarts::members`).
-            self.needed.clear();
-            self.needed.extend_from_slice(self.ensemble.elites());
-            for &m in members {
-                if !self.needed.contains(&m) {
-                    self.needed.push(m);
+            let k = self.ensemble.members();
+            self.wanted.clear();
+            self.wanted.resize(k, false);
+            let mut outside = None;
+            for &m in self.ensemble.elites().iter().chain(members) {
+                match self.wanted.get_mut(m) {
+                    Some(w) => *w = true,
+                    None => outside = Some(m),
                 }
             }
+            self.needed.clear();
+            self.needed.extend((0..k).filter(|&j| self.wanted[j]));
+            // A member past the ensemble goes to the predictor, which refuses it by name.
+            self.needed.extend(outside);
             self.ensemble.predict_members_into(obs, act, n, &self.needed, &mut self.pred)?;
         } else {
             self.ensemble.predict_into(obs, act, n, &mut self.pred)?;

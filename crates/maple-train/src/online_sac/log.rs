@@ -92,9 +92,9 @@ impl TransitionLog {
     /// Adds the log's columns to a checkpoint file under `prefix`: `f32` columns as they are,
     /// flags as 0/1, and the `f64` columns (qpos, qvel) as their exact bit patterns
     /// ([`f64_bits`]), so a resumed collection writes the same bytes.
-    pub(crate) fn put(
-        &self,
-        w: &mut TensorFileWriter<'_>,
+    pub(crate) fn put<'a>(
+        &'a self,
+        w: &mut TensorFileWriter<'a>,
         prefix: &str,
         s: usize,
         a: usize,
@@ -102,19 +102,16 @@ impl TransitionLog {
     ) {
         let n = self.len();
         let flags = |v: &[bool]| v.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
-        w.tensor_owned(format!("{prefix}observations"), &[n, s], self.observations.clone())
-            .tensor_owned(format!("{prefix}actions"), &[n, a], self.actions.clone())
-            .tensor_owned(format!("{prefix}rewards"), &[n], self.rewards.clone())
-            .tensor_owned(
-                format!("{prefix}next_observations"),
-                &[n, s],
-                self.next_observations.clone(),
-            )
+        // The f32 columns are borrowed (no copy of the stream); flags and f64 bits are built.
+        w.tensor(format!("{prefix}observations"), &[n, s], &self.observations)
+            .tensor(format!("{prefix}actions"), &[n, a], &self.actions)
+            .tensor(format!("{prefix}rewards"), &[n], &self.rewards)
+            .tensor(format!("{prefix}next_observations"), &[n, s], &self.next_observations)
+            .tensor(format!("{prefix}action_log_probs"), &[n], &self.action_log_probs)
             .tensor_owned(format!("{prefix}terminals"), &[n], flags(&self.terminals))
             .tensor_owned(format!("{prefix}timeouts"), &[n], flags(&self.timeouts))
             .tensor_owned(format!("{prefix}qpos"), &[n, 2 * q], f64_bits(&self.qpos))
-            .tensor_owned(format!("{prefix}qvel"), &[n, 2 * q], f64_bits(&self.qvel))
-            .tensor_owned(format!("{prefix}action_log_probs"), &[n], self.action_log_probs.clone());
+            .tensor_owned(format!("{prefix}qvel"), &[n, 2 * q], f64_bits(&self.qvel));
         w.meta(format!("{prefix}len"), n.to_string());
     }
 

@@ -198,8 +198,6 @@ pub enum Event<'a> {
         curve: &'a [EvalRecord],
         /// This evaluation made the medium snapshot.
         new_medium: bool,
-        /// This evaluation is the best so far (the new best snapshot).
-        new_best: bool,
         /// The agent, for snapshots.
         agent: &'a Sac,
         /// The stream recorded so far, when recording.
@@ -379,7 +377,7 @@ pub fn train(
             let report =
                 evaluate(&agent, &mut venv, cfg.eval_episodes, &eval_root.fork(progress.evals));
             progress.evals += 1;
-            let (new_medium, new_best) = progress.record_eval(
+            let new_medium = progress.record_eval(
                 &agent,
                 &report,
                 progress.wall_s + started.elapsed().as_secs_f64(),
@@ -390,7 +388,6 @@ pub fn train(
                 report: &report,
                 curve: &progress.curve,
                 new_medium,
-                new_best,
                 agent: &agent,
                 log: log.as_ref(),
             }) == Control::Stop;
@@ -439,14 +436,14 @@ pub fn train(
 
 impl Progress {
     /// Appends an evaluation to the curve and updates the medium and best snapshots; returns
-    /// whether it made each.
+    /// whether it made the medium one.
     fn record_eval(
         &mut self,
         agent: &Sac,
         report: &EvalReport,
         wall_s: f64,
         medium_return: Option<f64>,
-    ) -> (bool, bool) {
+    ) -> bool {
         let (step, mean) = (self.step, report.mean());
         let m = self.metrics.unwrap_or_default();
         self.curve.push(EvalRecord {
@@ -463,11 +460,10 @@ impl Progress {
         if new_medium {
             self.medium = Some(Snapshot::of(agent, step, mean));
         }
-        let new_best = self.best.as_ref().is_none_or(|b| mean > b.mean);
-        if new_best {
+        if self.best.as_ref().is_none_or(|b| mean > b.mean) {
             self.best = Some(Snapshot::of(agent, step, mean));
         }
-        (new_medium, new_best)
+        new_medium
     }
 }
 
