@@ -12,7 +12,9 @@
 #
 # Slot a: walker2d data, then the walker2d-medium-replay campaign stage 100, walker2d-medium,
 # halfcheetah-medium-replay, hopper-medium-replay. Slot b: halfcheetah data, hopper data, then the
-# same campaign stages (the two copies share the cells through campaign.sh's locks). Pause both
+# same campaign stages (the two copies share the cells through campaign.sh's locks) — but as
+# soon as walker2d's medium-replay file exists, slot b pauses its collection for the
+# walker2d-medium-replay stage (the issue's minimum cell) and resumes it after. Pause both slots
 # for benchmarks with `kill -STOP` / `kill -CONT` on their processes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,9 +42,42 @@ case "${1:-start}" in
   slot)
     # A failed step is reported and the queue goes on (the campaign skips missing datasets).
     step() { "$@" || echo "long_jobs: '$*' failed (exit $?); going on"; }
+    # yielding CMD...: runs CMD, but the campaign's critical path goes first: the moment
+    # walker2d's medium-replay file exists (written when its SAC reaches the medium level, long
+    # before slot a's 1M-step run ends) and the first campaign stage on it has not been done by
+    # this slot, CMD is stopped (TERM; a collection resumes from its last checkpoint, at most
+    # 25,000 steps back), that stage runs, and CMD starts again.
+    first="walker2d-medium-replay"
+    first_done="$root/logs/stage-$stage-$first.done"
+    yielding() {
+      while true; do
+        setsid "$@" &
+        local pid=$! preempted=0
+        while kill -0 "$pid" 2>/dev/null; do
+          if [[ ! -f $first_done && -f "$root/data/walker2d-expert.policies/medium-replay.hdf5" ]]; then
+            echo "long_jobs: $first is ready; pausing '$*' for its stage $stage ($(date -u +%H:%M:%S))"
+            kill -TERM -- "-$pid" 2>/dev/null || true
+            preempted=1
+            break
+          fi
+          sleep 60
+        done
+        local rc=0
+        wait "$pid" || rc=$?
+        if [[ $preempted == 1 ]]; then
+          # Marked done even if a cell failed (campaign.sh reports it), so a broken cell cannot
+          # make the slot stop and restart its collection every minute.
+          scripts/campaign.sh "$stage" "$first" || true
+          touch "$first_done"
+          continue
+        fi
+        return "$rc"
+      done
+    }
     case $2 in
       a) step scripts/collect_d4rl.sh walker2d ;;
-      b) step scripts/collect_d4rl.sh halfcheetah; step scripts/collect_d4rl.sh hopper ;;
+      b) step yielding scripts/collect_d4rl.sh halfcheetah
+         step yielding scripts/collect_d4rl.sh hopper ;;
     esac
     # shellcheck disable=SC2086 # the dataset list is meant to split
     step scripts/campaign.sh "$stage" $datasets
