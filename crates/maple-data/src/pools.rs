@@ -1,4 +1,4 @@
-//! MAPLE's sequence pools (reference-implementations §1.5, §1.6 step 8): fixed-length windows of
+//! MAPLE's sequence pools (`docs/REFERENCES.md` R2.5, R2.6): fixed-length windows of
 //! `H` steps that the context-aware SAC replays from stored GRU hidden states.
 //!
 //! * [`SequencePool`] — flat typed storage `[rows, H, dim]` with FIFO ring writes and uniform row
@@ -12,7 +12,7 @@
 //! * [`sample_mixed`] — a batch of `int(n · real_ratio)` env rows followed by model rows.
 //!
 //! Hidden states are stored per row (the window's *start* state), not per column as the
-//! reference's `[rows, H, 128]` fields: only column 0 is ever read (§1.5), and this cuts the
+//! reference's `[rows, H, 128]` fields: only column 0 is ever read (`docs/REFERENCES.md` R2.5), and this cuts the
 //! model pool's hidden storage from 2.5 GB to 256 MB at the default sizes.
 //!
 //! Validity masks are prefixes (`1…1 0…0`): a window ends at a trajectory end or a rollout
@@ -224,7 +224,7 @@ pub struct SequencePool {
     head: usize,
 }
 
-/// The reference model-pool capacity: 5 epochs × 50,000 rollouts (§1.5).
+/// The reference model-pool capacity: 5 epochs × 50,000 rollouts (`docs/REFERENCES.md` R2.5).
 pub const MODEL_POOL_ROWS: usize = 250_000;
 
 impl SequencePool {

@@ -1,4 +1,4 @@
-//! D4RL normalised scores (reference-implementations §6.2).
+//! D4RL normalised scores (`docs/REFERENCES.md` R4.2).
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,4 @@
-//! MAPLE's trajectory segmentation of flat transitions (reference-implementations §1.2).
+//! MAPLE's trajectory segmentation of flat transitions (`docs/REFERENCES.md` R2.2).
 
 use std::ops::Range;
 

@@ -1,5 +1,5 @@
 //! [`DynamicsConfig`]: every constant of the ensemble and its fitting, defaults = the official
-//! MAPLE code (`shared/spec/reference-implementations.md` §1.3, "official").
+//! MAPLE code (`docs/REFERENCES.md` R2.3).
 
 use serde::{Deserialize, Serialize};
 

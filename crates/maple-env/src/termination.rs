@@ -1,6 +1,6 @@
 //! Termination functions for model rollouts: whether a *predicted* next observation `s′` ends
 //! the imagined trajectory. Per task, in the variants the reference codebases use
-//! (`shared/spec/reference-implementations.md` §6.5), selected by [`Variant`]. `h = s′[0]` is
+//! (`docs/REFERENCES.md` R7), selected by [`Variant`]. `h = s′[0]` is
 //! the height and `θ = s′[1]` the torso angle (observations exclude the x position).
 //!
 //! | task | [`Variant::Mopo`] (and OfflineRL-Kit for Hopper) | [`Variant::MapleOfficial`] | [`Variant::Polixir`] | [`Variant::Paper`] |

@@ -4,7 +4,7 @@
 //! [`TreasureConfig::horizon`] decisions (5), either goes **right** into the lower-right room
 //! and picks the apple (`+1`), or goes **up** into the inaccessible space (the upper-left room),
 //! whose object depends on the deployed [`Dynamics`]: a ghost ([`TreasureConfig::ghost_reward`],
-//! `−1` in §B.1, `−10` in the optimal-policy paragraph), nothing (`0`), or the treasure (`+10`).
+//! `−1` in App. B.1, `−10` in the optimal-policy paragraph), nothing (`0`), or the treasure (`+10`).
 //! After hitting an object the agent is back in the lower-left room at once, so every decision
 //! is taken there. The deployed dynamics is drawn at each [`Env::reset`] according to
 //! [`DynamicsDraw`] and never changes within an episode.
@@ -73,7 +73,7 @@ impl Dynamics {
 pub enum DynamicsDraw {
     /// Always this one.
     Fixed(Dynamics),
-    /// Uniformly from the three (the paper's training distribution, §B.2).
+    /// Uniformly from the three (the paper's training distribution, App. B.2).
     Uniform,
 }
 
@@ -166,22 +166,22 @@ impl Object {
     }
 }
 
-/// Rewards, horizon and the training-time penalty. Defaults: the paper's §B.1.
+/// Rewards, horizon and the training-time penalty. Defaults: the paper's App. B.1.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TreasureConfig {
-    /// Reward for the apple (lower-right room). Default 1 (§B.1).
+    /// Reward for the apple (lower-right room). Default 1 (App. B.1).
     pub apple_reward: f64,
-    /// Reward for hitting the ghost. Default −1 (§B.1; the optimal-policy paragraph uses −10).
+    /// Reward for hitting the ghost. Default −1 (App. B.1; the optimal-policy paragraph uses −10).
     pub ghost_reward: f64,
-    /// Reward for an empty inaccessible space. Default 0 (§B, "nothing").
+    /// Reward for an empty inaccessible space. Default 0 (App. B.1, "nothing").
     pub nothing_reward: f64,
-    /// Reward for the treasure. Default 10 (§B.1).
+    /// Reward for the treasure. Default 10 (App. B.1).
     pub treasure_reward: f64,
-    /// Decisions per episode. Default 5 (§B.1).
+    /// Decisions per episode. Default 5 (App. B.1).
     pub horizon: usize,
     /// Added to the reward of every move up (enter the inaccessible space), whatever the
     /// dynamics. Default 0; the conservative policy is trained with a large positive value
-    /// ("large penalties when the agent reaches the inaccessible space", §B.2).
+    /// ("large penalties when the agent reaches the inaccessible space", App. B.2).
     pub up_penalty: f64,
 }
 
