@@ -295,20 +295,20 @@ fn roofline_rows(
     threads: usize,
 ) -> serde_json::Value {
     use maple_nn::Trans;
-    let cfg = maple_train::maple::MapleConfig::paper();
+    let cfg = maple_train::config::RunConfig::paper();
     // The bench's synthetic Hopper (obs 11, act 3) and its default-sized ensemble.
     let dyn_cfg = maple_dynamics::DynamicsConfig::default();
     let dims = roofline::Dims {
         obs: 11,
         act: 3,
-        rnn: cfg.rnn_hidden,
+        rnn: cfg.context.rnn_hidden,
         embed: maple_agents::context_sac::ContextSacConfig::new(11, 3).embed_dim,
-        mlp: cfg.mlp_hidden[0],
+        mlp: cfg.sac.mlp_hidden[0],
         ens_hidden: dyn_cfg.hidden_units,
         ens_layers: dyn_cfg.hidden_layers,
         members_predicted: rust.members_predicted,
-        batch: cfg.batch_rows,
-        horizon: cfg.horizon,
+        batch: cfg.sac.batch_rows,
+        horizon: cfg.model.horizon,
     };
     let peak1 = roofline::fma_peak_gflops(1, 0.5);
     let peak = roofline::fma_peak_gflops(threads, 0.5);
@@ -324,7 +324,7 @@ fn roofline_rows(
             "gflops": roofline::gemm_gflops(m, k, n, ta, tb, 0.3) })
     })
     .collect();
-    let row_steps = sizes.rollout_rows as f64 * cfg.horizon as f64 * rust.rollout_valid_frac;
+    let row_steps = sizes.rollout_rows as f64 * cfg.model.horizon as f64 * rust.rollout_valid_frac;
     let phases = [
         ("rollout", row_steps * dims.rollout_step_flops(), rust.rollout_s),
         (

@@ -183,8 +183,8 @@ pub(crate) mod tests {
                 first.summary.returns
             );
         }
-        assert_eq!(read_eval(&m1.join("eval.json")).algo, "maple");
-        assert_eq!(read_eval(&mopo.join("eval.json")).algo, "mopo");
+        assert_eq!(read_eval(&m1.join("eval.json")).algo.name(), "maple");
+        assert_eq!(read_eval(&mopo.join("eval.json")).algo.name(), "mopo");
         // Clear errors: no run dir, no checkpoint, a corrupt checkpoint, a bad --perturb.
         let e = format!("{:#}", run(&args(&runs.join("missing"))).unwrap_err());
         assert!(e.contains("not a run directory"), "{e}");

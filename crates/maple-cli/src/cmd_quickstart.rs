@@ -253,7 +253,7 @@ mod tests {
         };
         let o = run_with(&out, &b).unwrap();
         assert_eq!(o.evals.len(), 2);
-        assert_eq!((o.evals[0].algo.as_str(), o.evals[1].algo.as_str()), ("maple", "mopo"));
+        assert_eq!((o.evals[0].algo.name(), o.evals[1].algo.name()), ("maple", "mopo"));
         for (ev, dir) in o.evals.iter().zip(["maple", "mopo"]) {
             assert_eq!(ev.summary.returns.len(), 3);
             assert_eq!(ev.updates, 40);

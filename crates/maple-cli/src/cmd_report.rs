@@ -220,7 +220,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
                 Some((label, read_eval_score(&e.path())?))
             })
             .collect();
-        let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.clone());
+        let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
         c.data_scores.entry(info.dataset.clone()).or_insert_with(|| data_score(&info.dataset));
         let run = RunCurve {
             dir: dir.clone(),
@@ -259,7 +259,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             let kv: Vec<String> = keys
                 .iter()
                 .map(|k| {
-                    let name = k.strip_prefix("maple.").unwrap_or(k);
+                    let name = k.strip_prefix("settings.").unwrap_or(k);
                     format!("{name}={}", set.get(k).map_or("–", String::as_str))
                 })
                 .collect();
@@ -271,21 +271,22 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
 }
 
 /// The settings of a run that decide its results, flattened to `table.key = value`: the
-/// `[maple]` loop settings, `[dynamics]` and `mopo_kind`, without the seeds and the
+/// `[settings]` (`[maple]` in run directories written before the config was split into
+/// parts; both read as `settings.`), `[dynamics]` and `mopo_kind`, without the seeds and the
 /// checkpoint cadence (which change no number).
 pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
     let mut out = BTreeMap::new();
-    for table in ["maple", "dynamics"] {
+    for (table, prefix) in [("maple", "settings"), ("settings", "settings"), ("dynamics", "dynamics")] {
         if let Some(v) = config.get(table) {
             for (k, leaf) in maple_train::config::flatten_settings(v) {
-                out.insert(format!("{table}.{k}"), leaf.to_string());
+                out.insert(format!("{prefix}.{k}"), leaf.to_string());
             }
         }
     }
     if let Some(v) = config.get("mopo_kind") {
         out.insert("mopo_kind".into(), v.to_string());
     }
-    out.retain(|k, _| !k.ends_with(".seed") && k != "maple.checkpoint_every");
+    out.retain(|k, _| !k.ends_with(".seed") && k != "settings.checkpoint_every");
     out
 }
 
@@ -645,7 +646,7 @@ mod tests {
         };
         let ev = RunEvaluation {
             run: dir.into(),
-            algo: "maple".into(),
+            algo: maple_train::config::Algo::Maple,
             dataset: "d".into(),
             updates: 1,
             secs: 0.0,

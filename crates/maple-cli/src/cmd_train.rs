@@ -16,12 +16,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use maple_dynamics::{DynamicsConfig, default_elites};
 use maple_env::Task;
 use maple_train::config::{self, Layers, LoopFlags};
-use maple_train::maple::{MapleConfig, Preset};
-use maple_train::mopo::{DatasetKind, MOPO_MEMBERS};
+use maple_train::config::{DatasetKind, MOPO_MEMBERS, Preset, RunConfig, Scale};
 use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
-use maple_train::run::{self, Control, EpochMetrics, Observer, ResolvedConfig, Status};
-use maple_train::run_id::{self, Existing, RunRequest};
-use maple_train::tasks::Scale;
+use maple_train::run::identity::{self as run_id, Existing, RunRequest};
+use maple_train::run::{Control, EpochMetrics, Observer, ResolvedConfig, Status};
 
 /// The training algorithm.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -39,12 +37,12 @@ pub enum Algo {
 
 impl Algo {
     /// The driver's algorithm.
-    pub fn to_run(self) -> run::Algo {
+    pub fn to_run(self) -> config::Algo {
         match self {
-            Algo::Maple => run::Algo::Maple,
-            Algo::Mopo => run::Algo::Mopo,
-            Algo::MopoLoose => run::Algo::MopoLoose,
-            Algo::SacOffline => run::Algo::SacOffline,
+            Algo::Maple => config::Algo::Maple,
+            Algo::Mopo => config::Algo::Mopo,
+            Algo::MopoLoose => config::Algo::MopoLoose,
+            Algo::SacOffline => config::Algo::SacOffline,
         }
     }
 
@@ -331,7 +329,7 @@ fn scale(a: &TrainArgs) -> Scale {
 /// The resolved loop config of `a`: the flags turned into [`Layers`] and resolved by the
 /// library ([`config::resolve_loop`]: preset → task row → `--reduced` → `--config` → flags →
 /// `--seed` → `--set`).
-pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
+pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
     let preset = match a.preset {
         PresetArg::Paper => Preset::Paper,
         PresetArg::Official => Preset::Official,
@@ -386,10 +384,10 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<MapleConfig> {
 
 /// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
 struct Plan {
-    algo: run::Algo,
+    algo: config::Algo,
     task: Task,
     dataset: PathBuf,
-    cfg: MapleConfig,
+    cfg: RunConfig,
     dynamics: Option<DynamicsConfig>,
     mopo_kind: Option<DatasetKind>,
     out: PathBuf,
@@ -411,7 +409,7 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
             algo: r.algo,
             task: r.task,
             dataset: PathBuf::from(&r.dataset),
-            cfg: r.maple,
+            cfg: r.settings,
             dynamics: r.dynamics,
             mopo_kind: r.mopo_kind,
             epochs_done: run_id::epochs_done(dir),
@@ -443,7 +441,7 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
         dataset: label.to_string_lossy().to_string(),
         mopo_kind,
         dynamics: dynamics.clone(),
-        maple: cfg.clone(),
+        settings: cfg.clone(),
     };
     let out = a.out.clone().unwrap_or_else(|| default_out(&request));
     let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
@@ -453,7 +451,7 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
                 eprintln!(
                     "{} holds this run ({epochs_done} of {} epochs done): resuming it",
                     out.display(),
-                    cfg.epochs
+                    cfg.schedule.epochs
                 );
             }
             (true, None, epochs_done)
@@ -498,7 +496,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
             "{} holds this run with {} of {} epochs done (--until-epoch {u}); nothing to train",
             p.out.display(),
             p.epochs_done,
-            p.cfg.epochs
+            p.cfg.schedule.epochs
         );
         return Ok(());
     }
@@ -520,14 +518,14 @@ pub fn run(a: &TrainArgs) -> Result<()> {
             "{verb} {} of {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} \
              -> {}",
             o.epochs_done,
-            p.cfg.epochs,
+            p.cfg.schedule.epochs,
             m.updates,
             m.eval_return_mean,
             m.eval_normalized_score,
             p.out.display()
         ),
         None => {
-            println!("{verb} {} of {} epochs -> {}", o.epochs_done, p.cfg.epochs, p.out.display())
+            println!("{verb} {} of {} epochs -> {}", o.epochs_done, p.cfg.schedule.epochs, p.out.display())
         }
     }
     Ok(())
@@ -544,21 +542,21 @@ mod tests {
         a.dataset = Some(PathBuf::from("data/halfcheetah-medium-expert-v2.hdf5"));
         a.preset = PresetArg::Official;
         let c = config(&a, Task::HalfCheetah).unwrap();
-        assert_eq!((c.lambda, c.epochs, c.penalty_clip), (5.0, 2000, 20.0));
+        assert_eq!((c.model.lambda, c.schedule.epochs, c.model.penalty_clip), (5.0, 2000, 20.0));
         a.algo = Algo::MopoLoose;
         a.preset = PresetArg::Paper;
-        assert_eq!(config(&a, Task::HalfCheetah).unwrap().lambda, 4.0);
+        assert_eq!(config(&a, Task::HalfCheetah).unwrap().model.lambda, 4.0);
         a.algo = Algo::Maple;
         a.maple_200 = true;
         a.dataset = Some(PathBuf::from("hopper-medium-v2.hdf5"));
         let c = config(&a, Task::Hopper).unwrap();
-        assert_eq!((c.horizon, c.lambda, members(&a)), (20, 1.0, 200));
+        assert_eq!((c.model.horizon, c.model.lambda, members(&a)), (20, 1.0, 200));
         // Halfcheetah without a kind in the name needs --kind.
         a.dataset = Some(PathBuf::from("cheetah.hdf5"));
         let e = format!("{:#}", config(&a, Task::HalfCheetah).unwrap_err());
         assert!(e.contains("--kind"), "{e}");
         a.kind = Some("medium-replay".into());
-        assert_eq!(config(&a, Task::HalfCheetah).unwrap().horizon, 20);
+        assert_eq!(config(&a, Task::HalfCheetah).unwrap().model.horizon, 20);
     }
 
     #[test]
@@ -575,8 +573,8 @@ mod tests {
         a.set = vec!["penalty_clip=20".into(), "mlp_hidden = [32, 16]".into(), "lambda=1".into()];
         let c = config(&a, Task::Hopper).unwrap();
         // --reduced's 200-step cap replaced by the file, the flag after it, --set last.
-        assert_eq!((c.eval_max_steps, c.updates_per_epoch, c.rnn_hidden), (1000, 7, 64));
-        assert_eq!((c.penalty_clip, c.lambda, c.mlp_hidden.clone()), (20.0, 1.0, vec![32, 16]));
+        assert_eq!((c.schedule.eval_max_steps, c.schedule.updates_per_epoch, c.context.rnn_hidden), (1000, 7, 64));
+        assert_eq!((c.model.penalty_clip, c.model.lambda, c.sac.mlp_hidden.clone()), (20.0, 1.0, vec![32, 16]));
         let err = |set: &str| {
             let b = TrainArgs { set: vec![set.into()], config: None, ..a.clone() };
             format!("{:#}", config(&b, Task::Hopper).unwrap_err())
@@ -731,7 +729,7 @@ mod tests {
         let meta = std::fs::read_to_string(killed.join("meta.json")).unwrap();
         assert!(meta.contains("\"resumes\": 1") && meta.contains("\"finished\""), "{meta}");
         let m: maple_train::run::Meta = serde_json::from_str(&meta).unwrap();
-        assert_eq!(m.git_revision, maple_train::run_id::GIT_REVISION);
+        assert_eq!(m.git_revision, maple_train::run::identity::GIT_REVISION);
         assert!(m.finished_at.is_some_and(|t| t >= m.started_at) && !m.machine.is_empty());
         // The same command again, without --resume: a killed run is resumed (to the same
         // result), a finished one is left alone, a different one is refused before any compute.

@@ -260,13 +260,13 @@ pub fn inspect_dataset(ds: &Dataset, path: &Path) -> InspectReport {
     let name_task = prov
         .name
         .as_deref()
-        .and_then(Task::from_name)
-        .or_else(|| path.file_name().and_then(|f| Task::from_name(&f.to_string_lossy())));
+        .and_then(Task::from_dataset_name)
+        .or_else(|| path.file_name().and_then(|f| Task::from_dataset_name(&f.to_string_lossy())));
     // D4RL-style `metadata/env_name`, or the `metadata/env` our collector writes ("Hopper-v4").
     let meta_task = ds
         .metadata_text("env_name")
-        .and_then(Task::from_name)
-        .or_else(|| ds.metadata_text("env").and_then(Task::from_name));
+        .and_then(Task::from_dataset_name)
+        .or_else(|| ds.metadata_text("env").and_then(Task::from_dataset_name));
     let task = name_task.or(meta_task);
     let refs = match (minari_refs, prov.format, task) {
         (Some((lo, hi)), _, _) => {

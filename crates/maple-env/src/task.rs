@@ -79,6 +79,31 @@ impl Task {
         }
     }
 
+    /// Recognises the task in a dataset name (`hopper-medium-v2`, `walker_mixed`,
+    /// `halfcheetah_medium_expert`, `mujoco/hopper/medium-v0`), case-insensitively.
+    pub fn from_dataset_name(name: &str) -> Option<Task> {
+        let n = name.to_ascii_lowercase();
+        if n.contains("halfcheetah") || n.contains("half_cheetah") || n.contains("cheetah") {
+            Some(Task::HalfCheetah)
+        } else if n.contains("hopper") {
+            Some(Task::Hopper)
+        } else if n.contains("walker") {
+            Some(Task::Walker2d)
+        } else {
+            None
+        }
+    }
+
+    /// D4RL's `(REF_MIN_SCORE, REF_MAX_SCORE)` (random and expert returns), identical for v0,
+    /// v1 and v2 (docs/REFERENCES.md).
+    pub fn d4rl_ref_scores(self) -> (f64, f64) {
+        match self {
+            Task::Hopper => (-20.272305, 3234.3),
+            Task::HalfCheetah => (-280.178953, 12135.0),
+            Task::Walker2d => (1.629008, 4592.3),
+        }
+    }
+
     /// `ctrl_cost_weight` (1e-3, 0.1, 1e-3).
     pub fn ctrl_cost_weight(self) -> f64 {
         match self {

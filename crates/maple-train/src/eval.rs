@@ -26,8 +26,8 @@ use maple_env::Env;
 use maple_env::mujoco::{MujocoConfig, MujocoError, Perturbation, Task, VecEnv};
 use serde::{Deserialize, Serialize};
 
-/// The algorithms a run directory's `algo` may name.
-pub const ALGOS: [&str; 4] = ["maple", "mopo", "mopo-loose", "sac-offline"];
+use crate::config::Algo;
+
 
 /// What can go wrong evaluating a policy or reading a run directory.
 #[derive(Debug, thiserror::Error)]
@@ -159,19 +159,15 @@ impl Agent {
     }
 
     /// Loads `path` as the agent `algo` trains (`maple`: [`ContextSac`], the others: [`Sac`]).
-    pub fn load(algo: &str, path: &Path) -> Result<Agent, EvalError> {
+    pub fn load(algo: Algo, path: &Path) -> Result<Agent, EvalError> {
         let bad = |why: String| EvalError::Checkpoint { path: path.to_path_buf(), why };
         if !path.is_file() {
             return Err(bad("not found (the run has not finished, or was moved)".into()));
         }
-        match algo {
-            "maple" => ContextSac::load(path)
-                .map(|a| Agent::Context(Box::new(a)))
-                .map_err(|e| bad(e.to_string())),
-            "mopo" | "mopo-loose" | "sac-offline" => {
-                Sac::load(path).map(|a| Agent::Plain(Box::new(a))).map_err(|e| bad(e.to_string()))
-            }
-            other => Err(bad(format!("unknown algo {other:?}; expected one of {ALGOS:?}"))),
+        if algo.context_agent() {
+            ContextSac::load(path).map(|a| Agent::Context(Box::new(a))).map_err(|e| bad(e.to_string()))
+        } else {
+            Sac::load(path).map(|a| Agent::Plain(Box::new(a))).map_err(|e| bad(e.to_string()))
         }
     }
 }
@@ -356,15 +352,11 @@ pub struct EvalSummary {
     pub ref_scores: (f64, f64),
 }
 
-/// D4RL's `(random, expert)` reference returns of `task`.
-pub fn ref_scores(task: Task) -> (f64, f64) {
-    maple_data::Task::from_name(task.name()).map(|t| t.d4rl_ref_scores()).unwrap_or((0.0, 1.0))
-}
 
 impl EvalSummary {
     /// Summarises `episodes` of `task` evaluated with `settings`.
     pub fn new(task: Task, settings: EvalSettings, episodes: Episodes) -> Self {
-        let (lo, hi) = ref_scores(task);
+        let (lo, hi) = task.d4rl_ref_scores();
         let (return_mean, return_std) = mean_std(episodes.returns.iter().copied());
         let (length_mean, _) = mean_std(episodes.lengths.iter().map(|&l| l as f64));
         EvalSummary {
@@ -451,16 +443,16 @@ pub fn eval_file_name(p: &Perturbation) -> String {
 pub struct RunInfo {
     /// The directory.
     pub dir: PathBuf,
-    /// `algo` (one of [`ALGOS`]).
-    pub algo: String,
+    /// `algo`.
+    pub algo: Algo,
     /// The task (top-level `task`, else `env.task`).
     pub task: Task,
     /// `dataset` as recorded (empty when absent).
     pub dataset: String,
     /// The evaluation environment (`env`, else the task's default).
     pub env: MujocoConfig,
-    /// The run's seed (top-level `seed`, else `maple.seed`, else another table's `seed` but not
-    /// `dynamics.seed`), if recorded.
+    /// The run's seed (top-level `seed`, else `settings.seed` or `maple.seed`, else another
+    /// table's `seed` but not `dynamics.seed`), if recorded.
     pub seed: Option<u64>,
     /// The whole `config.toml`.
     pub config: toml::Value,
@@ -486,14 +478,14 @@ impl RunInfo {
         let bad = |why: String| EvalError::Config { path: path.clone(), why };
         let config: toml::Value =
             toml::from_str(&text).map_err(|e| bad(format!("not valid TOML: {e}")))?;
-        let algo = config
+        let name = config
             .get("algo")
             .and_then(|v| v.as_str())
-            .ok_or_else(|| bad("no `algo` string".into()))?
-            .to_string();
-        if !ALGOS.contains(&algo.as_str()) {
-            return Err(bad(format!("unknown algo {algo:?}; expected one of {ALGOS:?}")));
-        }
+            .ok_or_else(|| bad("no `algo` string".into()))?;
+        let algo = Algo::from_name(name).ok_or_else(|| {
+            let all: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+            bad(format!("unknown algo {name:?}; expected one of {all:?}"))
+        })?;
         let env_v = config.get("env");
         let task_name = config
             .get("task")
@@ -527,7 +519,7 @@ impl RunInfo {
     /// Loads [`CHECKPOINT`] as the agent of `algo`, checking its dims against the task.
     pub fn load_agent(&self) -> Result<Agent, EvalError> {
         let path = self.dir.join(CHECKPOINT);
-        let agent = Agent::load(&self.algo, &path)?;
+        let agent = Agent::load(self.algo, &path)?;
         let (s, a) = agent.policy().dims();
         if (s, a) != (self.task.obs_dim(), self.task.act_dim()) {
             return Err(EvalError::Checkpoint {
@@ -548,9 +540,11 @@ fn find_seed(v: &toml::Value) -> Option<u64> {
     let as_u64 = |x: &toml::Value| x.as_integer().and_then(|i| u64::try_from(i).ok());
     let t = v.as_table()?;
     let in_table = |name: &str| t.get(name).and_then(|x| x.get("seed")).and_then(as_u64);
-    // The run's seed: top level, else the loop's `[maple]`, else another table's — never the
-    // `[dynamics]` fit seed, which several runs may share.
-    t.get("seed").and_then(as_u64).or_else(|| in_table("maple")).or_else(|| {
+    // The run's seed: top level, else the run's `[settings]` (`[maple]` before the config was
+    // split into parts), else another table's — never the `[dynamics]` fit seed, which several
+    // runs may share.
+    let settings = || in_table("settings").or_else(|| in_table("maple"));
+    t.get("seed").and_then(as_u64).or_else(settings).or_else(|| {
         t.iter()
             .filter(|(k, _)| k.as_str() != "dynamics")
             .find_map(|(_, x)| x.get("seed").and_then(as_u64))
@@ -563,7 +557,7 @@ pub struct RunEvaluation {
     /// The run directory.
     pub run: PathBuf,
     /// Its algorithm.
-    pub algo: String,
+    pub algo: Algo,
     /// Its dataset label.
     pub dataset: String,
     /// Updates the evaluated agent was trained for.
@@ -685,7 +679,7 @@ mod tests {
         let pert = evaluate_task(Policy::from(&c), &hopper(), &heavy).unwrap();
         assert_ne!(base.returns, pert.returns);
         // The score is D4RL's normalisation of the mean return.
-        let (lo, hi) = ref_scores(Task::Hopper);
+        let (lo, hi) = Task::Hopper.d4rl_ref_scores();
         assert!((base.normalized_score - 100.0 * (base.return_mean - lo) / (hi - lo)).abs() < 1e-9);
         // The env's own perturbation is replaced by the settings'.
         let mut pre = hopper();
@@ -759,7 +753,7 @@ mod tests {
         t.insert("env".into(), env.into());
         std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
         let info = RunInfo::read(&dir).unwrap();
-        assert_eq!((info.algo.as_str(), info.task, info.seed), ("mopo", Task::Hopper, Some(5)));
+        assert_eq!((info.algo, info.task, info.seed), (Algo::Mopo, Task::Hopper, Some(5)));
         assert_eq!(info.dataset, "/data/x.hdf5");
         // No checkpoint yet, then a corrupt one, then a real one.
         let e = info.load_agent().unwrap_err().to_string();

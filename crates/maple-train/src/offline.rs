@@ -1,7 +1,7 @@
 //! The library entry point of an offline run, in the order of Algorithm 1's setup: read the
 //! dataset → the Q-learning transitions → MAPLE's trajectory segmentation → the dynamics
 //! ensemble (fitted, or reused from `<out>/dynamics/` when data and settings match) → the
-//! algorithm on the run driver ([`crate::run::train`]). `maple train` and `maple quickstart`
+//! algorithm resolved, built and run ([`crate::algos::train`]). `maple train` and `maple quickstart`
 //! go through [`train_offline`]; a Rust caller resolves its settings with
 //! [`crate::config::resolve_loop`] and calls the same function.
 
@@ -14,9 +14,10 @@ use maple_dynamics::{DynamicsConfig, DynamicsError, FitOutcome, Silent, fit_or_l
 use maple_env::Task;
 use maple_env::mujoco::MujocoConfig;
 
-use crate::maple::{MapleConfig, MapleError};
-use crate::mopo::DatasetKind;
-use crate::run::{self, Algo, Observer, RunInputs, RunOptions, RunOutcome};
+use crate::algos::{self, RunInputs};
+use crate::config::{Algo, DatasetKind, RunConfig};
+use crate::error::RunError;
+use crate::run::{self, Observer, RunOptions, RunOutcome};
 
 /// One offline run: what to train, on which data, into which directory.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,7 +30,7 @@ pub struct OfflineRequest {
     /// as given (callers pass a canonical path).
     pub dataset: PathBuf,
     /// The resolved loop settings ([`crate::config::resolve_loop`]).
-    pub cfg: MapleConfig,
+    pub cfg: RunConfig,
     /// The ensemble's fit settings (`None` for `sac-offline`, which uses no model).
     pub dynamics: Option<DynamicsConfig>,
     /// The dataset kind that picked MOPO's row (`mopo` only; recorded in `config.toml`).
@@ -86,7 +87,7 @@ pub enum OfflineError {
         /// The run directory.
         out: PathBuf,
         /// The cause.
-        source: Box<MapleError>,
+        source: Box<RunError>,
     },
 }
 
@@ -154,5 +155,5 @@ pub fn train_offline(
         mopo_kind: req.mopo_kind,
     };
     let opts = RunOptions { resume: req.resume, ..RunOptions::default() };
-    run::train(req.algo, &req.cfg, &inputs, &req.out, observer, &opts).map_err(run_err)
+    algos::train(req.algo, &req.cfg, &inputs, &req.out, observer, &opts).map_err(run_err)
 }

@@ -20,10 +20,11 @@ use maple_dynamics::{DynamicsConfig, Ensemble, Silent, TrainingData, fit};
 use maple_env::Task;
 use maple_env::mujoco::MujocoConfig;
 use maple_nn::Checkpoint;
-use maple_train::maple::{MapleConfig, MapleError};
-use maple_train::mopo::{DatasetKind, mopo_config};
+use maple_train::RunError;
+use maple_train::algos::{self, RunInputs};
+use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config};
 use maple_train::run::{
-    self, Algo, Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunInputs, RunOptions,
+    Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions,
     RunOutcome, Status,
 };
 
@@ -85,27 +86,26 @@ fn ensemble(traj: &Trajectories) -> Ensemble {
     fit(&td, &dcfg, &mut Silent).unwrap().0
 }
 
-fn tiny(algo: Algo, epochs: usize) -> MapleConfig {
-    let base = MapleConfig {
-        epochs,
-        updates_per_epoch: 6,
-        rollout_batch: 40,
-        model_pool_rows: 400,
-        rnn_hidden: 8,
-        mlp_hidden: vec![16],
-        batch_rows: 16,
-        horizon: 4,
-        refresh_every: 2,
-        eval_episodes: 1,
-        eval_max_steps: 15,
-        checkpoint_every: 1,
-        seed: 11,
-        ..MapleConfig::paper()
-    };
+fn tiny(algo: Algo, epochs: usize) -> RunConfig {
+    let mut base = RunConfig::paper();
+    let s = &mut base.schedule;
+    (s.epochs, s.updates_per_epoch, s.eval_episodes, s.eval_max_steps) = (epochs, 6, 1, 15);
+    (s.checkpoint_every, s.seed) = (1, 11);
+    let m = &mut base.model;
+    (m.rollout_batch, m.model_pool_rows, m.horizon) = (40, 400, 4);
+    (base.context.rnn_hidden, base.context.refresh_every) = (8, 2);
+    (base.sac.mlp_hidden, base.sac.batch_rows) = (vec![16], 16);
     match algo {
         Algo::Mopo => mopo_config(&base, Task::Hopper, DatasetKind::Medium),
         _ => base,
     }
+}
+
+/// `cfg` with one edit.
+fn with(cfg: &RunConfig, edit: impl FnOnce(&mut RunConfig)) -> RunConfig {
+    let mut c = cfg.clone();
+    edit(&mut c);
+    c
 }
 
 struct Fixture {
@@ -135,12 +135,12 @@ impl Fixture {
     fn run(
         &self,
         algo: Algo,
-        cfg: &MapleConfig,
+        cfg: &RunConfig,
         dir: &Path,
         obs: &mut dyn Observer,
         opts: &RunOptions,
-    ) -> Result<RunOutcome, MapleError> {
-        run::train(algo, cfg, &self.inputs(algo), dir, obs, opts)
+    ) -> Result<RunOutcome, RunError> {
+        algos::train(algo, cfg, &self.inputs(algo), dir, obs, opts)
     }
 }
 
@@ -220,7 +220,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
             assert!(m.eval_length_mean >= 1.0 && m.eval_length_mean <= 15.0);
             let rows = if algo.uses_model() { 40 } else { 0 };
             assert_eq!(m.rollout.rows, rows, "{}", algo.name());
-            assert!(m.rollout.valid_steps <= rows * cfg.horizon);
+            assert!(m.rollout.valid_steps <= rows * cfg.model.horizon);
             assert_eq!(m.updates, 6 * (m.epoch as u64 + 1));
         }
         assert_eq!(o.epochs[0].refreshed, algo == Algo::Maple);
@@ -229,7 +229,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
         match algo {
             Algo::Maple => assert_eq!(m1.model_pool_rows, 80),
             Algo::SacOffline => assert_eq!(m1.model_pool_rows, 0),
-            _ => assert!(m1.model_pool_rows > 0 && m1.model_pool_rows <= 80 * cfg.horizon),
+            _ => assert!(m1.model_pool_rows > 0 && m1.model_pool_rows <= 80 * cfg.model.horizon),
         }
         // The run directory.
         let toml = read(&dir.join("config.toml"));
@@ -266,7 +266,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
         let o3 = fx
             .run(
                 algo,
-                &MapleConfig { seed: 12, ..cfg.clone() },
+                &with(&cfg, |c| c.schedule.seed = 12),
                 &other,
                 &mut Quiet,
                 &RunOptions::default(),
@@ -283,7 +283,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
 fn resume_equals_an_uninterrupted_run_for_every_algorithm() {
     let fx = Fixture::new();
     for algo in Algo::ALL {
-        let cfg = MapleConfig { checkpoint_every: 3, ..tiny(algo, 4) };
+        let cfg = with(&tiny(algo, 4), |c| c.schedule.checkpoint_every = 3);
         let straight = tmp(&format!("straight-{}", algo.name()));
         let s = fx.run(algo, &cfg, &straight, &mut Quiet, &RunOptions::default()).unwrap();
         assert_eq!(s.status, Status::Finished);
@@ -326,9 +326,9 @@ fn resume_equals_an_uninterrupted_run_for_every_algorithm() {
         assert_eq!(read(&cut.join("checkpoints/agent.json")), side);
         assert_eq!(without_time(&read(&cut.join("metrics.csv"))), without_time(&a));
         // A resume with other settings is refused before any training.
-        let other = MapleConfig { updates_per_epoch: 7, ..cfg.clone() };
-        let e = fx.run(algo, &other, &cut, &mut Quiet, &resume).unwrap_err().to_string();
-        assert!(e.contains("--resume") && e.contains("differs"), "{e}");
+        let other = with(&cfg, |c| c.schedule.updates_per_epoch = 7);
+        let e = fx.run(algo, &other, &cut, &mut Quiet, &resume).unwrap_err();
+        assert!(matches!(e, RunError::ResumeMismatch { .. }), "{e}");
         for d in [straight, cut] {
             std::fs::remove_dir_all(d).unwrap();
         }
@@ -347,7 +347,7 @@ fn divergence_stops_with_the_epoch_and_metric_and_keeps_the_last_good_checkpoint
         let opts = RunOptions { inject_nan_at_epoch: Some(2), ..RunOptions::default() };
         let e = fx.run(algo, &cfg, &bad, &mut Quiet, &opts).unwrap_err();
         match &e {
-            MapleError::Diverged { epoch, metric, value, .. } => {
+            RunError::Diverged { epoch, metric, value, .. } => {
                 assert_eq!((*epoch, metric.as_str()), (2, "train/qf1_loss"));
                 assert!(value.is_nan());
             }
@@ -387,13 +387,16 @@ fn a_huge_learning_rate_is_caught_by_the_guard() {
     // Adam at lr 1e9 moves every weight by about 1e9 per update: Q explodes or turns
     // non-finite in the first epoch, and the guard must name it.
     let fx = Fixture::new();
-    let cfg = MapleConfig { updates_per_epoch: 40, lr: 1e9, ..tiny(Algo::SacOffline, 3) };
+    let cfg = with(&tiny(Algo::SacOffline, 3), |c| {
+        c.schedule.updates_per_epoch = 40;
+        c.sac.lr = 1e9;
+    });
     let dir = tmp("huge-lr");
     let r = fx.run(Algo::SacOffline, &cfg, &dir, &mut Quiet, &RunOptions::default());
     match r {
-        Err(e @ MapleError::Diverged { .. }) => {
+        Err(e @ RunError::Diverged { .. }) => {
             println!("{e}");
-            let MapleError::Diverged { metric, .. } = e else { unreachable!() };
+            let RunError::Diverged { metric, .. } = e else { unreachable!() };
             assert!(
                 metric.starts_with("train/")
                     || metric.starts_with("eval/")
@@ -410,7 +413,7 @@ fn a_huge_learning_rate_is_caught_by_the_guard() {
 #[test]
 fn evaluation_follows_eval_every_and_always_ends_the_run() {
     let fx = Fixture::new();
-    let cfg = MapleConfig { eval_every: 2, ..tiny(Algo::SacOffline, 3) };
+    let cfg = with(&tiny(Algo::SacOffline, 3), |c| c.schedule.eval_every = 2);
     let dir = tmp("eval-every");
     let o = fx.run(Algo::SacOffline, &cfg, &dir, &mut Quiet, &RunOptions::default()).unwrap();
     let scored: Vec<bool> = o.epochs.iter().map(|m| m.eval_return_mean.is_finite()).collect();

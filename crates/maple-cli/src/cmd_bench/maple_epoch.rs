@@ -4,7 +4,7 @@
 //! Setup (not timed): 200,000 transitions in trajectories of 100–1000 steps; a 20-member
 //! 4 × 200 swish ensemble fitted for one epoch on the first 2,000 transitions (seven steps:
 //! near-random weights; fitting is measured by the dynamics benchmark); the context SAC of
-//! `MapleConfig::paper()` (GRU 128, embedding 16, [256, 256]); the env pool of the data and a
+//! `RunConfig::paper()` (GRU 128, embedding 16, [256, 256]); the env pool of the data and a
 //! 250,000-row model pool.
 //!
 //! Phases, in the order of `maple_train::maple::train`:
@@ -37,7 +37,7 @@ use maple_dynamics::{
     DynamicsConfig, Ensemble, MemberSet, Penalty, Prediction, Silent, TrainingData, fit,
 };
 use maple_env::Task;
-use maple_train::maple::MapleConfig;
+use maple_train::config::RunConfig;
 use maple_train::rollout::{
     ContextSacPolicy, EnsembleModel, RolloutBounds, RolloutPolicy, rollout,
 };
@@ -175,7 +175,7 @@ struct Bench {
     _traj: Trajectories,
     ensemble: Ensemble,
     agent: ContextSac,
-    cfg: MapleConfig,
+    cfg: RunConfig,
     bounds: RolloutBounds,
     env_pool: EnvPool,
     model_pool: SequencePool,
@@ -205,20 +205,20 @@ impl Bench {
         let dcfg = DynamicsConfig { max_epochs: Some(FIT_EPOCHS), ..DynamicsConfig::default() };
         let data = TrainingData::from_transitions(&small, false).context("ensemble data")?;
         let (ensemble, _) = fit(&data, &dcfg, &mut Silent).context("one-epoch ensemble fit")?;
-        let mut cfg = MapleConfig::paper();
-        cfg.rollout_batch = sizes.rollout_rows;
-        cfg.updates_per_epoch = sizes.updates_per_epoch;
+        let mut cfg = RunConfig::paper();
+        cfg.model.rollout_batch = sizes.rollout_rows;
+        cfg.schedule.updates_per_epoch = sizes.updates_per_epoch;
         let bounds = RolloutBounds::from_transitions(t);
-        let acfg = cfg.agent_config(task, &bounds);
-        let root = Rng::new(cfg.seed);
+        let acfg = maple_train::algos::maple::agent_config(&cfg, task, &bounds);
+        let root = Rng::new(cfg.schedule.seed);
         let agent = ContextSac::new(acfg, &mut root.fork(1)).context("context SAC")?;
-        let dims = PoolDims { hidden: cfg.rnn_hidden, ..PoolDims::new(11, 3, cfg.horizon) };
+        let dims = PoolDims { hidden: cfg.context.rnn_hidden, ..PoolDims::new(11, 3, cfg.model.horizon) };
         let env_pool = EnvPool::new(&traj, dims).context("env pool")?;
-        let model_pool = SequencePool::new(dims, cfg.model_pool_rows).context("model pool")?;
+        let model_pool = SequencePool::new(dims, cfg.model.model_pool_rows).context("model pool")?;
         Ok(Bench {
-            starts: RolloutStarts::new(dims, cfg.rollout_batch),
-            windows: SequenceBatch::new(dims, cfg.rollout_batch),
-            batch: SequenceBatch::new(dims, cfg.batch_rows),
+            starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
+            windows: SequenceBatch::new(dims, cfg.model.rollout_batch),
+            batch: SequenceBatch::new(dims, cfg.sac.batch_rows),
             _traj: traj,
             ensemble,
             agent,
@@ -280,7 +280,7 @@ impl Bench {
     /// alone.
     fn step_parts(&mut self) -> Result<(f64, f64, f64)> {
         let n = self.starts.n;
-        let (a, d) = (3, self.cfg.rnn_hidden);
+        let (a, d) = (3, self.cfg.context.rnn_hidden);
         let mut act = vec![0.0f32; n * a];
         let mut hid = vec![0.0f32; n * d];
         let mut policy = ContextSacPolicy::new(&self.agent);
@@ -322,8 +322,8 @@ impl Bench {
             sample_mixed(
                 &self.env_pool,
                 &self.model_pool,
-                self.cfg.batch_rows,
-                self.cfg.real_ratio,
+                self.cfg.sac.batch_rows,
+                self.cfg.sac.real_ratio,
                 &mut rng_batch,
                 &mut self.batch,
             )?;
@@ -387,11 +387,11 @@ pub fn run(
         match ph {
             Phase::Refresh => out.refresh_s = b.refresh()?,
             Phase::Rollout => {
-                let (st, ro, pu, frac) = b.rollout(false, b.cfg.penalty)?;
+                let (st, ro, pu, frac) = b.rollout(false, b.cfg.model.penalty)?;
                 (out.starts_s, out.rollout_s, out.push_s, out.rollout_valid_frac) =
                     (st, ro, pu, frac);
                 let elites_only =
-                    b.cfg.penalty == Penalty::MaxStdNorm { members: MemberSet::Elites };
+                    b.cfg.model.penalty == Penalty::MaxStdNorm { members: MemberSet::Elites };
                 out.members_predicted =
                     if elites_only { b.ensemble.elites().len() } else { b.ensemble.members() };
                 let all = Penalty::MaxStdNorm { members: MemberSet::All };
@@ -407,7 +407,7 @@ pub fn run(
             Phase::Updates => {
                 if b.model_pool.is_empty() {
                     // Updates alone: fill the model pool from a small rollout (not timed).
-                    b.rollout(true, b.cfg.penalty)?;
+                    b.rollout(true, b.cfg.model.penalty)?;
                 }
                 let (med, mean, samp, q, valid) =
                     b.updates(sizes.warmup_updates, sizes.timed_updates)?;

@@ -3,7 +3,7 @@
 //! (`shared/paper/maple-appendix.txt`). The appendix has no Hopper rows in this table; the
 //! dataset "mixed" is D4RL's medium-replay.
 
-use maple_train::mopo::DatasetKind;
+use maple_train::config::DatasetKind;
 
 /// `(task, kind, OSI-MAPLE, SAC, MOPO)`.
 const TABLE_2: [(&str, DatasetKind, &str, &str, &str); 8] = [

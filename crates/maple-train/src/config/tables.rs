@@ -1,7 +1,6 @@
-//! MAPLE's per-task settings (`shared/spec/reference-implementations.md` §2.2 and §3.2): the
-//! rollout horizon `H`, the penalty coefficient λ, the penalty clip, the epochs and the lower
-//! reward/Q bound scale of each D4RL task, for MAPLE (20 members) and MAPLE-200 (200 members),
-//! under either preset.
+//! The per-task tables. MAPLE's ([`task_row`]; docs/REFERENCES.md): the rollout horizon `H`,
+//! the penalty coefficient λ, the penalty clip, the epochs and the lower reward/Q bound scale
+//! of each D4RL task, for MAPLE (20 members) and MAPLE-200 (200 members), under either preset.
 //!
 //! * `paper` (appendix): H = 10, λ = 0.25, clip 40, except λ = 4.0 on halfcheetah-medium-expert;
 //!   MAPLE-200: H = 20, λ = 1.0 on hopper and 0.25 elsewhere, halfcheetah-medium-expert keeps
@@ -12,14 +11,14 @@
 //!   λ = 5.0, 2000 epochs, ×1.2.
 //!
 //! MOPO-loose takes the same row (MOPO "with MAPLE's constraints", appendix F.1). MOPO's own
-//! table is [`crate::mopo::mopo_row`].
+//! table is [`mopo_row`], applied by [`mopo_config`].
 
 use maple_env::Task;
 use serde::{Deserialize, Serialize};
 
-use crate::maple::{MapleConfig, MapleError, Preset};
-use crate::mopo::DatasetKind;
-use crate::rollout::RewardClip;
+use crate::config::{DatasetKind, Preset, RunConfig};
+use crate::error::RunError;
+use crate::rollout::{ModelChoice, RewardClip};
 
 /// Which ensemble size the table is for.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -64,10 +63,10 @@ pub fn task_row(
     scale: Scale,
     task: Task,
     kind: Option<DatasetKind>,
-) -> Result<TaskRow, MapleError> {
+) -> Result<TaskRow, RunError> {
     let kind = match (task, kind) {
         (Task::HalfCheetah, None) => {
-            return Err(MapleError::Config {
+            return Err(RunError::Config {
                 field: "dataset kind",
                 value: "unknown".into(),
                 why: "halfcheetah's settings depend on the dataset kind: name the file \
@@ -108,23 +107,65 @@ pub fn task_row(
     Ok(row)
 }
 
-impl MapleConfig {
+impl RunConfig {
     /// This config with `row`'s horizon, λ, clip, epochs and lower bound scale.
-    pub fn with_task_row(self, row: TaskRow) -> Self {
-        let reward_clip = match self.reward_clip {
-            RewardClip::Official { .. } => RewardClip::Official { lower_scale: row.lower_scale },
-            other => other,
-        };
-        MapleConfig {
-            horizon: row.horizon,
-            lambda: row.lambda,
-            penalty_clip: row.penalty_clip,
-            epochs: row.epochs,
-            reward_clip,
-            ..self
+    pub fn with_task_row(mut self, row: TaskRow) -> Self {
+        if let RewardClip::Official { .. } = self.model.reward_clip {
+            self.model.reward_clip = RewardClip::Official { lower_scale: row.lower_scale };
         }
+        self.model.horizon = row.horizon;
+        self.model.lambda = row.lambda;
+        self.model.penalty_clip = row.penalty_clip;
+        self.schedule.epochs = row.epochs;
+        self
     }
 }
+
+/// MOPO's per-task rollout horizon `H` and penalty coefficient λ, from the official configs
+/// `tianheyu927/mopo` `examples/config/d4rl/<task>_<kind>.py` (commit `3d632fc`; the table
+/// is in `docs/ALGORITHM.md`).
+pub fn mopo_row(task: Task, kind: DatasetKind) -> (usize, f32) {
+    use DatasetKind::*;
+    use Task::*;
+    match (task, kind) {
+        (Hopper, Random) => (5, 1.0),
+        (Hopper, Medium) => (5, 5.0),
+        (Hopper, MediumReplay) => (5, 1.0),
+        (Hopper, MediumExpert) => (5, 1.0),
+        (Walker2d, Random) => (1, 1.0),
+        (Walker2d, Medium) => (5, 5.0),
+        (Walker2d, MediumReplay) => (1, 1.0),
+        (Walker2d, MediumExpert) => (1, 2.0),
+        (HalfCheetah, Random) => (5, 0.5),
+        (HalfCheetah, Medium) => (1, 1.0),
+        (HalfCheetah, MediumReplay) => (5, 1.0),
+        (HalfCheetah, MediumExpert) => (5, 5.0),
+    }
+}
+
+/// MOPO's own settings on `base` (budget, batch, evaluation and networks are kept):
+/// `H` and λ from [`mopo_row`], MOPO's penalty (`max_k ‖σ_k‖₂` over all members, reward
+/// included, **no clip**: `penalty_clip = f32::MAX`), no reward clip, no state clip, MOPO's
+/// termination functions, a fresh elite per sample per step, target entropy −3
+/// (`examples/config/d4rl/base.py`). The ensemble (7 members, 5 elites) is the caller's.
+pub fn mopo_config(base: &RunConfig, task: Task, kind: DatasetKind) -> RunConfig {
+    let (horizon, lambda) = mopo_row(task, kind);
+    let mut c = base.clone();
+    let m = &mut c.model;
+    m.horizon = horizon;
+    m.lambda = lambda;
+    m.penalty_clip = f32::MAX;
+    m.penalty = maple_dynamics::Penalty::MaxStdNorm { members: maple_dynamics::MemberSet::All };
+    m.reward_clip = RewardClip::None;
+    m.state_clip = false;
+    m.termination = maple_env::termination::Variant::Mopo;
+    m.model_choice = ModelChoice::PerStep;
+    c.sac.target_entropy = -3.0;
+    c
+}
+
+/// MOPO's ensemble size (`num_networks = 7`, `num_elites = 5`).
+pub const MOPO_MEMBERS: usize = 7;
 
 #[cfg(test)]
 mod tests {
@@ -176,13 +217,21 @@ mod tests {
     #[test]
     fn with_task_row_sets_the_fields_and_the_bound_scale() {
         let r = task_row(Official, Maple20, HalfCheetah, Some(MediumExpert)).unwrap();
-        let c = MapleConfig::official().with_task_row(r);
-        assert_eq!((c.horizon, c.lambda, c.penalty_clip, c.epochs), (10, 5.0, 20.0, 2000));
-        assert_eq!(c.reward_clip, RewardClip::Official { lower_scale: 1.2 });
+        let c = RunConfig::official().with_task_row(r);
+        let m = &c.model;
+        assert_eq!((m.horizon, m.lambda, m.penalty_clip, c.schedule.epochs), (10, 5.0, 20.0, 2000));
+        assert_eq!(m.reward_clip, RewardClip::Official { lower_scale: 1.2 });
         assert!(c.validate().is_ok());
-        // The Q-target lower bound follows the scale: (r_min − 1.2·clip·λ)/(1 − γ).
-        let bounds = crate::rollout::RolloutBounds::unbounded(17, -1.0, 3.0);
-        let (lo, _) = c.agent_config(HalfCheetah, &bounds).q_target_bounds.unwrap();
-        assert!((lo - (-1.0 - 1.2 * 20.0 * 5.0) / 0.01).abs() < 1.0, "{lo}");
+    }
+
+    #[test]
+    fn mopo_rows_and_config() {
+        assert_eq!(mopo_row(Task::Hopper, DatasetKind::Medium), (5, 5.0));
+        assert_eq!(mopo_row(Task::Walker2d, DatasetKind::MediumExpert), (1, 2.0));
+        let c = mopo_config(&RunConfig::paper(), Task::HalfCheetah, DatasetKind::Random);
+        assert_eq!((c.model.horizon, c.model.lambda), (5, 0.5));
+        assert!(c.validate().is_ok());
+        assert!(!c.model.state_clip);
+        assert_eq!(c.model.reward_clip, RewardClip::None);
     }
 }

@@ -16,9 +16,9 @@ use maple_dynamics::DynamicsConfig;
 use maple_env::Task;
 use serde::{Deserialize, Serialize};
 
-use crate::maple::{MapleConfig, MapleError};
-use crate::mopo::DatasetKind;
-use crate::run::{Algo, Meta, ResolvedConfig, Status};
+use crate::config::{Algo, DatasetKind, RunConfig};
+use crate::error::RunError;
+use crate::run::{Meta, ResolvedConfig, Status};
 
 /// The commit the binary was built from (`git rev-parse --short=12 HEAD` at build time;
 /// "unknown" outside a git checkout). Uncommitted changes are not recorded.
@@ -39,8 +39,10 @@ pub struct RunRequest {
     /// The dynamics fit settings (`None` without a model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dynamics: Option<DynamicsConfig>,
-    /// The loop settings, seed included.
-    pub maple: MapleConfig,
+    /// The run's settings, seed included (`maple` in run directories written before the
+    /// config was split into parts).
+    #[serde(alias = "maple")]
+    pub settings: RunConfig,
 }
 
 impl ResolvedConfig {
@@ -52,7 +54,7 @@ impl ResolvedConfig {
             dataset: self.dataset.clone(),
             mopo_kind: self.mopo_kind,
             dynamics: self.dynamics.clone(),
-            maple: self.maple.clone(),
+            settings: self.settings.clone(),
         }
     }
 }
@@ -63,7 +65,7 @@ impl RunRequest {
         toml::to_string(self).expect("a run request always serialises")
     }
 
-    /// The top-level keys (and `maple.<key>`s) whose values differ from `other`'s.
+    /// The top-level keys (and `settings.<key>`s) whose values differ from `other`'s.
     pub fn differences(&self, other: &RunRequest) -> Vec<String> {
         let (a, b) = (toml::Value::try_from(self), toml::Value::try_from(other));
         let (Ok(toml::Value::Table(a)), Ok(toml::Value::Table(b))) = (a, b) else {
@@ -73,14 +75,14 @@ impl RunRequest {
         let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
         for k in keys {
             match (a.get(k), b.get(k)) {
-                (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) if k == "maple" => {
+                (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) if k == "settings" => {
                     let inner: std::collections::BTreeSet<&String> =
                         x.keys().chain(y.keys()).collect();
                     out.extend(
                         inner
                             .into_iter()
                             .filter(|i| x.get(*i) != y.get(*i))
-                            .map(|i| format!("maple.{i}")),
+                            .map(|i| format!("settings.{i}")),
                     );
                 }
                 (x, y) if x != y => out.push(k.clone()),
@@ -102,7 +104,7 @@ pub fn run_id(r: &RunRequest) -> String {
         .unwrap_or_else(|| "data".into());
     let stem: String =
         stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' }).collect();
-    format!("{}-{stem}-s{}-{:08x}", r.algo.name(), r.maple.seed, d.finish() as u32)
+    format!("{}-{stem}-s{}-{:08x}", r.algo.name(), r.settings.schedule.seed, d.finish() as u32)
 }
 
 /// What a run directory holds, for an invocation that did not say `--resume`.
@@ -125,19 +127,14 @@ pub enum Existing {
 /// Looks at `run_dir` before any compute. Errors: a `config.toml` that is not a run config,
 /// a different request there (naming the differing keys), or a run that diverged (resuming
 /// would repeat the divergence from its last good checkpoint).
-pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, MapleError> {
+pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, RunError> {
     if !run_dir.join("config.toml").exists() {
         return Ok(Existing::Fresh);
     }
     let there = ResolvedConfig::read(run_dir)?.request();
     let diff = there.differences(request);
     if !diff.is_empty() {
-        return Err(MapleError::Mismatch(format!(
-            "{} already holds a different run ({} differ{}); choose another --out or remove it",
-            run_dir.display(),
-            diff.join(", "),
-            if diff.len() == 1 { "s" } else { "" }
-        )));
+        return Err(RunError::DifferentRun { dir: run_dir.to_path_buf(), keys: diff });
     }
     let meta = std::fs::read_to_string(run_dir.join("meta.json"))
         .ok()
@@ -145,11 +142,9 @@ pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, MapleEr
     let epochs_done = meta.as_ref().map_or(0, |m| m.epochs_done);
     match meta.map(|m| m.status) {
         Some(Status::Finished) => Ok(Existing::Finished { epochs_done }),
-        Some(Status::Diverged) => Err(MapleError::Mismatch(format!(
-            "{} holds this run, which diverged after {epochs_done} epochs (see its meta.json); \
-             resuming would repeat it — change a setting or choose another --out",
-            run_dir.display()
-        ))),
+        Some(Status::Diverged) => {
+            Err(RunError::DivergedBefore { dir: run_dir.to_path_buf(), epochs_done })
+        }
         _ => Ok(Existing::Resume { epochs_done }),
     }
 }
@@ -187,15 +182,15 @@ mod tests {
     use super::*;
 
     fn request(seed: u64) -> RunRequest {
-        let mut maple = MapleConfig::paper();
-        maple.seed = seed;
+        let mut settings = RunConfig::paper();
+        settings.schedule.seed = seed;
         RunRequest {
             algo: Algo::Maple,
             task: Task::Hopper,
             dataset: "/data/hopper-medium-v2.hdf5".into(),
             mopo_kind: None,
             dynamics: Some(DynamicsConfig::default()),
-            maple,
+            settings,
         }
     }
 
@@ -208,9 +203,9 @@ mod tests {
         assert_eq!(id.len(), "maple-hopper-medium-v2-s3-".len() + 8);
         assert_ne!(id, run_id(&request(4)));
         let mut b = a.clone();
-        b.maple.lambda += 0.5;
+        b.settings.model.lambda += 0.5;
         assert_ne!(id, run_id(&b));
-        assert_eq!(b.differences(&a), vec!["maple.lambda".to_string()]);
+        assert_eq!(b.differences(&a), vec!["settings.lambda".to_string()]);
         let mut c = a.clone();
         c.algo = Algo::MopoLoose;
         assert!(run_id(&c).starts_with("mopo-loose-"));
@@ -223,6 +218,11 @@ mod tests {
         let back: RunRequest = toml::from_str(&a.to_toml()).unwrap();
         assert_eq!(back, a);
         assert!(back.differences(&a).is_empty());
+        // A request written before the config's split into parts (table `[maple]`) reads equal.
+        let old = a.to_toml().replace("[settings", "[maple");
+        assert!(old.contains("[maple]"), "{old}");
+        let back: RunRequest = toml::from_str(&old).unwrap();
+        assert_eq!(back, a);
     }
 
     #[test]

@@ -1,34 +1,30 @@
 //! The loop settings of a run, resolved in one place for every caller (`maple train`,
 //! `maple quickstart`, a Rust program): the layers apply in this order, each over the last.
 //!
-//! 1. the preset ([`MapleConfig::from_preset`]: `paper` or `official`);
+//! 1. the preset ([`RunConfig::from_preset`]: `paper` or `official`);
 //! 2. the task's row of MAPLE's table ([`task_row`]) for `maple` and `mopo-loose`, or MOPO's own
 //!    row ([`mopo_config`]) for `mopo`, picked by the dataset kind;
-//! 3. the reduced budget ([`MapleConfig::reduced`]) when asked for;
-//! 4. settings from a file (`[maple]` keys of a `config.toml`), then the caller's flags
+//! 3. the reduced budget ([`RunConfig::reduced`]) when asked for;
+//! 4. settings from a file (the `[settings]` keys of a `config.toml`), then the caller's flags
 //!    ([`LoopFlags`]), then the seed, then one-off overrides (`--set key=value`), each a
 //!    `(dotted key, TOML value)` pair checked against the config: an unknown key or a value of
 //!    the wrong type is an error naming the key, never ignored.
 //!
 //! ```
 //! use maple_env::Task;
-//! use maple_train::config::{Layers, resolve_loop};
-//! use maple_train::mopo::DatasetKind;
-//! use maple_train::run::Algo;
+//! use maple_train::config::{Algo, DatasetKind, Layers, resolve_loop};
 //!
 //! // halfcheetah-medium-expert under the paper preset: the table's λ = 4.0.
 //! let layers = Layers { kind: Some(DatasetKind::MediumExpert), ..Layers::default() };
 //! let cfg = resolve_loop(Algo::Maple, Task::HalfCheetah, &layers)?;
-//! assert_eq!(cfg.lambda, 4.0);
-//! # Ok::<(), maple_train::maple::MapleError>(())
+//! assert_eq!(cfg.model.lambda, 4.0);
+//! # Ok::<(), maple_train::RunError>(())
 //! ```
 
 use maple_env::Task;
 
-use crate::maple::{MapleConfig, MapleError, Preset};
-use crate::mopo::{DatasetKind, mopo_config};
-use crate::run::Algo;
-use crate::tasks::{Scale, task_row};
+use crate::config::{Algo, DatasetKind, Preset, RunConfig, Scale, mopo_config, task_row};
+use crate::error::RunError;
 
 /// The caller's explicit loop flags (`maple train --epochs` …), applied after the file.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -78,22 +74,22 @@ impl Default for Layers {
             reduced: false,
             file: Vec::new(),
             flags: LoopFlags::default(),
-            seed: MapleConfig::paper().seed,
+            seed: RunConfig::paper().schedule.seed,
             overrides: Vec::new(),
         }
     }
 }
 
 /// The resolved loop settings of `algo` on `task` (see the module docs for the order).
-pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<MapleConfig, MapleError> {
-    let mut cfg = MapleConfig::from_preset(l.preset);
+pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, RunError> {
+    let mut cfg = RunConfig::from_preset(l.preset);
     match algo {
         // MOPO-loose shares MAPLE's constraints, so MAPLE's row.
         Algo::Maple | Algo::MopoLoose => {
             cfg = cfg.with_task_row(task_row(l.preset, l.scale, task, l.kind)?);
         }
         Algo::Mopo => {
-            let kind = l.kind.ok_or(MapleError::Config {
+            let kind = l.kind.ok_or(RunError::Config {
                 field: "dataset kind",
                 value: "unknown".into(),
                 why: "MOPO's per-task row needs the dataset kind (random, medium, \
@@ -109,32 +105,32 @@ pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<MapleConfig, M
     cfg = with_settings(cfg, &l.file)?;
     let f = &l.flags;
     if let Some(v) = f.epochs {
-        cfg.epochs = v;
+        cfg.schedule.epochs = v;
     }
     if let Some(v) = f.updates {
-        cfg.updates_per_epoch = v;
+        cfg.schedule.updates_per_epoch = v;
     }
     if let Some(v) = f.rollout_batch {
-        cfg.rollout_batch = v;
-        cfg.model_pool_rows = cfg.model_pool_rows.max(v);
+        cfg.model.rollout_batch = v;
+        cfg.model.model_pool_rows = cfg.model.model_pool_rows.max(v);
     }
     if let Some(v) = f.eval_episodes {
-        cfg.eval_episodes = v;
+        cfg.schedule.eval_episodes = v;
     }
     if let Some(v) = f.eval_every {
-        cfg.eval_every = v;
+        cfg.schedule.eval_every = v;
     }
     if let Some(v) = f.checkpoint_every {
-        cfg.checkpoint_every = v;
+        cfg.schedule.checkpoint_every = v;
     }
-    cfg.seed = l.seed;
+    cfg.schedule.seed = l.seed;
     with_settings(cfg, &l.overrides)
 }
 
-/// The `(dotted key, value)` pairs of a TOML text of `[maple]` keys (nested tables become
+/// The `(dotted key, value)` pairs of a TOML text of `[settings]` keys (nested tables become
 /// dotted keys, e.g. `penalty.members`).
-pub fn settings_from_toml(text: &str) -> Result<Vec<(String, toml::Value)>, MapleError> {
-    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| MapleError::Setting {
+pub fn settings_from_toml(text: &str) -> Result<Vec<(String, toml::Value)>, RunError> {
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| RunError::Setting {
         key: String::new(),
         reason: format!("not a TOML table: {e}"),
     })?;
@@ -150,9 +146,9 @@ pub fn flatten_settings(v: &toml::Value) -> Vec<(String, toml::Value)> {
 
 /// One `key=value` assignment; the value in TOML syntax (number, boolean, array, quoted
 /// string), a bare word being a string.
-pub fn setting_from_assignment(kv: &str) -> Result<(String, toml::Value), MapleError> {
+pub fn setting_from_assignment(kv: &str) -> Result<(String, toml::Value), RunError> {
     let Some((k, v)) = kv.split_once('=') else {
-        return Err(MapleError::Setting {
+        return Err(RunError::Setting {
             key: kv.into(),
             reason: format!("{kv:?}: expected KEY=VALUE"),
         });
@@ -182,13 +178,13 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) 
 /// `cfg` with each `(dotted key, value)` replaced. A key the config does not have, or a value
 /// of the wrong type, is an error naming the key.
 pub fn with_settings(
-    cfg: MapleConfig,
+    cfg: RunConfig,
     pairs: &[(String, toml::Value)],
-) -> Result<MapleConfig, MapleError> {
+) -> Result<RunConfig, RunError> {
     if pairs.is_empty() {
         return Ok(cfg);
     }
-    let mut root = toml::Value::try_from(&cfg).map_err(|e| MapleError::Setting {
+    let mut root = toml::Value::try_from(&cfg).map_err(|e| RunError::Setting {
         key: String::new(),
         reason: format!("serialising the loop config: {e}"),
     })?;
@@ -196,10 +192,10 @@ pub fn with_settings(
         let mut at = &mut root;
         for part in key.split('.') {
             at = at.as_table_mut().and_then(|t| t.get_mut(part)).ok_or_else(|| {
-                MapleError::Setting {
+                RunError::Setting {
                     key: key.clone(),
                     reason: format!(
-                        "unknown setting {key:?} (see the [maple] table of a run's config.toml)"
+                        "unknown setting {key:?} (see the [settings] table of a run's config.toml)"
                     ),
                 }
             })?;
@@ -211,7 +207,7 @@ pub fn with_settings(
         };
     }
     let keys = pairs.iter().map(|p| p.0.as_str()).collect::<Vec<_>>().join(", ");
-    root.try_into().map_err(|e: toml::de::Error| MapleError::Setting {
+    root.try_into().map_err(|e: toml::de::Error| RunError::Setting {
         reason: format!("invalid setting among {keys}: {e}"),
         key: keys,
     })
@@ -228,7 +224,7 @@ mod tests {
         let hc = Layers { kind: Some(DatasetKind::MediumExpert), ..Layers::default() };
         let official = Layers { preset: Preset::Official, ..hc.clone() };
         let c = resolve_loop(Algo::Maple, Task::HalfCheetah, &official).unwrap();
-        assert_eq!((c.lambda, c.epochs, c.penalty_clip), (5.0, 2000, 20.0));
+        assert_eq!((c.model.lambda, c.schedule.epochs, c.model.penalty_clip), (5.0, 2000, 20.0));
         let file = settings_from_toml("epochs = 7\nlambda = 1\n[penalty]\nmembers = \"all\"\n");
         let l = Layers {
             file: file.unwrap(),
@@ -242,12 +238,12 @@ mod tests {
             ..hc.clone()
         };
         let c = resolve_loop(Algo::Maple, Task::HalfCheetah, &l).unwrap();
-        assert_eq!((c.epochs, c.lambda, c.seed), (9, 0.5, 3));
+        assert_eq!((c.schedule.epochs, c.model.lambda, c.schedule.seed), (9, 0.5, 3));
         assert_eq!(
-            c.penalty,
+            c.model.penalty,
             maple_dynamics::Penalty::MaxStdNorm { members: maple_dynamics::MemberSet::All }
         );
-        assert_eq!((c.rollout_batch, c.model_pool_rows), (300_000, 300_000));
+        assert_eq!((c.model.rollout_batch, c.model.model_pool_rows), (300_000, 300_000));
         // MOPO takes its own row and needs the kind.
         let m = resolve_loop(
             Algo::Mopo,
@@ -255,7 +251,7 @@ mod tests {
             &Layers { kind: Some(DatasetKind::MediumReplay), ..Layers::default() },
         )
         .unwrap();
-        assert_eq!((m.horizon, m.lambda), (1, 1.0));
+        assert_eq!((m.model.horizon, m.model.lambda), (1, 1.0));
         assert!(resolve_loop(Algo::Mopo, Task::Walker2d, &Layers::default()).is_err());
         // Unknown keys and wrong types name the key.
         let bad = Layers { overrides: vec![setting_from_assignment("lamda=1").unwrap()], ..hc };

@@ -1,0 +1,259 @@
+//! The plain-SAC algorithms on the run driver ([`SacAlgorithm`]): `mopo` and `mopo-loose` roll
+//! a memoryless SAC policy out in the dynamics ensemble ([`crate::rollout`]), flatten the valid
+//! steps into a FIFO transition buffer of `model_pool_rows · H` transitions (the same number of
+//! imagined steps as MAPLE's window pool), and update plain SAC ([`maple_agents::sac`]) on
+//! batches of `int(batch·real_ratio)` real transitions and the rest model transitions (all real
+//! while the model buffer is empty); `sac-offline` has no model and every batch is real.
+//!
+//! `mopo` takes MOPO's own constants ([`crate::config::mopo_config`]: per-task `H` and λ from
+//! [`crate::config::mopo_row`],
+//! no penalty/reward/state clip, MOPO's termination functions, an elite per step, 7 members);
+//! `mopo-loose` keeps MAPLE's ([`RunConfig`]: `H` = 10, λ = 0.25, the clips, 20 members).
+//! Settings read from [`RunConfig`]: `epochs`, `updates_per_epoch`, `rollout_batch`, `horizon`,
+//! `lambda`, `penalty_clip`, `penalty`, `model_choice`, `reward_clip`, `termination`,
+//! `state_clip`, `real_ratio`, `batch_rows`, `eval_episodes`, `eval_max_steps`, `mlp_hidden`,
+//! `target_entropy` (−3, MOPO's `base.py`), `seed`; `rnn_hidden`, `refresh_every` and
+//! `freeze_policy_extractor` are MAPLE's only.
+
+use std::path::Path;
+
+use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig};
+use maple_core::Rng;
+use maple_data::Trajectories;
+use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch, real_rows};
+use maple_dynamics::Ensemble;
+use maple_env::Task;
+use maple_nn::Checkpoint;
+
+use crate::algos::maple::{AGENT_STATE, MODEL_POOL};
+use crate::config::RunConfig;
+use crate::error::RunError;
+use crate::rollout::{
+    EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, rollout,
+};
+use crate::run::{Algorithm, RunRngs, UpdateMeans};
+/// [`RolloutPolicy`] for plain SAC: sampled actions from [`Sac::act`]; the recurrent state is
+/// passed through unchanged (it is unused).
+pub struct SacPolicy<'a>(pub &'a Sac);
+
+impl RolloutPolicy for SacPolicy<'_> {
+    fn act_batch(
+        &mut self,
+        obs: &[f32],
+        _last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        rng: &mut Rng,
+        action: &mut [f32],
+        new_hidden: &mut [f32],
+    ) {
+        let (a, _) = self.0.act(obs, n, false, rng);
+        action.copy_from_slice(&a);
+        new_hidden.copy_from_slice(hidden);
+    }
+}
+
+/// The plain SAC agent's settings for `task`: `mlp_hidden`, `batch_rows`, `target_entropy`,
+/// `lr`.
+pub fn agent_config(cfg: &RunConfig, task: Task) -> SacConfig {
+    let a = &cfg.sac;
+    let mut c = SacConfig::new(task.obs_dim(), task.act_dim());
+    c.hidden = a.mlp_hidden.clone();
+    c.batch_size = a.batch_rows;
+    c.target_entropy = Some(a.target_entropy);
+    (c.actor_lr, c.critic_lr, c.alpha_lr) = (a.lr, a.lr, a.lr);
+    c
+}
+
+struct Model<'a> {
+    ensemble: &'a Ensemble,
+    rcfg: RolloutConfig,
+    env_pool: EnvPool,
+    starts: RolloutStarts,
+    windows: SequenceBatch,
+}
+
+/// `mopo`, `mopo-loose` (with a model) and `sac-offline` (without) inside the run driver.
+pub struct SacAlgorithm<'a> {
+    cfg: RunConfig,
+    bounds: RolloutBounds,
+    model: Option<Model<'a>>,
+    agent: Sac,
+    real: ReplayBuffer,
+    imagined: ReplayBuffer,
+    part_real: Batch,
+    part_model: Batch,
+    batch: Batch,
+}
+
+impl std::fmt::Debug for SacAlgorithm<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SacAlgorithm")
+            .field("model", &self.model.is_some())
+            .field("updates", &self.agent.updates())
+            .finish()
+    }
+}
+
+impl<'a> SacAlgorithm<'a> {
+    /// Builds the agent from `rng_init` and the buffers; `model` = the ensemble and the rollout
+    /// settings (`None`: offline SAC).
+    pub fn new(
+        cfg: &RunConfig,
+        scfg: SacConfig,
+        model: Option<(&'a Ensemble, RolloutConfig)>,
+        bounds: RolloutBounds,
+        traj: &Trajectories,
+        rng_init: &mut Rng,
+    ) -> Result<Self, RunError> {
+        let t = &traj.transitions;
+        let (s, a) = (scfg.obs_dim, scfg.act_dim);
+        let agent = Sac::new(scfg, rng_init)?;
+        let mut real = ReplayBuffer::new(t.len().max(1), s, a);
+        for i in 0..t.len() {
+            real.push(
+                &t.observations[i * s..(i + 1) * s],
+                &t.actions[i * a..(i + 1) * a],
+                t.rewards[i],
+                &t.next_observations[i * s..(i + 1) * s],
+                t.terminals[i],
+            );
+        }
+        let model = match model {
+            Some((ensemble, rcfg)) => {
+                crate::config::check_dims(rcfg.task, traj, ensemble)?;
+                let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, cfg.model.horizon) };
+                Some(Model {
+                    ensemble,
+                    rcfg,
+                    env_pool: EnvPool::new(traj, dims)?,
+                    starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
+                    windows: SequenceBatch::new(dims, cfg.model.rollout_batch),
+                })
+            }
+            None => None,
+        };
+        let cap = if model.is_some() { cfg.model.model_pool_rows * cfg.model.horizon } else { 1 };
+        Ok(SacAlgorithm {
+            cfg: cfg.clone(),
+            bounds,
+            model,
+            agent,
+            real,
+            imagined: ReplayBuffer::new(cap, s, a),
+            part_real: Batch::new(cfg.sac.batch_rows, s, a),
+            part_model: Batch::new(cfg.sac.batch_rows, s, a),
+            batch: Batch::new(cfg.sac.batch_rows, s, a),
+        })
+    }
+
+    /// The agent.
+    pub fn agent(&self) -> &Sac {
+        &self.agent
+    }
+}
+
+impl Algorithm for SacAlgorithm<'_> {
+    fn rollouts(&mut self, rngs: &mut RunRngs) -> Result<RolloutStats, RunError> {
+        let Some(m) = self.model.as_mut() else {
+            return Ok(RolloutStats::default());
+        };
+        m.env_pool.sample_starts(&mut rngs.starts, &mut m.starts)?;
+        let mut model = EnsembleModel::new(m.ensemble, self.cfg.model.penalty);
+        let stats = rollout(
+            &mut SacPolicy(&self.agent),
+            &mut model,
+            &m.starts,
+            &m.rcfg,
+            &self.bounds,
+            &mut rngs.rollout,
+            &mut m.windows,
+        )?;
+        let (s, a, w) = (self.agent.config().obs_dim, self.agent.config().act_dim, &m.windows);
+        for k in 0..stats.rows * self.cfg.model.horizon {
+            if w.valid[k] > 0.0 {
+                self.imagined.push(
+                    &w.observations[k * s..(k + 1) * s],
+                    &w.actions[k * a..(k + 1) * a],
+                    w.rewards[k],
+                    &w.next_observations[k * s..(k + 1) * s],
+                    w.terminals[k] > 0.0,
+                );
+            }
+        }
+        Ok(stats)
+    }
+
+    fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, RunError> {
+        let rows = self.cfg.sac.batch_rows;
+        let (s, a) = (self.agent.config().obs_dim, self.agent.config().act_dim);
+        let n_real = real_rows(rows, self.cfg.sac.real_ratio);
+        let mut sum = UpdateMeans::default();
+        for _ in 0..n {
+            let nr = if self.imagined.is_empty() { rows } else { n_real };
+            self.real.sample(nr, &mut rngs.batch, &mut self.part_real);
+            if nr < rows {
+                self.imagined.sample(rows - nr, &mut rngs.batch, &mut self.part_model);
+            }
+            let b = &mut self.batch;
+            for r in 0..rows {
+                let (src, j) =
+                    if r < nr { (&self.part_real, r) } else { (&self.part_model, r - nr) };
+                b.obs[r * s..(r + 1) * s].copy_from_slice(&src.obs[j * s..(j + 1) * s]);
+                b.act[r * a..(r + 1) * a].copy_from_slice(&src.act[j * a..(j + 1) * a]);
+                b.rew[r] = src.rew[j];
+                b.next_obs[r * s..(r + 1) * s].copy_from_slice(&src.next_obs[j * s..(j + 1) * s]);
+                b.done[r] = src.done[j];
+            }
+            b.len = rows;
+            let m = self.agent.update(b, &mut rngs.update);
+            sum.add(&UpdateMeans::from(&m));
+        }
+        sum.scale(n);
+        Ok(sum)
+    }
+
+    fn policy(&self) -> crate::eval::Policy<'_> {
+        crate::eval::Policy::Plain(&self.agent)
+    }
+
+    fn end_epoch(&mut self, _epoch: usize) -> Result<bool, RunError> {
+        Ok(false)
+    }
+
+    fn model_rows(&self) -> usize {
+        if self.model.is_some() { self.imagined.len() } else { 0 }
+    }
+
+    fn updates_done(&self) -> u64 {
+        self.agent.updates()
+    }
+
+    fn agent_checkpoint(&self) -> Checkpoint {
+        self.agent.checkpoint()
+    }
+
+    fn save_agent(&self, path: &Path) -> Result<(), RunError> {
+        Ok(self.agent.save(path)?)
+    }
+
+    fn save_state(&self, dir: &Path) -> Result<(), RunError> {
+        self.agent.save_state(&dir.join(AGENT_STATE))?;
+        if self.model.is_some() {
+            self.imagined.save(&dir.join(MODEL_POOL))?;
+        }
+        Ok(())
+    }
+
+    fn load_state(&mut self, dir: &Path) -> Result<(), RunError> {
+        let agent = Sac::load_state(&dir.join(AGENT_STATE))?;
+        if agent.config() != self.agent.config() {
+            return Err(RunError::CheckpointMismatch { dir: dir.to_path_buf() });
+        }
+        self.agent = agent;
+        if self.model.is_some() {
+            self.imagined = ReplayBuffer::load(&dir.join(MODEL_POOL))?;
+        }
+        Ok(())
+    }
+}

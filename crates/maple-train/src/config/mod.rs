@@ -1,0 +1,28 @@
+//! The configuration of an offline run, resolved in the library for every caller (`maple
+//! train`, `maple quickstart`, a Rust program):
+//!
+//! | module | what |
+//! |---|---|
+//! | [`settings`] | [`RunConfig`] in its typed parts ([`Schedule`], [`ModelRollouts`], [`SacSettings`], [`ContextSettings`]) and the two [`Preset`]s |
+//! | [`algo`] | [`Algo`]: the offline algorithms by name |
+//! | [`kind`] | [`DatasetKind`]: the D4RL dataset kinds that pick a table row |
+//! | [`tables`] | MAPLE's per-task table ([`task_row`], [`Scale`]) and MOPO's ([`mopo_row`], [`mopo_config`]) |
+//! | [`resolve`] | [`resolve_loop`]: preset → task row → reduced → file → flags → seed → overrides |
+//! | [`dims`] | the data's and the ensemble's dimensions against the task |
+
+pub mod algo;
+pub mod dims;
+pub mod kind;
+pub mod resolve;
+pub mod settings;
+pub mod tables;
+
+pub use algo::Algo;
+pub use dims::{check_data_dims, check_dims};
+pub use kind::DatasetKind;
+pub use resolve::{
+    Layers, LoopFlags, flatten_settings, resolve_loop, setting_from_assignment,
+    settings_from_toml, with_settings,
+};
+pub use settings::{ContextSettings, ModelRollouts, Preset, RunConfig, SacSettings, Schedule};
+pub use tables::{MOPO_MEMBERS, Scale, TaskRow, mopo_config, mopo_row, task_row};

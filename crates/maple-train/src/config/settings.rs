@@ -1,0 +1,357 @@
+//! The settings of an offline run ([`RunConfig`]) in four typed parts — the loop's schedule,
+//! the model rollouts, the SAC agent every algorithm shares, MAPLE's context extractors — and
+//! the two presets. In `config.toml` (and in `--set` keys) the parts are one flat table: a key
+//! is its field's name (`horizon`, `penalty.members`).
+
+use maple_dynamics::{MemberSet, Penalty};
+use maple_env::Task;
+use maple_env::termination::Variant;
+use serde::{Deserialize, Serialize};
+
+use crate::error::RunError;
+use crate::rollout::{ModelChoice, RewardClip, RolloutConfig};
+
+/// Which reference the constants follow (docs/ALGORITHM.md, "Presets").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// The paper's appendix: penalty clip 40, one dynamics member per rollout trajectory.
+    #[default]
+    Paper,
+    /// The official code: clip 20, a fresh elite per sample per step.
+    Official,
+}
+
+/// Every setting of an offline run (defaults: [`RunConfig::paper`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// The preset these values started from.
+    pub preset: Preset,
+    /// Epochs, evaluation, checkpoints, the divergence guard, the seed.
+    #[serde(flatten)]
+    pub schedule: Schedule,
+    /// The model rollouts (unused by `sac-offline`).
+    #[serde(flatten)]
+    pub model: ModelRollouts,
+    /// The SAC agent and its batches (every algorithm).
+    #[serde(flatten)]
+    pub sac: SacSettings,
+    /// MAPLE's context extractors (unused by the plain-SAC algorithms).
+    #[serde(flatten)]
+    pub context: ContextSettings,
+}
+
+/// The epoch loop's schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    /// Epochs. Reference: 1000 (halfcheetah-medium-expert 2000).
+    pub epochs: usize,
+    /// SAC updates per epoch. Reference: 1000.
+    pub updates_per_epoch: usize,
+    /// Deterministic evaluation episodes per epoch (0 = no evaluation). Reference: 10.
+    pub eval_episodes: usize,
+    /// Evaluate after every this many epochs and after the last (other rows have NaN `eval/*`).
+    /// Reference: 1 (every epoch).
+    #[serde(default = "default_eval_every")]
+    pub eval_every: usize,
+    /// Step cap of an evaluation episode. Reference: 1000.
+    pub eval_max_steps: usize,
+    /// The run's seed (split as in [`crate::run`]'s docs).
+    pub seed: u64,
+    /// Write a resume checkpoint every this many epochs (and after the last; 0 = only after
+    /// the last). Default 10.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
+    /// Divergence bound on `|train/q1_mean|` and `|train/target_q_mean|`. Default 1e6: with
+    /// γ = 0.99 a Q of 1e6 needs per-step rewards near 1e4, far beyond any D4RL locomotion
+    /// reward (≤ 10) minus its penalty (λ·clip ≤ 200).
+    #[serde(default = "default_q_abs_limit")]
+    pub q_abs_limit: f64,
+}
+
+/// The model rollouts of each epoch and the buffer they fill.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelRollouts {
+    /// Model rollouts started per epoch. Reference: 50,000.
+    pub rollout_batch: usize,
+    /// Rollout horizon `H` (also the window length of both pools). Reference: 10.
+    pub horizon: usize,
+    /// Penalty coefficient λ. Reference: 0.25.
+    pub lambda: f32,
+    /// Clip of the penalty `U` (paper 40, official 20).
+    pub penalty_clip: f32,
+    /// The penalty `U(s, a)`: the max std norm over the elites (paper) or all members
+    /// (official).
+    pub penalty: Penalty,
+    /// Model-pool capacity in windows (FIFO). Reference: 250,000.
+    pub model_pool_rows: usize,
+    /// Dynamics member per trajectory (paper) or per step (official).
+    pub model_choice: ModelChoice,
+    /// The model-reward clip.
+    pub reward_clip: RewardClip,
+    /// The termination rule of model rollouts.
+    pub termination: Variant,
+    /// Clip imagined states to the widened data range (MAPLE, both codes); MOPO does not.
+    #[serde(default = "yes")]
+    pub state_clip: bool,
+}
+
+/// The SAC agent's settings shared by every algorithm, and its batches.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SacSettings {
+    /// Fraction of real rows in a batch, in `[0, 1]`. Reference: 0.05.
+    pub real_ratio: f64,
+    /// Windows (MAPLE) or transitions (plain SAC) per batch. Reference: 256.
+    pub batch_rows: usize,
+    /// Hidden widths of the actor and of each critic. Reference: `[256, 256]`.
+    pub mlp_hidden: Vec<usize>,
+    /// Target entropy H̄. Official: −3 on every task.
+    pub target_entropy: f32,
+    /// Adam learning rate of the actor, the critics and α. Reference: 3e-4.
+    #[serde(default = "default_lr")]
+    pub lr: f32,
+}
+
+/// MAPLE's context extractors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContextSettings {
+    /// GRU width of both extractors. Reference: 128.
+    pub rnn_hidden: usize,
+    /// Refresh the env pool's hidden states when `epoch % refresh_every == 0`. Reference: 4.
+    pub refresh_every: usize,
+    /// Keep the policy extractor at its initialisation (reproduces the official code's bug).
+    pub freeze_policy_extractor: bool,
+}
+
+fn default_checkpoint_every() -> usize {
+    10
+}
+
+fn default_eval_every() -> usize {
+    1
+}
+
+fn default_lr() -> f32 {
+    3e-4
+}
+
+fn default_q_abs_limit() -> f64 {
+    1e6
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig::paper()
+    }
+}
+
+impl RunConfig {
+    /// The paper preset: clip 40, a member per trajectory, the penalty over the elites, the
+    /// two-sided state bound of D.2; the rest as the official code.
+    pub fn paper() -> Self {
+        RunConfig {
+            preset: Preset::Paper,
+            schedule: Schedule {
+                epochs: 1000,
+                updates_per_epoch: 1000,
+                eval_episodes: 10,
+                eval_every: default_eval_every(),
+                eval_max_steps: 1000,
+                seed: 88,
+                checkpoint_every: default_checkpoint_every(),
+                q_abs_limit: default_q_abs_limit(),
+            },
+            model: ModelRollouts {
+                rollout_batch: 50_000,
+                horizon: 10,
+                lambda: 0.25,
+                penalty_clip: 40.0,
+                // Appendix E: 20 models are trained and "the 14 selected models" learn the
+                // policy.
+                penalty: Penalty::MaxStdNorm { members: MemberSet::Elites },
+                model_pool_rows: maple_data::pools::MODEL_POOL_ROWS,
+                model_choice: ModelChoice::PerTrajectory,
+                reward_clip: RewardClip::Official { lower_scale: 1.0 },
+                // D.2: truncate outside [−100, 100], two-sided for every task.
+                termination: Variant::Paper,
+                state_clip: true,
+            },
+            sac: SacSettings {
+                real_ratio: 0.05,
+                batch_rows: 256,
+                mlp_hidden: vec![256, 256],
+                target_entropy: -3.0,
+                lr: default_lr(),
+            },
+            context: ContextSettings {
+                rnn_hidden: 128,
+                refresh_every: 4,
+                freeze_policy_extractor: false,
+            },
+        }
+    }
+
+    /// The official preset: clip 20, a fresh elite per step, the penalty over all 20 members
+    /// and the official termination test (Hopper's bound one-sided).
+    pub fn official() -> Self {
+        let mut c = RunConfig::paper();
+        c.preset = Preset::Official;
+        c.model.penalty_clip = 20.0;
+        c.model.model_choice = ModelChoice::PerStep;
+        c.model.penalty = Penalty::MaxStdNorm { members: MemberSet::All };
+        c.model.termination = Variant::MapleOfficial;
+        c
+    }
+
+    /// The preset's defaults.
+    pub fn from_preset(p: Preset) -> Self {
+        match p {
+            Preset::Paper => RunConfig::paper(),
+            Preset::Official => RunConfig::official(),
+        }
+    }
+
+    /// A reduced budget for smoke runs on a laptop: 2 epochs × 50 updates, 1000 rollouts into
+    /// a 10,000-window pool, 64-wide GRUs and `[64, 64]` MLPs, 2 evaluation episodes of at most
+    /// 200 steps. Every other setting (penalty, clips, mixing, refresh) is kept.
+    pub fn reduced(mut self) -> Self {
+        self.schedule.epochs = 2;
+        self.schedule.updates_per_epoch = 50;
+        self.schedule.eval_episodes = 2;
+        self.schedule.eval_max_steps = 200;
+        self.model.rollout_batch = 1000;
+        self.model.model_pool_rows = 10_000;
+        self.context.rnn_hidden = 64;
+        self.sac.mlp_hidden = vec![64, 64];
+        self
+    }
+
+    /// Checks every field; the message says what a valid value is.
+    pub fn validate(&self) -> Result<(), RunError> {
+        let bad = |field, value: String, why| Err(RunError::Config { field, value, why });
+        let (s, m, a, c) = (&self.schedule, &self.model, &self.sac, &self.context);
+        for (f, v) in [
+            ("epochs", s.epochs),
+            ("updates_per_epoch", s.updates_per_epoch),
+            ("rollout_batch", m.rollout_batch),
+            ("horizon", m.horizon),
+            ("model_pool_rows", m.model_pool_rows),
+            ("batch_rows", a.batch_rows),
+            ("refresh_every", c.refresh_every),
+            ("eval_max_steps", s.eval_max_steps),
+            ("eval_every", s.eval_every),
+            ("rnn_hidden", c.rnn_hidden),
+        ] {
+            if v == 0 {
+                return bad(f, "0".into(), "must be positive");
+            }
+        }
+        if !(0.0..=1.0).contains(&a.real_ratio) {
+            return bad("real_ratio", a.real_ratio.to_string(), "must lie in [0, 1]");
+        }
+        if !(m.lambda.is_finite() && m.lambda >= 0.0) {
+            return bad("lambda", m.lambda.to_string(), "must be finite and >= 0");
+        }
+        if !(m.penalty_clip.is_finite() && m.penalty_clip > 0.0) {
+            return bad("penalty_clip", m.penalty_clip.to_string(), "must be finite and > 0");
+        }
+        if a.mlp_hidden.is_empty() || a.mlp_hidden.contains(&0) {
+            return bad(
+                "mlp_hidden",
+                format!("{:?}", a.mlp_hidden),
+                "need at least one positive width",
+            );
+        }
+        if m.rollout_batch > m.model_pool_rows {
+            return bad(
+                "rollout_batch",
+                m.rollout_batch.to_string(),
+                "must not exceed model_pool_rows (one epoch's rollouts would overwrite themselves)",
+            );
+        }
+        if !(a.lr.is_finite() && a.lr > 0.0) {
+            return bad("lr", a.lr.to_string(), "must be finite and > 0");
+        }
+        if s.q_abs_limit.is_nan() || s.q_abs_limit <= 0.0 {
+            return bad("q_abs_limit", s.q_abs_limit.to_string(), "must be positive");
+        }
+        if !a.target_entropy.is_finite() {
+            return bad("target_entropy", a.target_entropy.to_string(), "must be finite");
+        }
+        Ok(())
+    }
+
+    /// The rollout settings for `task`.
+    pub fn rollout_config(&self, task: Task) -> RolloutConfig {
+        let m = &self.model;
+        RolloutConfig {
+            task,
+            termination: m.termination,
+            horizon: m.horizon,
+            lambda: m.lambda,
+            penalty_clip: m.penalty_clip,
+            model_choice: m.model_choice,
+            reward_clip: m.reward_clip,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_and_validation() {
+        let p = RunConfig::paper();
+        let m = &p.model;
+        assert_eq!((m.penalty_clip, m.model_choice), (40.0, ModelChoice::PerTrajectory));
+        assert_eq!((p.schedule.updates_per_epoch, m.rollout_batch, m.horizon), (1000, 50_000, 10));
+        assert_eq!(
+            (m.lambda, m.model_pool_rows, p.sac.real_ratio, p.context.refresh_every),
+            (0.25, 250_000, 0.05, 4)
+        );
+        assert_eq!(p.schedule.eval_episodes, 10);
+        let o = RunConfig::official();
+        assert_eq!((o.model.penalty_clip, o.model.model_choice), (20.0, ModelChoice::PerStep));
+        assert!(p.validate().is_ok() && o.validate().is_ok());
+        assert!(p.clone().reduced().validate().is_ok());
+        let field = |edit: &dyn Fn(&mut RunConfig)| {
+            let mut c = p.clone();
+            edit(&mut c);
+            match c.validate() {
+                Err(RunError::Config { field, .. }) => field,
+                other => panic!("expected a config error, got {other:?}"),
+            }
+        };
+        assert_eq!(field(&|c| c.sac.real_ratio = 1.5), "real_ratio");
+        assert_eq!(field(&|c| c.sac.real_ratio = -0.1), "real_ratio");
+        assert_eq!(field(&|c| c.model.horizon = 0), "horizon");
+        assert_eq!(field(&|c| c.schedule.epochs = 0), "epochs");
+        assert_eq!(field(&|c| c.model.penalty_clip = f32::NAN), "penalty_clip");
+        assert_eq!(field(&|c| c.sac.mlp_hidden = vec![]), "mlp_hidden");
+        assert_eq!(field(&|c| c.model.rollout_batch = 300_000), "rollout_batch");
+        let mut c = p.clone();
+        c.sac.real_ratio = 2.0;
+        let msg = c.validate().unwrap_err().to_string();
+        assert!(msg.contains("real_ratio") && msg.contains("[0, 1]"), "{msg}");
+    }
+
+    /// The parts serialise as one flat table (the keys of `config.toml` and `--set`), and a
+    /// table written before the split (the same flat keys) reads back equal.
+    #[test]
+    fn the_parts_are_one_flat_table() {
+        let c = RunConfig::official();
+        let text = toml::to_string(&c).unwrap();
+        let table: toml::Table = text.parse().unwrap();
+        for key in ["epochs", "horizon", "penalty", "batch_rows", "rnn_hidden", "seed"] {
+            assert!(table.contains_key(key), "{key} missing from\n{text}");
+        }
+        assert!(!table.contains_key("schedule") && !table.contains_key("model"));
+        let back: RunConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, c);
+    }
+}

@@ -1,0 +1,60 @@
+//! The divergence guard: an epoch's update means and the agent's parameters must be finite,
+//! and the Q-values within a bound.
+
+use maple_nn::Checkpoint;
+
+use crate::error::RunError;
+use crate::run::metrics::UpdateMeans;
+
+/// The divergence guard on one epoch's update means: every reported metric finite, and
+/// `|train/q1_mean|` and `|train/target_q_mean|` at most `q_abs_limit`.
+pub fn check_updates(epoch: usize, m: &UpdateMeans, q_abs_limit: f64) -> Result<(), RunError> {
+    for (name, v) in m.named() {
+        if !v.is_finite() {
+            return Err(RunError::Diverged {
+                epoch,
+                metric: name.into(),
+                value: v,
+                why: "not finite".into(),
+            });
+        }
+        let is_q = name == "train/q1_mean" || name == "train/target_q_mean";
+        if is_q && v.abs() > q_abs_limit {
+            return Err(RunError::Diverged {
+                epoch,
+                metric: name.into(),
+                value: v,
+                why: format!("|Q| beyond q_abs_limit = {q_abs_limit:e}"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The first non-finite parameter tensor of `ck`, if any.
+pub fn non_finite_tensor(ck: &Checkpoint) -> Option<&str> {
+    ck.tensors.iter().find(|(_, (_, v))| v.iter().any(|x| !x.is_finite())).map(|(k, _)| k.as_str())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guard_names_the_metric_and_the_q_bound() {
+        let ok = UpdateMeans { q1_mean: 10.0, target_q_mean: None, ..UpdateMeans::default() };
+        assert!(check_updates(0, &ok, 1e6).is_ok());
+        let e = check_updates(3, &UpdateMeans { actor_loss: f64::NAN, ..ok }, 1e6).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("epoch 3") && msg.contains("train/actor_loss"), "{msg}");
+        let e = check_updates(1, &UpdateMeans { q1_mean: -2e6, ..ok }, 1e6).unwrap_err();
+        assert!(e.to_string().contains("train/q1_mean") && e.to_string().contains("|Q|"), "{e}");
+        let e = check_updates(1, &UpdateMeans { target_q_mean: Some(f64::INFINITY), ..ok }, 1e6);
+        assert!(e.unwrap_err().to_string().contains("train/target_q_mean"));
+        let mut ck = Checkpoint::new();
+        ck.insert("a", &[2], &[1.0, 2.0]);
+        assert_eq!(non_finite_tensor(&ck), None);
+        ck.insert("b", &[1], &[f32::NAN]);
+        assert_eq!(non_finite_tensor(&ck), Some("b"));
+    }
+}
