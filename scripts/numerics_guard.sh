@@ -6,7 +6,7 @@
 #
 # For each of maple, mopo, mopo-loose and sac-offline on the quickstart's hopper dataset
 # (runs/quickstart/hopper-quickstart.hdf5; `scripts/maple quickstart` makes it), reduced budget,
-# 3 epochs, one thread:
+# 3 epochs, a 3-member ensemble fitted for at most 3 epochs, one thread:
 #   1. OLD_BIN trains it straight to 3 epochs, NEW_BIN trains it straight to 3 epochs:
 #      metrics.csv must be equal except the `time/*` columns;
 #   2. OLD_BIN trains it to epoch 2 (`--until-epoch 2`), NEW_BIN resumes that run directory
@@ -26,7 +26,7 @@ train() { # BIN ALGO OUT [ARGS...]
   local bin=$1 algo=$2 out=$3
   shift 3
   "$bin" --threads 1 train --algo "$algo" --env hopper --dataset "$data" --kind medium-replay \
-    --reduced --epochs 3 --eval-episodes 1 --checkpoint-every 1 --dynamics-max-epochs 3 \
+    --reduced --epochs 3 --eval-episodes 1 --checkpoint-every 1 --models 3 --dynamics-max-epochs 3 \
     --seed 5 --out "$out" "$@" > "$out.log" 2>&1
 }
 

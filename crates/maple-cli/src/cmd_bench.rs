@@ -19,7 +19,7 @@ pub struct BenchArgs {
     /// Untimed warm-up steps per workload.
     #[arg(long, default_value_t = 5)]
     warmup: usize,
-    /// Run only these workloads (repeatable). Default: the four of platform.md §3.
+    /// Run only these workloads (repeatable). Default: the four of docs/REFERENCES.md R8.
     #[arg(long)]
     only: Vec<String>,
     /// A Python interpreter with torch installed (e.g. bench/.venv/bin/python): also run

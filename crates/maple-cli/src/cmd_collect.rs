@@ -146,7 +146,7 @@ pub fn quickstart_args(out: PathBuf) -> CollectArgs {
     }
 }
 
-/// D4RL's expert reference score (`shared/spec/platform.md` §1).
+/// D4RL's expert reference score (docs/REFERENCES.md R4.2).
 fn ref_max(task: Task) -> f64 {
     match task {
         Task::Hopper => 3234.3,

@@ -220,7 +220,8 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
                 Some((label, read_eval_score(&e.path())?))
             })
             .collect();
-        let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
+        let key =
+            (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
         c.data_scores.entry(info.dataset.clone()).or_insert_with(|| data_score(&info.dataset));
         let run = RunCurve {
             dir: dir.clone(),
@@ -276,7 +277,9 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
 /// checkpoint cadence (which change no number).
 pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
     let mut out = BTreeMap::new();
-    for (table, prefix) in [("maple", "settings"), ("settings", "settings"), ("dynamics", "dynamics")] {
+    for (table, prefix) in
+        [("maple", "settings"), ("settings", "settings"), ("dynamics", "dynamics")]
+    {
         if let Some(v) = config.get(table) {
             for (k, leaf) in maple_train::config::flatten_settings(v) {
                 out.insert(format!("{prefix}.{k}"), leaf.to_string());
@@ -816,7 +819,7 @@ mod tests {
     }
 
     /// Runs that differ in a setting are separate groups labelled by it; runs that differ only
-    /// in the seed or the checkpoint cadence are one group (fidelity audit B1).
+    /// in the seed or the checkpoint cadence are one group.
     #[test]
     fn runs_of_different_settings_are_never_averaged() {
         let root = std::env::temp_dir().join(format!("maple-report-set-{}", std::process::id()));

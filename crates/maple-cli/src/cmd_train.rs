@@ -525,7 +525,12 @@ pub fn run(a: &TrainArgs) -> Result<()> {
             p.out.display()
         ),
         None => {
-            println!("{verb} {} of {} epochs -> {}", o.epochs_done, p.cfg.schedule.epochs, p.out.display())
+            println!(
+                "{verb} {} of {} epochs -> {}",
+                o.epochs_done,
+                p.cfg.schedule.epochs,
+                p.out.display()
+            )
         }
     }
     Ok(())
@@ -573,8 +578,14 @@ mod tests {
         a.set = vec!["penalty_clip=20".into(), "mlp_hidden = [32, 16]".into(), "lambda=1".into()];
         let c = config(&a, Task::Hopper).unwrap();
         // --reduced's 200-step cap replaced by the file, the flag after it, --set last.
-        assert_eq!((c.schedule.eval_max_steps, c.schedule.updates_per_epoch, c.context.rnn_hidden), (1000, 7, 64));
-        assert_eq!((c.model.penalty_clip, c.model.lambda, c.sac.mlp_hidden.clone()), (20.0, 1.0, vec![32, 16]));
+        assert_eq!(
+            (c.schedule.eval_max_steps, c.schedule.updates_per_epoch, c.context.rnn_hidden),
+            (1000, 7, 64)
+        );
+        assert_eq!(
+            (c.model.penalty_clip, c.model.lambda, c.sac.mlp_hidden.clone()),
+            (20.0, 1.0, vec![32, 16])
+        );
         let err = |set: &str| {
             let b = TrainArgs { set: vec![set.into()], config: None, ..a.clone() };
             format!("{:#}", config(&b, Task::Hopper).unwrap_err())

@@ -19,7 +19,7 @@ pub struct TreasureArgs {
     /// Number of seeds (0, 1, …, N−1), each training both policies.
     #[arg(long, default_value_t = 10)]
     pub seeds: u64,
-    /// Reward for hitting the ghost (§B.1 uses −1, the optimal-policy paragraph −10).
+    /// Reward for hitting the ghost (App. B.1 uses −1, the optimal-policy paragraph −10).
     #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
     pub ghost: f64,
     /// Output directory.

@@ -257,11 +257,10 @@ pub fn inspect_dataset(ds: &Dataset, path: &Path) -> InspectReport {
         .collect();
     let minari_refs =
         ds.minari().and_then(|m| Some((m.metadata.ref_min_score?, m.metadata.ref_max_score?)));
-    let name_task = prov
-        .name
-        .as_deref()
-        .and_then(Task::from_dataset_name)
-        .or_else(|| path.file_name().and_then(|f| Task::from_dataset_name(&f.to_string_lossy())));
+    let name_task =
+        prov.name.as_deref().and_then(Task::from_dataset_name).or_else(|| {
+            path.file_name().and_then(|f| Task::from_dataset_name(&f.to_string_lossy()))
+        });
     // D4RL-style `metadata/env_name`, or the `metadata/env` our collector writes ("Hopper-v4").
     let meta_task = ds
         .metadata_text("env_name")

@@ -1,5 +1,5 @@
-//! Evaluation of a trained policy in the real MuJoCo task (`shared/spec/reference-implementations.md`
-//! §1.1 step 3, issue 7 item 5), for every algorithm's agent: MAPLE's [`ContextSac`] and the
+//! Evaluation of a trained policy in the real MuJoCo task (docs/REFERENCES.md R2.8), for every
+//! algorithm's agent: MAPLE's [`ContextSac`] and the
 //! plain [`Sac`] of MOPO, MOPO-loose and offline SAC, behind one [`Policy`] enum.
 //!
 //! Protocol: deterministic actions `tanh(μ)`; for the recurrent policy, the GRU state and the
@@ -27,7 +27,6 @@ use maple_env::mujoco::{MujocoConfig, MujocoError, Perturbation, Task, VecEnv};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Algo;
-
 
 /// What can go wrong evaluating a policy or reading a run directory.
 #[derive(Debug, thiserror::Error)]
@@ -165,7 +164,9 @@ impl Agent {
             return Err(bad("not found (the run has not finished, or was moved)".into()));
         }
         if algo.context_agent() {
-            ContextSac::load(path).map(|a| Agent::Context(Box::new(a))).map_err(|e| bad(e.to_string()))
+            ContextSac::load(path)
+                .map(|a| Agent::Context(Box::new(a)))
+                .map_err(|e| bad(e.to_string()))
         } else {
             Sac::load(path).map(|a| Agent::Plain(Box::new(a))).map_err(|e| bad(e.to_string()))
         }
@@ -351,7 +352,6 @@ pub struct EvalSummary {
     /// D4RL's random and expert reference returns used for the score.
     pub ref_scores: (f64, f64),
 }
-
 
 impl EvalSummary {
     /// Summarises `episodes` of `task` evaluated with `settings`.

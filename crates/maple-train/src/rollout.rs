@@ -1,4 +1,4 @@
-//! The model-rollout engine (§1.6 of `shared/spec/reference-implementations.md`): from start
+//! The model-rollout engine (docs/REFERENCES.md R2.6): from start
 //! points drawn out of the env pool (`s_t`, `a_{t−1}`, both stored hidden states), roll the
 //! policy `H` steps inside the dynamics ensemble for every start at once and write the
 //! windows, with their valid masks and start hidden states, as [`SequenceBatch`] rows ready

@@ -24,8 +24,7 @@ use maple_train::RunError;
 use maple_train::algos::{self, RunInputs};
 use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config};
 use maple_train::run::{
-    Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions,
-    RunOutcome, Status,
+    Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions, RunOutcome, Status,
 };
 
 const S: usize = 11;

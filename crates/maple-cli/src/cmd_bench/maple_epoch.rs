@@ -212,9 +212,11 @@ impl Bench {
         let acfg = maple_train::algos::maple::agent_config(&cfg, task, &bounds);
         let root = Rng::new(cfg.schedule.seed);
         let agent = ContextSac::new(acfg, &mut root.fork(1)).context("context SAC")?;
-        let dims = PoolDims { hidden: cfg.context.rnn_hidden, ..PoolDims::new(11, 3, cfg.model.horizon) };
+        let dims =
+            PoolDims { hidden: cfg.context.rnn_hidden, ..PoolDims::new(11, 3, cfg.model.horizon) };
         let env_pool = EnvPool::new(&traj, dims).context("env pool")?;
-        let model_pool = SequencePool::new(dims, cfg.model.model_pool_rows).context("model pool")?;
+        let model_pool =
+            SequencePool::new(dims, cfg.model.model_pool_rows).context("model pool")?;
         Ok(Bench {
             starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
             windows: SequenceBatch::new(dims, cfg.model.rollout_batch),

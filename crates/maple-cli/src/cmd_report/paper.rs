@@ -1,6 +1,6 @@
 //! The paper's own numbers, to print beside ours: Appendix F.6, Table 2 ("Comparisons of
 //! different variants of MAPLE"), D4RL normalised score, mean ± std over seeds as printed
-//! (`shared/paper/maple-appendix.txt`). The appendix has no Hopper rows in this table; the
+//! (the paper, App. F.6 Table 2; docs/REFERENCES.md R1.9). The appendix has no Hopper rows in this table; the
 //! dataset "mixed" is D4RL's medium-replay.
 
 use maple_train::config::DatasetKind;

@@ -1,4 +1,4 @@
-//! MAPLE (Algorithm 1; docs/REFERENCES.md) inside the run driver ([`MapleAlgorithm`]): its
+//! MAPLE (Algorithm 1; docs/REFERENCES.md R2.1) inside the run driver ([`MapleAlgorithm`]): its
 //! agent's settings ([`agent_config`]), real data in an [`EnvPool`] with per-step hidden
 //! states, and per epoch
 //! 1. `rollout_batch` model rollouts of `H` steps from starts uniform over the real steps

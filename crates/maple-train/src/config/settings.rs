@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::RunError;
 use crate::rollout::{ModelChoice, RewardClip, RolloutConfig};
 
-/// Which reference the constants follow (docs/ALGORITHM.md, "Presets").
+/// Which reference the constants follow (docs/MAPLE.md, "Presets").
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Preset {

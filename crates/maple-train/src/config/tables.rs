@@ -1,4 +1,4 @@
-//! The per-task tables. MAPLE's ([`task_row`]; docs/REFERENCES.md): the rollout horizon `H`,
+//! The per-task tables. MAPLE's ([`task_row`]; docs/REFERENCES.md R2.9 for the official table, R1.7 and R1.9 for the paper's): the rollout horizon `H`,
 //! the penalty coefficient λ, the penalty clip, the epochs and the lower reward/Q bound scale
 //! of each D4RL task, for MAPLE (20 members) and MAPLE-200 (200 members), under either preset.
 //!

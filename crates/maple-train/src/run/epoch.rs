@@ -21,8 +21,8 @@ use maple_data::normalized_score;
 use maple_env::mujoco::VecEnv;
 
 use crate::error::RunError;
-use crate::run::dir::{Meta, RunDir, Status, checkpoint_name, save_checkpoint, save_final};
 use crate::run::dir::write_atomic;
+use crate::run::dir::{Meta, RunDir, Status, checkpoint_name, save_checkpoint, save_final};
 use crate::run::guard::check_updates;
 use crate::run::metrics::EpochMetrics;
 use crate::run::resolved::ResolvedConfig;

@@ -228,13 +228,7 @@ pub fn drive(
     };
     dir.write_meta(&mut meta)?;
     observer.on_start(start, cfg.schedule.epochs);
-    let l = epoch::Loop {
-        resolved,
-        dir: &dir,
-        rngs: &mut rngs,
-        csv: &mut csv,
-        meta: &mut meta,
-    };
+    let l = epoch::Loop { resolved, dir: &dir, rngs: &mut rngs, csv: &mut csv, meta: &mut meta };
     let result = epoch::epochs(l, algorithm.as_mut(), start, observer, opts);
     match &result {
         Ok(o) => {

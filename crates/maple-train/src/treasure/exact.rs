@@ -39,7 +39,7 @@ pub fn optimal_actions(cfg: &TreasureConfig, dynamics: Dynamics) -> Vec<Move> {
     best_sequence(cfg, dynamics, cfg.horizon)
 }
 
-/// The ideal probe-reduce policy's actions (§B, "Probe-reduce policy"): go up once to see the
+/// The ideal probe-reduce policy's actions (App. B.1, "Probe-reduce policy"; docs/REFERENCES.md R1.2): go up once to see the
 /// object, which identifies the dynamics, then act optimally for it for the remaining steps.
 pub fn probe_reduce_actions(cfg: &TreasureConfig, dynamics: Dynamics) -> Vec<Move> {
     if cfg.horizon == 0 {

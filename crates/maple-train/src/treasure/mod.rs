@@ -3,7 +3,7 @@
 //!
 //! The loop per policy and seed ([`train_policy`]), in the paper's order:
 //! 1. collect `episodes_per_iter` whole episodes with the current stochastic policy, the
-//!    dynamics drawn uniformly at each reset (§B.2); the conservative policy's environment adds
+//!    dynamics drawn uniformly at each reset (App. B.2; docs/REFERENCES.md R1.3); the conservative policy's environment adds
 //!    `conservative_penalty` to every move up ("large penalties when the agent reaches the
 //!    inaccessible space");
 //! 2. GAE advantages per episode (rewards × `reward_scale`);
@@ -57,7 +57,7 @@ impl PolicyKind {
 /// The whole experiment's configuration (written into `results.json`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TreasureRunConfig {
-    /// The environment's rewards and horizon (defaults: §B.1, ghost −1).
+    /// The environment's rewards and horizon (defaults: App. B.1, ghost −1; docs/REFERENCES.md R1.2).
     pub env: TreasureConfig,
     /// PPO hyper-parameters (see [`PpoConfig`] for each default).
     pub ppo: PpoConfig,
