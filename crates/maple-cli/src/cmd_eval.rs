@@ -91,7 +91,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::cmd_quickstart::parse_train_args;
+    use crate::cmd_train::parse_train_args;
     use crate::{cmd_collect, cmd_report, cmd_train};
     use std::path::Path;
 

@@ -10,17 +10,20 @@
 //! 4. `maple eval` of both (10 episodes, deterministic), `maple report` of both into
 //!    `OUT/report` (curves PNG/SVG, `report.md`), and a short table.
 //!
-//! The training runs go through exactly `maple train`'s code path: their arguments are parsed
-//! from the command line printed before each run, which reproduces it.
+//! The training runs are resolved by the library ([`plan`]: `maple_train::config::resolve_loop`
+//! with the budget as flags) and trained by `maple train`'s own code ([`cmd_train::execute`] →
+//! `maple_train::offline::train_offline`). The `maple train` command line printed before
+//! each run resolves to the same settings (a test checks it), so it reproduces the run.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use clap::Parser;
+use maple_env::Task;
+use maple_train::config::{Algo, DatasetKind, Layers, LoopFlags, resolve_loop};
 use maple_train::eval::{EvalSettings, RunEvaluation, evaluate_run};
 
-use crate::cmd_train::{self, TrainArgs};
+use crate::cmd_train::{self, Plan};
 use crate::{cmd_collect, cmd_report};
 
 /// Arguments of `maple quickstart`.
@@ -68,25 +71,33 @@ impl Default for Budget {
 /// The file name of the built-in dataset inside `OUT`.
 pub const DATASET: &str = "hopper-quickstart.hdf5";
 
-#[derive(Parser)]
-#[command(name = "maple")]
-struct TrainCli {
-    #[command(flatten)]
-    args: TrainArgs,
+/// One quickstart run of `algo` on `data` into `out`, resolved by the library: the paper
+/// preset, the reduced budget with `b`'s epochs, updates, rollouts and evaluation episodes,
+/// seed 0, `b.models` members fitted for at most `b.dynamics_max_epochs` epochs with seed 0;
+/// MOPO's row for a medium-replay-like stream.
+pub fn plan(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Result<Plan> {
+    let kind = (algo == Algo::Mopo).then_some(DatasetKind::MediumReplay);
+    let layers = Layers {
+        kind,
+        reduced: true,
+        flags: LoopFlags {
+            epochs: Some(b.epochs),
+            updates: Some(b.updates),
+            rollout_batch: Some(b.rollout_batch),
+            eval_episodes: Some(b.eval_episodes),
+            ..LoopFlags::default()
+        },
+        seed: 0,
+        ..Layers::default()
+    };
+    let cfg = resolve_loop(algo, Task::Hopper, &layers)?;
+    let dynamics = cmd_train::dynamics_config(b.models, Some(b.dynamics_max_epochs), 0);
+    Plan::new(algo, Task::Hopper, data, cfg, Some(dynamics), kind, Some(out.into()), None)
 }
 
-/// `maple train`'s arguments parsed from `argv` (what follows `maple train`), exactly as the
-/// command line would give them.
-pub fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
-    let all = std::iter::once("maple".to_string()).chain(argv.iter().cloned());
-    let cli = TrainCli::try_parse_from(all)
-        .with_context(|| format!("parsing `maple {}`", argv.join(" ")))?;
-    Ok(cli.args)
-}
-
-/// The `maple train` arguments of one quickstart run.
-pub fn train_argv(algo: &str, data: &Path, out: &Path, b: &Budget) -> Vec<String> {
-    let mut v: Vec<String> = vec!["--algo".into(), algo.into()];
+/// The `maple train` arguments that reproduce one quickstart run (printed before it).
+pub fn train_argv(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Vec<String> {
+    let mut v: Vec<String> = vec!["--algo".into(), algo.name().into()];
     let s = |x: &dyn std::fmt::Display| x.to_string();
     for (k, val) in [
         ("--dataset", s(&data.display())),
@@ -105,7 +116,7 @@ pub fn train_argv(algo: &str, data: &Path, out: &Path, b: &Budget) -> Vec<String
         v.push(val);
     }
     v.push("--reduced".into());
-    if algo == "mopo" {
+    if algo == Algo::Mopo {
         // MOPO's per-task (H, λ) row: the quickstart data is a medium-replay-like stream.
         v.extend(["--kind".into(), "medium-replay".into()]);
     }
@@ -155,14 +166,14 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
     let t_data = t0.elapsed().as_secs_f64();
     let mut secs = [t_data, 0.0, 0.0, 0.0];
     let dirs = [out.join("maple"), out.join("mopo")];
-    for (i, (algo, dir)) in ["maple", "mopo"].iter().zip(&dirs).enumerate() {
+    for (i, (algo, dir)) in [Algo::Maple, Algo::Mopo].into_iter().zip(&dirs).enumerate() {
         let t = Instant::now();
         if i == 1 {
             copy_files(&dirs[0].join("dynamics"), &dir.join("dynamics"))?;
         }
-        let argv = train_argv(algo, &data, dir, b);
-        eprintln!("quickstart: maple train {}", argv.join(" "));
-        cmd_train::run(&parse_train_args(&argv)?).with_context(|| format!("training {algo}"))?;
+        eprintln!("quickstart: maple train {}", train_argv(algo, &data, dir, b).join(" "));
+        let p = plan(algo, &data, dir, b)?;
+        cmd_train::execute(&p, false, None).with_context(|| format!("training {algo}"))?;
         secs[1 + i] = t.elapsed().as_secs_f64();
     }
     let t = Instant::now();
@@ -274,10 +285,14 @@ mod tests {
         let table = summary(&o, &b);
         assert!(table.contains("| maple |") && table.contains("| mopo |"), "{table}");
         assert!(table.contains("curves.png"), "{table}");
-        // The printed command lines parse as `maple train` arguments.
-        let argv = train_argv("mopo", &out.join(DATASET), &out.join("mopo"), &b);
-        let a = parse_train_args(&argv).unwrap();
-        assert_eq!((a.epochs, a.updates, a.seed), (Some(2), Some(20), 0));
+        // The printed command lines resolve to the plans the quickstart trained.
+        for (algo, dir) in [(Algo::Maple, "maple"), (Algo::Mopo, "mopo")] {
+            let argv = train_argv(algo, &out.join(DATASET), &out.join(dir), &b);
+            let from_argv =
+                cmd_train::plan_of(&cmd_train::parse_train_args(&argv).unwrap()).unwrap();
+            let direct = plan(algo, &out.join(DATASET), &out.join(dir), &b).unwrap();
+            assert_eq!(from_argv.request(), direct.request(), "{}", algo.name());
+        }
         std::fs::remove_dir_all(&out).unwrap();
     }
 }

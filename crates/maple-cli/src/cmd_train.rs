@@ -383,7 +383,7 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
 }
 
 /// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
-struct Plan {
+pub struct Plan {
     algo: config::Algo,
     task: Task,
     dataset: PathBuf,
@@ -398,7 +398,90 @@ struct Plan {
     epochs_done: usize,
 }
 
-fn plan(a: &TrainArgs) -> Result<Plan> {
+impl Plan {
+    /// The plan of a request resolved by the library: `dataset` is recorded canonicalised;
+    /// `out` (default `runs/<run id>`) is inspected first — a fresh directory starts, the same
+    /// unfinished run resumes, the same finished run trains nothing, another run is refused.
+    /// `until_epoch` only silences the resume message when there is nothing left to do.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        algo: config::Algo,
+        task: Task,
+        dataset: &Path,
+        cfg: RunConfig,
+        dynamics: Option<DynamicsConfig>,
+        mopo_kind: Option<DatasetKind>,
+        out: Option<PathBuf>,
+        until_epoch: Option<usize>,
+    ) -> Result<Plan> {
+        let label = std::fs::canonicalize(dataset).unwrap_or_else(|_| dataset.to_path_buf());
+        let request = RunRequest {
+            algo,
+            task,
+            dataset: label.to_string_lossy().to_string(),
+            mopo_kind,
+            dynamics: dynamics.clone(),
+            settings: cfg.clone(),
+        };
+        let out = out.unwrap_or_else(|| default_out(&request));
+        let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
+            Existing::Fresh => (false, None, 0),
+            Existing::Resume { epochs_done } => {
+                if until_epoch.is_none_or(|u| epochs_done < u) {
+                    eprintln!(
+                        "{} holds this run ({epochs_done} of {} epochs done): resuming it",
+                        out.display(),
+                        cfg.schedule.epochs
+                    );
+                }
+                (true, None, epochs_done)
+            }
+            Existing::Finished { epochs_done } => (false, Some(epochs_done), epochs_done),
+        };
+        Ok(Plan {
+            algo,
+            task,
+            dataset: label,
+            cfg,
+            dynamics,
+            mopo_kind,
+            out,
+            resume,
+            finished,
+            epochs_done,
+        })
+    }
+}
+
+impl Plan {
+    /// The run's identity ([`RunRequest`]) this plan trains.
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub fn request(&self) -> RunRequest {
+        RunRequest {
+            algo: self.algo,
+            task: self.task,
+            dataset: self.dataset.to_string_lossy().to_string(),
+            mopo_kind: self.mopo_kind,
+            dynamics: self.dynamics.clone(),
+            settings: self.cfg.clone(),
+        }
+    }
+}
+
+/// The ensemble's fit settings of a run with `members` members (elites by the reference's
+/// rule), at most `max_epochs` epochs, seed `seed`.
+pub fn dynamics_config(members: usize, max_epochs: Option<usize>, seed: u64) -> DynamicsConfig {
+    DynamicsConfig {
+        members,
+        elites: default_elites(members),
+        max_epochs,
+        seed,
+        ..DynamicsConfig::default()
+    }
+}
+
+/// The plan of `maple train`'s arguments.
+pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
     if let Some(dir) = &a.resume {
         let path = dir.join("config.toml");
         let r = ResolvedConfig::read(dir).context("--resume")?;
@@ -424,52 +507,12 @@ fn plan(a: &TrainArgs) -> Result<Plan> {
     };
     let dataset = a.dataset.clone().context("--dataset is required")?;
     let cfg = config(a, task)?;
-    let k = members(a);
     let algo = a.algo.to_run();
-    let dynamics = algo.uses_model().then(|| DynamicsConfig {
-        members: k,
-        elites: default_elites(k),
-        max_epochs: a.dynamics_max_epochs,
-        seed: a.dynamics_seed.unwrap_or(a.seed),
-        ..DynamicsConfig::default()
+    let dynamics = algo.uses_model().then(|| {
+        dynamics_config(members(a), a.dynamics_max_epochs, a.dynamics_seed.unwrap_or(a.seed))
     });
-    let label = std::fs::canonicalize(&dataset).unwrap_or_else(|_| dataset.clone());
     let mopo_kind = if a.algo == Algo::Mopo { Some(dataset_kind(a)?) } else { None };
-    let request = RunRequest {
-        algo,
-        task,
-        dataset: label.to_string_lossy().to_string(),
-        mopo_kind,
-        dynamics: dynamics.clone(),
-        settings: cfg.clone(),
-    };
-    let out = a.out.clone().unwrap_or_else(|| default_out(&request));
-    let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
-        Existing::Fresh => (false, None, 0),
-        Existing::Resume { epochs_done } => {
-            if a.until_epoch.is_none_or(|u| epochs_done < u) {
-                eprintln!(
-                    "{} holds this run ({epochs_done} of {} epochs done): resuming it",
-                    out.display(),
-                    cfg.schedule.epochs
-                );
-            }
-            (true, None, epochs_done)
-        }
-        Existing::Finished { epochs_done } => (false, Some(epochs_done), epochs_done),
-    };
-    Ok(Plan {
-        algo,
-        task,
-        dataset: label,
-        cfg,
-        dynamics,
-        mopo_kind,
-        out,
-        resume,
-        finished,
-        epochs_done,
-    })
+    Plan::new(algo, task, &dataset, cfg, dynamics, mopo_kind, a.out.clone(), a.until_epoch)
 }
 
 /// `runs/<run id>` for a request ([`run_id::run_id`]).
@@ -479,7 +522,12 @@ pub fn default_out(request: &RunRequest) -> PathBuf {
 
 /// Runs `maple train`.
 pub fn run(a: &TrainArgs) -> Result<()> {
-    let p = plan(a)?;
+    execute(&plan_of(a)?, a.quiet, a.until_epoch)
+}
+
+/// Trains `p` through the library ([`train_offline`]), with a progress bar unless `quiet`,
+/// stopping after `until_epoch` epochs if given.
+pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> {
     if let Some(n) = p.finished {
         println!(
             "{} already holds this run, finished ({n} epochs); nothing to train (`maple eval {}` \
@@ -489,7 +537,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         );
         return Ok(());
     }
-    if let Some(u) = a.until_epoch
+    if let Some(u) = until_epoch
         && p.epochs_done >= u
     {
         println!(
@@ -510,7 +558,7 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         out: p.out.clone(),
         resume: p.resume,
     };
-    let mut progress = Progress::new(a.quiet, a.until_epoch);
+    let mut progress = Progress::new(quiet, until_epoch);
     let o = train_offline(&req, &mut progress)?;
     let verb = if o.status == Status::Finished { "trained" } else { "stopped after" };
     match o.epochs.last() {
@@ -534,6 +582,23 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `maple train`'s arguments parsed from `argv` (what follows `maple train`), exactly as the
+/// command line would give them.
+#[cfg(test)]
+pub(crate) fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
+    use clap::Parser;
+    #[derive(Parser)]
+    #[command(name = "maple")]
+    struct TrainCli {
+        #[command(flatten)]
+        args: TrainArgs,
+    }
+    let all = std::iter::once("maple".to_string()).chain(argv.iter().cloned());
+    let cli = TrainCli::try_parse_from(all)
+        .with_context(|| format!("parsing `maple {}`", argv.join(" ")))?;
+    Ok(cli.args)
 }
 
 #[cfg(test)]
@@ -778,10 +843,10 @@ mod tests {
         let meta = std::fs::read_to_string(staged.join("meta.json")).unwrap();
         assert!(meta.contains("\"status\": \"finished\""), "{meta}");
         // Without --out: runs/<algo>-<dataset>-s<seed>-<hash>, one per setting.
-        let p = plan(&TrainArgs { out: None, ..three.clone() }).unwrap();
+        let p = plan_of(&TrainArgs { out: None, ..three.clone() }).unwrap();
         let id = p.out.strip_prefix("runs").unwrap().to_string_lossy().to_string();
         assert!(id.starts_with("maple-hopper-random-v2-s"), "{id}");
-        let p4 = plan(&TrainArgs { out: None, epochs: Some(4), ..three.clone() }).unwrap();
+        let p4 = plan_of(&TrainArgs { out: None, epochs: Some(4), ..three.clone() }).unwrap();
         assert_ne!(p.out, p4.out);
         // --resume takes every setting from config.toml: other flags are refused.
         #[derive(clap::Parser)]

@@ -1,7 +1,8 @@
 //! The offline algorithms on the run driver: [`maple`] (the context-aware SAC of Algorithm 1)
 //! and [`sac`] (plain SAC: `mopo`, `mopo-loose`, `sac-offline`). This module is the only place
-//! that matches on [`Algo`]: [`resolve`] picks each algorithm's agent settings, [`build`] its
-//! [`Algorithm`], and [`train`] runs resolve → build → [`run::drive`].
+//! that turns an [`Algo`] into code: [`resolve`] picks each algorithm's agent settings,
+//! [`build`] its [`Algorithm`], and [`train`] runs resolve → build → [`run::drive`]. (The
+//! per-task table an algorithm starts from is configuration: [`crate::config::resolve_loop`].)
 
 use std::path::Path;
 
