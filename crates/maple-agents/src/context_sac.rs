@@ -71,8 +71,10 @@ use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
 use maple_nn::rows::{gather_rows, scatter_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Gru, GruCache,
-    Init, Mlp, MlpCache, ParamArena, TanhGaussian, polyak,
+    Init, Mlp, MlpCache, ParamArena, TanhGaussian,
 };
+
+use crate::sac_core::{self, UpdateOrder};
 
 /// What can go wrong building, updating, saving or loading a [`ContextSac`].
 #[derive(Debug, thiserror::Error)]
@@ -148,6 +150,24 @@ pub struct ContextSacConfig {
     pub batch_rows: usize,
     /// Most columns `H` of one batch. Reference: 10 (MAPLE-200: 20).
     pub horizon: usize,
+    /// Whether the temperature or the actor is updated first after the critics. Default (also
+    /// for configs written before the field existed): [`UpdateOrder::CriticAlphaActor`]
+    /// (polixir).
+    #[serde(default = "UpdateOrder::context_sac_default")]
+    pub update_order: UpdateOrder,
+    /// Feed the contexts `z^π`, `z^v` to the actor and the critics (MAPLE; the default, also for
+    /// configs written before the field existed). `false` switches the context extractors off:
+    /// the actor reads `s_t`, the critics `(s_t, a_t)`, the GRUs and embeddings are neither run
+    /// nor trained in updates (they stay in the arenas, so the layout and the files keep their
+    /// tensors, and acting still advances the hidden state) — a plain SAC on the windows'
+    /// valid entries, for the comparison with [`crate::sac::Sac`] and as an ablation.
+    #[serde(default = "context_default")]
+    pub context: bool,
+}
+
+/// [`ContextSacConfig::context`]'s default: on.
+fn context_default() -> bool {
+    true
 }
 
 impl ContextSacConfig {
@@ -173,7 +193,15 @@ impl ContextSacConfig {
             freeze_policy_extractor: false,
             batch_rows: 256,
             horizon: 10,
+            update_order: UpdateOrder::context_sac_default(),
+            context: true,
         }
+    }
+
+    /// The width of the context the actor and the critics read: `embed_dim`, or 0 with
+    /// [`ContextSacConfig::context`] off.
+    pub fn context_width(&self) -> usize {
+        if self.context { self.embed_dim } else { 0 }
     }
 
     /// Checks every field; the message says what to change.
@@ -1251,21 +1279,20 @@ impl ContextSac {
             || q0[..n].copy_from_slice(nets.q[0].forward(tp, cin, n, c0)),
             || q1[..n].copy_from_slice(nets.q[1].forward(tp, cin, n, c1)),
         );
-        let mut sum = 0.0f64;
-        let (mut low, mut high) = (0usize, 0usize);
-        for i in 0..n {
-            let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp_next[i];
-            let mut y = sc.rew_c[i] + self.cfg.gamma * (1.0 - sc.term_c[i]) * v;
-            if let Some((lo, hi)) = self.cfg.q_target_bounds {
-                low += usize::from(y < lo);
-                high += usize::from(y > hi);
-                y = y.clamp(lo, hi);
-            }
-            sc.y[i] = y;
-            sum += y as f64;
-        }
+        let clips = sac_core::bellman_targets(
+            &sc.rew_c[..n],
+            &sc.term_c[..n],
+            &sc.q[0][..n],
+            &sc.q[1][..n],
+            &sc.logp_next[..n],
+            alpha,
+            self.cfg.gamma,
+            self.cfg.q_target_bounds,
+            &mut sc.y[..n],
+        );
+        let sum: f64 = sc.y[..n].iter().map(|&y| y as f64).sum();
         let k = sc.n_valid as f64;
-        ((sum / k) as f32, (low as f64 / k) as f32, (high as f64 / k) as f32)
+        ((sum / k) as f32, (clips.low as f64 / k) as f32, (clips.high as f64 / k) as f32)
     }
 
     /// Step 3 without the optimiser: zeroes the value gradients, then accumulates
@@ -1343,25 +1370,38 @@ impl ContextSac {
         ((l1 / nv) as f32, (l2 / nv) as f32, (q1_sum / nv) as f32)
     }
 
-    /// Step 4: samples `ã` for the batch states (with the current-state noise), then the
-    /// temperature update. Returns `(α loss, mean log π)` over the valid entries.
+    /// Step 4: the temperature update on the sample `ã` of the batch states that
+    /// [`Self::policy_sample`] (with the current-state noise) left in scratch. Returns
+    /// `(α loss, mean log π)` over the valid entries.
     fn alpha_step(&mut self, _batch: &SequenceBatch) -> (f32, f32) {
-        self.policy_sample(false);
         let sc = &self.sc;
         let n = sc.vidx.len();
         let mean_logp = sc.logp[..n].iter().map(|&l| l as f64).sum::<f64>() / sc.n_valid as f64;
-        let h_bar = self.cfg.target_entropy as f64;
-        let alpha_loss = (-(self.log_alpha as f64) * (mean_logp + h_bar)) as f32;
-        if self.cfg.auto_alpha {
-            let g = [-(mean_logp + h_bar) as f32];
-            let mut la = [self.log_alpha];
-            self.alpha_opt.step(&mut la, &g);
-            self.log_alpha = la[0];
-        }
+        let alpha_loss = sac_core::temperature_step(
+            &mut self.log_alpha,
+            &mut self.alpha_opt,
+            mean_logp,
+            self.cfg.target_entropy,
+            self.cfg.auto_alpha,
+        );
         (alpha_loss, mean_logp as f32)
     }
 
-    /// Step 5 without the optimiser (needs [`Self::alpha_step`]'s sample still in the caches):
+    /// Step 5 with the optimisers: [`Self::actor_backward`], then Adam on the actor and (unless
+    /// frozen) the policy extractor. Returns the actor loss.
+    fn actor_step(&mut self, batch: &SequenceBatch) -> f32 {
+        let actor_loss = self.actor_backward(batch);
+        let k = self.nets.actor_start;
+        let ParamArena { data, grad, .. } = &mut self.policy;
+        if !self.cfg.freeze_policy_extractor {
+            self.extractor_opt.step(&mut data[..k], &grad[..k]);
+        }
+        self.actor_opt.step(&mut data[k..], &grad[k..]);
+        actor_loss
+    }
+
+    /// Step 5 without the optimiser (needs [`Self::policy_sample`]'s current-state sample still
+    /// in the caches):
     /// zeroes the policy gradients and accumulates the actor loss's gradient through the actor,
     /// and (unless frozen) the policy embedding and GRU. Returns the actor loss.
     fn actor_backward(&mut self, _batch: &SequenceBatch) -> f32 {
@@ -1385,13 +1425,19 @@ impl ContextSac {
             );
         }
         let mut loss = 0.0f64;
-        for i in 0..n {
-            let (q1, q2) = (sc.q[0][i], sc.q[1][i]);
-            loss += (alpha * sc.logp[i] - q1.min(q2)) as f64;
-            let first = q1 <= q2;
-            sc.dq[0][i] = if first { -inv } else { 0.0 };
-            sc.dq[1][i] = if first { 0.0 } else { -inv };
-            sc.dlogp[i] = alpha * inv;
+        {
+            let [dq0, dq1] = &mut sc.dq;
+            sac_core::actor_min_q_gradients(
+                alpha,
+                &sc.logp[..n],
+                &sc.q[0][..n],
+                &sc.q[1][..n],
+                inv,
+                &mut dq0[..n],
+                &mut dq1[..n],
+                &mut sc.dlogp[..n],
+                |t| loss += t as f64,
+            );
         }
         {
             let [c0, c1] = &mut self.caches.q;
@@ -1485,19 +1531,22 @@ impl ContextSac {
         let (qf1_loss, qf2_loss, q1_mean) = self.critic_backward(batch);
         let ParamArena { data, grad, .. } = &mut self.value;
         self.value_opt.step(data, grad);
-        // 4. Temperature.
-        let (alpha_loss, mean_logp) = self.alpha_step(batch);
-        // 5. Actor (+ policy extractor).
-        let actor_loss = self.actor_backward(batch);
-        let k = self.nets.actor_start;
-        let ParamArena { data, grad, .. } = &mut self.policy;
-        if !self.cfg.freeze_policy_extractor {
-            self.extractor_opt.step(&mut data[..k], &grad[..k]);
-        }
-        self.actor_opt.step(&mut data[k..], &grad[k..]);
+        // 4./5. Temperature and actor (+ policy extractor) on one fresh sample ã, in the
+        // configured order.
+        self.policy_sample(false);
+        let (actor_loss, (alpha_loss, mean_logp)) = match self.cfg.update_order {
+            UpdateOrder::CriticAlphaActor => {
+                let alpha = self.alpha_step(batch);
+                (self.actor_step(batch), alpha)
+            }
+            UpdateOrder::CriticActorAlpha => {
+                let actor_loss = self.actor_step(batch);
+                (actor_loss, self.alpha_step(batch))
+            }
+        };
         // 6. Polyak averaging of the target critics (the extractor part of `target` is unused).
         let c = self.nets.critic_start;
-        polyak(&mut self.target.data[c..], &self.value.data[c..], self.cfg.tau);
+        sac_core::polyak_targets(&mut self.target.data[c..], &self.value.data[c..], self.cfg.tau);
         self.updates += 1;
         ContextSacMetrics {
             qf1_loss,

@@ -32,6 +32,7 @@ mod error;
 mod policy;
 pub mod ppo;
 pub mod sac;
+pub mod sac_core;
 mod state;
 
 pub use context_sac::{ContextSac, ContextSacConfig, ContextSacError, ContextSacMetrics};

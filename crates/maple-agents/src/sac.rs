@@ -2,12 +2,16 @@
 //! with Polyak-averaged targets, a tanh-squashed Gaussian actor, and automatic entropy tuning.
 //!
 //! [`Sac::update`] reads in the paper's order, on one [`Batch`]:
-//! 1. target `y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′))`, `a′ ~ π(·|s′)`;
+//! 1. target `y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′))`, `a′ ~ π(·|s′)`, clipped
+//!    to [`SacConfig::q_target_bounds`] when set;
 //! 2. critic regression `L_j = mean (Q_j(s, a) − y)²`, one Adam per critic;
 //! 3. actor `L_π = mean (α log π(ã|s) − min_j Q_j(s, ã))`, `ã` reparameterised, with the
 //!    critics just updated (CleanRL / Stable-Baselines3 order);
 //! 4. temperature `L_α = −mean log α (log π(ã|s) + H̄)`, on `log α`;
 //! 5. Polyak averaging `Q̄ ← τ Q + (1 − τ) Q̄`.
+//!
+//! Steps 3 and 4 swap with [`SacConfig::update_order`] = [`UpdateOrder::CriticAlphaActor`]
+//! (the actor then uses the new α). The shared formulas live in [`crate::sac_core`].
 //!
 //! Defaults ([`SacConfig::new`]) are the references' (`shared/spec/reference-implementations.md`
 //! §1.7, and the SAC paper's Table 1): γ 0.99, τ 0.005, Adam lr 3e-4 everywhere, batch 256,
@@ -42,8 +46,10 @@ use maple_data::PoolError;
 use maple_nn::rows::{concat_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
-    MlpCache, ParamArena, TanhGaussian, loss, parallel, polyak,
+    MlpCache, ParamArena, TanhGaussian, loss, parallel,
 };
+
+use crate::sac_core::{self, UpdateOrder};
 
 /// What can go wrong building, saving or loading a [`Sac`].
 #[derive(Debug, thiserror::Error)]
@@ -103,6 +109,15 @@ pub struct SacConfig {
     pub log_std_min: f32,
     /// Upper clamp of the actor's log standard deviation. Reference: 2.
     pub log_std_max: f32,
+    /// Clip of the Bellman target `y` to `[lo, hi]` (MAPLE's §1.7 bounds,
+    /// [`crate::context_sac::q_target_bounds`]); `None` (the default, and what configs written
+    /// before the field existed read as) = no clip.
+    #[serde(default)]
+    pub q_target_bounds: Option<(f32, f32)>,
+    /// Whether the actor or the temperature is updated first after the critics. Default (also
+    /// for configs written before the field existed): [`UpdateOrder::CriticActorAlpha`].
+    #[serde(default = "UpdateOrder::sac_default")]
+    pub update_order: UpdateOrder,
 }
 
 impl SacConfig {
@@ -123,6 +138,8 @@ impl SacConfig {
             target_entropy: None,
             log_std_min: -20.0,
             log_std_max: 2.0,
+            q_target_bounds: None,
+            update_order: UpdateOrder::sac_default(),
         }
     }
 
@@ -161,6 +178,11 @@ impl SacConfig {
         }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return bad("log_std_min", "must be below log_std_max".into());
+        }
+        if let Some((lo, hi)) = self.q_target_bounds
+            && lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less)
+        {
+            return bad("q_target_bounds", format!("({lo}, {hi}): need lo < hi"));
         }
         Ok(())
     }
@@ -586,10 +608,17 @@ impl Sac {
                 || q2[..b].copy_from_slice(net.forward(&c2.target.data, sa, b, &mut c2.cache)),
             );
         }
-        for i in 0..b {
-            let v = sc.q[0][i].min(sc.q[1][i]) - alpha * sc.logp[i];
-            sc.y[i] = batch.rew[i] + gamma * (1.0 - batch.done[i]) * v;
-        }
+        sac_core::bellman_targets(
+            &batch.rew[..b],
+            &batch.done[..b],
+            &sc.q[0][..b],
+            &sc.q[1][..b],
+            &sc.logp[..b],
+            alpha,
+            gamma,
+            self.cfg.q_target_bounds,
+            &mut sc.y[..b],
+        );
 
         // 2. Critic regression on (s, a), the two critics in parallel, one Adam each.
         concat_rows(&batch.obs, s, &batch.act, a, b, &mut sc.sa);
@@ -610,10 +639,46 @@ impl Sac {
         let ((qf1_loss, q1_mean), (qf2_loss, _)) =
             parallel::join(|| critic_step(c1, &mut d1[..b]), || critic_step(c2, &mut d2[..b]));
 
-        // 3. Actor: minimise mean(α log π(ã|s) − min_j Q_j(s, ã)), ã = tanh(μ + σε).
+        // 3./4. Actor and temperature on one fresh sample ã ~ π(·|s), in the configured order.
         self.policy_sample(&batch.obs, b, rng);
+        let inv_b = 1.0 / b as f32;
+        let mean_logp = self.scratch.logp[..b].iter().sum::<f32>() * inv_b;
+        let (actor_loss, alpha_loss) = match self.cfg.update_order {
+            UpdateOrder::CriticActorAlpha => {
+                let actor_loss = self.actor_step(&batch.obs, b);
+                (actor_loss, self.temperature_step(mean_logp))
+            }
+            UpdateOrder::CriticAlphaActor => {
+                let alpha_loss = self.temperature_step(mean_logp);
+                (self.actor_step(&batch.obs, b), alpha_loss)
+            }
+        };
+
+        // 5. Polyak averaging of the target critics.
+        for c in &mut self.critics {
+            sac_core::polyak_targets(&mut c.target.data, &c.arena.data, tau);
+        }
+        self.updates += 1;
+        SacMetrics {
+            qf1_loss,
+            qf2_loss,
+            q1_mean,
+            actor_loss,
+            alpha: self.log_alpha.exp(),
+            alpha_loss,
+            entropy: -mean_logp,
+        }
+    }
+
+    /// The actor step on the sample [`Self::policy_sample`] left in scratch for `obs[b, S]`:
+    /// minimise `mean(α log π(ã|s) − min_j Q_j(s, ã))`, `ã = tanh(μ + σε)`, with the current α
+    /// and critics. Returns the actor loss.
+    fn actor_step(&mut self, obs: &[f32], b: usize) -> f32 {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let alpha = self.log_alpha.exp();
+        let net = &self.critic_net;
         let sc = &mut self.scratch;
-        concat_rows(&batch.obs, s, &sc.a_pi, a, b, &mut sc.sa);
+        concat_rows(obs, s, &sc.a_pi, a, b, &mut sc.sa);
         let sa = &sc.sa[..b * (s + a)];
         let [c1, c2] = &mut self.critics;
         let [q1, q2] = &mut sc.q;
@@ -624,12 +689,17 @@ impl Sac {
         let inv_b = 1.0 / b as f32;
         let mut actor_loss = 0.0f32;
         let [d1, d2] = &mut sc.dq;
-        for i in 0..b {
-            let first = q1[i] <= q2[i];
-            actor_loss += (alpha * sc.logp[i] - q1[i].min(q2[i])) * inv_b;
-            d1[i] = if first { -inv_b } else { 0.0 };
-            d2[i] = if first { 0.0 } else { -inv_b };
-        }
+        sac_core::actor_min_q_gradients(
+            alpha,
+            &sc.logp[..b],
+            &q1[..b],
+            &q2[..b],
+            inv_b,
+            &mut d1[..b],
+            &mut d2[..b],
+            &mut sc.dlogp[..b],
+            |t| actor_loss += t * inv_b,
+        );
         let [x1, x2] = &mut sc.dsa;
         parallel::join(
             || net.backward_input_only(&c1.arena.data, &d1[..b], &mut c1.cache, x1),
@@ -641,7 +711,6 @@ impl Sac {
                 sc.da[r * a + j] = x1[k] + x2[k];
             }
         }
-        sc.dlogp[..b].fill(alpha * inv_b);
         self.head.backward(
             Some(&sc.da[..b * a]),
             Some(&sc.dlogp[..b]),
@@ -656,42 +725,23 @@ impl Sac {
         }
         self.actor.zero_grad();
         let (p, g) = self.actor.split();
-        self.actor_net.backward(
-            p,
-            g,
-            &batch.obs,
-            &sc.dout[..b * 2 * a],
-            &mut self.actor_cache,
-            None,
-        );
+        self.actor_net.backward(p, g, obs, &sc.dout[..b * 2 * a], &mut self.actor_cache, None);
         let ParamArena { data, grad, .. } = &mut self.actor;
         self.actor_opt.step(data, grad);
+        actor_loss
+    }
 
-        // 4. Temperature: ∂/∂log α of −mean(log α (log π + H̄)) (log π detached).
+    /// The temperature step (`f32` batch mean `mean_logp` of the fresh actions' log π). Returns
+    /// the α loss.
+    fn temperature_step(&mut self, mean_logp: f32) -> f32 {
         let h_bar = self.cfg.target_entropy();
-        let mean_logp = sc.logp[..b].iter().sum::<f32>() * inv_b;
-        let alpha_loss = -self.log_alpha * (mean_logp + h_bar);
-        if self.cfg.auto_alpha {
-            let g_alpha = -(mean_logp + h_bar);
-            let mut la = [self.log_alpha];
-            self.alpha_opt.step(&mut la, &[g_alpha]);
-            self.log_alpha = la[0];
-        }
-
-        // 5. Polyak averaging of the target critics.
-        for c in &mut self.critics {
-            polyak(&mut c.target.data, &c.arena.data, tau);
-        }
-        self.updates += 1;
-        SacMetrics {
-            qf1_loss,
-            qf2_loss,
-            q1_mean,
-            actor_loss,
-            alpha: self.log_alpha.exp(),
-            alpha_loss,
-            entropy: -mean_logp,
-        }
+        sac_core::temperature_step(
+            &mut self.log_alpha,
+            &mut self.alpha_opt,
+            mean_logp,
+            h_bar,
+            self.cfg.auto_alpha,
+        )
     }
 
     /// Everything needed to act and to resume training's networks: actor, critics, targets,
