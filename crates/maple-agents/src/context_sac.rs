@@ -30,6 +30,12 @@
 //!    the policy embedding and GRU unless `freeze_policy_extractor` (the official code's bug);
 //! 6. Polyak averaging of the target critics.
 //!
+//! Steps 4 and 5 swap with [`ContextSacConfig::update_order`] =
+//! [`UpdateOrder::CriticActorAlpha`] (the actor then uses the α of the target, like
+//! [`crate::sac::Sac`]'s default); [`ContextSacConfig::context`] = false drops the contexts
+//! from the actor's and critics' inputs (plain SAC on the valid entries). The formulas shared
+//! with [`crate::sac::Sac`] live in [`crate::sac_core`].
+//!
 //! Every buffer is allocated at construction for `batch_rows × horizon` entries; an update
 //! allocates nothing.
 //!
@@ -761,8 +767,10 @@ impl ContextSac {
         let actor_start = policy.len();
         let mut sizes = cfg.actor_hidden.clone();
         sizes.push(2 * a);
+        // The width of the context the actor and critics read (0 with the context off).
+        let ew = cfg.context_width();
         let actor =
-            Mlp::new(&mut policy, "actor", e + s, &sizes, Activation::Relu, Activation::Identity);
+            Mlp::new(&mut policy, "actor", ew + s, &sizes, Activation::Relu, Activation::Identity);
         let mut value = ParamArena::new();
         let v_gru = Gru::new(&mut value, "value_gru", s + a, hd);
         let v_emb =
@@ -771,7 +779,7 @@ impl ContextSac {
         let mut csizes = cfg.critic_hidden.clone();
         csizes.push(1);
         let mk = |arena: &mut ParamArena, name: &str| {
-            Mlp::new(arena, name, e + s + a, &csizes, Activation::Relu, Activation::Identity)
+            Mlp::new(arena, name, ew + s + a, &csizes, Activation::Relu, Activation::Identity)
         };
         let q1_start = value.len();
         let q1 = mk(&mut value, "q1");
@@ -980,14 +988,15 @@ impl ContextSac {
     /// One block (at most [`ACT_BLOCK_ROWS`] rows): GRU step, embedding, actor, head.
     fn act_one_block(&self, r: ActRows<'_>, blk: &mut ActBlock) {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let ew = self.cfg.context_width();
         let n = r.logp.len();
         let p = &self.policy.data;
         concat(&[(r.obs, s), (r.last_action, a)], n, &mut blk.x);
         self.nets.p_gru.step(p, &blk.x[..n * (s + a)], r.hidden, n, r.new_hidden, &mut blk.gru);
         let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
         r.z.copy_from_slice(&z[..n * e]);
-        concat(&[(z, e), (r.obs, s)], n, &mut blk.actor_in);
-        let out = self.nets.actor.forward(p, &blk.actor_in[..n * (e + s)], n, &mut blk.actor);
+        concat(&[(z, ew), (r.obs, s)], n, &mut blk.actor_in);
+        let out = self.nets.actor.forward(p, &blk.actor_in[..n * (ew + s)], n, &mut blk.actor);
         split_halves(out, a, n, &mut blk.mean, &mut blk.log_std);
         let (mean, log_std) = (&blk.mean[..n * a], &blk.log_std[..n * a]);
         match r.eps {
@@ -1168,7 +1177,9 @@ impl ContextSac {
             zn: &mut sc.zvn,
         };
         let sh = &shared;
-        maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
+        if self.cfg.context {
+            maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
+        }
         // The actor on the current inputs: the policy's parameters do not change before step 5,
         // and the target reuses most of its rows.
         self.actor_forward_current();
@@ -1177,7 +1188,7 @@ impl ContextSac {
     /// The actor on `[z^π_t, s_t]` of every valid entry (cache `actor` and `actor_in` kept for
     /// the actor's backward), split into `mean` / `log_std`.
     fn actor_forward_current(&mut self) {
-        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width());
         let sc = &mut self.sc;
         let n = sc.vidx.len();
         concat(&[(&sc.zp, e), (&sc.obs_c, s)], n, &mut sc.actor_in);
@@ -1196,7 +1207,7 @@ impl ContextSac {
     /// in rollout windows and real chunks); where it is bitwise equal the current output is
     /// reused, and only the others (each row's last valid column at least) run the actor.
     fn actor_forward_next(&mut self) {
-        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width());
         let sc = &mut self.sc;
         let n = sc.vidx.len();
         sc.extra.clear();
@@ -1263,7 +1274,7 @@ impl ContextSac {
     /// [`Self::forward_extractors`]). Returns its mean and the shares of entries clipped up to
     /// the lower bound and down to the upper bound.
     fn compute_target(&mut self, _batch: &SequenceBatch) -> (f32, f32, f32) {
-        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width());
         self.actor_forward_next();
         self.policy_sample(true);
         let alpha = self.alpha();
@@ -1300,7 +1311,7 @@ impl ContextSac {
     /// value GRU. Returns `(L1, L2, mean Q1)` over the valid entries.
     fn critic_backward(&mut self, _batch: &SequenceBatch) -> (f32, f32, f32) {
         let (s, a, e, hd) =
-            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width(), self.cfg.rnn_hidden);
         let sc = &mut self.sc;
         let n = sc.vidx.len();
         let w = e + s + a;
@@ -1340,6 +1351,11 @@ impl ContextSac {
             || one(0, g0, c0, dq0, dc0),
             || one(1, &mut g1[..nets.q_range[1].len()], c1, dq1, dc1),
         );
+        let nv = sc.n_valid as f64;
+        let losses = ((l1 / nv) as f32, (l2 / nv) as f32, (q1_sum / nv) as f32);
+        if !self.cfg.context {
+            return losses;
+        }
         for i in 0..n {
             for k in 0..e {
                 sc.dz[i * e + k] = sc.dcin[0][i * w + k] + sc.dcin[1][i * w + k];
@@ -1366,8 +1382,7 @@ impl ContextSac {
             None,
             None,
         );
-        let nv = sc.n_valid as f64;
-        ((l1 / nv) as f32, (l2 / nv) as f32, (q1_sum / nv) as f32)
+        losses
     }
 
     /// Step 4: the temperature update on the sample `ã` of the batch states that
@@ -1393,7 +1408,7 @@ impl ContextSac {
         let actor_loss = self.actor_backward(batch);
         let k = self.nets.actor_start;
         let ParamArena { data, grad, .. } = &mut self.policy;
-        if !self.cfg.freeze_policy_extractor {
+        if self.cfg.context && !self.cfg.freeze_policy_extractor {
             self.extractor_opt.step(&mut data[..k], &grad[..k]);
         }
         self.actor_opt.step(&mut data[k..], &grad[k..]);
@@ -1406,7 +1421,7 @@ impl ContextSac {
     /// and (unless frozen) the policy embedding and GRU. Returns the actor loss.
     fn actor_backward(&mut self, _batch: &SequenceBatch) -> f32 {
         let (s, a, e, hd) =
-            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim, self.cfg.rnn_hidden);
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width(), self.cfg.rnn_hidden);
         let w = e + s + a;
         let alpha = self.alpha();
         let sc = &mut self.sc;
@@ -1469,7 +1484,7 @@ impl ContextSac {
         }
         self.policy.zero_grad();
         let (p, g) = self.policy.split();
-        let frozen = self.cfg.freeze_policy_extractor;
+        let frozen = self.cfg.freeze_policy_extractor || !self.cfg.context;
         let dain = if frozen { None } else { Some(&mut sc.dain[..n * (e + s)]) };
         self.nets.actor.backward(
             p,

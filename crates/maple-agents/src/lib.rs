@@ -4,6 +4,8 @@
 //! |---|---|
 //! | [`ppo`] | PPO: [`ppo::gae`], the clipped surrogate, the clipped value loss, the entropy bonus, minibatch epochs over whole episodes ([`ppo::update`]) |
 //! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints and training states |
+//! | [`context_sac`] | MAPLE's context-aware SAC: GRU context extractors, twin critics and a tanh-Gaussian actor on `H`-step windows ([`ContextSac`]) |
+//! | [`sac_core`] | the SAC math both share: Bellman target with optional clip, twin-critic min and the actor's gradient routing, the α step, Polyak, [`sac_core::UpdateOrder`] |
 //! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
 //!
 //! Policies keep no hidden state of their own: the recurrent state is an explicit

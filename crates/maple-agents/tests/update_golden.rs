@@ -12,6 +12,7 @@
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig, ContextSacMetrics};
 use maple_agents::sac::{Batch, Sac, SacConfig, SacMetrics};
+use maple_agents::sac_core::UpdateOrder;
 use maple_core::Rng;
 use maple_data::{PoolDims, SequenceBatch};
 use maple_nn::Checkpoint;
@@ -64,11 +65,12 @@ fn context_metrics_words(m: &ContextSacMetrics) -> Vec<f32> {
     ]
 }
 
-/// `(parameter hash, metric hash)` after three [`Sac`] updates.
-fn sac_run() -> (u64, u64) {
+/// `(parameter hash, metric hash)` after three [`Sac`] updates with `cfg` changed by `edit`.
+fn sac_run(edit: impl FnOnce(&mut SacConfig)) -> (u64, u64) {
     let mut cfg = SacConfig::new(3, 2);
     cfg.hidden = vec![16, 16];
     cfg.batch_size = 8;
+    edit(&mut cfg);
     let mut rng = Rng::new(11);
     let mut sac = Sac::new(cfg, &mut rng).unwrap();
     let mut batch = Batch::new(8, 3, 2);
@@ -142,7 +144,7 @@ fn check(runs: &[(&str, (u64, u64), (u64, u64))]) {
 
 #[test]
 fn sac_updates_are_bitwise_unchanged() {
-    check(&[("sac", sac_run(), (0xc251_f8f8_4217_e405, 0xd5b6_a4c9_38a3_598b))]);
+    check(&[("sac", sac_run(|_| {}), (0xc251_f8f8_4217_e405, 0xd5b6_a4c9_38a3_598b))]);
 }
 
 #[test]
@@ -160,4 +162,37 @@ fn context_sac_updates_are_bitwise_unchanged() {
             (0x5bfc_6805_a395_ee2a, 0x03fa_ce13_62cd_05b7),
         ),
     ]);
+}
+
+/// The other update order is a real change: it moves every agent's numbers off the golden ones
+/// (and an explicit default order reproduces them).
+#[test]
+fn the_update_order_setting_is_honoured() {
+    let golden = sac_run(|_| {});
+    assert_eq!(sac_run(|c| c.update_order = UpdateOrder::CriticActorAlpha), golden);
+    assert_ne!(sac_run(|c| c.update_order = UpdateOrder::CriticAlphaActor), golden);
+    let golden = context_run(|_| {});
+    assert_eq!(context_run(|c| c.update_order = UpdateOrder::CriticAlphaActor), golden);
+    assert_ne!(context_run(|c| c.update_order = UpdateOrder::CriticActorAlpha), golden);
+}
+
+/// Configs serialised before `update_order` (and `q_target_bounds` / `context`) existed read as
+/// today's defaults.
+#[test]
+fn configs_without_the_new_fields_read_as_the_defaults() {
+    let mut v = serde_json::to_value(SacConfig::new(3, 2)).unwrap();
+    let m = v.as_object_mut().unwrap();
+    m.remove("update_order");
+    m.remove("q_target_bounds");
+    let old: SacConfig = serde_json::from_value(v).unwrap();
+    assert_eq!(old, SacConfig::new(3, 2));
+    assert_eq!(old.update_order, UpdateOrder::CriticActorAlpha);
+    let mut v = serde_json::to_value(ContextSacConfig::new(3, 2)).unwrap();
+    let m = v.as_object_mut().unwrap();
+    m.remove("update_order");
+    m.remove("context");
+    let old: ContextSacConfig = serde_json::from_value(v).unwrap();
+    assert_eq!(old, ContextSacConfig::new(3, 2));
+    assert_eq!(old.update_order, UpdateOrder::CriticAlphaActor);
+    assert!(old.context);
 }

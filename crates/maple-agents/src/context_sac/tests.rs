@@ -758,3 +758,136 @@ fn acting_reads_out_the_contexts() {
         }
     }
 }
+
+// ------------------------------------------------------------ the context off is plain SAC
+
+/// `|x − y| ≤ tol · max(1, |x|, |y|)` for every pair, else a panic naming `what`, the index
+/// and the values. Returns the largest relative difference seen.
+fn close(what: &str, x: &[f32], y: &[f32], tol: f32) -> f32 {
+    assert_eq!(x.len(), y.len(), "{what}: lengths");
+    let mut worst = 0.0f32;
+    for (i, (&u, &v)) in x.iter().zip(y).enumerate() {
+        let d = (u - v).abs() / u.abs().max(v.abs()).max(1.0);
+        assert!(d <= tol, "{what}[{i}]: {u} vs {v} (relative {d:e} > {tol:e})");
+        worst = worst.max(d);
+    }
+    worst
+}
+
+/// [`ContextSac`] with [`ContextSacConfig::context`] off is the plain [`crate::sac::Sac`]: on
+/// the same transitions (a one-column window per transition, every entry valid), the same
+/// parameters (the test copies the context agent's actor, critics and targets into the SAC
+/// through its checkpoint, since the two agents initialise their networks in different orders
+/// and arenas) and the same noise (both draw the next-state normals, then the current-state
+/// normals, from the same generator), three updates give the same losses and the same updated
+/// actor, critics, targets and `log α`, for both [`UpdateOrder`]s (set alike in both agents),
+/// to a relative 1e-5 (`|x − y| ≤ 1e-5 · max(1, |x|, |y|)`), not bitwise: `ContextSac`'s critic
+/// objective is `½(L1 + L2)` (per-critic gradient `(Q − y)/N`) where `Sac`'s is `L_j` per
+/// critic (`2(Q − y)/N`, which Adam's normalisation makes equal up to its ε), and it reduces
+/// its batch means in `f64` where `Sac` sums in `f32`. Its extractors stay bitwise unchanged.
+#[test]
+fn context_off_matches_plain_sac() {
+    use crate::sac::{Batch, Sac, SacConfig};
+    let (s, a, rows) = (3usize, 2usize, 16usize);
+    for order in [UpdateOrder::CriticActorAlpha, UpdateOrder::CriticAlphaActor] {
+        let mut scfg = SacConfig::new(s, a);
+        scfg.hidden = vec![16, 16];
+        scfg.batch_size = rows;
+        scfg.update_order = order;
+        let mut ccfg = ContextSacConfig::new(s, a);
+        (ccfg.rnn_hidden, ccfg.embed_dim, ccfg.batch_rows, ccfg.horizon) = (4, 3, rows, 1);
+        ccfg.actor_hidden = scfg.hidden.clone();
+        ccfg.critic_hidden = scfg.hidden.clone();
+        ccfg.head = GaussianHeadConfig {
+            log_std_min: scfg.log_std_min,
+            log_std_max: scfg.log_std_max,
+            mean_clip: None,
+        };
+        ccfg.target_entropy = scfg.target_entropy();
+        ccfg.update_order = order;
+        ccfg.context = false;
+        let mut ctx = ContextSac::new(ccfg, &mut Rng::new(1)).unwrap();
+        // The SAC's tensors from the context agent's: actor.* ← policy actor.*,
+        // critic{j}.q.* ← value q{j}.*, target{j}.q.* ← target q{j}.*.
+        let mut ck = Sac::new(scfg, &mut Rng::new(2)).unwrap().checkpoint();
+        for (name, (_, v)) in ck.tensors.iter_mut() {
+            let (arena, local) = if name.starts_with("actor.") {
+                (&ctx.policy, name.clone())
+            } else if let Some(rest) = name.strip_prefix("critic") {
+                (&ctx.value, format!("q{}", rest.replacen(".q.", ".", 1)))
+            } else if let Some(rest) = name.strip_prefix("target") {
+                (&ctx.target, format!("q{}", rest.replacen(".q.", ".", 1)))
+            } else {
+                assert_eq!(name, "log_alpha");
+                assert_eq!(v[0].to_bits(), ctx.log_alpha.to_bits());
+                continue;
+            };
+            let e = arena.entry(&local).unwrap_or_else(|| panic!("no {local} for {name}"));
+            v.copy_from_slice(arena.view(e.slot));
+        }
+        let mut sac =
+            Sac::from_checkpoint(&ck, Path::new("context_off_matches_plain_sac")).unwrap();
+        // The same transitions as a batch and as one-column windows.
+        let mut data = Rng::new(3);
+        let mut batch = Batch::new(rows, s, a);
+        let mut u = |v: &mut Vec<f32>, k: f32| {
+            v.iter_mut().for_each(|x| *x = data.uniform_range(-k, k));
+        };
+        u(&mut batch.obs, 1.0);
+        u(&mut batch.act, 0.9);
+        u(&mut batch.rew, 1.0);
+        u(&mut batch.next_obs, 1.0);
+        batch.done[5] = 1.0;
+        let dims = PoolDims { obs_dim: s, act_dim: a, horizon: 1, hidden: 4 };
+        let mut win = SequenceBatch::new(dims, rows);
+        win.observations.copy_from_slice(&batch.obs);
+        win.actions.copy_from_slice(&batch.act);
+        win.rewards.copy_from_slice(&batch.rew);
+        win.next_observations.copy_from_slice(&batch.next_obs);
+        win.terminals.copy_from_slice(&batch.done);
+        win.valid.fill(1.0);
+        let extractors = (ctx.policy.data[..ctx.nets.actor_start].to_vec(), {
+            let c = ctx.nets.critic_start;
+            ctx.value.data[..c].to_vec()
+        });
+        let (mut r1, mut r2) = (Rng::new(4), Rng::new(4));
+        let tol = 1e-5;
+        let mut worst = 0.0f32;
+        for k in 0..3 {
+            let m1 = sac.update(&batch, &mut r1);
+            let m2 = ctx.update(&win, &mut r2).unwrap();
+            let what = format!("{order:?} update {k}: metrics");
+            worst = worst.max(close(
+                &what,
+                &[m1.qf1_loss, m1.qf2_loss, m1.q1_mean, m1.actor_loss],
+                &[m2.qf1_loss, m2.qf2_loss, m2.q1_mean, m2.actor_loss],
+                tol,
+            ));
+            worst = worst.max(close(
+                &what,
+                &[m1.alpha, m1.alpha_loss, m1.entropy],
+                &[m2.alpha, m2.alpha_loss, m2.entropy],
+                tol,
+            ));
+        }
+        let after = sac.checkpoint();
+        for (name, (_, v)) in &after.tensors {
+            let (arena, local) = if name.starts_with("actor.") {
+                (&ctx.policy, name.clone())
+            } else if let Some(rest) = name.strip_prefix("critic") {
+                (&ctx.value, format!("q{}", rest.replacen(".q.", ".", 1)))
+            } else if let Some(rest) = name.strip_prefix("target") {
+                (&ctx.target, format!("q{}", rest.replacen(".q.", ".", 1)))
+            } else {
+                worst = worst.max(close(name, v, &[ctx.log_alpha], tol));
+                continue;
+            };
+            let e = arena.entry(&local).unwrap();
+            worst = worst.max(close(&format!("{order:?} {name}"), v, arena.view(e.slot), tol));
+        }
+        println!("{order:?}: largest relative difference {worst:e}");
+        let c = ctx.nets.critic_start;
+        assert!(bits_eq(&ctx.policy.data[..ctx.nets.actor_start], &extractors.0));
+        assert!(bits_eq(&ctx.value.data[..c], &extractors.1));
+    }
+}
