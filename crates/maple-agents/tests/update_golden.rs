@@ -8,7 +8,11 @@
 //! (`maple_agents::sac_core`) and the update-order setting existed: with the default
 //! configuration every number of an update must stay bitwise what it was. A change of
 //! `gemm`'s kernels or of the target CPU features may change the bits legitimately; then
-//! re-capture them from a commit known to be right (print with `--nocapture`).
+//! re-capture them from a commit known to be right (print with `--nocapture`). Because `gemm`
+//! picks its kernels and blocking from the CPU at run time, these two tests are `#[ignore]`d
+//! in the suite (CI machines differ) and run by hand on the capture machine's kind; the
+//! machine-independent checks (the order setting, old configs, context off = plain SAC) run
+//! everywhere.
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig, ContextSacMetrics};
 use maple_agents::sac::{Batch, Sac, SacConfig, SacMetrics};
@@ -143,11 +147,13 @@ fn check(runs: &[(&str, (u64, u64), (u64, u64))]) {
 }
 
 #[test]
+#[ignore = "machine-specific bits (captured on an AVX2, non-AVX-512 AMD EPYC Zen 3): run with `cargo test -p maple-agents --test update_golden -- --ignored` on such a machine when changing the agents"]
 fn sac_updates_are_bitwise_unchanged() {
     check(&[("sac", sac_run(|_| {}), (0xc251_f8f8_4217_e405, 0xd5b6_a4c9_38a3_598b))]);
 }
 
 #[test]
+#[ignore = "machine-specific bits (captured on an AVX2, non-AVX-512 AMD EPYC Zen 3): run with `cargo test -p maple-agents --test update_golden -- --ignored` on such a machine when changing the agents"]
 fn context_sac_updates_are_bitwise_unchanged() {
     check(&[
         ("context_sac", context_run(|_| {}), (0x0154_dd0b_72d9_9be4, 0x1ab7_f694_b0f0_a566)),
