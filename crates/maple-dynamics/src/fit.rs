@@ -221,7 +221,8 @@ impl FitObserver for Silent {}
 
 /// Rows per member per epoch are its bootstrap sample of `N_train` indices (`u32`: 4 B per
 /// index keeps a 2M-row, 20-member bootstrap at 160 MB).
-type Index = u32;
+/// A row index of the training data (`u32`: half the memory of `usize` per bootstrap entry).
+pub type Index = u32;
 
 /// Fits an ensemble on `data` with `cfg` (see the module doc for the order of operations and
 /// `docs/DYNAMICS.md` for the seed split). Deterministic for a seed: identical bits whatever
@@ -282,21 +283,13 @@ pub fn fit(
     let k = cfg.members;
     let batch = cfg.batch_size.min(n_train);
     let steps_per_epoch = n_train.div_ceil(batch);
-    let decay: Vec<f32> =
-        cfg.hidden_decay.iter().copied().chain([cfg.mean_decay, cfg.logvar_decay]).collect();
 
     let mut rngs: Vec<Rng> = (0..k).map(|e| root.fork(2 + e as u64)).collect();
     let mut idx: Vec<Vec<Index>> = rngs
         .iter_mut()
         .map(|r| (0..n_train).map(|_| r.below(n_train) as Index).collect())
         .collect();
-    let mut works: Vec<MemberWork> = (0..k).map(|_| MemberWork::new(&layout, batch)).collect();
-    let mut adams: Vec<Adam> = (0..k).map(|_| Adam::new(cfg.optimizer, ml)).collect();
-    let mut adam_max = Adam::new(cfg.optimizer, o_dim);
-    let mut adam_min = Adam::new(cfg.optimizer, o_dim);
-    let mut gmax = vec![0.0f32; o_dim];
-    let mut gmin = vec![0.0f32; o_dim];
-    let mut losses = vec![0.0f32; k];
+    let mut trainer = EnsembleTrainer::from_net(net, cfg, batch);
     let mut loss_sum = vec![0.0f64; k];
     let mut hold_mean = vec![0.0f32; k * h * o_dim];
     let mut hold_lv = vec![0.0f32; k * h * o_dim];
@@ -305,7 +298,7 @@ pub fn fit(
     // keep their final values).
     let mut best = vec![1e10f32; k];
     let mut best_epoch = vec![0usize; k];
-    let mut snapshot = net.params.clone();
+    let mut snapshot = trainer.net.params.clone();
     let mut epochs_since_update = 0usize;
 
     observer.on_start(&FitStart {
@@ -343,45 +336,13 @@ pub fn fit(
         for step in 0..steps_per_epoch {
             let pos = step * batch;
             let b = batch.min(n_train - pos);
-            {
-                let Net { params, max_logvar, min_logvar, .. } = &mut net;
-                let (mx, mn) = (&max_logvar[..], &min_logvar[..]);
-                let (lay, xt, yt, dec) = (&layout, &x_train, &y_train, &decay[..]);
-                works
-                    .par_iter_mut()
-                    .zip(params.par_chunks_mut(ml))
-                    .zip(adams.par_iter_mut())
-                    .zip(idx.par_iter())
-                    .zip(losses.par_iter_mut())
-                    .for_each(|((((w, p), adam), ix), loss)| {
-                        for (r, &row) in ix[pos..pos + b].iter().enumerate() {
-                            let row = row as usize;
-                            w.x[r * i_dim..(r + 1) * i_dim]
-                                .copy_from_slice(&xt[row * i_dim..(row + 1) * i_dim]);
-                            w.y[r * o_dim..(r + 1) * o_dim]
-                                .copy_from_slice(&yt[row * o_dim..(row + 1) * o_dim]);
-                        }
-                        w.forward(lay, p, mx, mn, b);
-                        *loss = w.loss(lay, mx, mn, b);
-                        w.backward(lay, p, dec, b);
-                        adam.step(p, &w.grad);
-                    });
-            }
+            let losses = trainer.step(&x_train, &y_train, &idx, pos..pos + b);
             for (e, &l) in losses.iter().enumerate() {
                 if !l.is_finite() {
                     return Err(DynamicsError::Diverged { epoch, step, member: e, loss: l });
                 }
                 loss_sum[e] += l as f64;
             }
-            // Shared bounds: Σ over members in member order (deterministic), + the regulariser.
-            gmax.fill(cfg.logvar_bound_reg);
-            gmin.fill(-cfg.logvar_bound_reg);
-            for w in &works {
-                gmax.iter_mut().zip(&w.dmax).for_each(|(g, d)| *g += d);
-                gmin.iter_mut().zip(&w.dmin).for_each(|(g, d)| *g += d);
-            }
-            adam_max.step(&mut net.max_logvar, &gmax);
-            adam_min.step(&mut net.min_logvar, &gmin);
             steps_done += 1;
             report.steps += 1;
             if !observer.on_step(epoch, step) {
@@ -390,7 +351,7 @@ pub fn fit(
             }
         }
         // Holdout MSE of every member (fast inference path, mean only).
-        net.infer_normalized(&x_hold, h, &mut hold_mean, &mut hold_lv);
+        trainer.net.infer_normalized(&x_hold, h, &mut hold_mean, &mut hold_lv);
         let mse = holdout_mse(&hold_mean, &y_hold, k, h, o_dim);
         if let Some((e, &l)) = mse.iter().enumerate().find(|(_, l)| !l.is_finite()) {
             return Err(DynamicsError::Diverged { epoch, step: steps_done, member: e, loss: l });
@@ -401,7 +362,7 @@ pub fn fit(
             if gain > cfg.improvement_threshold {
                 best[e] = mse[e];
                 best_epoch[e] = epoch;
-                snapshot[e * ml..(e + 1) * ml].copy_from_slice(net.member(e));
+                snapshot[e * ml..(e + 1) * ml].copy_from_slice(trainer.net.member(e));
                 improved += 1;
             }
         }
@@ -440,6 +401,7 @@ pub fn fit(
         }
     };
     // Restore every member's best snapshot, then choose elites on the holdout.
+    let mut net = trainer.net;
     net.params.copy_from_slice(&snapshot);
     net.infer_normalized(&x_hold, h, &mut hold_mean, &mut hold_lv);
     let final_mse = holdout_mse(&hold_mean, &y_hold, k, h, o_dim);
@@ -451,6 +413,129 @@ pub fn fit(
     report.wall_secs = start.elapsed().as_secs_f64();
     let ensemble = Ensemble::from_parts(cfg.clone(), s, a, net, scaler, elites);
     Ok((ensemble, report))
+}
+
+/// One minibatch training step of the whole ensemble, the step [`fit`] repeats: every member,
+/// in parallel, gathers its own rows of the (standardised) inputs and targets, runs forward,
+/// the Gaussian NLL with the soft log-variance bounds and the per-layer L2 decay, backward and
+/// its own Adam step; then the shared log-variance bounds take one Adam step on the sum of the
+/// members' gradients (in member order) plus the bound regulariser. Built on its own
+/// ([`EnsembleTrainer::new`]) it holds a freshly initialised ensemble, for benchmarks
+/// (`maple bench`'s `ensemble_train`) and tests of the step alone.
+pub struct EnsembleTrainer {
+    layout: Layout,
+    net: Net,
+    decay: Vec<f32>,
+    reg: f32,
+    works: Vec<MemberWork>,
+    adams: Vec<Adam>,
+    adam_max: Adam,
+    adam_min: Adam,
+    gmax: Vec<f32>,
+    gmin: Vec<f32>,
+    losses: Vec<f32>,
+}
+
+impl std::fmt::Debug for EnsembleTrainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("EnsembleTrainer")
+            .field("members", &self.net.members)
+            .finish_non_exhaustive()
+    }
+}
+
+impl EnsembleTrainer {
+    /// `cfg`'s ensemble for `obs_dim`-dimensional observations and `act_dim` actions (inputs
+    /// `S + A`, targets `1 + S`), initialised as [`fit`] initialises it (stream 1 of
+    /// `cfg.seed`), with buffers for minibatches of up to `batch` rows per member.
+    pub fn new(cfg: &DynamicsConfig, obs_dim: usize, act_dim: usize, batch: usize) -> Result<Self> {
+        cfg.validate()?;
+        let layout =
+            Layout::new(obs_dim + act_dim, 1 + obs_dim, cfg.hidden_units, cfg.hidden_layers);
+        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
+        net.init(cfg.init, &Rng::new(cfg.seed).fork(1));
+        Ok(Self::from_net(net, cfg, batch))
+    }
+
+    fn from_net(net: Net, cfg: &DynamicsConfig, batch: usize) -> Self {
+        let layout = net.layout.clone();
+        let (k, ml, o_dim) = (net.members, layout.member_len, layout.out_dim);
+        EnsembleTrainer {
+            works: (0..k).map(|_| MemberWork::new(&layout, batch)).collect(),
+            adams: (0..k).map(|_| Adam::new(cfg.optimizer, ml)).collect(),
+            adam_max: Adam::new(cfg.optimizer, o_dim),
+            adam_min: Adam::new(cfg.optimizer, o_dim),
+            gmax: vec![0.0; o_dim],
+            gmin: vec![0.0; o_dim],
+            losses: vec![0.0; k],
+            decay: cfg
+                .hidden_decay
+                .iter()
+                .copied()
+                .chain([cfg.mean_decay, cfg.logvar_decay])
+                .collect(),
+            reg: cfg.logvar_bound_reg,
+            layout,
+            net,
+        }
+    }
+
+    /// Members.
+    pub fn members(&self) -> usize {
+        self.net.members
+    }
+
+    /// One step: member `e` trains on the rows `rows[e][range]` (at most the construction's
+    /// `batch`) of `x` `[n, S + A]` (standardised inputs) and `y` `[n, 1 + S]`. Allocates
+    /// nothing. Returns each member's loss (NLL + decay) before the step.
+    ///
+    /// # Panics
+    /// If `rows` does not have one list per member, or `range` holds more rows than the buffers.
+    pub fn step<R: AsRef<[Index]> + Sync>(
+        &mut self,
+        x: &[f32],
+        y: &[f32],
+        rows: &[R],
+        range: std::ops::Range<usize>,
+    ) -> &[f32] {
+        assert_eq!(rows.len(), self.net.members, "one row list per member");
+        let b = range.len();
+        let (i_dim, o_dim) = (self.layout.in_dim, self.layout.out_dim);
+        {
+            let Net { params, max_logvar, min_logvar, .. } = &mut self.net;
+            let (mx, mn) = (&max_logvar[..], &min_logvar[..]);
+            let (lay, dec) = (&self.layout, &self.decay[..]);
+            self.works
+                .par_iter_mut()
+                .zip(params.par_chunks_mut(lay.member_len))
+                .zip(self.adams.par_iter_mut())
+                .zip(rows.par_iter())
+                .zip(self.losses.par_iter_mut())
+                .for_each(|((((w, p), adam), ix), loss)| {
+                    for (r, &row) in ix.as_ref()[range.clone()].iter().enumerate() {
+                        let row = row as usize;
+                        w.x[r * i_dim..(r + 1) * i_dim]
+                            .copy_from_slice(&x[row * i_dim..(row + 1) * i_dim]);
+                        w.y[r * o_dim..(r + 1) * o_dim]
+                            .copy_from_slice(&y[row * o_dim..(row + 1) * o_dim]);
+                    }
+                    w.forward(lay, p, mx, mn, b);
+                    *loss = w.loss(lay, mx, mn, b);
+                    w.backward(lay, p, dec, b);
+                    adam.step(p, &w.grad);
+                });
+        }
+        // Shared bounds: Σ over members in member order (deterministic), + the regulariser.
+        self.gmax.fill(self.reg);
+        self.gmin.fill(-self.reg);
+        for w in &self.works {
+            self.gmax.iter_mut().zip(&w.dmax).for_each(|(g, d)| *g += d);
+            self.gmin.iter_mut().zip(&w.dmin).for_each(|(g, d)| *g += d);
+        }
+        self.adam_max.step(&mut self.net.max_logvar, &self.gmax);
+        self.adam_min.step(&mut self.net.min_logvar, &self.gmin);
+        &self.losses
+    }
 }
 
 /// `[member]` MSE of `mean` `[K, h, O]` against `y` `[h, O]` (mean over rows and dims, f64 sums).

@@ -79,7 +79,10 @@ mod net;
 pub use config::{DynamicsConfig, default_elites};
 pub use ensemble::{Ensemble, MemberSet, Penalty, Prediction, penalty_of};
 pub use error::{DynamicsError, Result};
-pub use fit::{EpochLog, FitObserver, FitReport, FitStart, Silent, StopReason, TrainingData, fit};
+pub use fit::{
+    EnsembleTrainer, EpochLog, FitObserver, FitReport, FitStart, Index, Silent, StopReason,
+    TrainingData, fit,
+};
 pub use io::{
     CONFIG_FILE, DYNAMICS_FORMAT_KEY, DYNAMICS_FORMAT_VERSION, ENSEMBLE_FILE, FitOutcome,
     REPORT_FILE, fingerprint, fit_or_load,
