@@ -14,6 +14,8 @@ Workloads (default set):
 Extra workloads (only with --only NAME):
   ensemble20_infer 20-member Hopper-sized ensemble forward on 50,000 rows
   ensemble20_epoch 20-member Hopper-sized ensemble, one epoch over 200,000 rows
+  context_sac_update one context-SAC update (Hopper dims, GRU 128, 256 windows x 10,
+                   every entry valid, Q-target clip +-1000) on a fixed batch
   maple_rollout    one MAPLE epoch's model rollouts: 50,000 starts x H=10, policy
                    GRU step + embedding + actor, then all 20 members every step
   maple_updates    context-SAC updates (GRU extractors over 256 windows x 10),
@@ -52,13 +54,14 @@ DEFAULT_STEPS = {
     "ensemble_infer": (20, 3),
     "ensemble20_infer": (10, 2),
     "ensemble20_epoch": (100, 10),
+    "context_sac_update": (50, 5),
     "maple_rollout": (1, 0),
     "maple_updates": (1, 0),
     "maple_refresh": (1, 0),
     "maple_epoch": (1, 0),
 }
 MAIN_WORKLOADS = ["sac_update", "gru_bptt", "ensemble_train", "ensemble_infer"]
-EXTRA_WORKLOADS = ["ensemble20_infer", "ensemble20_epoch"]
+EXTRA_WORKLOADS = ["ensemble20_infer", "ensemble20_epoch", "context_sac_update"]
 MAPLE_WORKLOADS = ["maple_rollout", "maple_updates", "maple_refresh", "maple_epoch"]
 ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS + MAPLE_WORKLOADS
 
@@ -575,6 +578,30 @@ class ContextSacTorch:
         return l1.item()
 
 
+class ContextSacUpdateWorkload:
+    """One ContextSacTorch.update on a fixed random batch: the Rust side is
+    maple_cli::bench::ContextSacUpdate (the shipped ContextSac::update)."""
+
+    def __init__(self, seed=0):
+        self.agent = ContextSacTorch((-1000.0, 1000.0), seed)
+        g = torch.Generator().manual_seed(seed + 1)
+        B, T, S, A = M_BATCH, M_H, M_S, M_A
+        self.batch = {
+            "obs": torch.randn(B, T, S, generator=g),
+            "act": torch.rand(B, T, A, generator=g) * 2.0 - 1.0,
+            "last": torch.rand(B, T, A, generator=g) * 2.0 - 1.0,
+            "rew": torch.randn(B, T, generator=g),
+            "term": torch.zeros(B, T),
+            "next_obs": torch.randn(B, T, S, generator=g),
+            "valid": torch.ones(B, T),
+            "hp": torch.randn(B, M_HID, generator=g) * 0.5,
+            "hv": torch.randn(B, M_HID, generator=g) * 0.5,
+        }
+
+    def step(self):
+        self.agent.update(self.batch)
+
+
 class MapleEpochWorkload:
     """The data, ensemble, agent and pools of one MAPLE epoch (see maple_epoch.rs)."""
 
@@ -789,6 +816,8 @@ def build(name, args):
         return EnsembleInferWorkload(args.seed, members=20, inp=14, out=12, rows=50_000)
     if name == "ensemble20_epoch":
         return EnsembleEpochWorkload(args.adam, args.seed)
+    if name == "context_sac_update":
+        return ContextSacUpdateWorkload(args.seed)
     raise ValueError(name)
 
 

@@ -1,12 +1,18 @@
 //! The engine benchmark workloads: the four steps of `shared/spec/platform.md` §3 with exactly
-//! those shapes, built from `maple-nn` primitives. `bench/pytorch_reference.py` runs the same
+//! those shapes. The SAC update, the context-SAC update and the ensemble training step run the
+//! shipped code (`maple_agents::sac::Sac::update`, `maple_agents::ContextSac::update`,
+//! `maple_dynamics::EnsembleTrainer::step`); the GRU BPTT and the ensemble inference are built
+//! from `maple-nn` primitives. `bench/pytorch_reference.py` runs the same
 //! four steps in PyTorch; `maple bench --pytorch PYTHON` runs both side by side.
 
+use maple_agents::context_sac::{ContextSac, ContextSacConfig};
+use maple_agents::sac::{Batch, Sac, SacConfig};
 use maple_core::Rng;
-use maple_nn::rows::concat_rows;
+use maple_data::{PoolDims, SequenceBatch};
+use maple_dynamics::{DynamicsConfig, EnsembleTrainer, Index};
 use maple_nn::{
-    Activation, Adam, AdamConfig, EnsembleLinear, GaussianCache, GaussianHeadConfig, Gru, GruCache,
-    Init, Linear, Mlp, MlpCache, ParamArena, TanhGaussian, loss, polyak,
+    Activation, Adam, AdamConfig, EnsembleLinear, Gru, GruCache, Init, Linear, Mlp, MlpCache,
+    ParamArena, loss,
 };
 use rayon::prelude::*;
 
@@ -25,160 +31,33 @@ fn randn(rng: &mut Rng, n: usize, scale: f32) -> Vec<f32> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// 1. SAC update: obs 17, act 6, actor and twin critics [256, 256], batch 256, Adam.
+// 1. SAC update: obs 17, act 6, actor and twin critics [256, 256], batch 256, Adam — the shipped
+// `maple_agents::sac::Sac::update`.
 
-struct Critic {
-    arena: ParamArena,
-    net: Mlp,
-    target: ParamArena,
-    opt: Adam,
-    cache: MlpCache,
-}
-
-/// SAC's update (critic, actor, temperature, Polyak) at MuJoCo shapes.
+/// One shipped SAC update ([`Sac::update`]: critic, actor, temperature, Polyak) at MuJoCo shapes
+/// on a fixed random batch.
 pub struct SacUpdate {
-    obs_dim: usize,
-    act_dim: usize,
-    batch: usize,
-    gamma: f32,
-    tau: f32,
-    target_entropy: f32,
-    actor: ParamArena,
-    actor_net: Mlp,
-    actor_opt: Adam,
-    actor_cache: MlpCache,
-    head: TanhGaussian,
-    head_cache: GaussianCache,
-    critics: [Critic; 2],
-    log_alpha: f32,
-    alpha_opt: Adam,
+    agent: Sac,
+    batch: Batch,
     rng: Rng,
-    // batch data
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rew: Vec<f32>,
-    done: Vec<f32>,
-    next_obs: Vec<f32>,
-    // scratch
-    mean: Vec<f32>,
-    log_std: Vec<f32>,
-    eps: Vec<f32>,
-    a_pi: Vec<f32>,
-    logp: Vec<f32>,
-    sa: Vec<f32>,
-    y: Vec<f32>,
-    dq: [Vec<f32>; 2],
-    dsa: [Vec<f32>; 2],
-    dmean: Vec<f32>,
-    dlog_std: Vec<f32>,
-    dout: Vec<f32>,
-    q: [Vec<f32>; 2],
-    da: Vec<f32>,
-    dlogp: Vec<f32>,
 }
 
 impl SacUpdate {
-    /// Builds the networks and a fixed random batch.
+    /// Builds the agent and a fixed random batch.
     pub fn new(seed: u64) -> Self {
         let (s, a, b) = (17, 6, 256);
         let mut rng = Rng::new(seed);
-        let mut actor = ParamArena::new();
-        let actor_net = Mlp::new(
-            &mut actor,
-            "actor",
-            s,
-            &[256, 256, 2 * a],
-            Activation::Relu,
-            Activation::Identity,
-        );
-        actor_net.init(&mut actor.data, Init::TorchLinear, &mut rng);
-        let mk_critic = |rng: &mut Rng, name: &str| {
-            let mut arena = ParamArena::new();
-            let net = Mlp::new(
-                &mut arena,
-                name,
-                s + a,
-                &[256, 256, 1],
-                Activation::Relu,
-                Activation::Identity,
-            );
-            net.init(&mut arena.data, Init::TorchLinear, rng);
-            let target = arena.clone();
-            let opt = Adam::new(AdamConfig::torch_adam(3e-4), arena.len());
-            let cache = net.cache(b);
-            Critic { arena, net, target, opt, cache }
-        };
-        let critics = [mk_critic(&mut rng, "q1"), mk_critic(&mut rng, "q2")];
-        let actor_opt = Adam::new(AdamConfig::torch_adam(3e-4), actor.len());
-        let actor_cache = actor_net.cache(b);
-        let obs = randn(&mut rng, b * s, 1.0);
-        let act = (0..b * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
-        let rew = randn(&mut rng, b, 1.0);
-        let done = (0..b).map(|_| if rng.uniform() < 0.05 { 1.0 } else { 0.0 }).collect();
-        let next_obs = randn(&mut rng, b * s, 1.0);
-        SacUpdate {
-            obs_dim: s,
-            act_dim: a,
-            batch: b,
-            gamma: 0.99,
-            tau: 0.005,
-            target_entropy: -(a as f32),
-            actor,
-            actor_net,
-            actor_opt,
-            actor_cache,
-            head: TanhGaussian(GaussianHeadConfig {
-                log_std_min: -5.0,
-                log_std_max: 2.0,
-                mean_clip: None,
-            }),
-            head_cache: GaussianCache::new(b, a),
-            critics,
-            log_alpha: 0.0,
-            alpha_opt: Adam::new(AdamConfig::torch_adam(3e-4), 1),
-            rng,
-            obs,
-            act,
-            rew,
-            done,
-            next_obs,
-            mean: vec![0.0; b * a],
-            log_std: vec![0.0; b * a],
-            eps: vec![0.0; b * a],
-            a_pi: vec![0.0; b * a],
-            logp: vec![0.0; b],
-            sa: vec![0.0; b * (s + a)],
-            y: vec![0.0; b],
-            dq: [vec![0.0; b], vec![0.0; b]],
-            dsa: [vec![0.0; b * (s + a)], vec![0.0; b * (s + a)]],
-            dmean: vec![0.0; b * a],
-            dlog_std: vec![0.0; b * a],
-            dout: vec![0.0; b * 2 * a],
-            q: [vec![0.0; b], vec![0.0; b]],
-            da: vec![0.0; b * a],
-            dlogp: vec![0.0; b],
-        }
-    }
-
-    /// Runs the actor on `obs` and samples a squashed action into `a_pi` / `logp`.
-    fn policy_sample(&mut self, next: bool) {
-        let (a, b) = (self.act_dim, self.batch);
-        let obs = if next { &self.next_obs } else { &self.obs };
-        let out = self.actor_net.forward(&self.actor.data, obs, b, &mut self.actor_cache);
-        for r in 0..b {
-            self.mean[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a..r * 2 * a + a]);
-            self.log_std[r * a..(r + 1) * a].copy_from_slice(&out[r * 2 * a + a..(r + 1) * 2 * a]);
-        }
-        self.rng.fill_normal(&mut self.eps);
-        self.head.sample(
-            &self.mean,
-            &self.log_std,
-            &self.eps,
-            b,
-            &mut self.a_pi,
-            &mut self.logp,
-            &mut self.head_cache,
-        );
+        let mut cfg = SacConfig::new(s, a);
+        // `bench/pytorch_reference.py` clamps log σ to [−5, 2].
+        cfg.log_std_min = -5.0;
+        let agent = Sac::new(cfg, &mut rng).expect("the reference SAC config is valid");
+        let mut batch = Batch::new(b, s, a);
+        batch.obs = randn(&mut rng, b * s, 1.0);
+        batch.act = (0..b * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+        batch.rew = randn(&mut rng, b, 1.0);
+        batch.done = (0..b).map(|_| if rng.uniform() < 0.05 { 1.0 } else { 0.0 }).collect();
+        batch.next_obs = randn(&mut rng, b * s, 1.0);
+        SacUpdate { agent, batch, rng }
     }
 }
 
@@ -188,94 +67,57 @@ impl Workload for SacUpdate {
     }
 
     fn step(&mut self) -> f32 {
-        let (s, a, b) = (self.obs_dim, self.act_dim, self.batch);
-        let alpha = self.log_alpha.exp();
-        // (a) Bellman target y = r + γ(1 − d)(min_j Q̄_j(s', a') − α log π(a'|s')).
-        self.policy_sample(true);
-        concat_rows(&self.next_obs, s, &self.a_pi, a, b, &mut self.sa);
-        let sa = &self.sa;
-        let [c1, c2] = &mut self.critics;
-        let [q1, q2] = &mut self.q;
-        rayon::join(
-            || q1.copy_from_slice(c1.net.forward(&c1.target.data, sa, b, &mut c1.cache)),
-            || q2.copy_from_slice(c2.net.forward(&c2.target.data, sa, b, &mut c2.cache)),
-        );
-        for i in 0..b {
-            let v = q1[i].min(q2[i]) - alpha * self.logp[i];
-            self.y[i] = self.rew[i] + self.gamma * (1.0 - self.done[i]) * v;
-        }
-        // (b) Critic regression on (s, a), both critics in parallel.
-        concat_rows(&self.obs, s, &self.act, a, b, &mut self.sa);
-        let (sa, y) = (&self.sa, &self.y);
-        let [d1, d2] = &mut self.dq;
-        let critic_step = |c: &mut Critic, dq: &mut Vec<f32>| {
-            c.arena.zero_grad();
-            let q = c.net.forward(&c.arena.data, sa, b, &mut c.cache);
-            let l = loss::mse(q, y, None, dq);
-            let (p, g) = c.arena.split();
-            c.net.backward(p, g, sa, dq, &mut c.cache, None);
-            let ParamArena { data, grad, .. } = &mut c.arena;
-            c.opt.step(data, grad);
-            l
-        };
-        let (l1, l2) = rayon::join(|| critic_step(c1, d1), || critic_step(c2, d2));
-        // (c) Actor: minimise E[α log π(ã|s) − min_j Q_j(s, ã)].
-        self.policy_sample(false);
-        concat_rows(&self.obs, s, &self.a_pi, a, b, &mut self.sa);
-        let sa = &self.sa;
-        let [c1, c2] = &mut self.critics;
-        let [q1, q2] = &mut self.q;
-        let [d1, d2] = &mut self.dq;
-        rayon::join(
-            || q1.copy_from_slice(c1.net.forward(&c1.arena.data, sa, b, &mut c1.cache)),
-            || q2.copy_from_slice(c2.net.forward(&c2.arena.data, sa, b, &mut c2.cache)),
-        );
-        let mut actor_loss = 0.0;
-        for i in 0..b {
-            let first = q1[i] <= q2[i];
-            actor_loss += (alpha * self.logp[i] - q1[i].min(q2[i])) / b as f32;
-            d1[i] = if first { -1.0 / b as f32 } else { 0.0 };
-            d2[i] = if first { 0.0 } else { -1.0 / b as f32 };
-        }
-        let [x1, x2] = &mut self.dsa;
-        rayon::join(
-            || c1.net.backward_input_only(&c1.arena.data, d1, &mut c1.cache, x1),
-            || c2.net.backward_input_only(&c2.arena.data, d2, &mut c2.cache, x2),
-        );
-        for r in 0..b {
-            for j in 0..a {
-                let k = r * (s + a) + s + j;
-                self.da[r * a + j] = x1[k] + x2[k];
-            }
-        }
-        self.dlogp.fill(alpha / b as f32);
-        self.head.backward(
-            Some(&self.da),
-            Some(&self.dlogp),
-            &self.head_cache,
-            &mut self.dmean,
-            &mut self.dlog_std,
-        );
-        for r in 0..b {
-            self.dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&self.dmean[r * a..(r + 1) * a]);
-            self.dout[r * 2 * a + a..(r + 1) * 2 * a]
-                .copy_from_slice(&self.dlog_std[r * a..(r + 1) * a]);
-        }
-        self.actor.zero_grad();
-        let (p, g) = self.actor.split();
-        self.actor_net.backward(p, g, &self.obs, &self.dout, &mut self.actor_cache, None);
-        let ParamArena { data, grad, .. } = &mut self.actor;
-        self.actor_opt.step(data, grad);
-        // (d) Temperature: ∂/∂log α of −E[log α (log π + H̄)].
-        let g_alpha = -self.logp.iter().map(|&l| l + self.target_entropy).sum::<f32>() / b as f32;
-        let mut la = [self.log_alpha];
-        self.alpha_opt.step(&mut la, &[g_alpha]);
-        self.log_alpha = la[0];
-        // (e) Polyak averaging of the target critics.
-        for c in &mut self.critics {
-            polyak(&mut c.target.data, &c.arena.data, self.tau);
-        }
-        l1 + l2 + actor_loss
+        let m = self.agent.update(&self.batch, &mut self.rng);
+        m.qf1_loss + m.qf2_loss
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// 1b. Context-SAC update: MAPLE's agent at the MAPLE bench's Hopper shapes (obs 11, act 3, GRU
+// 128, embedding 16, [256, 256]) on 256 fully valid windows × 10 — the shipped
+// `maple_agents::context_sac::ContextSac::update`.
+
+/// One shipped context-SAC update ([`ContextSac::update`]) on a fixed random
+/// [`SequenceBatch`].
+pub struct ContextSacUpdate {
+    agent: ContextSac,
+    batch: SequenceBatch,
+    rng: Rng,
+}
+
+impl ContextSacUpdate {
+    /// Builds the agent (the reference config at Hopper's dimensions, Q-target clip ±1000) and
+    /// a fixed random batch of 256 windows × 10, every entry valid.
+    pub fn new(seed: u64) -> Self {
+        let (s, a, rows, h) = (11, 3, 256, 10);
+        let mut rng = Rng::new(seed);
+        let mut cfg = ContextSacConfig::new(s, a);
+        (cfg.batch_rows, cfg.horizon) = (rows, h);
+        cfg.q_target_bounds = Some((-1000.0, 1000.0));
+        let hd = cfg.rnn_hidden;
+        let agent = ContextSac::new(cfg, &mut rng).expect("the reference context SAC config");
+        let dims = PoolDims { obs_dim: s, act_dim: a, horizon: h, hidden: hd };
+        let mut batch = SequenceBatch::new(dims, rows);
+        batch.observations = randn(&mut rng, rows * h * s, 1.0);
+        batch.actions = (0..rows * h * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+        batch.last_actions = (0..rows * h * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+        batch.rewards = randn(&mut rng, rows * h, 1.0);
+        batch.next_observations = randn(&mut rng, rows * h * s, 1.0);
+        batch.policy_hidden = randn(&mut rng, rows * hd, 0.5);
+        batch.value_hidden = randn(&mut rng, rows * hd, 0.5);
+        batch.valid.fill(1.0);
+        ContextSacUpdate { agent, batch, rng }
+    }
+}
+
+impl Workload for ContextSacUpdate {
+    fn name(&self) -> &'static str {
+        "context_sac_update"
+    }
+
+    fn step(&mut self) -> f32 {
+        let m = self.agent.update(&self.batch, &mut self.rng).expect("the batch fits the agent");
+        m.qf1_loss + m.qf2_loss
     }
 }
 
@@ -373,7 +215,7 @@ impl Workload for GruBptt {
 // 3./4. The probabilistic dynamics ensemble: 4 × 200 swish, separate mean and log-variance heads,
 // learned soft log-variance bounds, the reference NLL and per-layer L2 decay, Adam 1e-3.
 
-/// The ensemble network used by workloads 3 and 4.
+/// The ensemble network of the inference workloads (4; training runs `maple-dynamics` itself).
 pub struct EnsembleNet {
     /// Parameters of every member, plus the shared log-variance bounds.
     pub arena: ParamArena,
@@ -387,8 +229,6 @@ pub struct EnsembleNet {
     pub max_lv: maple_nn::Slot,
     /// `[out]` lower bound.
     pub min_lv: maple_nn::Slot,
-    /// Weight decay per hidden layer, then mean head, then variance head.
-    pub decay: Vec<f32>,
 }
 
 impl EnsembleNet {
@@ -418,7 +258,6 @@ impl EnsembleNet {
             logvar,
             max_lv,
             min_lv,
-            decay: vec![2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4, 1e-4],
         }
     }
 
@@ -428,24 +267,14 @@ impl EnsembleNet {
     }
 }
 
-/// One training step of the ensemble (every member its own 256 rows).
+/// One training step of the ensemble (every member its own 256 rows): the shipped
+/// [`EnsembleTrainer::step`], the minibatch step `maple_dynamics::fit` repeats.
 pub struct EnsembleTrain {
-    net: EnsembleNet,
-    opt: Adam,
-    batch: usize,
+    trainer: EnsembleTrainer,
     x: Vec<f32>,
     y: Vec<f32>,
-    pre: Vec<Vec<f32>>,
-    post: Vec<Vec<f32>>,
-    mu: Vec<f32>,
-    raw: Vec<f32>,
-    lv: Vec<f32>,
-    dmu: Vec<f32>,
-    dlv: Vec<f32>,
-    draw: Vec<f32>,
-    dh: Vec<f32>,
-    dh2: Vec<f32>,
-    dpre: Vec<f32>,
+    rows: Vec<Vec<Index>>,
+    batch: usize,
 }
 
 impl EnsembleTrain {
@@ -454,7 +283,8 @@ impl EnsembleTrain {
         Self::with_shape(7, 256, 23, 200, 18, seed)
     }
 
-    /// `members` × (in → `hidden` ×4 → `out`) with `batch` rows per member.
+    /// `members` × (in → `hidden` ×4 → `out`) with `batch` rows per member; `out` = 1 + S
+    /// (reward and state change) for `in` = S + A.
     pub fn with_shape(
         members: usize,
         batch: usize,
@@ -463,27 +293,28 @@ impl EnsembleTrain {
         out: usize,
         seed: u64,
     ) -> Self {
-        let (e, b, i, h, o) = (members, batch, in_dim, hidden, out);
-        let net = EnsembleNet::new(e, i, h, o, seed);
+        let (e, b, i, o) = (members, batch, in_dim, out);
+        let cfg = DynamicsConfig {
+            members: e,
+            elites: maple_dynamics::default_elites(e),
+            hidden_units: hidden,
+            hidden_layers: 4,
+            batch_size: b,
+            seed,
+            ..DynamicsConfig::default()
+        };
+        let s = o - 1;
+        let trainer =
+            EnsembleTrainer::new(&cfg, s, i - s, b).expect("the bench's dynamics config is valid");
         let mut rng = Rng::new(seed ^ 0xDA7A);
-        let opt = Adam::new(AdamConfig::torch_adam(1e-3), net.arena.len());
+        // Member k trains on its own rows k·b .. (k + 1)·b.
+        let rows = (0..e).map(|k| (k * b..(k + 1) * b).map(|r| r as Index).collect()).collect();
         EnsembleTrain {
-            net,
-            opt,
-            batch: b,
+            trainer,
             x: randn(&mut rng, e * b * i, 1.0),
             y: randn(&mut rng, e * b * o, 1.0),
-            pre: (0..4).map(|_| vec![0.0; e * b * h]).collect(),
-            post: (0..4).map(|_| vec![0.0; e * b * h]).collect(),
-            mu: vec![0.0; e * b * o],
-            raw: vec![0.0; e * b * o],
-            lv: vec![0.0; e * b * o],
-            dmu: vec![0.0; e * b * o],
-            dlv: vec![0.0; e * b * o],
-            draw: vec![0.0; e * b * o],
-            dh: vec![0.0; e * b * h],
-            dh2: vec![0.0; e * b * h],
-            dpre: vec![0.0; e * b * h],
+            rows,
+            batch: b,
         }
     }
 }
@@ -494,74 +325,8 @@ impl Workload for EnsembleTrain {
     }
 
     fn step(&mut self) -> f32 {
-        let b = self.batch;
-        let net = &mut self.net;
-        let (e, o) = (net.members(), net.mean.out_dim);
-        let hid = net.hidden[0].out_dim;
-        net.arena.zero_grad();
-        let p = &net.arena.data;
-        for l in 0..4 {
-            let input = if l == 0 { &self.x } else { &self.post[l - 1] };
-            net.hidden[l].forward(p, input, b, &mut self.pre[l]);
-            let (pre, post) = (&self.pre[l], &mut self.post[l]);
-            post.par_chunks_mut(b * hid)
-                .zip(pre.par_chunks(b * hid))
-                .for_each(|(y, x)| Activation::Swish.forward(x, y));
-        }
-        net.mean.forward(p, &self.post[3], b, &mut self.mu);
-        net.logvar.forward(p, &self.post[3], b, &mut self.raw);
-        loss::soft_clamp(&self.raw, net.max_lv.of(p), net.min_lv.of(p), &mut self.lv);
-        let mut total = 0.0;
-        for k in 0..e {
-            let r = k * b * o..(k + 1) * b * o;
-            total += loss::ensemble_nll(
-                &self.mu[r.clone()],
-                &self.lv[r.clone()],
-                &self.y[r.clone()],
-                &mut self.dmu[r.clone()],
-                &mut self.dlv[r],
-            );
-        }
-        let (p, g) = net.arena.split();
-        {
-            let (gmax, gmin) = maple_nn::two_mut(g, net.max_lv, net.min_lv);
-            loss::soft_clamp_backward(
-                &self.raw,
-                net.max_lv.of(p),
-                net.min_lv.of(p),
-                &self.dlv,
-                &mut self.draw,
-                gmax,
-                gmin,
-            );
-            // + 0.01·Σ max_logvar − 0.01·Σ min_logvar
-            gmax.iter_mut().for_each(|v| *v += 0.01);
-            gmin.iter_mut().for_each(|v| *v -= 0.01);
-        }
-        net.mean.backward(p, g, &self.post[3], &self.dmu, b, Some(&mut self.dh));
-        net.logvar.backward(p, g, &self.post[3], &self.draw, b, Some(&mut self.dh2));
-        self.dh.iter_mut().zip(&self.dh2).for_each(|(a, c)| *a += c);
-        for l in (0..4).rev() {
-            let (pre, post, dh, dpre) = (&self.pre[l], &self.post[l], &self.dh, &mut self.dpre);
-            dpre.par_chunks_mut(b * hid)
-                .zip(
-                    pre.par_chunks(b * hid)
-                        .zip(post.par_chunks(b * hid))
-                        .zip(dh.par_chunks(b * hid)),
-                )
-                .for_each(|(d, ((x, y), g))| Activation::Swish.backward(x, y, g, d));
-            let input = if l == 0 { &self.x } else { &self.post[l - 1] };
-            let dx = if l == 0 { None } else { Some(&mut self.dh[..]) };
-            net.hidden[l].backward(p, g, input, &self.dpre, b, dx);
-        }
-        // Per-layer L2 decay on weights: ∂(wd·½‖W‖²)/∂W = wd·W.
-        for (layer, &wd) in net.hidden.iter().chain([&net.mean, &net.logvar]).zip(&net.decay) {
-            let w = layer.weight;
-            g[w.range()].iter_mut().zip(&p[w.range()]).for_each(|(gw, &pw)| *gw += wd * pw);
-        }
-        let ParamArena { data, grad, .. } = &mut net.arena;
-        self.opt.step(data, grad);
-        total
+        let losses = self.trainer.step(&self.x, &self.y, &self.rows, 0..self.batch);
+        losses.iter().sum()
     }
 }
 
@@ -666,13 +431,14 @@ impl Workload for Ensemble20Epoch {
 }
 
 /// Every workload by name, in the order of platform.md §3, then the two extra ones.
-pub const NAMES: [&str; 6] = [
+pub const NAMES: [&str; 7] = [
     "sac_update",
     "gru_bptt",
     "ensemble_train",
     "ensemble_infer",
     "ensemble20_infer",
     "ensemble20_epoch",
+    "context_sac_update",
 ];
 
 /// Builds a workload by name.
@@ -684,6 +450,7 @@ pub fn make(name: &str, seed: u64) -> Option<Box<dyn Workload>> {
         "ensemble_infer" => Box::new(EnsembleInfer::new(7, 23, 18, 50_000, seed)),
         "ensemble20_infer" => Box::new(EnsembleInfer::new(20, 14, 12, 50_000, seed)),
         "ensemble20_epoch" => Box::new(Ensemble20Epoch::new(seed)),
+        "context_sac_update" => Box::new(ContextSacUpdate::new(seed)),
         _ => return None,
     })
 }
