@@ -137,7 +137,10 @@ fn context_run(edit: impl FnOnce(&mut ContextSacConfig)) -> (u64, u64) {
     (params_hash(&agent.checkpoint()), mh.0)
 }
 
-fn check(runs: &[(&str, (u64, u64), (u64, u64))]) {
+/// `(parameter hash, metric hash)`.
+type Hashes = (u64, u64);
+
+fn check(runs: &[(&str, Hashes, Hashes)]) {
     for (what, got, _) in runs {
         println!("{what}: (0x{:016x}, 0x{:016x})", got.0, got.1);
     }

@@ -251,14 +251,7 @@ impl EnsembleNet {
         let min_lv = arena.alloc("min_logvar", &[out]);
         arena.view_mut(max_lv).fill(0.5);
         arena.view_mut(min_lv).fill(-10.0);
-        EnsembleNet {
-            arena,
-            hidden: layers,
-            mean,
-            logvar,
-            max_lv,
-            min_lv,
-        }
+        EnsembleNet { arena, hidden: layers, mean, logvar, max_lv, min_lv }
     }
 
     /// Members.
