@@ -3,7 +3,7 @@
 //!
 //! Each argument is a run directory (it holds `config.toml`) or a folder searched for run
 //! directories (three levels deep). Runs are grouped by `(task, dataset, algo)` and their
-//! resolved settings — the seeds of one configuration: runs whose `[maple]` or `[dynamics]`
+//! resolved settings — the seeds of one configuration: runs whose `[settings]` or `[dynamics]`
 //! settings differ in anything but the seed (and the checkpoint cadence) are separate groups,
 //! labelled by the differing values (`maple [horizon=5 lambda=1]`), never averaged. From each `metrics.csv` the column `eval/normalized_score` against
 //! `epoch` is read (non-finite values skipped). Per group:

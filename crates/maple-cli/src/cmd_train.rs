@@ -124,12 +124,12 @@ pub struct TrainArgs {
     /// different run is refused, never overwritten.
     #[arg(long, conflicts_with = "resume")]
     pub out: Option<PathBuf>,
-    /// A TOML file of loop settings (any keys of the `[maple]` table that `config.toml`
+    /// A TOML file of loop settings (any keys of the `[settings]` table that `config.toml`
     /// shows, e.g. `eval_max_steps = 1000`), applied after the preset and `--reduced` and
     /// before the flags above.
     #[arg(long, conflicts_with = "resume")]
     pub config: Option<PathBuf>,
-    /// `key=value` for one loop setting (a key of the `[maple]` table, dotted for nested
+    /// `key=value` for one loop setting (a key of the `[settings]` table, dotted for nested
     /// tables; the value in TOML syntax), applied last. Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
     pub set: Vec<String>,
@@ -821,7 +821,7 @@ mod tests {
         assert_eq!(std::fs::read_to_string(killed.join("meta.json")).unwrap(), meta);
         let four = TrainArgs { epochs: Some(4), out: Some(killed.clone()), ..three.clone() };
         let e = format!("{:#}", run(&four).unwrap_err());
-        assert!(e.contains("already holds a different run (maple.epochs differs)"), "{e}");
+        assert!(e.contains("already holds a different run (settings.epochs differs)"), "{e}");
         assert_eq!(std::fs::read_to_string(killed.join("meta.json")).unwrap(), meta);
         // --until-epoch: budget stages of one run. It stops after 2 of 3 epochs (resumable,
         // same identity), the same stage again trains nothing, the next ends like the
