@@ -9,4 +9,8 @@ scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+# Test binaries find libmujoco through their rpath; doctests are linked in temporary folders
+# the rpath does not reach, so they get the library path (maple-train's crate example trains
+# MAPLE and links MuJoCo).
+export LD_LIBRARY_PATH="$PWD/third_party/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 cargo test --workspace --locked

@@ -18,6 +18,84 @@
 //! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
+//! MAPLE on tiny synthetic Hopper-shaped data (a standing hopper drifting towards its posture),
+//! with a tiny fitted ensemble, two epochs and no evaluation — the whole library path of a run:
+//!
+//! ```
+//! use maple_data::{SegmentOptions, Transitions, segment};
+//! use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
+//! use maple_env::Task;
+//! use maple_env::mujoco::MujocoConfig;
+//! use maple_train::algos::{self, RunInputs};
+//! use maple_train::config::{Algo, Layers, resolve_loop};
+//! use maple_train::run::{Quiet, RunOptions, Status};
+//!
+//! // 8 trajectories of 20 steps: s' = 0.9·s + 0.1·pad(a) around (1.25, 0, …), reward 1 − |s₂|.
+//! let (s_dim, a_dim) = (11, 3);
+//! let mut rng = maple_core::Rng::new(0);
+//! let (mut obs, mut act, mut next, mut rew) = (vec![], vec![], vec![], vec![]);
+//! for _ in 0..8 {
+//!     let mut s: Vec<f32> = (0..s_dim).map(|j| if j == 0 { 1.25 } else { 0.0 }).collect();
+//!     for _ in 0..20 {
+//!         let a: Vec<f32> = (0..a_dim).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+//!         let n: Vec<f32> = (0..s_dim).map(|j| 0.9 * s[j] + 0.1 * a[j % a_dim] + if j == 0 { 0.125 } else { 0.0 }).collect();
+//!         obs.extend_from_slice(&s);
+//!         act.extend_from_slice(&a);
+//!         next.extend_from_slice(&n);
+//!         rew.push(1.0 - s[2].abs());
+//!         s = n;
+//!     }
+//! }
+//! let n = rew.len();
+//! let t = Transitions {
+//!     obs_dim: s_dim,
+//!     act_dim: a_dim,
+//!     observations: obs,
+//!     actions: act,
+//!     next_observations: next,
+//!     rewards: rew,
+//!     terminals: vec![false; n],
+//!     timeouts: (0..n).map(|i| i % 20 == 19).collect(),
+//!     source_rows: (0..n).collect(),
+//! };
+//! let traj = segment(t, SegmentOptions::reference());
+//! let dcfg = DynamicsConfig {
+//!     members: 3,
+//!     elites: 2,
+//!     hidden_units: 8,
+//!     hidden_layers: 2,
+//!     hidden_decay: vec![2.5e-5, 5e-5],
+//!     max_epochs: Some(2),
+//!     ..DynamicsConfig::default()
+//! };
+//! let data = TrainingData::from_transitions(&traj.transitions, false)?;
+//! let (ensemble, _) = fit(&data, &dcfg, &mut Silent)?;
+//!
+//! // The paper preset with Hopper's row, reduced, then tiny: 2 epochs of 5 updates.
+//! let mut cfg = resolve_loop(Algo::Maple, Task::Hopper, &Layers { reduced: true, ..Layers::default() })?;
+//! (cfg.schedule.updates_per_epoch, cfg.schedule.eval_episodes) = (5, 0);
+//! (cfg.model.rollout_batch, cfg.model.model_pool_rows, cfg.model.horizon) = (20, 200, 4);
+//! (cfg.context.rnn_hidden, cfg.sac.mlp_hidden, cfg.sac.batch_rows) = (8, vec![16], 8);
+//! let env = MujocoConfig::new(Task::Hopper); // recorded; no evaluation runs
+//! let inputs = RunInputs {
+//!     traj: &traj,
+//!     ensemble: Some(&ensemble),
+//!     env: &env,
+//!     dataset: "synthetic",
+//!     dynamics: Some(dcfg),
+//!     mopo_kind: None,
+//! };
+//! let dir = std::env::temp_dir().join(format!("maple-train-doc-{}", std::process::id()));
+//! let out = algos::train(Algo::Maple, &cfg, &inputs, &dir, &mut Quiet, &RunOptions::default())?;
+//! assert_eq!((out.status, out.epochs_done), (Status::Finished, 2));
+//! assert!(out.epochs.iter().all(|m| m.train.qf1_loss.is_finite()));
+//! assert!(dir.join("checkpoints/agent.safetensors").is_file());
+//! std::fs::remove_dir_all(&dir)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Appendix B's Treasure Explorer references:
+//!
 //! ```
 //! use maple_env::treasure::{Dynamics, TreasureConfig};
 //! use maple_train::treasure::exact;
