@@ -1,4 +1,4 @@
-//! The epoch loop of Algorithm 1, in the paper's order ([`epochs`]):
+//! The epoch loop of Algorithm 1, in the paper's order (`epochs`):
 //! 1. [`Algorithm::rollouts`]: model rollouts into the model buffer (none for `sac-offline`);
 //! 2. [`Algorithm::updates`]: `updates_per_epoch` updates, the epoch means of their metrics;
 //! 3. the **divergence guard** on those means ([`check_updates`]);
