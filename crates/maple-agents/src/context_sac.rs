@@ -1,5 +1,5 @@
-//! MAPLE's context-aware SAC (Chen et al. 2021, Appendix D; reference-implementations §1.4,
-//! §1.5, §1.7): two recurrent context extractors over `(s_t, a_{t−1})`, a tanh-Gaussian actor
+//! MAPLE's context-aware SAC (Chen et al. 2021, Appendix D; docs/REFERENCES.md R2.4,
+//! R2.5, R2.7): two recurrent context extractors over `(s_t, a_{t−1})`, a tanh-Gaussian actor
 //! and twin critics that read `[z_t, s_t(, a_t)]`, trained on `H`-step windows
 //! ([`maple_data::SequenceBatch`]) replayed from their stored start hidden states.
 //!
@@ -113,7 +113,7 @@ pub enum ContextSacError {
 /// The [`maple_core::tensor_file::KIND_KEY`] of [`ContextSac::save_state`] files.
 pub const STATE_KIND: &str = "context_sac_state";
 
-/// The context-aware SAC's hyper-parameters (defaults: the paper and the official code, §2.1).
+/// The context-aware SAC's hyper-parameters (defaults: the paper and the official code, docs/REFERENCES.md R2.9).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContextSacConfig {
     /// Observation dimension `S`.
@@ -146,7 +146,7 @@ pub struct ContextSacConfig {
     pub target_entropy: f32,
     /// The actor head: official `log σ ∈ [−5, 2]`, `μ ∈ [−9, 9]` (polixir: `[−20, 2]`, none).
     pub head: GaussianHeadConfig,
-    /// Clip of the Bellman target `y` to `[lo, hi]`: the data-derived bounds of §1.7 (see
+    /// Clip of the Bellman target `y` to `[lo, hi]`: the data-derived bounds of docs/REFERENCES.md R2.7 (see
     /// [`q_target_bounds`]); `None` = no clip.
     pub q_target_bounds: Option<(f32, f32)>,
     /// Keep the policy GRU and embedding at their initial values (ablation reproducing the
@@ -270,7 +270,7 @@ impl ContextSacConfig {
     }
 }
 
-/// The Bellman-target clip of §1.7: `[r_min′/(1−γ), r_max/(1−γ)]` with
+/// The Bellman-target clip of docs/REFERENCES.md R2.7: `[r_min′/(1−γ), r_max/(1−γ)]` with
 /// `r_min′ = r_min − penalty_clip·λ·lower_scale` (the same lower bound as the model-reward clip;
 /// `lower_scale` = 1.2 for the official halfcheetah-medium-expert, else 1).
 pub fn q_target_bounds(

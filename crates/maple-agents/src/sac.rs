@@ -13,8 +13,8 @@
 //! Steps 3 and 4 swap with [`SacConfig::update_order`] = [`UpdateOrder::CriticAlphaActor`]
 //! (the actor then uses the new α). The shared formulas live in [`crate::sac_core`].
 //!
-//! Defaults ([`SacConfig::new`]) are the references' (`shared/spec/reference-implementations.md`
-//! §1.7, and the SAC paper's Table 1): γ 0.99, τ 0.005, Adam lr 3e-4 everywhere, batch 256,
+//! Defaults ([`SacConfig::new`]) are the references' (docs/REFERENCES.md
+//! R2.7, and the SAC paper's Table 1): γ 0.99, τ 0.005, Adam lr 3e-4 everywhere, batch 256,
 //! [256, 256] ReLU networks, target entropy −|A|, α initialised to 1.
 //!
 //! ```
@@ -109,7 +109,7 @@ pub struct SacConfig {
     pub log_std_min: f32,
     /// Upper clamp of the actor's log standard deviation. Reference: 2.
     pub log_std_max: f32,
-    /// Clip of the Bellman target `y` to `[lo, hi]` (MAPLE's §1.7 bounds,
+    /// Clip of the Bellman target `y` to `[lo, hi]` (MAPLE's bounds, docs/REFERENCES.md R2.7,
     /// [`crate::context_sac::q_target_bounds`]); `None` (the default, and what configs written
     /// before the field existed read as) = no clip.
     #[serde(default)]

@@ -1,4 +1,4 @@
-//! The engine benchmark workloads: the four steps of `shared/spec/platform.md` §3 with exactly
+//! The engine benchmark workloads: the four steps of docs/REFERENCES.md R8 with exactly
 //! those shapes. The SAC update, the context-SAC update and the ensemble training step run the
 //! shipped code (`maple_agents::sac::Sac::update`, `maple_agents::ContextSac::update`,
 //! `maple_dynamics::EnsembleTrainer::step`); the GRU BPTT and the ensemble inference are built
@@ -423,7 +423,7 @@ impl Workload for Ensemble20Epoch {
     }
 }
 
-/// Every workload by name, in the order of platform.md §3, then the two extra ones.
+/// Every workload by name, in the order of docs/REFERENCES.md R8, then the two extra ones.
 pub const NAMES: [&str; 7] = [
     "sac_update",
     "gru_bptt",
