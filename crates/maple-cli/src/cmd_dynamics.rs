@@ -3,7 +3,9 @@
 //! `qlearning_dataset` transitions after MAPLE's segmentation (terminal rows learn Δs = 0, as in
 //! the official code), and writes `runs/R/dynamics/{ensemble.safetensors, fit_report.json,
 //! config.json}`. Run again with the same dataset and settings, it loads the ensemble instead
-//! of refitting.
+//! of refitting. The fit is resumable: its state goes to `runs/R/dynamics/fit_state/` every
+//! `--checkpoint-every` epochs, and a fit cut off (the process ended) continues from there when
+//! run again with the same settings ("resuming from epoch E").
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -12,7 +14,8 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use maple_data::{NextObsView, ReadOptions, SegmentOptions, read_dataset, segment};
 use maple_dynamics::{
-    DynamicsConfig, EpochLog, FitObserver, FitStart, default_elites, fit_or_load,
+    DEFAULT_CHECKPOINT_EVERY, DynamicsConfig, EpochLog, FitObserver, FitStart, default_elites,
+    fit_or_load_with,
 };
 
 /// Arguments of `maple dynamics`.
@@ -63,6 +66,10 @@ pub struct FitArgs {
     /// MOPO's improvement test (best − current)/best > 0.01 instead of the official > 0.
     #[arg(long)]
     pub mopo_threshold: bool,
+    /// Write the resumable fit state (OUT/dynamics/fit_state/) every N epochs; 0 = off (no
+    /// state written or resumed from). The state is removed once the ensemble is written.
+    #[arg(long, default_value_t = DEFAULT_CHECKPOINT_EVERY)]
+    pub checkpoint_every: usize,
     /// No progress bar (e.g. in logs).
     #[arg(long)]
     pub quiet: bool,
@@ -99,6 +106,16 @@ impl FitObserver for Bar {
             "fitting: {} training rows, {} holdout rows, {} steps per epoch",
             info.train_rows, info.holdout_rows, info.steps_per_epoch
         ));
+    }
+    fn on_resume(&mut self, epochs_done: usize) {
+        // Said even when quiet: it explains why fewer epochs run.
+        let text = format!("resuming from epoch {} ({epochs_done} epochs done)", epochs_done + 1);
+        if self.bar.is_hidden() {
+            println!("{text}");
+        } else {
+            self.bar.println(text);
+        }
+        self.bar.set_message(format!("epoch {}", epochs_done + 1));
     }
     fn on_step(&mut self, _epoch: usize, _step: usize) -> bool {
         self.bar.inc(1);
@@ -160,7 +177,8 @@ fn fit(a: &FitArgs) -> Result<()> {
     bar.set_message("epoch 1");
     bar.enable_steady_tick(Duration::from_millis(200));
     let mut obs = Bar { bar, max_epochs: None, quiet: a.quiet };
-    let out = fit_or_load(&dir, &t, &label.to_string_lossy(), &cfg, &mut obs)
+    let label = label.to_string_lossy();
+    let out = fit_or_load_with(&dir, &t, &label, &cfg, &mut obs, a.checkpoint_every)
         .with_context(|| format!("fitting the dynamics ensemble into {}", dir.display()))?;
     obs.bar.finish_and_clear();
     if let Some(why) = &out.not_reused {
@@ -223,12 +241,14 @@ mod tests {
                 seed: 1,
                 drop_nonfinite: false,
                 mopo_threshold: false,
+                checkpoint_every: 1,
                 quiet: true,
             }),
         };
         run(&args(1)).unwrap();
         let ens = dir.join("run/dynamics/ensemble.safetensors");
         assert!(ens.exists() && dir.join("run/dynamics/fit_report.json").exists());
+        assert!(!dir.join("run/dynamics/fit_state").exists(), "the fit state is removed");
         let modified = std::fs::metadata(&ens).unwrap().modified().unwrap();
         run(&args(1)).unwrap(); // loads: the file is not rewritten
         assert_eq!(std::fs::metadata(&ens).unwrap().modified().unwrap(), modified);

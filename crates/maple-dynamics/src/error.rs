@@ -81,6 +81,18 @@ pub enum DynamicsError {
         /// What is wrong.
         reason: String,
     },
+    /// A saved fit state (`fit_resumable`'s folder) was written for another fit: another
+    /// config, other training data, or more epochs than this fit's `max_epochs`.
+    #[error(
+        "fit state {path} belongs to another fit: {differs}; resume with the config and data it \
+         was saved for, or delete the folder to start from epoch 0"
+    )]
+    StateMismatch {
+        /// The state folder.
+        path: PathBuf,
+        /// What differs (config fields with both values, the data digest, the epochs).
+        differs: String,
+    },
     /// The engine could not read or write a checkpoint.
     #[error(transparent)]
     Nn(#[from] maple_nn::NnError),

@@ -3,6 +3,7 @@
 //! snapshots, early stopping and elite selection — in the order of the reference
 //! (`bnn.py::train` in MOPO/MAPLE).
 
+use std::path::Path;
 use std::time::Instant;
 
 use maple_core::Rng;
@@ -15,6 +16,7 @@ use crate::config::DynamicsConfig;
 use crate::ensemble::Ensemble;
 use crate::error::{DynamicsError, Result};
 use crate::net::{Layout, MemberWork, Net};
+use crate::resume::{self, Identity, LoopState};
 
 /// Model inputs and targets built from transitions: `x = [s, a]`, `y = [r, s′ − s]`.
 #[derive(Clone, Debug, PartialEq)]
@@ -212,6 +214,9 @@ pub trait FitObserver {
     }
     /// After every epoch's holdout evaluation.
     fn on_epoch(&mut self, _log: &EpochLog) {}
+    /// Once, right after [`FitObserver::on_start`], when [`fit_resumable`] continues from a
+    /// saved state: `epochs_done` epochs are done, the next one run is `epochs_done` (0-based).
+    fn on_resume(&mut self, _epochs_done: usize) {}
 }
 
 /// An observer that does nothing.
@@ -226,11 +231,33 @@ pub type Index = u32;
 
 /// Fits an ensemble on `data` with `cfg` (see the module doc for the order of operations and
 /// `docs/DYNAMICS.md` for the seed split). Deterministic for a seed: identical bits whatever
-/// the thread count.
+/// the thread count. Neither reads nor writes a resumable state ([`fit_resumable`] does).
 pub fn fit(
     data: &TrainingData,
     cfg: &DynamicsConfig,
     observer: &mut dyn FitObserver,
+) -> Result<(Ensemble, FitReport)> {
+    fit_resumable(data, cfg, observer, None, 0)
+}
+
+/// [`fit`], resumable: with a `state_dir` and `every > 0`, everything the next epoch needs
+/// (parameters, bounds, every Adam state, every member's generator and bootstrap vector, the
+/// best values, epochs and snapshot, the counters and the report so far) is written into
+/// `state_dir/epoch-EEEEEE/` after every `every` complete epochs and after the last complete
+/// one (never mid-epoch; a temporary folder renamed into place, only the newest kept). Called
+/// again with the same folder, it continues from the newest complete state (telling
+/// [`FitObserver::on_resume`]) and ends bitwise identical to an uninterrupted fit (ensemble,
+/// elites, report except wall times). A state saved for another config (run caps
+/// `max_epochs`/`max_wall_secs` aside) or other data, or one past `max_epochs`, is refused
+/// with [`DynamicsError::StateMismatch`]. With `state_dir` `None`, `every` is ignored and
+/// nothing is read or written; with `every == 0` a state is still resumed from but none is
+/// written. `max_wall_secs` counts this call's time only.
+pub fn fit_resumable(
+    data: &TrainingData,
+    cfg: &DynamicsConfig,
+    observer: &mut dyn FitObserver,
+    state_dir: Option<&Path>,
+    every: usize,
 ) -> Result<(Ensemble, FitReport)> {
     cfg.validate()?;
     let start = Instant::now();
@@ -301,12 +328,6 @@ pub fn fit(
     let mut snapshot = trainer.net.params.clone();
     let mut epochs_since_update = 0usize;
 
-    observer.on_start(&FitStart {
-        train_rows: n_train,
-        holdout_rows: h,
-        steps_per_epoch,
-        max_epochs: cfg.max_epochs,
-    });
     let mut report = FitReport {
         members: k,
         elites: Vec::new(),
@@ -327,7 +348,67 @@ pub fn fit(
     };
 
     let mut epoch = 0usize;
+    // Wall time of earlier processes of a resumed fit.
+    let mut wall_before = 0.0f64;
+    let identity = state_dir.map(|_| Identity::new(cfg, data));
+    let resumed = match (state_dir, &identity) {
+        (Some(dir), Some(id)) => match resume::newest(dir) {
+            Some((_, path)) => {
+                let done = resume::load(
+                    &path,
+                    id,
+                    &mut LoopState {
+                        trainer: &mut trainer,
+                        rngs: &mut rngs,
+                        idx: &mut idx,
+                        best: &mut best,
+                        best_epoch: &mut best_epoch,
+                        snapshot: &mut snapshot,
+                        epochs_since_update: &mut epochs_since_update,
+                        epoch: &mut epoch,
+                        report: &mut report,
+                        wall_secs: &mut wall_before,
+                    },
+                )?;
+                if let Some(m) = cfg.max_epochs.filter(|&m| done > m) {
+                    return Err(DynamicsError::StateMismatch {
+                        path,
+                        differs: format!(
+                            "the state has {done} epochs done, past max_epochs {m} of this fit"
+                        ),
+                    });
+                }
+                Some(done)
+            }
+            None => None,
+        },
+        _ => None,
+    };
+    observer.on_start(&FitStart {
+        train_rows: n_train,
+        holdout_rows: h,
+        steps_per_epoch,
+        max_epochs: cfg.max_epochs,
+    });
+    // A resumed fit first asks what the uninterrupted fit asked after that epoch (the wall-time
+    // cap aside: it counts this call only).
+    let mut pre_stop = None;
+    if let Some(done) = resumed {
+        observer.on_resume(done);
+        if epochs_since_update > cfg.patience {
+            pre_stop = Some(StopReason::EarlyStopped);
+        } else if cfg.max_epochs.is_some_and(|m| done >= m) {
+            pre_stop = Some(StopReason::MaxEpochs);
+        }
+    }
+    let checkpoint = match (state_dir, &identity) {
+        (Some(dir), Some(id)) if every > 0 => Some((dir, id)),
+        _ => None,
+    };
     let stop = 'epochs: loop {
+        if let Some(stop) = pre_stop {
+            break 'epochs stop;
+        }
         let t_epoch = Instant::now();
         idx.par_iter_mut().zip(rngs.par_iter_mut()).for_each(|(ix, r)| r.shuffle(ix));
         loss_sum.fill(0.0);
@@ -387,17 +468,42 @@ pub fn fit(
         report.epoch_secs.push(secs);
         epoch += 1;
         report.epochs = epoch;
-        if interrupted {
-            break 'epochs StopReason::Interrupted;
+        let stop = if interrupted {
+            Some(StopReason::Interrupted)
+        } else if epochs_since_update > cfg.patience {
+            Some(StopReason::EarlyStopped)
+        } else if cfg.max_epochs.is_some_and(|m| epoch >= m) {
+            Some(StopReason::MaxEpochs)
+        } else if cfg.max_wall_secs.is_some_and(|t| start.elapsed().as_secs_f64() > t) {
+            Some(StopReason::WallTime)
+        } else {
+            None
+        };
+        // The state after a complete epoch: every `every` epochs and after the last one.
+        if let Some((dir, id)) = checkpoint
+            && !interrupted
+            && (epoch.is_multiple_of(every) || stop.is_some())
+        {
+            let mut wall = wall_before + start.elapsed().as_secs_f64();
+            resume::save(
+                dir,
+                id,
+                &LoopState {
+                    trainer: &mut trainer,
+                    rngs: &mut rngs,
+                    idx: &mut idx,
+                    best: &mut best,
+                    best_epoch: &mut best_epoch,
+                    snapshot: &mut snapshot,
+                    epochs_since_update: &mut epochs_since_update,
+                    epoch: &mut epoch,
+                    report: &mut report,
+                    wall_secs: &mut wall,
+                },
+            )?;
         }
-        if epochs_since_update > cfg.patience {
-            break 'epochs StopReason::EarlyStopped;
-        }
-        if cfg.max_epochs.is_some_and(|m| epoch >= m) {
-            break 'epochs StopReason::MaxEpochs;
-        }
-        if cfg.max_wall_secs.is_some_and(|t| start.elapsed().as_secs_f64() > t) {
-            break 'epochs StopReason::WallTime;
+        if let Some(stop) = stop {
+            break 'epochs stop;
         }
     };
     // Restore every member's best snapshot, then choose elites on the holdout.
@@ -410,7 +516,7 @@ pub fn fit(
     report.best_epoch = best_epoch;
     report.final_holdout_mse = final_mse;
     report.elites = elites.clone();
-    report.wall_secs = start.elapsed().as_secs_f64();
+    report.wall_secs = wall_before + start.elapsed().as_secs_f64();
     let ensemble = Ensemble::from_parts(cfg.clone(), s, a, net, scaler, elites);
     Ok((ensemble, report))
 }
@@ -423,14 +529,14 @@ pub fn fit(
 /// ([`EnsembleTrainer::new`]) it holds a freshly initialised ensemble, for benchmarks
 /// (`maple bench`'s `ensemble_train`) and tests of the step alone.
 pub struct EnsembleTrainer {
-    layout: Layout,
-    net: Net,
+    pub(crate) layout: Layout,
+    pub(crate) net: Net,
     decay: Vec<f32>,
     reg: f32,
     works: Vec<MemberWork>,
-    adams: Vec<Adam>,
-    adam_max: Adam,
-    adam_min: Adam,
+    pub(crate) adams: Vec<Adam>,
+    pub(crate) adam_max: Adam,
+    pub(crate) adam_min: Adam,
     gmax: Vec<f32>,
     gmin: Vec<f32>,
     losses: Vec<f32>,

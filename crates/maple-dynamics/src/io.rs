@@ -10,7 +10,7 @@ use maple_nn::{Checkpoint, Slot};
 use crate::config::DynamicsConfig;
 use crate::ensemble::Ensemble;
 use crate::error::{DynamicsError, Result};
-use crate::fit::{FitObserver, FitReport, TrainingData, fit};
+use crate::fit::{FitObserver, FitReport, TrainingData, fit_resumable};
 use crate::net::{Layout, Net};
 
 /// Metadata key of this crate's checkpoint format version.
@@ -23,6 +23,12 @@ pub const ENSEMBLE_FILE: &str = "ensemble.safetensors";
 pub const REPORT_FILE: &str = "fit_report.json";
 /// File name of the resolved config inside a dynamics folder.
 pub const CONFIG_FILE: &str = "config.json";
+/// Folder of the resumable fit state inside a dynamics folder (removed once the ensemble is
+/// written).
+pub const FIT_STATE_DIR: &str = "fit_state";
+/// Epochs between two fit states in [`fit_or_load`] (1: an interrupted fit loses at most the
+/// epoch it was in; measured cost in `docs/DYNAMICS.md`).
+pub const DEFAULT_CHECKPOINT_EVERY: usize = 1;
 
 /// 64-bit FNV-1a, enough to tell datasets apart (not a security hash).
 struct Fnv(u64);
@@ -226,13 +232,29 @@ pub struct FitOutcome {
 /// Loads `dir/ensemble.safetensors` when it was fitted on data with the same fingerprint, the
 /// same config and the same dims; otherwise fits and writes `fit_report.json`, `config.json`
 /// and, last, `ensemble.safetensors` (each atomically) — the ensemble file exists only after a
-/// successful fit, so its presence means "complete".
+/// successful fit, so its presence means "complete". The fit is resumable: its state goes to
+/// `dir/fit_state/` after every epoch ([`DEFAULT_CHECKPOINT_EVERY`]), an interrupted fit
+/// continues from there, and the folder is removed once the ensemble is written
+/// ([`fit_or_load_with`] sets the interval).
 pub fn fit_or_load(
     dir: &Path,
     t: &Transitions,
     label: &str,
     cfg: &DynamicsConfig,
     observer: &mut dyn FitObserver,
+) -> Result<FitOutcome> {
+    fit_or_load_with(dir, t, label, cfg, observer, DEFAULT_CHECKPOINT_EVERY)
+}
+
+/// [`fit_or_load`] writing the fit state every `checkpoint_every` epochs; 0 = no state is
+/// written nor resumed from (the folder is left alone).
+pub fn fit_or_load_with(
+    dir: &Path,
+    t: &Transitions,
+    label: &str,
+    cfg: &DynamicsConfig,
+    observer: &mut dyn FitObserver,
+    checkpoint_every: usize,
 ) -> Result<FitOutcome> {
     cfg.validate()?;
     let fp = fingerprint(t, label);
@@ -268,11 +290,17 @@ pub fn fit_or_load(
         }
     }
     let data = TrainingData::from_transitions(t, cfg.drop_nonfinite)?;
-    let (ens, mut report) = fit(&data, cfg, observer)?;
+    let state = dir.join(FIT_STATE_DIR);
+    let state = (checkpoint_every > 0).then_some(state.as_path());
+    let (ens, mut report) = fit_resumable(&data, cfg, observer, state, checkpoint_every)?;
     report.fingerprint = Some(fp.clone());
     maple_core::atomic_write(&dir.join(REPORT_FILE), to_json(&report).as_bytes())?;
     maple_core::atomic_write(&dir.join(CONFIG_FILE), to_json(cfg).as_bytes())?;
     ens.save(&path, Some(&fp))?;
+    if let Some(state) = state {
+        // The ensemble is complete: the state has served its purpose.
+        let _ = std::fs::remove_dir_all(state);
+    }
     Ok(FitOutcome {
         ensemble: ens,
         report: Some(report),

@@ -14,10 +14,11 @@
 //! | [`DynamicsConfig`] | every constant, defaults = official MAPLE; `validate()` |
 //! | [`TrainingData`] | inputs/targets from [`maple_data::Transitions`], NaN/inf handling |
 //! | [`fit`], [`FitReport`], [`FitObserver`] | the fit with progress hooks and its report |
+//! | [`fit_resumable`] | the fit, checkpointed at epoch ends and resumed bitwise |
 //! | [`Ensemble`] | predict (all members or one per row), sample, penalty, save/load |
 //! | [`Prediction`] | reusable buffers of an all-member prediction (the rollout path) |
 //! | [`Penalty`], [`MemberSet`] | max std norm, disagreement, ensemble std |
-//! | [`fit_or_load`], [`fingerprint`] | reuse a fitted ensemble for the same data and config |
+//! | [`fit_or_load`], [`fingerprint`] | reuse a fitted ensemble for the same data and config; resume an interrupted fit |
 //!
 //! Determinism: every random draw comes from [`DynamicsConfig::seed`] through a documented
 //! split, and every parallel task (a member's training step, a (member, row-block) inference
@@ -75,17 +76,19 @@ mod error;
 mod fit;
 mod io;
 mod net;
+mod resume;
 
 pub use config::{DynamicsConfig, default_elites};
 pub use ensemble::{Ensemble, MemberSet, Penalty, Prediction, penalty_of};
 pub use error::{DynamicsError, Result};
 pub use fit::{
     EnsembleTrainer, EpochLog, FitObserver, FitReport, FitStart, Index, Silent, StopReason,
-    TrainingData, fit,
+    TrainingData, fit, fit_resumable,
 };
 pub use io::{
-    CONFIG_FILE, DYNAMICS_FORMAT_KEY, DYNAMICS_FORMAT_VERSION, ENSEMBLE_FILE, FitOutcome,
-    REPORT_FILE, fingerprint, fit_or_load,
+    CONFIG_FILE, DEFAULT_CHECKPOINT_EVERY, DYNAMICS_FORMAT_KEY, DYNAMICS_FORMAT_VERSION,
+    ENSEMBLE_FILE, FIT_STATE_DIR, FitOutcome, REPORT_FILE, fingerprint, fit_or_load,
+    fit_or_load_with,
 };
 
 /// Internals exposed for this crate's integration tests and benchmarks only (the training
