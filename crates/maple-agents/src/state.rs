@@ -76,19 +76,49 @@ pub(crate) fn put_config<T: serde::Serialize>(
     Ok(())
 }
 
-/// Parses the JSON configuration under `key` and checks it re-serialises to the same text, so
-/// every float came back bit for bit (a resumed run must use exactly the saved values).
+/// Parses the JSON configuration under `key` and checks that every value it stores reads back
+/// exactly (so every float came back bit for bit: a resumed run must use exactly the saved
+/// values). Fields the stored text lacks — settings added after it was written — take their
+/// serde defaults.
 pub(crate) fn get_config<T: serde::Serialize + serde::de::DeserializeOwned>(
     f: &TensorFile,
     key: &str,
 ) -> Result<T, TensorFileError> {
     let json = f.meta(key)?;
     let cfg: T = serde_json::from_str(json).map_err(|e| f.error(format!("metadata {key}: {e}")))?;
-    let again = serde_json::to_string(&cfg).map_err(|e| f.error(format!("{key}: {e}")))?;
-    if again != json {
+    let again = serde_json::to_value(&cfg).map_err(|e| f.error(format!("{key}: {e}")))?;
+    let stored: serde_json::Value =
+        serde_json::from_str(json).map_err(|e| f.error(format!("metadata {key}: {e}")))?;
+    if !reads_back(&stored, &again) {
         return Err(f.error(format!(
             "metadata {key} does not read back exactly (stored {json}, read {again})"
         )));
     }
     Ok(cfg)
+}
+
+/// Whether every value of `stored` is in `again` unchanged (objects key by key, recursively;
+/// keys only in `again` are new fields at their defaults).
+fn reads_back(stored: &serde_json::Value, again: &serde_json::Value) -> bool {
+    match (stored, again) {
+        (serde_json::Value::Object(s), serde_json::Value::Object(a)) => {
+            s.iter().all(|(k, v)| a.get(k).is_some_and(|x| reads_back(v, x)))
+        }
+        _ => stored == again,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reads_back;
+    use serde_json::json;
+
+    #[test]
+    fn stored_values_must_read_back_but_new_fields_may_be_added() {
+        let stored = json!({"lr": 0.0003, "head": {"min": -5.0}});
+        assert!(reads_back(&stored, &json!({"lr": 0.0003, "head": {"min": -5.0}, "new": 1})));
+        assert!(!reads_back(&stored, &json!({"lr": 0.0004, "head": {"min": -5.0}})));
+        assert!(!reads_back(&stored, &json!({"lr": 0.0003, "head": {"min": -4.0}})));
+        assert!(!reads_back(&stored, &json!({"head": {"min": -5.0}})));
+    }
 }
