@@ -86,7 +86,11 @@ pub(crate) fn get_config<T: serde::Serialize + serde::de::DeserializeOwned>(
 ) -> Result<T, TensorFileError> {
     let json = f.meta(key)?;
     let cfg: T = serde_json::from_str(json).map_err(|e| f.error(format!("metadata {key}: {e}")))?;
-    let again = serde_json::to_value(&cfg).map_err(|e| f.error(format!("{key}: {e}")))?;
+    // Through the text, so an f32 compares as the shortest decimal it prints as (`0.0003`),
+    // the form it was stored in, not as its widened f64.
+    let again = serde_json::to_string(&cfg)
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t))
+        .map_err(|e| f.error(format!("{key}: {e}")))?;
     let stored: serde_json::Value =
         serde_json::from_str(json).map_err(|e| f.error(format!("metadata {key}: {e}")))?;
     if !reads_back(&stored, &again) {
@@ -112,6 +116,21 @@ fn reads_back(stored: &serde_json::Value, again: &serde_json::Value) -> bool {
 mod tests {
     use super::reads_back;
     use serde_json::json;
+
+    /// An f32 field stored as `0.0003` reads back through the text exactly as stored.
+    #[test]
+    fn f32_fields_compare_as_their_printed_text() {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct C {
+            lr: f32,
+        }
+        let stored: serde_json::Value = serde_json::from_str(r#"{"lr":0.0003}"#).unwrap();
+        let c: C = serde_json::from_value(stored.clone()).unwrap();
+        let again: serde_json::Value =
+            serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+        assert!(reads_back(&stored, &again));
+        assert!(!reads_back(&stored, &serde_json::to_value(&c).unwrap()), "widened f64 differs");
+    }
 
     #[test]
     fn stored_values_must_read_back_but_new_fields_may_be_added() {
