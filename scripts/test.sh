@@ -9,6 +9,14 @@ scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wh
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+# maple-train without MuJoCo: the run driver, the offline algorithms and the conformance
+# harness build and run on the drift probe, with no libmujoco in the dependency graph.
+if cargo tree -p maple-train --no-default-features --locked | grep -q mujoco; then
+    echo "maple-train --no-default-features still depends on MuJoCo" >&2
+    exit 1
+fi
+cargo clippy -p maple-train --no-default-features --all-targets --locked -- -D warnings
+cargo test -p maple-train --no-default-features --locked
 # Test binaries find libmujoco through their rpath; doctests are linked in temporary folders
 # the rpath does not reach, so they get the library path (maple-train's crate example trains
 # MAPLE and links MuJoCo).

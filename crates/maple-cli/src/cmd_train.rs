@@ -555,6 +555,7 @@ pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> 
         cfg: p.cfg.clone(),
         dynamics: p.dynamics.clone(),
         mopo_kind: p.mopo_kind,
+        env: None,
         out: p.out.clone(),
         resume: p.resume,
     };

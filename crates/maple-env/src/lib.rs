@@ -5,9 +5,9 @@
 //! | [`Env`], [`StepResult`], [`Space`], [`Action`] | the interface every environment implements |
 //! | [`treasure`] | Treasure Explorer, the paper's Appendix B toy task (discrete actions) |
 //! | [`mujoco`] (feature `mujoco`, on by default) | Hopper, HalfCheetah, Walker2d on MuJoCo 3.17.0, bitwise equal to Gymnasium 1.4.0 v4 / v5; perturbed dynamics; [`mujoco::VecEnv`] for parallel evaluation |
-//! | [`Task`], [`Version`] | the locomotion tasks' fixed facts (no MuJoCo needed) |
+//! | [`Task`], [`Version`], [`MujocoConfig`], [`Perturbation`] | the locomotion tasks' fixed facts and how a simulated task is configured (plain data: no MuJoCo needed) |
 //! | [`termination`] | termination functions for model rollouts (MOPO / MAPLE / polixir variants) |
-//! | [`probe`] | probe environments with analytic values, for testing agents |
+//! | [`probe`] | probe environments with analytic values, for testing agents, and [`probe::Drift`], a locomotion-shaped linear MDP for testing the run driver without a simulator |
 //!
 //! The trait is deliberately general: discrete environments (the toy task) and continuous
 //! ones (MuJoCo locomotion, added later) share it through the borrowed [`Action`] enum, and each
@@ -37,11 +37,13 @@
 
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
+mod mujoco_config;
 pub mod probe;
 mod task;
 pub mod termination;
 pub mod treasure;
 
+pub use mujoco_config::{MujocoConfig, Perturbation};
 pub use task::{Task, Version};
 
 use maple_core::Rng;
@@ -60,6 +62,14 @@ pub enum EnvError {
     /// `step` was called before `reset` or after the episode ended.
     #[error("step called on an environment that needs a reset (episode over or never started)")]
     NeedsReset,
+    /// An environment's configuration is out of range.
+    #[error("invalid environment: {what}: {why}")]
+    InvalidConfig {
+        /// The configuration as given.
+        what: String,
+        /// What a valid one is.
+        why: &'static str,
+    },
 }
 
 /// An observation or action space.

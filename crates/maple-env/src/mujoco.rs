@@ -42,62 +42,9 @@ use maple_core::Rng;
 use mujoco_rs::prelude::{MjData, MjModel};
 use rayon::prelude::*;
 
+pub use crate::mujoco_config::{MujocoConfig, Perturbation};
 pub use crate::task::{Task, Version};
 use crate::{Action, Env, EnvError, Space, StepResult};
-
-/// Scales applied to the model before simulation, for robustness evaluation. `1.0` everywhere
-/// (the default) is the unperturbed task.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Perturbation {
-    /// Multiplies `opt.gravity` (all three components).
-    pub gravity: f64,
-    /// Multiplies every geom's friction coefficients (slide, spin and roll).
-    pub friction: f64,
-    /// Multiplies every body's mass and rotational inertia (the same density scale, so the
-    /// inertia stays consistent with the geometry).
-    pub mass: f64,
-}
-
-impl Default for Perturbation {
-    fn default() -> Self {
-        Perturbation { gravity: 1.0, friction: 1.0, mass: 1.0 }
-    }
-}
-
-impl Perturbation {
-    /// Whether every scale is exactly 1.
-    pub fn is_identity(&self) -> bool {
-        *self == Perturbation::default()
-    }
-}
-
-/// How to build a [`MujocoEnv`].
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct MujocoConfig {
-    /// The task.
-    pub task: Task,
-    /// Gymnasium semantics version (default v4).
-    pub version: Version,
-    /// Model perturbation (default none).
-    pub perturbation: Perturbation,
-    /// Steps after which an episode is truncated (Gymnasium's `max_episode_steps`, 1000).
-    pub max_episode_steps: usize,
-    /// Folder holding the model XMLs; `None` = [`default_assets_dir`].
-    pub assets_dir: Option<PathBuf>,
-}
-
-impl MujocoConfig {
-    /// The task with Gymnasium v4 semantics, no perturbation, 1000-step episodes.
-    pub fn new(task: Task) -> Self {
-        MujocoConfig {
-            task,
-            version: Version::V4,
-            perturbation: Perturbation::default(),
-            max_episode_steps: 1000,
-            assets_dir: None,
-        }
-    }
-}
 
 /// Errors building a MuJoCo environment.
 #[derive(Debug, thiserror::Error)]
@@ -419,6 +366,7 @@ fn uniform(rng: &mut Rng, scale: f64) -> f64 {
 /// Several environments of one task sharing one model, stepped in parallel (rayon), for
 /// evaluation and data collection.
 pub struct VecEnv {
+    task: Task,
     envs: Vec<MujocoEnv>,
 }
 
@@ -450,7 +398,12 @@ impl VecEnv {
     pub fn new(cfg: &MujocoConfig, n: usize) -> Result<Self, MujocoError> {
         let model = load_model(cfg)?;
         let envs = (0..n).map(|_| MujocoEnv::with_model(cfg.clone(), model.clone())).collect();
-        Ok(VecEnv { envs })
+        Ok(VecEnv { task: cfg.task, envs })
+    }
+
+    /// The task every environment simulates.
+    pub fn task(&self) -> Task {
+        self.task
     }
 
     /// Number of environments.

@@ -10,6 +10,10 @@
 //! | `TwoStepDiscount` | obs 0 → obs 1, r = 0 then 1 | Q(0, ·) = γ, Q(1, ·) = 1 |
 //! | `ActionReward` | obs 0, one step, r = a | Q(0, a) = a, best a = 1 |
 //!
+//! [`Drift`] is of another kind: a deterministic linear MDP of any observation and action
+//! width (a locomotion task's shape, e.g. Hopper's 11 and 3) in which the run driver, the
+//! evaluation and the whole offline pipeline can be exercised without a simulator.
+//!
 //! ```
 //! use maple_core::Rng;
 //! use maple_env::probe::{Probe, ProbeKind};
@@ -26,6 +30,11 @@
 use maple_core::Rng;
 
 use crate::{Action, Env, EnvError, Space, StepResult};
+
+/// The height-like first coordinate's resting value in [`Drift`].
+pub const DRIFT_POSTURE: f32 = 1.25;
+/// [`Drift`] terminates when the first coordinate falls below this (a fallen hopper).
+pub const DRIFT_FALL: f32 = 0.7;
 
 /// Which probe.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -125,5 +134,172 @@ impl Env for Probe {
         self.obs = obs;
         self.live = !terminated;
         Ok(StepResult { obs: vec![obs], reward, terminated, truncated: false })
+    }
+}
+
+/// How to build a [`Drift`] probe.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct DriftConfig {
+    /// Observation width `S` (at least 1).
+    pub obs_dim: usize,
+    /// Action width `A` (at least 1).
+    pub act_dim: usize,
+    /// Steps after which an episode is truncated.
+    pub max_episode_steps: usize,
+}
+
+impl DriftConfig {
+    /// A probe of `S` observations and `A` actions with 1000-step episodes.
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        DriftConfig { obs_dim, act_dim, max_episode_steps: 1000 }
+    }
+}
+
+/// A locomotion-shaped linear probe. With posture `p = (1.25, 0, …, 0)`:
+/// - reset: `s₀ = p + 0.05·ε`, `ε ~ N(0, I)` (f32 normals from the episode's `Rng`);
+/// - step: `s'ⱼ = pⱼ + 0.95·(sⱼ − pⱼ) + 0.05·a[j mod A]` with `a` clamped to `[−1, 1]`;
+///   reward `1 + 0.1·s[5 mod S]` (of the state before the step);
+/// - terminated when `s'₀ < 0.7` (only reachable by pushing `a₀` towards −1 for a while),
+///   truncated after `max_episode_steps`.
+///
+/// ```
+/// use maple_core::Rng;
+/// use maple_env::probe::{Drift, DriftConfig};
+/// use maple_env::{Action, Env};
+/// let mut env = Drift::new(DriftConfig::new(11, 3)).unwrap();
+/// let s0 = env.reset(&mut Rng::new(0));
+/// let mut steps = 0;
+/// loop {
+///     steps += 1;
+///     let r = env.step(Action::Continuous(&[-1.0, 0.0, 0.0])).unwrap();
+///     if r.done() {
+///         assert!(r.terminated && r.obs[0] < 0.7);
+///         break;
+///     }
+/// }
+/// assert!(s0[0] > 1.0 && steps > 10);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Drift {
+    cfg: DriftConfig,
+    state: Vec<f32>,
+    steps: usize,
+    live: bool,
+}
+
+impl Drift {
+    /// A probe of `cfg`; refuses zero widths or a zero step limit.
+    pub fn new(cfg: DriftConfig) -> Result<Self, EnvError> {
+        if cfg.obs_dim == 0 || cfg.act_dim == 0 || cfg.max_episode_steps == 0 {
+            return Err(EnvError::InvalidConfig {
+                what: format!(
+                    "drift probe with obs_dim {}, act_dim {}, max_episode_steps {}",
+                    cfg.obs_dim, cfg.act_dim, cfg.max_episode_steps
+                ),
+                why: "all three must be positive",
+            });
+        }
+        Ok(Drift { state: vec![0.0; cfg.obs_dim], cfg, steps: 0, live: false })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &DriftConfig {
+        &self.cfg
+    }
+
+    fn posture(j: usize) -> f32 {
+        if j == 0 { DRIFT_POSTURE } else { 0.0 }
+    }
+}
+
+impl Env for Drift {
+    fn observation_space(&self) -> Space {
+        let n = self.cfg.obs_dim;
+        Space::Box { low: vec![f32::NEG_INFINITY; n], high: vec![f32::INFINITY; n] }
+    }
+
+    fn action_space(&self) -> Space {
+        let n = self.cfg.act_dim;
+        Space::Box { low: vec![-1.0; n], high: vec![1.0; n] }
+    }
+
+    fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
+        for (j, s) in self.state.iter_mut().enumerate() {
+            *s = Self::posture(j) + 0.05 * rng.normal();
+        }
+        self.steps = 0;
+        self.live = true;
+        self.state.clone()
+    }
+
+    fn step(&mut self, action: Action<'_>) -> Result<StepResult, EnvError> {
+        if !self.live {
+            return Err(EnvError::NeedsReset);
+        }
+        let a = match action {
+            Action::Continuous(a)
+                if a.len() == self.cfg.act_dim && a.iter().all(|x| x.is_finite()) =>
+            {
+                a
+            }
+            _ => {
+                return Err(EnvError::InvalidAction {
+                    action: action.to_string(),
+                    space: self.action_space().to_string(),
+                });
+            }
+        };
+        let (s_dim, a_dim) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let reward = 1.0 + 0.1 * f64::from(self.state[5 % s_dim]);
+        for (j, s) in self.state.iter_mut().enumerate() {
+            let p = Self::posture(j);
+            *s = p + 0.95 * (*s - p) + 0.05 * a[j % a_dim].clamp(-1.0, 1.0);
+        }
+        self.steps += 1;
+        let terminated = self.state[0] < DRIFT_FALL;
+        let truncated = !terminated && self.steps >= self.cfg.max_episode_steps;
+        self.live = !(terminated || truncated);
+        Ok(StepResult { obs: self.state.clone(), reward, terminated, truncated })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drift_steps_by_its_formula_and_truncates() {
+        let cfg = DriftConfig { max_episode_steps: 3, ..DriftConfig::new(7, 2) };
+        let mut env = Drift::new(cfg).unwrap();
+        let s0 = env.reset(&mut Rng::new(4));
+        assert_eq!(s0, Drift::new(env.config().clone()).unwrap().reset(&mut Rng::new(4)));
+        let a = [0.5f32, -2.0]; // the second is clamped to −1
+        let r = env.step(Action::Continuous(&a)).unwrap();
+        for j in 0..7 {
+            let p = if j == 0 { 1.25 } else { 0.0 };
+            let want = p + 0.95 * (s0[j] - p) + 0.05 * [0.5f32, -1.0][j % 2];
+            assert_eq!(r.obs[j], want, "dim {j}");
+        }
+        assert_eq!(r.reward, 1.0 + 0.1 * f64::from(s0[5]));
+        assert!(!r.done());
+        env.step(Action::Continuous(&a)).unwrap();
+        let last = env.step(Action::Continuous(&a)).unwrap();
+        assert!(last.truncated && !last.terminated);
+        assert_eq!(env.step(Action::Continuous(&a)), Err(EnvError::NeedsReset));
+    }
+
+    #[test]
+    fn drift_refuses_bad_configs_and_actions() {
+        for (s, a, t) in [(0, 3, 10), (11, 0, 10), (11, 3, 0)] {
+            let cfg = DriftConfig { obs_dim: s, act_dim: a, max_episode_steps: t };
+            let e = Drift::new(cfg).unwrap_err().to_string();
+            assert!(e.contains("positive"), "{e}");
+        }
+        let mut env = Drift::new(DriftConfig::new(11, 3)).unwrap();
+        env.reset(&mut Rng::new(0));
+        for bad in [Action::Continuous(&[0.0, 0.0]), Action::Continuous(&[f32::NAN, 0.0, 0.0])] {
+            assert!(matches!(env.step(bad), Err(EnvError::InvalidAction { .. })));
+        }
+        assert!(matches!(env.step(Action::Discrete(0)), Err(EnvError::InvalidAction { .. })));
     }
 }

@@ -102,7 +102,20 @@ pub enum RunError {
     Rollout(#[from] crate::rollout::RolloutError),
     /// The evaluation environment could not be built.
     #[error(transparent)]
-    Mujoco(#[from] maple_env::mujoco::MujocoError),
+    EnvBuild(#[from] crate::env::EnvBuildError),
+    /// The evaluation environment is not of the task.
+    #[error(
+        "the evaluation environment {env} (S = {}, A = {}) is not {}'s (S = {}, A = {})",
+        dims.0, dims.1, task.name(), task.obs_dim(), task.act_dim()
+    )]
+    EnvMismatch {
+        /// The run's task.
+        task: Task,
+        /// The environment's label.
+        env: String,
+        /// Its `(S, A)`.
+        dims: (usize, usize),
+    },
     /// An evaluation failed.
     #[error("evaluation: {0}")]
     Eval(#[from] crate::eval::EvalError),

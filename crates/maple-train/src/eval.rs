@@ -1,11 +1,12 @@
-//! Evaluation of a trained policy in the real MuJoCo task (docs/REFERENCES.md R2.8), for every
-//! algorithm's agent: MAPLE's [`ContextSac`] and the
+//! Evaluation of a trained policy in the real task (docs/REFERENCES.md R2.8) — MuJoCo, or the
+//! [`maple_env::probe::Drift`] probe of the task's shape where no simulator is wanted
+//! ([`crate::env`]) — for every algorithm's agent: MAPLE's [`ContextSac`] and the
 //! plain [`Sac`] of MOPO, MOPO-loose and offline SAC, behind one [`Policy`] enum.
 //!
 //! Protocol: deterministic actions `tanh(μ)`; for the recurrent policy, the GRU state and the
 //! previous action are zero at every episode start and carried step to step within it; episode
 //! `e` resets from `rng.fork(e)`; up to `envs` episodes run at once in parallel environments
-//! ([`VecEnv`]), so the returns depend neither on the number of environments nor on the thread
+//! ([`EvalEnvs`]), so the returns depend neither on the number of environments nor on the thread
 //! count; an episode ends at a termination, at the environment's time limit or at `max_steps`.
 //! The score is D4RL's normalisation of the mean return (`maple_data::normalized_score` with the
 //! task's reference scores). [`EvalSettings::perturbation`] scales gravity, friction and body
@@ -22,11 +23,11 @@ use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_data::normalized_score;
-use maple_env::Env;
-use maple_env::mujoco::{MujocoConfig, MujocoError, Perturbation, Task, VecEnv};
+use maple_env::{EnvError, Perturbation, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Algo;
+use crate::env::{EnvBuildError, EnvConfig, EvalEnvs};
 
 /// What can go wrong evaluating a policy or reading a run directory.
 #[derive(Debug, thiserror::Error)]
@@ -65,11 +66,11 @@ pub enum EvalError {
         /// What a valid value is.
         why: &'static str,
     },
-    /// The policy's dimensions do not fit the task.
-    #[error("the policy has S = {obs}, A = {act}; {task} needs S = {need_obs}, A = {need_act}")]
+    /// The policy's dimensions do not fit the environment.
+    #[error("the policy has S = {obs}, A = {act}; {env} needs S = {need_obs}, A = {need_act}")]
     Mismatch {
-        /// The task.
-        task: &'static str,
+        /// The environment (the task's name, or the probe's).
+        env: String,
         /// The policy's observation dim.
         obs: usize,
         /// The policy's action dim.
@@ -79,9 +80,13 @@ pub enum EvalError {
         /// The task's action dim.
         need_act: usize,
     },
-    /// The environment could not be built (missing assets, bad perturbation).
+    /// The environment could not be built (no MuJoCo in this build, missing assets, bad
+    /// perturbation).
     #[error(transparent)]
-    Mujoco(#[from] MujocoError),
+    Build(#[from] EnvBuildError),
+    /// The environment refused a step.
+    #[error(transparent)]
+    Step(#[from] EnvError),
     /// A result file could not be written.
     #[error("writing {path}: {reason}")]
     Io {
@@ -200,7 +205,7 @@ enum Actor<'a> {
 /// recurrent state and a zero previous action (see the module docs).
 pub fn evaluate(
     policy: Policy<'_>,
-    venv: &mut VecEnv,
+    venv: &mut dyn EvalEnvs,
     episodes: usize,
     max_steps: usize,
     rng: &Rng,
@@ -216,16 +221,10 @@ pub fn evaluate(
     if venv.is_empty() {
         return setting("envs", 0, "need at least one environment");
     }
-    let task = venv.envs_mut()[0].task();
     let (s, a) = policy.dims();
-    if (s, a) != (task.obs_dim(), task.act_dim()) {
-        return Err(EvalError::Mismatch {
-            task: task.name(),
-            obs: s,
-            act: a,
-            need_obs: task.obs_dim(),
-            need_act: task.act_dim(),
-        });
+    let (need_obs, need_act) = venv.dims();
+    if (s, a) != (need_obs, need_act) {
+        return Err(EvalError::Mismatch { env: venv.label(), obs: s, act: a, need_obs, need_act });
     }
     let d = policy.hidden_dim();
     let k_max = venv.len();
@@ -243,8 +242,8 @@ pub fn evaluate(
     while next < episodes {
         let k = k_max.min(episodes - next);
         let mut obs: Vec<Vec<f32>> = Vec::with_capacity(k);
-        for (i, env) in venv.envs_mut()[..k].iter_mut().enumerate() {
-            obs.push(env.reset(&mut rng.fork((next + i) as u64)));
+        for i in 0..k {
+            obs.push(venv.reset(i, &mut rng.fork((next + i) as u64)));
         }
         // Per-episode state: previous action and hidden state start at zero.
         let mut last = vec![0.0f32; k * a];
@@ -281,7 +280,7 @@ pub fn evaluate(
                     act[..m * a].copy_from_slice(&out);
                 }
             }
-            let results = venv.step_some(&live, &act[..m * a]);
+            let results = venv.step_some(&live, &act[..m * a])?;
             let mut still = Vec::with_capacity(m);
             for (j, (&i, r)) in live.iter().zip(results).enumerate() {
                 returns[next + i] += r.reward;
@@ -312,7 +311,7 @@ pub struct EvalSettings {
     pub envs: usize,
     /// Seed of the episode resets (`Rng::new(seed).fork(e)` for episode `e`). Default 0.
     pub seed: u64,
-    /// Scales of the simulated model. Default none.
+    /// Scales of the simulated model (MuJoCo only). Default none.
     pub perturbation: Perturbation,
 }
 
@@ -375,10 +374,12 @@ impl EvalSummary {
 }
 
 /// Evaluates `policy` in `env` (its perturbation replaced by `settings.perturbation`) with
-/// `min(settings.envs, settings.episodes)` parallel environments.
+/// `min(settings.envs, settings.episodes)` parallel environments, scored with `task`'s D4RL
+/// reference returns.
 pub fn evaluate_task(
     policy: Policy<'_>,
-    env: &MujocoConfig,
+    task: Task,
+    env: &EnvConfig,
     settings: &EvalSettings,
 ) -> Result<EvalSummary, EvalError> {
     if settings.envs == 0 {
@@ -388,17 +389,23 @@ pub fn evaluate_task(
             why: "need at least one environment",
         });
     }
-    let mut cfg = env.clone();
-    cfg.perturbation = settings.perturbation;
-    let mut venv = VecEnv::new(&cfg, settings.envs.min(settings.episodes.max(1)))?;
+    if let Some(t) = env.task().filter(|t| *t != task) {
+        return Err(EvalError::Setting {
+            field: "env",
+            value: t.name().into(),
+            why: "the environment simulates another task than the one scored",
+        });
+    }
+    let cfg = env.perturbed(settings.perturbation)?;
+    let mut venv = cfg.build(settings.envs.min(settings.episodes.max(1)))?;
     let eps = evaluate(
         policy,
-        &mut venv,
+        venv.as_mut(),
         settings.episodes,
         settings.max_steps,
         &Rng::new(settings.seed),
     )?;
-    Ok(EvalSummary::new(cfg.task, settings.clone(), eps))
+    Ok(EvalSummary::new(task, settings.clone(), eps))
 }
 
 /// Parses `gravity=1.5,friction=0.8,mass=1.2` (any subset, any order; unnamed scales stay 1).
@@ -449,8 +456,8 @@ pub struct RunInfo {
     pub task: Task,
     /// `dataset` as recorded (empty when absent).
     pub dataset: String,
-    /// The evaluation environment (`env`, else the task's default).
-    pub env: MujocoConfig,
+    /// The evaluation environment (`env`, else the task's MuJoCo default).
+    pub env: EnvConfig,
     /// The run's seed (top-level `seed`, else `settings.seed` or `maple.seed`, else another
     /// table's `seed` but not `dynamics.seed`), if recorded.
     pub seed: Option<u64>,
@@ -497,18 +504,36 @@ impl RunInfo {
         })?;
         let env = match env_v {
             Some(v) => {
-                let e: MujocoConfig =
-                    v.clone().try_into().map_err(|e| bad(format!("bad `env` table: {e}")))?;
-                if e.task != task {
+                let e: EnvConfig = v.clone().try_into().map_err(|_| {
+                    bad("bad `env` table: neither a MuJoCo task (task, version, perturbation, \
+                         max_episode_steps) nor a drift probe (obs_dim, act_dim, \
+                         max_episode_steps)"
+                        .into())
+                })?;
+                match e.task() {
+                    Some(t) if t != task => {
+                        return Err(bad(format!(
+                            "`task` is {} but `env.task` is {}",
+                            task.name(),
+                            t.name()
+                        )));
+                    }
+                    _ => {}
+                }
+                if e.dims() != (task.obs_dim(), task.act_dim()) {
                     return Err(bad(format!(
-                        "`task` is {} but `env.task` is {}",
+                        "`env` {} has S = {}, A = {}; {} needs {} and {}",
+                        e.label(),
+                        e.dims().0,
+                        e.dims().1,
                         task.name(),
-                        e.task.name()
+                        task.obs_dim(),
+                        task.act_dim()
                     )));
                 }
                 e
             }
-            None => MujocoConfig::new(task),
+            None => EnvConfig::mujoco(task),
         };
         let dataset =
             config.get("dataset").and_then(|v| v.as_str()).unwrap_or_default().to_string();
@@ -578,7 +603,7 @@ pub fn evaluate_run(
     let info = RunInfo::read(dir)?;
     let agent = info.load_agent()?;
     let t0 = std::time::Instant::now();
-    let summary = evaluate_task(agent.policy(), &info.env, settings)?;
+    let summary = evaluate_task(agent.policy(), info.task, &info.env, settings)?;
     let ev = RunEvaluation {
         run: dir.to_path_buf(),
         algo: info.algo,
@@ -617,13 +642,19 @@ mod tests {
         Sac::new(c, &mut Rng::new(seed)).unwrap()
     }
 
-    fn hopper() -> MujocoConfig {
-        MujocoConfig::new(Task::Hopper)
+    /// MuJoCo's Hopper where the build has it, else the Hopper-shaped drift probe: the tests
+    /// that do not need physics run on both.
+    fn hopper() -> EnvConfig {
+        if cfg!(feature = "mujoco") {
+            EnvConfig::mujoco(Task::Hopper)
+        } else {
+            EnvConfig::drift_like(Task::Hopper)
+        }
     }
 
     fn run(p: Policy<'_>, envs: usize, episodes: usize, seed: u64) -> Episodes {
-        let mut venv = VecEnv::new(&hopper(), envs).unwrap();
-        evaluate(p, &mut venv, episodes, 300, &Rng::new(seed)).unwrap()
+        let mut venv = hopper().build(envs).unwrap();
+        evaluate(p, venv.as_mut(), episodes, 300, &Rng::new(seed)).unwrap()
     }
 
     #[test]
@@ -658,8 +689,12 @@ mod tests {
         let serial = run(p, 1, 4, 11);
         let batch = run(p, 4, 4, 11);
         assert_eq!(serial, batch);
+        // (The drift probe's episodes all truncate at 300 steps; MuJoCo's Hopper falls at
+        // different steps, which tests the compaction of finished rows too.)
         let uneven = batch.lengths.iter().any(|&l| l != batch.lengths[0]);
-        assert!(uneven, "episodes of equal length do not test compaction: {:?}", batch.lengths);
+        if cfg!(feature = "mujoco") {
+            assert!(uneven, "equal lengths do not test compaction: {:?}", batch.lengths);
+        }
         let alone = run(p, 1, 1, 11);
         assert_eq!(alone.returns[0], batch.returns[0]);
         assert_eq!(alone.lengths[0], batch.lengths[0]);
@@ -667,25 +702,30 @@ mod tests {
         assert_eq!(run(p, 2, 4, 11), batch);
     }
 
+    #[cfg(feature = "mujoco")]
     #[test]
     fn eval_perturbed_dynamics_change_the_returns() {
         let c = context_agent(4);
         let nominal = EvalSettings { episodes: 3, max_steps: 300, envs: 3, ..Default::default() };
-        let base = evaluate_task(Policy::from(&c), &hopper(), &nominal).unwrap();
+        let base = evaluate_task(Policy::from(&c), Task::Hopper, &hopper(), &nominal).unwrap();
         let heavy = EvalSettings {
             perturbation: parse_perturbation("gravity=1.5,mass=1.2").unwrap(),
             ..nominal.clone()
         };
-        let pert = evaluate_task(Policy::from(&c), &hopper(), &heavy).unwrap();
+        let pert = evaluate_task(Policy::from(&c), Task::Hopper, &hopper(), &heavy).unwrap();
         assert_ne!(base.returns, pert.returns);
         // The score is D4RL's normalisation of the mean return.
         let (lo, hi) = Task::Hopper.d4rl_ref_scores();
         assert!((base.normalized_score - 100.0 * (base.return_mean - lo) / (hi - lo)).abs() < 1e-9);
         // The env's own perturbation is replaced by the settings'.
-        let mut pre = hopper();
-        pre.perturbation = heavy.perturbation;
-        let again = evaluate_task(Policy::from(&c), &pre, &nominal).unwrap();
+        let pre = hopper().perturbed(heavy.perturbation).unwrap();
+        let again = evaluate_task(Policy::from(&c), Task::Hopper, &pre, &nominal).unwrap();
         assert_eq!(again.returns, base.returns);
+        // Scoring one task with another's simulator is refused (HalfCheetah and Walker2d share
+        // their widths, so the dims alone would not catch it).
+        let cheetah = EnvConfig::mujoco(Task::HalfCheetah);
+        let e = evaluate_task(Policy::from(&c), Task::Walker2d, &cheetah, &nominal).unwrap_err();
+        assert!(e.to_string().contains("another task"), "{e}");
     }
 
     #[test]
@@ -706,12 +746,21 @@ mod tests {
     #[test]
     fn eval_bad_settings_are_refused() {
         let s = sac_agent(1);
-        let mut venv = VecEnv::new(&hopper(), 1).unwrap();
-        let e = evaluate(Policy::from(&s), &mut venv, 0, 10, &Rng::new(0)).unwrap_err();
+        let mut venv = hopper().build(1).unwrap();
+        let e = evaluate(Policy::from(&s), venv.as_mut(), 0, 10, &Rng::new(0)).unwrap_err();
         assert!(e.to_string().contains("episodes"), "{e}");
-        let mut cheetah = VecEnv::new(&MujocoConfig::new(Task::HalfCheetah), 1).unwrap();
-        let e = evaluate(Policy::from(&s), &mut cheetah, 1, 10, &Rng::new(0)).unwrap_err();
+        let mut cheetah = EnvConfig::drift_like(Task::HalfCheetah).build(1).unwrap();
+        let e = evaluate(Policy::from(&s), cheetah.as_mut(), 1, 10, &Rng::new(0)).unwrap_err();
         assert!(matches!(e, EvalError::Mismatch { .. }), "{e}");
+        assert!(e.to_string().contains("drift(17, 6)"), "{e}");
+        // A perturbation of the probe is refused, not ignored.
+        let heavy = EvalSettings {
+            perturbation: parse_perturbation("gravity=1.5").unwrap(),
+            ..Default::default()
+        };
+        let probe = EnvConfig::drift_like(Task::Hopper);
+        let e = evaluate_task(Policy::from(&s), Task::Hopper, &probe, &heavy).unwrap_err();
+        assert!(e.to_string().contains("needs a MuJoCo environment"), "{e}");
     }
 
     #[test]
@@ -744,6 +793,10 @@ mod tests {
         t.insert("algo".into(), "mopo".into());
         t.insert("dataset".into(), "/data/x.hdf5".into());
         t.insert("something_new".into(), toml::Value::Boolean(true));
+        if hopper().task().is_none() {
+            // The probe's `[env]` names no task: the top-level `task` does.
+            t.insert("task".into(), "hopper".into());
+        }
         let mut maple = toml::Table::new();
         maple.insert("seed".into(), toml::Value::Integer(5));
         t.insert("maple".into(), maple.into());
@@ -771,7 +824,7 @@ mod tests {
         assert_eq!(back.summary.returns, ev.summary.returns);
         assert_eq!(back.summary.settings.episodes, 2);
         assert!(back.summary.lengths.iter().all(|&l| (1..=50).contains(&l)));
-        let direct = evaluate_task(Policy::from(&s), &hopper(), &settings).unwrap();
+        let direct = evaluate_task(Policy::from(&s), Task::Hopper, &hopper(), &settings).unwrap();
         assert_eq!(direct.returns, ev.summary.returns);
         // A MAPLE run with a plain SAC checkpoint is refused.
         t.insert("algo".into(), "maple".into());

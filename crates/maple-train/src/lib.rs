@@ -4,8 +4,10 @@
 //! The crate reads in the order of an offline run: [`config`] resolves the settings,
 //! [`offline::train_offline`] reads the data and fits (or reuses) the ensemble, [`algos`]
 //! builds the algorithm, and [`run`] drives its epochs. The layers import only downwards:
-//! `offline` → `algos` → `run` → `config`, all of them over [`rollout`] and [`eval`] (which take
-//! only [`config::Algo`] and the error type from above).
+//! `offline` → `algos` → `run` → `config`, all of them over [`rollout`], [`eval`] and [`env`]
+//! (which take only [`config::Algo`] and the error type from above). The feature `mujoco` (on by
+//! default) adds the MuJoCo simulation; without it everything here builds and runs on the
+//! [`maple_env::probe::Drift`] probe.
 //!
 //! | module | what |
 //! |---|---|
@@ -14,20 +16,22 @@
 //! | [`algos`] | MAPLE and the plain-SAC algorithms (`mopo`, `mopo-loose`, `sac-offline`) on the driver; [`algos::build`] is the one place that turns an [`config::Algo`] into an algorithm |
 //! | [`offline`] | the library entry point: dataset → trajectories → ensemble fitted or reused → resolve → build → run ([`offline::train_offline`]) |
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
+//! | [`env`] | the evaluation environment: [`env::EnvConfig`] (MuJoCo, or the drift probe of a task's shape) and the [`env::EvalEnvs`] trait the evaluation steps |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
-//! | [`online_sac`] | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
+//! | `online_sac` (feature `mujoco`) | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
 //! MAPLE on tiny synthetic Hopper-shaped data (a standing hopper drifting towards its posture),
-//! with a tiny fitted ensemble, two epochs and no evaluation — the whole library path of a run:
+//! with a tiny fitted ensemble, two epochs and a 20-step evaluation in the Hopper-shaped drift
+//! probe (no MuJoCo needed) — the whole library path of a run:
 //!
 //! ```
 //! use maple_data::{SegmentOptions, Transitions, segment};
 //! use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
 //! use maple_env::Task;
-//! use maple_env::mujoco::MujocoConfig;
 //! use maple_train::algos::{self, RunInputs};
 //! use maple_train::config::{Algo, Layers, resolve_loop};
+//! use maple_train::env::EnvConfig;
 //! use maple_train::run::{Quiet, RunOptions, Status};
 //!
 //! // 8 trajectories of 20 steps: s' = 0.9·s + 0.1·pad(a) around (1.25, 0, …), reward 1 − |s₂|.
@@ -73,11 +77,12 @@
 //!
 //! // The paper preset with Hopper's row, reduced, then tiny: 2 epochs of 5 updates.
 //! let mut cfg = resolve_loop(Algo::Maple, Task::Hopper, &Layers { reduced: true, ..Layers::default() })?;
-//! (cfg.schedule.updates_per_epoch, cfg.schedule.eval_episodes) = (5, 0);
+//! (cfg.schedule.updates_per_epoch, cfg.schedule.eval_episodes, cfg.schedule.eval_max_steps) = (5, 1, 20);
 //! (cfg.model.rollout_batch, cfg.model.model_pool_rows, cfg.model.horizon) = (20, 200, 4);
 //! (cfg.context.rnn_hidden, cfg.sac.mlp_hidden, cfg.sac.batch_rows) = (8, vec![16], 8);
-//! let env = MujocoConfig::new(Task::Hopper); // recorded; no evaluation runs
+//! let env = EnvConfig::drift_like(Task::Hopper); // EnvConfig::mujoco(Task::Hopper): the real task
 //! let inputs = RunInputs {
+//!     task: Task::Hopper,
 //!     traj: &traj,
 //!     ensemble: Some(&ensemble),
 //!     env: &env,
@@ -89,6 +94,7 @@
 //! let out = algos::train(Algo::Maple, &cfg, &inputs, &dir, &mut Quiet, &RunOptions::default())?;
 //! assert_eq!((out.status, out.epochs_done), (Status::Finished, 2));
 //! assert!(out.epochs.iter().all(|m| m.train.qf1_loss.is_finite()));
+//! assert!(out.epochs[1].eval_return_mean > 0.0); // the drift probe pays ≈ 1 a step
 //! assert!(dir.join("checkpoints/agent.safetensors").is_file());
 //! std::fs::remove_dir_all(&dir)?;
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -111,9 +117,11 @@
 
 pub mod algos;
 pub mod config;
+pub mod env;
 mod error;
 pub mod eval;
 pub mod offline;
+#[cfg(feature = "mujoco")]
 pub mod online_sac;
 pub mod rollout;
 pub mod run;

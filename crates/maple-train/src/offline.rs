@@ -12,10 +12,10 @@ use maple_data::{
 };
 use maple_dynamics::{DynamicsConfig, DynamicsError, FitOutcome, Silent, fit_or_load};
 use maple_env::Task;
-use maple_env::mujoco::MujocoConfig;
 
 use crate::algos::{self, RunInputs};
 use crate::config::{Algo, DatasetKind, RunConfig};
+use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::run::{self, Observer, RunOptions, RunOutcome};
 
@@ -35,6 +35,9 @@ pub struct OfflineRequest {
     pub dynamics: Option<DynamicsConfig>,
     /// The dataset kind that picked MOPO's row (`mopo` only; recorded in `config.toml`).
     pub mopo_kind: Option<DatasetKind>,
+    /// The evaluation environment; `None`: the task's MuJoCo simulation
+    /// ([`EnvConfig::mujoco`]).
+    pub env: Option<EnvConfig>,
     /// The run directory.
     pub out: PathBuf,
     /// Continue from the newest checkpoint in `out`.
@@ -145,8 +148,9 @@ pub fn train_offline(
             Some(f)
         }
     };
-    let env = MujocoConfig::new(req.task);
+    let env = req.env.clone().unwrap_or_else(|| EnvConfig::mujoco(req.task));
     let inputs = RunInputs {
+        task: req.task,
         traj: &traj,
         ensemble: fitted.as_ref().map(|f| &f.ensemble),
         env: &env,

@@ -1,6 +1,8 @@
 //! The conformance harness of the run driver: every algorithm (`maple`, `mopo`, `mopo-loose`,
-//! `sac-offline`) on a tiny synthetic Hopper-shaped dataset with a tiny fitted ensemble and a
-//! MuJoCo evaluation of one short episode:
+//! `sac-offline`) on a tiny synthetic Hopper-shaped dataset with a tiny fitted ensemble and an
+//! evaluation of one short episode in the Hopper-shaped drift probe, whose dynamics are the
+//! dataset's (`maple_env::probe::Drift`: no simulator, so the harness runs without the feature
+//! `mujoco`; one test evaluates in MuJoCo's Hopper where the build has it):
 //! - output shapes (metrics.csv columns and rows, rollout rows, actions), finite metrics, the
 //!   run directory (config.toml `algo`, meta.json, checkpoints);
 //! - the inference checkpoint and the resume state reproduce the trained agent's actions;
@@ -18,11 +20,11 @@ use maple_core::Rng;
 use maple_data::{SegmentOptions, Trajectories, Transitions, segment};
 use maple_dynamics::{DynamicsConfig, Ensemble, Silent, TrainingData, fit};
 use maple_env::Task;
-use maple_env::mujoco::MujocoConfig;
 use maple_nn::Checkpoint;
 use maple_train::RunError;
 use maple_train::algos::{self, RunInputs};
 use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config};
+use maple_train::env::EnvConfig;
 use maple_train::run::{
     Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions, RunOutcome, Status,
 };
@@ -110,18 +112,19 @@ fn with(cfg: &RunConfig, edit: impl FnOnce(&mut RunConfig)) -> RunConfig {
 struct Fixture {
     traj: Trajectories,
     ensemble: Ensemble,
-    env: MujocoConfig,
+    env: EnvConfig,
 }
 
 impl Fixture {
     fn new() -> Self {
         let traj = data();
         let ensemble = ensemble(&traj);
-        Fixture { traj, ensemble, env: MujocoConfig::new(Task::Hopper) }
+        Fixture { traj, ensemble, env: EnvConfig::drift_like(Task::Hopper) }
     }
 
     fn inputs(&self, algo: Algo) -> RunInputs<'_> {
         RunInputs {
+            task: Task::Hopper,
             traj: &self.traj,
             ensemble: algo.uses_model().then_some(&self.ensemble),
             env: &self.env,
@@ -418,5 +421,61 @@ fn evaluation_follows_eval_every_and_always_ends_the_run() {
     let scored: Vec<bool> = o.epochs.iter().map(|m| m.eval_return_mean.is_finite()).collect();
     assert_eq!(scored, [false, true, true]);
     assert!(o.epochs[0].eval_normalized_score.is_nan());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The evaluation environment is what config.toml records, and a run on the drift probe is
+/// evaluated there (an episode of the probe pays about 1 a step for its 15 steps).
+#[test]
+fn the_probe_environment_is_recorded_and_scored() {
+    let fx = Fixture::new();
+    let dir = tmp("probe-env");
+    let o = fx.run(Algo::Maple, &tiny(Algo::Maple, 1), &dir, &mut Quiet, &RunOptions::default());
+    let m = &o.unwrap().epochs[0];
+    assert_eq!(m.eval_length_mean, 15.0);
+    assert!((m.eval_return_mean - 15.0).abs() < 3.0, "{}", m.eval_return_mean);
+    let toml = read(&dir.join("config.toml"));
+    assert!(toml.contains("[env]\nobs_dim = 11\nact_dim = 3\n"), "{toml}");
+    let back = maple_train::run::ResolvedConfig::read(&dir).unwrap();
+    assert_eq!(back.env, fx.env);
+    // An environment of another shape is refused before anything runs.
+    let cheetah = EnvConfig::drift_like(Task::HalfCheetah);
+    let inputs = RunInputs { env: &cheetah, ..fx.inputs(Algo::Maple) };
+    let e = algos::resolve(Algo::Maple, &tiny(Algo::Maple, 1), &inputs).unwrap_err();
+    assert!(matches!(e, RunError::EnvMismatch { .. }), "{e}");
+    assert!(e.to_string().contains("drift(17, 6)") && e.to_string().contains("hopper"), "{e}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Where the build has MuJoCo, the same driver evaluates in the simulated Hopper.
+#[cfg(feature = "mujoco")]
+#[test]
+fn mujoco_evaluation_runs_in_the_driver() {
+    let fx = Fixture { env: EnvConfig::mujoco(Task::Hopper), ..Fixture::new() };
+    let dir = tmp("mujoco-env");
+    for algo in [Algo::Maple, Algo::Mopo] {
+        let o = fx.run(algo, &tiny(algo, 1), &dir, &mut Quiet, &RunOptions::default()).unwrap();
+        let m = &o.epochs[0];
+        assert!(m.eval_return_mean.is_finite() && (1.0..=15.0).contains(&m.eval_length_mean));
+        let toml = read(&dir.join("config.toml"));
+        assert!(toml.contains("[env]\ntask = \"hopper\"\nversion = \"v4\""), "{toml}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+/// Without MuJoCo, a run that names it fails at once with the reason, and one without
+/// evaluation trains.
+#[cfg(not(feature = "mujoco"))]
+#[test]
+fn without_mujoco_a_mujoco_evaluation_is_a_clear_error() {
+    let fx = Fixture { env: EnvConfig::mujoco(Task::Hopper), ..Fixture::new() };
+    let dir = tmp("no-mujoco");
+    let e = fx.run(Algo::Maple, &tiny(Algo::Maple, 1), &dir, &mut Quiet, &RunOptions::default());
+    let e = e.unwrap_err().to_string();
+    assert!(e.contains("no MuJoCo") && e.contains("eval_episodes = 0"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = with(&tiny(Algo::Maple, 1), |c| c.schedule.eval_episodes = 0);
+    let o = fx.run(Algo::Maple, &cfg, &dir, &mut Quiet, &RunOptions::default()).unwrap();
+    assert_eq!(o.status, Status::Finished);
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -1,6 +1,8 @@
 //! The online SAC loop on Hopper with a tiny budget: recording, evaluation schedule, the
 //! observer's stop, and same seed ⇒ same run.
 
+#![cfg(feature = "mujoco")]
+
 use maple_env::mujoco::{MujocoConfig, Task};
 use maple_train::online_sac::{
     self, Checkpointing, Control, Event, OnlineSacConfig, OnlineSacError, RolloutPolicy,

@@ -9,9 +9,10 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_data::Trajectories;
 use maple_dynamics::{DynamicsConfig, Ensemble};
-use maple_env::mujoco::MujocoConfig;
+use maple_env::Task;
 
 use crate::config::{Algo, DatasetKind, RunConfig, check_data_dims, check_dims};
+use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::rollout::RolloutBounds;
 use crate::run::{self, AgentConfig, Algorithm, Observer, ResolvedConfig, RunOptions, RunOutcome};
@@ -25,8 +26,10 @@ pub struct RunInputs<'a> {
     pub traj: &'a Trajectories,
     /// The fitted ensemble on the same data (required unless `sac-offline`).
     pub ensemble: Option<&'a Ensemble>,
-    /// The evaluation task.
-    pub env: &'a MujocoConfig,
+    /// The task (its widths, the per-task constants already in the settings, the D4RL scores).
+    pub task: Task,
+    /// The evaluation environment: the task's MuJoCo simulation, or a probe of its shape.
+    pub env: &'a EnvConfig,
     /// Labels `config.toml`'s `dataset`.
     pub dataset: &'a str,
     /// Recorded as `config.toml`'s `[dynamics]`.
@@ -43,7 +46,8 @@ pub fn resolve(
     inputs: &RunInputs,
 ) -> Result<ResolvedConfig, RunError> {
     cfg.validate()?;
-    let task = inputs.env.task;
+    let task = inputs.task;
+    check_env(task, inputs.env)?;
     match (algo.uses_model(), inputs.ensemble) {
         (true, Some(e)) => {
             check_dims(task, inputs.traj, e)?;
@@ -75,6 +79,15 @@ pub fn resolve(
         env: inputs.env.clone(),
         dynamics: inputs.dynamics.clone(),
     })
+}
+
+/// The evaluation environment must be `task`'s simulation or of its widths.
+fn check_env(task: Task, env: &EnvConfig) -> Result<(), RunError> {
+    let simulates_other = env.task().is_some_and(|t| t != task);
+    if simulates_other || env.dims() != (task.obs_dim(), task.act_dim()) {
+        return Err(RunError::EnvMismatch { task, env: env.label(), dims: env.dims() });
+    }
+    Ok(())
 }
 
 /// The algorithm `resolved` names, its agent initialised from `Rng::new(seed).fork(1)`.

@@ -3,7 +3,8 @@
 //! 2. [`Algorithm::updates`]: `updates_per_epoch` updates, the epoch means of their metrics;
 //! 3. the **divergence guard** on those means ([`check_updates`]);
 //! 4. when due (every `eval_every` epochs and after the last), [`crate::eval::evaluate`] of
-//!    [`Algorithm::policy`]: `eval_episodes` deterministic episodes in the real task (episode
+//!    [`Algorithm::policy`]: `eval_episodes` deterministic episodes in the run's evaluation
+//!    environment (the real task, or the drift probe: [`crate::env`]) (episode
 //!    `e` of epoch `k` reset from `Rng::new(seed).fork(6).fork(k).fork(e)`), the D4RL score; a
 //!    non-finite return is divergence too;
 //! 5. [`Algorithm::end_epoch`] (MAPLE: the env pool's hidden refresh every `refresh_every`
@@ -18,8 +19,8 @@ use std::time::Instant;
 
 use maple_core::Rng;
 use maple_data::normalized_score;
-use maple_env::mujoco::VecEnv;
 
+use crate::env::EvalEnvs;
 use crate::error::RunError;
 use crate::run::dir::write_atomic;
 use crate::run::dir::{Meta, RunDir, Status, checkpoint_name, save_checkpoint, save_final};
@@ -141,7 +142,7 @@ struct EvalRow {
 
 /// Step 4: the evaluation environments, the evaluation stream and the task's D4RL scores.
 struct Evaluation {
-    venv: Option<VecEnv>,
+    venv: Option<Box<dyn EvalEnvs>>,
     rng: Rng,
     episodes: usize,
     max_steps: usize,
@@ -154,9 +155,8 @@ impl Evaluation {
     fn new(resolved: &ResolvedConfig) -> Result<Self, RunError> {
         let s = &resolved.settings.schedule;
         let venv = if s.eval_episodes > 0 {
-            let mut e = resolved.env.clone();
-            e.max_episode_steps = e.max_episode_steps.min(s.eval_max_steps);
-            Some(VecEnv::new(&e, s.eval_episodes.min(10))?)
+            let e = resolved.env.capped(s.eval_max_steps);
+            Some(e.build(s.eval_episodes.min(10))?)
         } else {
             None
         };
@@ -184,7 +184,13 @@ impl Evaluation {
             return Ok(nan);
         };
         let rng = self.rng.fork(epoch as u64);
-        let e = crate::eval::evaluate(algo.policy(), venv, self.episodes, self.max_steps, &rng)?;
+        let e = crate::eval::evaluate(
+            algo.policy(),
+            venv.as_mut(),
+            self.episodes,
+            self.max_steps,
+            &rng,
+        )?;
         let n = e.returns.len() as f64;
         let mean = e.returns.iter().sum::<f64>() / n;
         let std = (e.returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();

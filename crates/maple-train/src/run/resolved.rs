@@ -4,10 +4,10 @@ use std::path::Path;
 
 use maple_dynamics::DynamicsConfig;
 use maple_env::Task;
-use maple_env::mujoco::MujocoConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Algo, DatasetKind, RunConfig};
+use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::rollout::{RolloutBounds, RolloutConfig};
 use crate::run::dir::io_err;
@@ -47,8 +47,8 @@ pub struct ResolvedConfig {
     pub agent: AgentConfig,
     /// The data-derived clip ranges (MOPO: unbounded states).
     pub bounds: RolloutBounds,
-    /// The evaluation environment.
-    pub env: MujocoConfig,
+    /// The evaluation environment (written as before the probe existed for MuJoCo tasks).
+    pub env: EnvConfig,
     /// The dynamics ensemble's fit settings, recorded by the caller so a resume refits or
     /// reloads the same ensemble (`None`: not recorded / no model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -87,7 +87,7 @@ mod tests {
             agent: AgentConfig::Context(crate::algos::maple::agent_config(&cfg, task, &bounds())),
             settings: cfg.clone(),
             bounds: bounds(),
-            env: MujocoConfig::new(task),
+            env: EnvConfig::mujoco(task),
             dynamics: Some(DynamicsConfig::default()),
         };
         let text = toml::to_string(&r).unwrap();
