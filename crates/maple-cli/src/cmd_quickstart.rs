@@ -92,7 +92,8 @@ pub fn plan(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Result<Plan> {
     };
     let cfg = resolve_loop(algo, Task::Hopper, &layers)?;
     let dynamics = cmd_train::dynamics_config(b.models, Some(b.dynamics_max_epochs), 0);
-    Plan::new(algo, Task::Hopper, data, cfg, Some(dynamics), kind, Some(out.into()), None)
+    let r = cmd_train::request(algo, Task::Hopper, data, cfg, Some(dynamics), kind);
+    Plan::new(r, out.into())
 }
 
 /// The `maple train` arguments that reproduce one quickstart run (printed before it).

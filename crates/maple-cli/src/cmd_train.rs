@@ -233,6 +233,9 @@ fn hms(secs: f64) -> String {
 
 impl Observer for Progress {
     fn on_start(&mut self, start_epoch: usize, epochs: usize) {
+        // From the first epoch on, SIGTERM / SIGUSR1 / Ctrl-C stop after the epoch with a
+        // checkpoint (before it, during the ensemble fit, they end the process as usual).
+        crate::signals::install();
         self.t0 = Instant::now();
         self.start = start_epoch;
         if self.quiet || !std::io::stderr().is_terminal() {
@@ -249,6 +252,7 @@ impl Observer for Progress {
     fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
         let control = match self.until {
             Some(u) if m.epoch + 1 >= u => Control::Stop,
+            _ if crate::signals::requested().is_some() => Control::Stop,
             _ => Control::Continue,
         };
         if self.quiet {
@@ -398,53 +402,43 @@ pub struct Plan {
     epochs_done: usize,
 }
 
+/// The run identity of a request resolved by the library: `dataset` is recorded canonicalised.
+pub fn request(
+    algo: config::Algo,
+    task: Task,
+    dataset: &Path,
+    cfg: RunConfig,
+    dynamics: Option<DynamicsConfig>,
+    mopo_kind: Option<DatasetKind>,
+) -> RunRequest {
+    let label = std::fs::canonicalize(dataset).unwrap_or_else(|_| dataset.to_path_buf());
+    RunRequest {
+        algo,
+        task,
+        dataset: label.to_string_lossy().to_string(),
+        mopo_kind,
+        dynamics,
+        settings: cfg,
+    }
+}
+
 impl Plan {
-    /// The plan of a request resolved by the library: `dataset` is recorded canonicalised;
-    /// `out` (default `runs/<run id>`) is inspected first — a fresh directory starts, the same
-    /// unfinished run resumes, the same finished run trains nothing, another run is refused.
-    /// `until_epoch` only silences the resume message when there is nothing left to do.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        algo: config::Algo,
-        task: Task,
-        dataset: &Path,
-        cfg: RunConfig,
-        dynamics: Option<DynamicsConfig>,
-        mopo_kind: Option<DatasetKind>,
-        out: Option<PathBuf>,
-        until_epoch: Option<usize>,
-    ) -> Result<Plan> {
-        let label = std::fs::canonicalize(dataset).unwrap_or_else(|_| dataset.to_path_buf());
-        let request = RunRequest {
-            algo,
-            task,
-            dataset: label.to_string_lossy().to_string(),
-            mopo_kind,
-            dynamics: dynamics.clone(),
-            settings: cfg.clone(),
-        };
-        let out = out.unwrap_or_else(|| default_out(&request));
+    /// The plan of `request` into `out`, which is inspected first: a fresh directory starts,
+    /// the same unfinished run resumes, the same finished run trains nothing, another run is
+    /// refused. Prints nothing.
+    pub fn new(request: RunRequest, out: PathBuf) -> Result<Plan> {
         let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
             Existing::Fresh => (false, None, 0),
-            Existing::Resume { epochs_done } => {
-                if until_epoch.is_none_or(|u| epochs_done < u) {
-                    eprintln!(
-                        "{} holds this run ({epochs_done} of {} epochs done): resuming it",
-                        out.display(),
-                        cfg.schedule.epochs
-                    );
-                }
-                (true, None, epochs_done)
-            }
+            Existing::Resume { epochs_done } => (true, None, epochs_done),
             Existing::Finished { epochs_done } => (false, Some(epochs_done), epochs_done),
         };
         Ok(Plan {
-            algo,
-            task,
-            dataset: label,
-            cfg,
-            dynamics,
-            mopo_kind,
+            algo: request.algo,
+            task: request.task,
+            dataset: PathBuf::from(request.dataset),
+            cfg: request.settings,
+            dynamics: request.dynamics,
+            mopo_kind: request.mopo_kind,
             out,
             resume,
             finished,
@@ -501,6 +495,13 @@ pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
             finished: None,
         });
     }
+    let r = request_of(a)?;
+    let out = a.out.clone().unwrap_or_else(|| default_out(&r));
+    Plan::new(r, out)
+}
+
+/// The run identity `maple train`'s flags (without `--resume`) ask for.
+pub fn request_of(a: &TrainArgs) -> Result<RunRequest> {
     let env = a.env.as_deref().context("--env is required")?;
     let Some(task) = Task::parse(env) else {
         bail!("unknown --env {env:?}: expected hopper, halfcheetah or walker2d");
@@ -512,7 +513,7 @@ pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
         dynamics_config(members(a), a.dynamics_max_epochs, a.dynamics_seed.unwrap_or(a.seed))
     });
     let mopo_kind = if a.algo == Algo::Mopo { Some(dataset_kind(a)?) } else { None };
-    Plan::new(algo, task, &dataset, cfg, dynamics, mopo_kind, a.out.clone(), a.until_epoch)
+    Ok(request(algo, task, &dataset, cfg, dynamics, mopo_kind))
 }
 
 /// `runs/<run id>` for a request ([`run_id::run_id`]).
@@ -520,9 +521,21 @@ pub fn default_out(request: &RunRequest) -> PathBuf {
     PathBuf::from("runs").join(run_id::run_id(request))
 }
 
-/// Runs `maple train`.
+/// Runs `maple train`; a run stopped by a signal exits with status `128 + signal` after its
+/// checkpoint ([`crate::signals`]).
 pub fn run(a: &TrainArgs) -> Result<()> {
-    execute(&plan_of(a)?, a.quiet, a.until_epoch)
+    let p = plan_of(a)?;
+    execute(&p, a.quiet, a.until_epoch)?;
+    if let Some(sig) = crate::signals::requested() {
+        eprintln!(
+            "stopped by {} with a checkpoint; the same command (or `maple train --resume {}`) \
+             continues the run",
+            crate::signals::name(sig),
+            p.out.display()
+        );
+        std::process::exit(128 + sig);
+    }
+    Ok(())
 }
 
 /// Trains `p` through the library ([`train_offline`]), with a progress bar unless `quiet`,
@@ -547,6 +560,14 @@ pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> 
             p.cfg.schedule.epochs
         );
         return Ok(());
+    }
+    if p.resume && until_epoch.is_none_or(|u| p.epochs_done < u) {
+        eprintln!(
+            "{} holds this run ({} of {} epochs done): resuming it",
+            p.out.display(),
+            p.epochs_done,
+            p.cfg.schedule.epochs
+        );
     }
     let req = OfflineRequest {
         algo: p.algo,
@@ -587,7 +608,6 @@ pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> 
 
 /// `maple train`'s arguments parsed from `argv` (what follows `maple train`), exactly as the
 /// command line would give them.
-#[cfg(test)]
 pub(crate) fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
     use clap::Parser;
     #[derive(Parser)]

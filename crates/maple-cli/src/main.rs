@@ -13,6 +13,8 @@ mod cmd_report;
 mod cmd_train;
 mod cmd_treasure;
 mod plot;
+mod signals;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -45,6 +47,8 @@ enum Command {
     Report(cmd_report::ReportArgs),
     /// Train an offline agent end to end: `maple train --algo maple --dataset D --env hopper --out runs/R`.
     Train(cmd_train::TrainArgs),
+    /// Grids of training runs from a sweep file: plan, run locally, submit to Slurm, status.
+    Sweep(sweep::SweepArgs),
     /// Appendix B: Treasure Explorer, adaptable vs conservative PPO policies, Theorem 1.
     Treasure(cmd_treasure::TreasureArgs),
 }
@@ -60,6 +64,7 @@ fn main() {
         Command::Inspect(a) => cmd_inspect::run(a),
         Command::Quickstart(a) => cmd_quickstart::run(a),
         Command::Report(a) => cmd_report::run(a),
+        Command::Sweep(a) => sweep::run(a, threads),
         Command::Train(a) => cmd_train::run(a),
         Command::Treasure(a) => cmd_treasure::run(a),
     };

@@ -119,6 +119,14 @@ pub enum RunError {
     /// An evaluation failed.
     #[error("evaluation: {0}")]
     Eval(#[from] crate::eval::EvalError),
+    /// Another process is training this run directory ([`crate::run::RunLock`]).
+    #[error("{dir} is being trained by {holder}; wait for it, or stop it first")]
+    Locked {
+        /// The run directory.
+        dir: PathBuf,
+        /// Who holds its lock (pid, host, since when).
+        holder: String,
+    },
     /// A run-directory file could not be read or written.
     #[error("{path}: {reason}")]
     Io {

@@ -2,7 +2,7 @@
 //! dataset → the Q-learning transitions → MAPLE's trajectory segmentation → the dynamics
 //! ensemble (fitted, or reused from `<out>/dynamics/` when data and settings match) → the
 //! algorithm resolved, built and run ([`crate::algos::train`]). `maple train` and `maple quickstart`
-//! go through [`train_offline`]; a Rust caller resolves its settings with
+//! go through [`train_offline`], which holds the run directory's [`RunLock`] throughout; a Rust caller resolves its settings with
 //! [`crate::config::resolve_loop`] and calls the same function.
 
 use std::path::{Path, PathBuf};
@@ -17,7 +17,7 @@ use crate::algos::{self, RunInputs};
 use crate::config::{Algo, DatasetKind, RunConfig};
 use crate::env::EnvConfig;
 use crate::error::RunError;
-use crate::run::{self, Observer, RunOptions, RunOutcome};
+use crate::run::{self, Observer, RunLock, RunOptions, RunOutcome};
 
 /// One offline run: what to train, on which data, into which directory.
 #[derive(Clone, Debug, PartialEq)]
@@ -100,6 +100,9 @@ pub trait OfflineObserver: Observer {
     fn on_dynamics_start(&mut self, _cfg: &DynamicsConfig, _dir: &Path) {}
     /// After it was fitted or loaded.
     fn on_dynamics_done(&mut self, _outcome: &FitOutcome) {}
+    /// The run directory's lock file names a process that no longer holds it (`previous`: it
+    /// was killed, or ended without removing the file); the run continues.
+    fn on_stale_lock(&mut self, _previous: &str) {}
 }
 
 impl OfflineObserver for run::Quiet {}
@@ -134,6 +137,11 @@ pub fn train_offline(
         source: Box::new(source),
     };
     req.cfg.validate().map_err(run_err)?;
+    // Held until the run returns: no other process trains (or fits the ensemble of) `out`.
+    let lock = RunLock::acquire(&req.out).map_err(run_err)?;
+    if let Some(previous) = lock.stale_holder() {
+        observer.on_stale_lock(previous);
+    }
     let traj = load_trajectories(&req.dataset, req.task)?;
     let label = req.dataset.to_string_lossy().to_string();
     let fitted = match &req.dynamics {

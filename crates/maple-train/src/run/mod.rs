@@ -12,6 +12,7 @@
 //! | [`dir`] | the run directory: [`Meta`] (`meta.json`), the resume checkpoints, the inference checkpoint |
 //! | [`resolved`] | [`ResolvedConfig`] (`config.toml`) |
 //! | [`identity`] | the run id and what an existing run directory holds |
+//! | [`lock`] | [`RunLock`]: one process trains a run directory at a time (stale locks of killed processes are free) |
 //!
 //! Run directory: `config.toml` ([`ResolvedConfig`]), `meta.json` ([`Meta`], rewritten at the
 //! start, after every epoch and at the end), `metrics.csv`, `checkpoints/epoch-NNNN/` (resume
@@ -36,11 +37,13 @@ pub mod dir;
 pub mod epoch;
 pub mod guard;
 pub mod identity;
+pub mod lock;
 pub mod metrics;
 pub mod resolved;
 
 pub use dir::{CHECKPOINTS_KEPT, Meta, Status, checkpoint_name};
 pub use guard::{check_updates, non_finite_tensor};
+pub use lock::RunLock;
 pub use metrics::{EpochMetrics, METRIC_COLUMNS, UpdateMeans};
 pub use resolved::{AgentConfig, ResolvedConfig};
 

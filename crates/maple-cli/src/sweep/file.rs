@@ -1,0 +1,411 @@
+//! Sweep files: a base `maple train` request and the axes it varies over.
+//!
+//! ```toml
+//! dir = "runs/sweeps/demo"      # where the run directories go (default runs/sweeps/<file stem>)
+//!
+//! [base]                        # any `maple train` flag by its long name, without `--`
+//! algo = "maple"
+//! env = "hopper"
+//! dataset = "data/hopper-medium.hdf5"
+//! reduced = true                # a switch: true gives `--reduced`, false leaves it out
+//! set = ["eval_max_steps=200"]  # `--set` assignments
+//!
+//! [axes]                        # each a list of values; the sweep is their Cartesian product
+//! "set.horizon" = [5, 10]       # `set.K = v` is `--set K=v` (v in TOML syntax)
+//! "set.lambda" = [1.0, 0.25]
+//! seed = [0, 1, 2]
+//!
+//! [[zip]]                       # lists of one length that vary together (one table a group)
+//! env = ["hopper", "walker2d"]
+//! dataset = ["data/hopper-medium.hdf5", "data/walker2d-medium.hdf5"]
+//!
+//! [[exclude]]                   # a run matching every key of one entry is left out
+//! "set.horizon" = 5
+//! "set.lambda" = 0.25
+//! ```
+//!
+//! An axis or zip key overrides the same key of `[base]`. `out`, `resume`, `until-epoch` and
+//! `quiet` are the sweep's to set and are refused. Relative paths are relative to the directory
+//! `maple sweep` runs in, as for `maple train`. Underscores and hyphens in flag names are the
+//! same (`rollout_batch` = `rollout-batch`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use toml::Value;
+
+/// Flags the sweep sets itself.
+const RESERVED: [&str; 4] = ["out", "resume", "until-epoch", "quiet"];
+
+/// A parsed sweep file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepFile {
+    /// The file it was read from.
+    pub path: PathBuf,
+    /// Where the run directories go.
+    pub dir: PathBuf,
+    /// The base request (normalised keys).
+    pub base: BTreeMap<String, Value>,
+    /// Independent axes, in key order.
+    pub axes: Vec<(String, Vec<Value>)>,
+    /// Zipped groups: each a list of (key, values) of one length.
+    pub zips: Vec<Vec<(String, Vec<Value>)>>,
+    /// Exclusions.
+    pub exclude: Vec<BTreeMap<String, Value>>,
+}
+
+/// One run of a sweep: the values its axes take (normalised keys), the base filled in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Point {
+    /// Every key of the run (base and axes).
+    pub values: BTreeMap<String, Value>,
+    /// The keys an axis or zip set.
+    pub varied: Vec<String>,
+}
+
+/// `rollout_batch` → `rollout-batch`; `set.k_x` keeps the setting's own spelling.
+fn normalise(key: &str) -> String {
+    match key.split_once('.') {
+        Some((head, tail)) => format!("{}.{tail}", head.replace('_', "-")),
+        None => key.replace('_', "-"),
+    }
+}
+
+fn check_key(key: &str, place: &str) -> Result<()> {
+    if RESERVED.contains(&key) {
+        bail!("{place}: `{key}` is set by the sweep itself (run directories go in `dir`)");
+    }
+    if let Some((head, tail)) = key.split_once('.')
+        && (head != "set" || tail.is_empty())
+    {
+        bail!("{place}: `{key}`: only `set.<setting>` keys may have a dot");
+    }
+    Ok(())
+}
+
+fn table<'a>(v: &'a Value, place: &str) -> Result<&'a toml::Table> {
+    v.as_table().with_context(|| format!("`{place}` must be a table"))
+}
+
+fn list(key: &str, v: &Value, place: &str) -> Result<Vec<Value>> {
+    let items =
+        v.as_array().with_context(|| format!("{place}: `{key}` must be a list of values"))?.clone();
+    if items.is_empty() {
+        bail!("{place}: `{key}` is an empty list (the sweep would have no runs)");
+    }
+    Ok(items)
+}
+
+/// Numbers compare by value (`1` equals `1.0`); anything else as TOML values.
+fn same(a: &Value, b: &Value) -> bool {
+    let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    match (num(a), num(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+impl SweepFile {
+    /// Reads and checks `path`.
+    pub fn read(path: &Path) -> Result<SweepFile> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading sweep file {}", path.display()))?;
+        SweepFile::parse(&text, path).with_context(|| format!("sweep file {}", path.display()))
+    }
+
+    /// Parses the text of a sweep file read from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<SweepFile> {
+        let root: toml::Table = toml::from_str(text).context("not valid TOML")?;
+        for k in root.keys() {
+            if !["dir", "base", "axes", "zip", "exclude"].contains(&k.as_str()) {
+                bail!("unknown top-level key `{k}` (expected dir, base, axes, zip, exclude)");
+            }
+        }
+        let dir = match root.get("dir") {
+            Some(v) => PathBuf::from(v.as_str().context("`dir` must be a string")?),
+            None => {
+                let stem = path.file_stem().map(|s| s.to_string_lossy().to_string());
+                PathBuf::from("runs/sweeps").join(stem.unwrap_or_else(|| "sweep".into()))
+            }
+        };
+        let mut base = BTreeMap::new();
+        if let Some(b) = root.get("base") {
+            for (k, v) in table(b, "base")? {
+                let key = normalise(k);
+                check_key(&key, "[base]")?;
+                base.insert(key, v.clone());
+            }
+        }
+        let mut seen: Vec<String> = Vec::new();
+        let mut note = |key: &str, place: &str| -> Result<()> {
+            if seen.iter().any(|s| s == key) {
+                bail!("{place}: `{key}` is varied twice (an axis or zip key may appear once)");
+            }
+            seen.push(key.to_string());
+            Ok(())
+        };
+        let mut axes = Vec::new();
+        if let Some(a) = root.get("axes") {
+            for (k, v) in table(a, "axes")? {
+                let key = normalise(k);
+                check_key(&key, "[axes]")?;
+                note(&key, "[axes]")?;
+                axes.push((key.clone(), list(&key, v, "[axes]")?));
+            }
+        }
+        let mut zips = Vec::new();
+        if let Some(z) = root.get("zip") {
+            let groups = z.as_array().context("`zip` must be an array of tables ([[zip]])")?;
+            for (i, g) in groups.iter().enumerate() {
+                let place = format!("[[zip]] #{}", i + 1);
+                let mut group = Vec::new();
+                for (k, v) in table(g, &place)? {
+                    let key = normalise(k);
+                    check_key(&key, &place)?;
+                    note(&key, &place)?;
+                    group.push((key.clone(), list(&key, v, &place)?));
+                }
+                if let Some((k0, v0)) = group.first()
+                    && let Some((k, v)) = group.iter().find(|(_, v)| v.len() != v0.len())
+                {
+                    bail!(
+                        "{place}: `{k}` has {} values but `{k0}` has {}: zipped lists must \
+                         have one length",
+                        v.len(),
+                        v0.len()
+                    );
+                }
+                if !group.is_empty() {
+                    zips.push(group);
+                }
+            }
+        }
+        let mut exclude = Vec::new();
+        if let Some(x) = root.get("exclude") {
+            let entries =
+                x.as_array().context("`exclude` must be an array of tables ([[exclude]])")?;
+            for (i, e) in entries.iter().enumerate() {
+                let place = format!("[[exclude]] #{}", i + 1);
+                let entry: BTreeMap<String, Value> =
+                    table(e, &place)?.iter().map(|(k, v)| (normalise(k), v.clone())).collect();
+                if entry.is_empty() {
+                    bail!("{place} is empty (it would exclude every run)");
+                }
+                exclude.push(entry);
+            }
+        }
+        Ok(SweepFile { path: path.to_path_buf(), dir, base, axes, zips, exclude })
+    }
+
+    /// Every run of the sweep, in order (the last axis varies fastest; zipped groups after the
+    /// axes), exclusions removed.
+    pub fn points(&self) -> Vec<Point> {
+        // Each dimension: the keys it sets and, per index, their values.
+        let mut dims: Vec<Vec<Vec<(String, Value)>>> = Vec::new();
+        for (k, vs) in &self.axes {
+            dims.push(vs.iter().map(|v| vec![(k.clone(), v.clone())]).collect());
+        }
+        for group in &self.zips {
+            let n = group[0].1.len();
+            dims.push(
+                (0..n)
+                    .map(|i| group.iter().map(|(k, vs)| (k.clone(), vs[i].clone())).collect())
+                    .collect(),
+            );
+        }
+        let varied: Vec<String> =
+            dims.iter().flat_map(|d| d[0].iter().map(|(k, _)| k.clone())).collect();
+        let total: usize = dims.iter().map(Vec::len).product();
+        let mut out = Vec::with_capacity(total);
+        for mut flat in 0..total {
+            let mut values = self.base.clone();
+            let mut pick = vec![0; dims.len()];
+            for (d, dim) in dims.iter().enumerate().rev() {
+                pick[d] = flat % dim.len();
+                flat /= dim.len();
+            }
+            for (d, dim) in dims.iter().enumerate() {
+                for (k, v) in &dim[pick[d]] {
+                    values.insert(k.clone(), v.clone());
+                }
+            }
+            let excluded = self
+                .exclude
+                .iter()
+                .any(|e| e.iter().all(|(k, v)| values.get(k).is_some_and(|x| same(x, v))));
+            if !excluded {
+                out.push(Point { values, varied: varied.clone() });
+            }
+        }
+        out
+    }
+}
+
+impl Point {
+    /// The `maple train` arguments of this run (without `--out`).
+    pub fn argv(&self) -> Result<Vec<String>> {
+        let mut argv = Vec::new();
+        for (k, v) in &self.values {
+            if let Some(setting) = k.strip_prefix("set.") {
+                argv.push("--set".into());
+                argv.push(format!("{setting}={v}"));
+                continue;
+            }
+            if k == "set" {
+                let items = match v {
+                    Value::Array(a) => a.clone(),
+                    other => vec![other.clone()],
+                };
+                for item in items {
+                    let s = item
+                        .as_str()
+                        .with_context(|| format!("`set` holds `KEY=VALUE` strings, not {item}"))?;
+                    argv.push("--set".into());
+                    argv.push(s.into());
+                }
+                continue;
+            }
+            match v {
+                Value::Boolean(true) => argv.push(format!("--{k}")),
+                Value::Boolean(false) => {}
+                Value::String(s) => argv.extend([format!("--{k}"), s.clone()]),
+                Value::Integer(_) | Value::Float(_) => {
+                    argv.extend([format!("--{k}"), v.to_string()])
+                }
+                other => bail!("`{k}` = {other}: a flag takes a string, number or true/false"),
+            }
+        }
+        Ok(argv)
+    }
+
+    /// `key=value` of the varied keys (`horizon=5 lambda=1 seed=0`), for listings.
+    pub fn label(&self) -> String {
+        let show = |v: &Value| match v {
+            Value::String(s) => Path::new(s)
+                .file_stem()
+                .map_or_else(|| s.clone(), |x| x.to_string_lossy().to_string()),
+            other => other.to_string(),
+        };
+        self.varied
+            .iter()
+            .filter_map(|k| {
+                let name = k.strip_prefix("set.").unwrap_or(k);
+                self.values.get(k).map(|v| format!("{name}={}", show(v)))
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEMO: &str = r#"
+dir = "runs/sweeps/t"
+[base]
+algo = "maple"
+env = "hopper"
+dataset = "d.hdf5"
+reduced = true
+rollout_batch = 100
+set = ["eval_max_steps=50"]
+[axes]
+"set.horizon" = [5, 10]
+"set.lambda" = [1.0, 0.25]
+seed = [0, 1]
+[[exclude]]
+"set.horizon" = 5
+"set.lambda" = 0.25
+"#;
+
+    fn parse(text: &str) -> Result<SweepFile> {
+        SweepFile::parse(text, Path::new("sweeps/x.toml"))
+    }
+
+    #[test]
+    fn axes_expand_as_a_product_minus_exclusions() {
+        let f = parse(DEMO).unwrap();
+        assert_eq!(f.dir, PathBuf::from("runs/sweeps/t"));
+        let pts = f.points();
+        // 2 × 2 × 2 = 8, minus the 2 seeds of (H = 5, λ = 0.25).
+        assert_eq!(pts.len(), 6);
+        assert_eq!(pts[0].label(), "horizon=5 lambda=1.0 seed=0");
+        assert_eq!(pts[1].label(), "horizon=5 lambda=1.0 seed=1");
+        assert_eq!(pts[2].label(), "horizon=10 lambda=1.0 seed=0");
+        assert!(pts.iter().all(|p| !(p.label().contains("horizon=5 lambda=0.25"))));
+        let argv = pts[2].argv().unwrap();
+        let joined = argv.join(" ");
+        for want in [
+            "--algo maple",
+            "--dataset d.hdf5",
+            "--env hopper",
+            "--reduced",
+            "--rollout-batch 100",
+            "--seed 0",
+            "--set horizon=10",
+            "--set lambda=1.0",
+            "--set eval_max_steps=50",
+        ] {
+            assert!(joined.contains(want), "{want} not in {joined}");
+        }
+        // The arguments parse as `maple train`'s.
+        let a = crate::cmd_train::parse_train_args(&argv).unwrap();
+        assert_eq!((a.seed, a.reduced, a.rollout_batch), (0, true, Some(100)));
+    }
+
+    #[test]
+    fn zipped_axes_vary_together_and_integers_match_floats() {
+        let text = r#"
+[base]
+algo = "mopo"
+[axes]
+seed = [0, 1]
+[[zip]]
+env = ["hopper", "walker2d"]
+dataset = ["h.hdf5", "w.hdf5"]
+[[exclude]]
+seed = 1.0
+env = "walker2d"
+"#;
+        let f = parse(text).unwrap();
+        assert_eq!(f.dir, PathBuf::from("runs/sweeps/x"));
+        let labels: Vec<String> = f.points().iter().map(Point::label).collect();
+        assert_eq!(
+            labels,
+            [
+                "seed=0 env=hopper dataset=h",
+                "seed=0 env=walker2d dataset=w",
+                "seed=1 env=hopper dataset=h"
+            ]
+        );
+    }
+
+    #[test]
+    fn bad_sweep_files_are_refused_with_the_reason() {
+        for (text, want) in [
+            ("[base]\nout = \"x\"", "set by the sweep"),
+            ("[axes]\nseed = 3", "must be a list"),
+            ("[axes]\nseed = []", "empty list"),
+            ("[[zip]]\nenv = [\"a\", \"b\"]\ndataset = [\"x\"]", "one length"),
+            ("[axes]\nseed = [1]\n[[zip]]\nseed = [2]", "varied twice"),
+            ("[axes]\n\"foo.bar\" = [1]", "only `set.<setting>`"),
+            ("[[exclude]]", "empty"),
+            ("sweep = 1", "unknown top-level key"),
+            ("[axes", "not valid TOML"),
+        ] {
+            let e = format!("{:#}", parse(text).unwrap_err());
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
+        let f = parse("[base]\nset = [3]").unwrap();
+        assert!(f.points()[0].argv().unwrap_err().to_string().contains("KEY=VALUE"));
+    }
+
+    #[test]
+    fn no_axes_is_one_run() {
+        let f = parse("[base]\nalgo = \"maple\"").unwrap();
+        assert_eq!(f.points().len(), 1);
+        assert_eq!(f.points()[0].label(), "");
+    }
+}

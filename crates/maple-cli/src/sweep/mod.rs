@@ -1,0 +1,121 @@
+//! `maple sweep plan|run|submit|status|exec S.toml`: grids of `maple train` runs from a sweep
+//! file ([`file`]), their state read from the run directories ([`plan`]), trained by a local
+//! job pool ([`local`]) or a Slurm job array ([`slurm`]).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+
+pub mod file;
+pub mod local;
+pub mod plan;
+pub mod slurm;
+
+use file::SweepFile;
+use plan::{State, failure_note};
+
+/// Arguments of `maple sweep`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SweepArgs {
+    #[command(subcommand)]
+    cmd: SweepCmd,
+}
+
+#[derive(clap::Subcommand, Clone, Debug)]
+enum SweepCmd {
+    /// List every run of the sweep with its state and the estimated cost of the rest.
+    Plan {
+        /// The sweep file.
+        file: PathBuf,
+        /// Jobs the cost estimate divides by.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+    },
+    /// Train the unfinished runs here, `--jobs` at a time (resumes partial runs, skips finished
+    /// ones, goes on past failures).
+    Run {
+        /// The sweep file.
+        file: PathBuf,
+        /// Runs trained at once.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Engine threads of each run (default: the cores divided by --jobs).
+        #[arg(long)]
+        threads_per_job: Option<usize>,
+    },
+    /// Submit the unfinished runs to Slurm as one job array.
+    Submit(slurm::SubmitArgs),
+    /// The runs' states joined with the Slurm queue's.
+    Status {
+        /// The sweep file.
+        file: PathBuf,
+    },
+    /// Train one run of the sweep by its run id (what `sweep run`'s jobs and the Slurm array
+    /// tasks call); a failure is noted for `sweep plan` / `status`.
+    Exec {
+        /// The sweep file.
+        file: PathBuf,
+        /// The run id (a directory name that `sweep plan` lists).
+        #[arg(long)]
+        run: String,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// Runs `maple sweep`.
+pub fn run(a: &SweepArgs, threads: usize) -> Result<()> {
+    match &a.cmd {
+        SweepCmd::Plan { file, jobs } => {
+            let p = plan::plan(&SweepFile::read(file)?)?;
+            print!("{}", p.listing(*jobs));
+            Ok(())
+        }
+        SweepCmd::Run { file, jobs, threads_per_job } => {
+            let p = plan::plan(&SweepFile::read(file)?)?;
+            let t = threads_per_job.unwrap_or_else(|| (threads / (*jobs).max(1)).max(1));
+            local::run(&p, *jobs, t)
+        }
+        SweepCmd::Submit(s) => slurm::submit(s),
+        SweepCmd::Status { file } => slurm::status(file),
+        SweepCmd::Exec { file, run, quiet } => exec(file, run, *quiet),
+    }
+}
+
+/// `maple sweep exec`: trains run `id` of the sweep in this process, noting a failure in
+/// `<dir>/.sweep/failed/<id>.txt` (removed once it trains without error).
+fn exec(file: &std::path::Path, id: &str, quiet: bool) -> Result<()> {
+    let sweep = SweepFile::read(file)?;
+    let p = plan::plan(&sweep)?;
+    let Some(r) = p.runs.iter().find(|r| r.id == id) else {
+        bail!("{} has no run {id} (`maple sweep plan` lists them)", file.display());
+    };
+    if r.state == State::Finished {
+        println!("{id} is finished; nothing to train");
+        return Ok(());
+    }
+    let mut argv = r.argv.clone();
+    if quiet {
+        argv.push("--quiet".into());
+    }
+    let note = failure_note(&sweep.dir, id);
+    let result =
+        crate::cmd_train::parse_train_args(&argv).and_then(|args| crate::cmd_train::run(&args));
+    match result {
+        Ok(()) => {
+            let _ = std::fs::remove_file(&note);
+            Ok(())
+        }
+        Err(e) => {
+            let text = format!("{e:#}\n");
+            if let Some(parent) = note.parent() {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("creating {}", parent.display()))?;
+            }
+            maple_core::atomic_write(&note, text.as_bytes())
+                .with_context(|| format!("writing {}", note.display()))?;
+            Err(e)
+        }
+    }
+}
