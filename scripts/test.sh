@@ -22,3 +22,14 @@ cargo test -p maple-train --no-default-features --locked
 # MAPLE and links MuJoCo).
 export LD_LIBRARY_PATH="$PWD/third_party/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 cargo test --workspace --locked
+# `maple sweep submit` against a real single-node Slurm (Debian's slurm-wlm with munge, no
+# systemd: scripts/slurm/start.sh installs and starts it in about 20 s). Where it cannot be
+# started (not root, no apt-get, no Debian packages), the Slurm test is reported as skipped,
+# never passed.
+if [[ $(id -u) == 0 ]] && command -v apt-get > /dev/null && scripts/slurm/start.sh; then
+    trap 'scripts/slurm/stop.sh > /dev/null' EXIT
+    MAPLE_SLURM=1 cargo test -p maple-cli --locked --test slurm
+else
+    echo "SLURM TEST SKIPPED: Slurm could not be started on this machine (needs root, apt-get" \
+         "and Debian's munge/slurmctld/slurmd/slurm-client; see the messages above)" >&2
+fi
