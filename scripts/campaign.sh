@@ -65,7 +65,9 @@ ensure_ensemble() {
   local ds=$1 k=$2 dir="$root/ens/$1-m$2"
   [[ -f "$dir/dynamics/ensemble.safetensors" ]] && return 0
   echo "campaign: fitting the $k-member ensemble of $ds"
-  flock "$root/locks/ens-$ds-m$k.lock" \
+  # Another copy fitting it: exit 75, and the cells that need it are skipped (this copy goes on
+  # to cells of other ensembles instead of waiting; a later stage call trains them).
+  flock -n -E 75 "$root/locks/ens-$ds-m$k.lock" \
     "$bin" --threads "$threads" dynamics fit --dataset "$root/data/$ds.hdf5" --models "$k" \
     --seed 0 --out "$dir" --quiet "${fit_extra[@]}"
 }
@@ -76,7 +78,15 @@ cell() {
   local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=$maple_models
   [[ $algo == mopo ]] && k=$mopo_models
   if [[ $algo != sac-offline ]]; then
-    ensure_ensemble "$ds" "$k"
+    local fit=0
+    ensure_ensemble "$ds" "$k" || fit=$?
+    if [[ $fit == 75 ]]; then
+      echo "campaign: $ds $algo seed $seed skipped: another copy is fitting its $k-member ensemble"
+      return 0
+    elif [[ $fit != 0 ]]; then
+      echo "campaign: $ds $algo seed $seed skipped: its ensemble fit FAILED (exit $fit)"
+      return 0
+    fi
     if [[ ! -f "$out/dynamics/ensemble.safetensors" ]]; then
       mkdir -p "$out/dynamics"
       cp "$root/ens/$ds-m$k/dynamics/"* "$out/dynamics/"

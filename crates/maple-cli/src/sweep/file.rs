@@ -10,7 +10,7 @@
 //! reduced = true                # a switch: true gives `--reduced`, false leaves it out
 //! set = ["eval_max_steps=200"]  # `--set` assignments
 //!
-//! [axes]                        # each a list of values; the sweep is their Cartesian product
+//! [axes]                        # lists; their Cartesian product (sorted keys, last fastest)
 //! "set.horizon" = [5, 10]       # `set.K = v` is `--set K=v` (v in TOML syntax)
 //! "set.lambda" = [1.0, 0.25]
 //! seed = [0, 1, 2]
@@ -47,7 +47,7 @@ pub struct SweepFile {
     pub dir: PathBuf,
     /// The base request (normalised keys).
     pub base: BTreeMap<String, Value>,
-    /// Independent axes, in key order.
+    /// Independent axes, in the sorted order of their keys (TOML tables read sorted).
     pub axes: Vec<(String, Vec<Value>)>,
     /// Zipped groups: each a list of (key, values) of one length.
     pub zips: Vec<Vec<(String, Vec<Value>)>>,
@@ -331,11 +331,13 @@ seed = [0, 1]
         let pts = f.points();
         // 2 × 2 × 2 = 8, minus the 2 seeds of (H = 5, λ = 0.25).
         assert_eq!(pts.len(), 6);
-        assert_eq!(pts[0].label(), "horizon=5 lambda=1.0 seed=0");
-        assert_eq!(pts[1].label(), "horizon=5 lambda=1.0 seed=1");
-        assert_eq!(pts[2].label(), "horizon=10 lambda=1.0 seed=0");
-        assert!(pts.iter().all(|p| !(p.label().contains("horizon=5 lambda=0.25"))));
-        let argv = pts[2].argv().unwrap();
+        // Axes in the sorted order of their keys, the last varying fastest.
+        let labels: Vec<String> = pts.iter().map(Point::label).collect();
+        assert_eq!(labels[0], "seed=0 horizon=5 lambda=1.0");
+        assert_eq!(labels[1], "seed=0 horizon=10 lambda=1.0");
+        assert_eq!(labels[2], "seed=0 horizon=10 lambda=0.25");
+        assert!(labels.iter().all(|l| !l.contains("horizon=5 lambda=0.25")));
+        let argv = pts[1].argv().unwrap();
         let joined = argv.join(" ");
         for want in [
             "--algo maple",
@@ -375,9 +377,9 @@ env = "walker2d"
         assert_eq!(
             labels,
             [
-                "seed=0 env=hopper dataset=h",
-                "seed=0 env=walker2d dataset=w",
-                "seed=1 env=hopper dataset=h"
+                "seed=0 dataset=h env=hopper",
+                "seed=0 dataset=w env=walker2d",
+                "seed=1 dataset=h env=hopper"
             ]
         );
     }

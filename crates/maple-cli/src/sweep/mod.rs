@@ -1,6 +1,7 @@
 //! `maple sweep plan|run|submit|status|exec S.toml`: grids of `maple train` runs from a sweep
 //! file ([`file`]), their state read from the run directories ([`plan`]), trained by a local
-//! job pool ([`local`]) or a Slurm job array ([`slurm`]).
+//! job pool ([`local`]) or a Slurm job array ([`slurm`]), summarised as the appendix does
+//! ([`report`]).
 
 use std::path::PathBuf;
 
@@ -9,6 +10,7 @@ use anyhow::{Context, Result, bail};
 pub mod file;
 pub mod local;
 pub mod plan;
+pub mod report;
 pub mod slurm;
 
 use file::SweepFile;
@@ -43,6 +45,10 @@ enum SweepCmd {
         #[arg(long)]
         threads_per_job: Option<usize>,
     },
+    /// The sweep's runs as the appendix reports them: a Table 3 layout (setting × dataset),
+    /// the score by each setting axis (Figs 8, 17), the best against the loosest setting
+    /// (Figs 9–10), the learning curves per setting.
+    Report(report::ReportArgs),
     /// Submit the unfinished runs to Slurm as one job array.
     Submit(slurm::SubmitArgs),
     /// The runs' states joined with the Slurm queue's.
@@ -77,6 +83,7 @@ pub fn run(a: &SweepArgs, threads: usize) -> Result<()> {
             let t = threads_per_job.unwrap_or_else(|| (threads / (*jobs).max(1)).max(1));
             local::run(&p, *jobs, t)
         }
+        SweepCmd::Report(r) => report::run(r),
         SweepCmd::Submit(s) => slurm::submit(s),
         SweepCmd::Status { file } => slurm::status(file),
         SweepCmd::Exec { file, run, quiet } => exec(file, run, *quiet),
