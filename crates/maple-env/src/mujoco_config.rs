@@ -33,7 +33,7 @@ impl Perturbation {
     }
 }
 
-/// How to build a [`MujocoEnv`].
+/// How to build a MuJoCo task (`mujoco::MujocoEnv`, feature `mujoco`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MujocoConfig {
     /// The task.

@@ -4,7 +4,7 @@
 //! The crate reads in the order of an offline run: [`config`] resolves the settings,
 //! [`offline::train_offline`] reads the data and fits (or reuses) the ensemble, [`algos`]
 //! builds the algorithm, and [`run`] drives its epochs. The layers import only downwards:
-//! `offline` → `algos` → `run` → `config`, all of them over [`rollout`], [`eval`] and [`env`]
+//! `offline` → `algos` → `run` → `config`, all of them over [`rollout`], [`eval`] and [`env`](mod@env)
 //! (which take only [`config::Algo`] and the error type from above). The feature `mujoco` (on by
 //! default) adds the MuJoCo simulation; without it everything here builds and runs on the
 //! [`maple_env::probe::Drift`] probe.
@@ -16,7 +16,7 @@
 //! | [`algos`] | MAPLE and the plain-SAC algorithms (`mopo`, `mopo-loose`, `sac-offline`) on the driver; [`algos::build`] is the one place that turns an [`config::Algo`] into an algorithm |
 //! | [`offline`] | the library entry point: dataset → trajectories → ensemble fitted or reused → resolve → build → run ([`offline::train_offline`]) |
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
-//! | [`env`] | the evaluation environment: [`env::EnvConfig`] (MuJoCo, or the drift probe of a task's shape) and the [`env::EvalEnvs`] trait the evaluation steps |
+//! | [`env`](mod@env) | the evaluation environment: [`env::EnvConfig`] (MuJoCo, or the drift probe of a task's shape) and the [`env::EvalEnvs`] trait the evaluation steps |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
 //! | `online_sac` (feature `mujoco`) | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |

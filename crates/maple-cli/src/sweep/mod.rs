@@ -1,5 +1,5 @@
 //! `maple sweep plan|run|submit|status|exec S.toml`: grids of `maple train` runs from a sweep
-//! file ([`file`]), their state read from the run directories ([`plan`]), trained by a local
+//! file ([`file`](mod@file)), their state read from the run directories ([`plan`]), trained by a local
 //! job pool ([`local`]) or a Slurm job array ([`slurm`]), summarised as the appendix does
 //! ([`report`]).
 
