@@ -89,6 +89,25 @@ fn a_sweep_plans_runs_skips_finished_reports_failures_and_leaves_locked_runs() {
     assert!(plan.contains("2 finished") && plan.contains("1 failed"), "{plan}");
     assert!(plan.contains("last error:") && plan.contains("missing.hdf5"), "{plan}");
     assert!(plan.contains("cost: 1 run(s), 2 epoch(s) left ≈"), "measured rates: {plan}");
+    // Another sweep, nothing measured: no estimate, unless it borrows this one's rates.
+    let other = dir.join("other.toml");
+    let text = format!(
+        "dir = {:?}\n[base]\nenv = \"hopper\"\nepochs = 2\nalgo = \"maple\"\ndataset = {:?}\n{TINY}\n\
+         [axes]\nseed = [5, 6]\n",
+        dir.join("other-runs"),
+        data
+    );
+    std::fs::write(&other, text).unwrap();
+    let plan = ok(&maple().args(["sweep", "plan"]).arg(&other).output().unwrap());
+    assert!(plan.contains("no time estimate"), "{plan}");
+    let plan = ok(&maple()
+        .args(["sweep", "plan", "--jobs", "2", "--rates-from"])
+        .arg(dir.join("runs"))
+        .arg(&other)
+        .output()
+        .unwrap());
+    assert!(plan.contains("cost: 2 run(s), 4 epoch(s) left ≈"), "{plan}");
+    assert!(plan.contains("and 2 of --rates-from"), "{plan}");
     // Again: the finished runs are not retrained, the failed one is retried.
     let o = maple().args(["sweep", "run"]).arg(&sweep).output().unwrap();
     let out = both(&o);

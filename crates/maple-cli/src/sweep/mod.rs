@@ -32,6 +32,10 @@ enum SweepCmd {
         /// Jobs the cost estimate divides by.
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Run directories (or folders of them) whose measured epoch times stand in for the
+        /// algorithms this sweep has not measured yet. Repeatable.
+        #[arg(long)]
+        rates_from: Vec<PathBuf>,
     },
     /// Train the unfinished runs here, `--jobs` at a time (resumes partial runs, skips finished
     /// ones, goes on past failures).
@@ -73,8 +77,9 @@ enum SweepCmd {
 /// Runs `maple sweep`.
 pub fn run(a: &SweepArgs, threads: usize) -> Result<()> {
     match &a.cmd {
-        SweepCmd::Plan { file, jobs } => {
-            let p = plan::plan(&SweepFile::read(file)?)?;
+        SweepCmd::Plan { file, jobs, rates_from } => {
+            let mut p = plan::plan(&SweepFile::read(file)?)?;
+            p.borrow_rates(rates_from)?;
             print!("{}", p.listing(*jobs));
             Ok(())
         }

@@ -102,6 +102,9 @@ pub struct SweepPlan {
     pub duplicates: usize,
     /// Datasets the runs name that do not exist (yet).
     pub missing_data: Vec<String>,
+    /// `(algo, seconds per epoch)` of run directories outside the sweep
+    /// ([`SweepPlan::borrow_rates`]), used where the sweep has no measured run of an algorithm.
+    pub borrowed: Vec<(&'static str, f64)>,
 }
 
 /// `<sweep dir>/.sweep`: the sweep's own files (logs, failure notes, Slurm scripts).
@@ -176,7 +179,7 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
             state,
         });
     }
-    Ok(SweepPlan { file: file.clone(), runs, duplicates, missing_data })
+    Ok(SweepPlan { file: file.clone(), runs, duplicates, missing_data, borrowed: Vec::new() })
 }
 
 /// What finishing a sweep would cost at the rates measured so far.
@@ -193,20 +196,42 @@ pub struct Cost {
 }
 
 impl SweepPlan {
+    /// Takes the measured epoch times of the run directories under `dirs` (three levels deep:
+    /// e.g. a campaign's runs at the same budget) as rates for the runs of an algorithm that
+    /// the sweep has not measured yet. Returns how many runs it read.
+    pub fn borrow_rates(&mut self, dirs: &[PathBuf]) -> Result<usize> {
+        let mut found = Vec::new();
+        for d in dirs {
+            crate::cmd_report::discover(d, &self.file.dir, &mut found)?;
+        }
+        for dir in found {
+            let (Ok(info), Some(secs)) =
+                (maple_train::eval::RunInfo::read(&dir), mean_epoch_secs(&dir))
+            else {
+                continue;
+            };
+            self.borrowed.push((info.algo.name(), secs));
+        }
+        Ok(self.borrowed.len())
+    }
+
     /// The estimated cost of the runs still to train ([`Cost`]); the ensemble fits are not
     /// counted.
     pub fn cost(&self) -> Cost {
         let rates: Vec<(&str, f64)> =
             self.runs.iter().filter_map(|r| r.epoch_secs.map(|s| (r.algo, s))).collect();
         let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-        let all = mean(&rates.iter().map(|x| x.1).collect::<Vec<_>>());
+        let all = mean(&rates.iter().map(|x| x.1).collect::<Vec<_>>())
+            .or_else(|| mean(&self.borrowed.iter().map(|x| x.1).collect::<Vec<_>>()));
         let mut secs = Some(0.0);
         let mut epochs_left = 0;
         for r in self.runs.iter().filter(|r| r.state.wants_training()) {
             let left = r.epochs.saturating_sub(r.epochs_done);
             epochs_left += left;
             let same: Vec<f64> = rates.iter().filter(|x| x.0 == r.algo).map(|x| x.1).collect();
-            let rate = r.epoch_secs.or_else(|| mean(&same)).or(all);
+            let borrowed: Vec<f64> =
+                self.borrowed.iter().filter(|x| x.0 == r.algo).map(|x| x.1).collect();
+            let rate = r.epoch_secs.or_else(|| mean(&same)).or_else(|| mean(&borrowed)).or(all);
             secs = match (secs, rate) {
                 (Some(s), Some(rate)) => Some(s + rate * left as f64),
                 _ => None,
@@ -274,15 +299,21 @@ impl SweepPlan {
         match c.secs {
             Some(secs) => s.push_str(&format!(
                 "cost: {todo} run(s), {} epoch(s) left ≈ {} of one job, {} at {jobs} job(s) \
-                 (rates from {} measured run(s); ensemble fits not counted)\n",
+                 (rates from {} measured run(s) of the sweep{}; ensemble fits not counted)\n",
                 c.epochs_left,
                 hours(secs),
                 hours(secs / jobs.max(1) as f64),
-                c.measured
+                c.measured,
+                if self.borrowed.is_empty() {
+                    String::new()
+                } else {
+                    format!(" and {} of --rates-from", self.borrowed.len())
+                }
             )),
             None => s.push_str(&format!(
                 "cost: {todo} run(s), {} epoch(s) left; no epoch of this sweep is measured yet, \
-                 so no time estimate (train one run, then plan again)\n",
+                 so no time estimate (train one run and plan again, or pass --rates-from DIR: \
+                 run directories of the same budget)\n",
                 c.epochs_left
             )),
         }

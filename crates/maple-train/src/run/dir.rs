@@ -58,7 +58,8 @@ pub struct Meta {
     /// The newest checkpoint folder (relative to the run directory).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub last_checkpoint: Option<String>,
-    /// Worker threads available.
+    /// Engine worker threads of this invocation (`maple --threads`; the results do not depend
+    /// on it, the times do).
     pub threads: usize,
     /// Unix seconds when this invocation started.
     pub started_at: u64,

@@ -221,7 +221,7 @@ pub fn drive(
         status: Status::Running,
         error: None,
         last_checkpoint,
-        threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        threads: maple_nn::parallel::threads(),
         started_at: dir::now(),
         updated_at: 0,
         resumes,
