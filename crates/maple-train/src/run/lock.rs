@@ -73,14 +73,23 @@ impl RunLock {
         Ok(RunLock { file, path, stale })
     }
 
-    /// Whether some process holds `run_dir`'s lock now (`Some(holder)`), without taking it.
+    /// Whether some process holds `run_dir`'s lock now (`Some(holder)`), without taking it and
+    /// without touching the file (a stale holder line stays for the next [`RunLock::acquire`]).
     pub fn holder(run_dir: &Path) -> Option<String> {
-        if !run_dir.join(LOCK_FILE).is_file() {
-            return None;
-        }
-        match RunLock::acquire(run_dir) {
-            Err(RunError::Locked { holder, .. }) => Some(holder),
-            _ => None,
+        let path = run_dir.join(LOCK_FILE);
+        let mut file = OpenOptions::new().read(true).open(&path).ok()?;
+        match file.try_lock_shared() {
+            Ok(()) => {
+                let _ = file.unlock();
+                None
+            }
+            Err(TryLockError::WouldBlock) => {
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                let text = text.trim().to_string();
+                Some(if text.is_empty() { "another process".into() } else { text })
+            }
+            Err(TryLockError::Error(_)) => None,
         }
     }
 
@@ -141,9 +150,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // What a process killed while training leaves: the file, with no lock on it.
         std::fs::write(dir.join(LOCK_FILE), "pid 999999 on gone since unix time 1\n").unwrap();
+        // Probing does not take the lock or touch the file.
+        assert!(RunLock::holder(&dir).is_none());
         assert!(RunLock::holder(&dir).is_none());
         let lock = RunLock::acquire(&dir).unwrap();
         assert_eq!(lock.stale_holder(), Some("pid 999999 on gone since unix time 1"));
+        assert!(RunLock::holder(&dir).unwrap().contains(&format!("pid {}", std::process::id())));
         drop(lock);
         std::fs::remove_dir_all(dir).unwrap();
     }
