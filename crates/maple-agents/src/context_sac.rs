@@ -74,6 +74,7 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
+use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::{gather_rows, scatter_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Gru, GruCache,
@@ -1008,6 +1009,31 @@ impl ContextSac {
                 self.head.sample(mean, log_std, eps, n, r.action, r.logp, &mut blk.head);
             }
         }
+    }
+
+    /// The deterministic policy step of [`ContextSac::act_into`] as an ONNX graph: inputs
+    /// `observation [batch, S]`, `prev_action [batch, A]` (zero at an episode's start) and
+    /// `hidden [batch, rnn_hidden]` (zero at the start); outputs `action [batch, A]` =
+    /// `tanh(clip(μ))`, `next_hidden [batch, rnn_hidden]` (feed it back as `hidden`) and
+    /// `context [batch, embed_dim]`, the embedding `z` the actor read.
+    pub fn onnx_policy_step(&self) -> OnnxGraph {
+        let (s, a, hd, e) =
+            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
+        let p = &self.policy.data;
+        let mut g = OnnxGraph::new();
+        let obs = g.input("observation", s, "s_t");
+        let prev = g.input("prev_action", a, "a_{t-1}; zeros at the start of an episode");
+        let h = g.input("hidden", hd, "policy GRU state h_{t-1}; zeros at the start of an episode");
+        let x = g.concat(&[&obs, &prev]);
+        let h1 = self.nets.p_gru.onnx_step(&mut g, p, &x, &h, "policy_gru");
+        let z = self.nets.p_emb.onnx(&mut g, p, &h1, "policy_embed", 0..e);
+        let actor_in = if self.cfg.context_width() > 0 { g.concat(&[&z, &obs]) } else { obs };
+        let mean = self.nets.actor.onnx(&mut g, p, &actor_in, "actor", 0..a);
+        let action = self.head.onnx_deterministic(&mut g, &mean);
+        g.output(&action, "action", a, "tanh(clip(mean)): the deterministic action a_t");
+        g.output(&h1, "next_hidden", hd, "h_t: feed back as `hidden` at the next step");
+        g.output(&z, "context", e, "the policy context z_t the actor read");
+        g
     }
 
     /// [`ContextSac::act_into`] with fresh buffers: returns `(action[n, A], new_hidden[n, Hd])`.

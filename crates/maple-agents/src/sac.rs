@@ -43,6 +43,7 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
 use maple_data::PoolError;
+use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::{concat_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
@@ -550,6 +551,18 @@ impl Sac {
             self.head.sample(&mean, &log_std, &eps, n, &mut action, &mut logp, &mut hc);
         }
         (action, logp)
+    }
+
+    /// The deterministic action of [`Sac::act`] as an ONNX graph: input `observation
+    /// [batch, S]`, output `action [batch, A]` = `tanh(clip(μ))`.
+    pub fn onnx_policy(&self) -> OnnxGraph {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let mut g = OnnxGraph::new();
+        let obs = g.input("observation", s, "s_t");
+        let mean = self.actor_net.onnx(&mut g, &self.actor.data, &obs, "actor", 0..a);
+        let action = self.head.onnx_deterministic(&mut g, &mean);
+        g.output(&action, "action", a, "tanh(clip(mean)): the deterministic action a_t");
+        g
     }
 
     /// `(Q1(s, a), Q2(s, a))` for `obs[n, S]`, `act[n, A]` (online critics).

@@ -7,6 +7,7 @@ mod cmd_bench;
 mod cmd_collect;
 mod cmd_dynamics;
 mod cmd_eval;
+mod cmd_export;
 mod cmd_inspect;
 mod cmd_quickstart;
 mod cmd_report;
@@ -39,6 +40,8 @@ enum Command {
     Dynamics(cmd_dynamics::DynamicsArgs),
     /// Evaluate a trained run in the real task: `maple eval runs/R [--episodes 10] [--perturb gravity=1.5]`.
     Eval(cmd_eval::EvalArgs),
+    /// The run's deterministic policy as an ONNX model: `maple export runs/R --onnx policy.onnx`.
+    Export(cmd_export::ExportArgs),
     /// Shapes, episodes, returns and normalised score of a dataset (D4RL HDF5, Minari, NPZ).
     Inspect(cmd_inspect::InspectArgs),
     /// MAPLE vs MOPO end to end on the built-in hopper dataset in minutes (start here).
@@ -61,6 +64,7 @@ fn main() {
         Command::Collect(a) => cmd_collect::run(a),
         Command::Dynamics(a) => cmd_dynamics::run(a),
         Command::Eval(a) => cmd_eval::run(a),
+        Command::Export(a) => cmd_export::run(a),
         Command::Inspect(a) => cmd_inspect::run(a),
         Command::Quickstart(a) => cmd_quickstart::run(a),
         Command::Report(a) => cmd_report::run(a),

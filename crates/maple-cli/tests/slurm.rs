@@ -9,21 +9,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-fn maple() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_maple"));
-    c.arg("--threads").arg("1");
-    c
-}
-
-fn both(o: &Output) -> String {
-    format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
-
-fn ok(o: &Output) -> String {
-    let t = both(o);
-    assert!(o.status.success(), "failed ({}):\n{t}", o.status);
-    t
-}
+mod common;
+use common::{TINY, both, dataset, maple, ok, tmp};
 
 /// The job id `maple sweep submit` printed.
 fn job_id(out: &str) -> String {
@@ -61,33 +48,14 @@ fn run_dir(sweep_dir: &Path, prefix: &str) -> PathBuf {
         .unwrap_or_else(|| panic!("no {prefix}* in {}", sweep_dir.display()))
 }
 
-const TINY: &str = r#"
-env = "hopper"
-kind = "random"
-reduced = true
-updates = 5
-rollout_batch = 50
-eval_episodes = 1
-models = 3
-dynamics_max_epochs = 1
-set = ["eval_max_steps=20", "model_pool_rows=500", "rnn_hidden=8", "mlp_hidden=[16]", "batch_rows=16"]
-"#;
-
 #[test]
 fn slurm_runs_a_sweep_reports_a_failed_task_and_resumes_a_cancelled_run() {
     if std::env::var("MAPLE_SLURM").as_deref() != Ok("1") {
         eprintln!("SKIPPED: MAPLE_SLURM=1 is not set (scripts/test.sh sets it once Slurm is up)");
         return;
     }
-    let dir = std::env::temp_dir().join(format!("maple-slurm-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let data = dir.join("hopper-random.hdf5");
-    ok(&maple()
-        .args(["collect", "--env", "hopper", "--kind", "random", "--steps", "2000", "--out"])
-        .arg(&data)
-        .output()
-        .unwrap());
+    let dir = tmp("slurm", "array");
+    let data = dataset(&dir);
 
     // Three runs as one array, two at a time: two train, one fails (its dataset is missing).
     let sweep = dir.join("grid.toml");
@@ -95,7 +63,7 @@ fn slurm_runs_a_sweep_reports_a_failed_task_and_resumes_a_cancelled_run() {
     std::fs::write(
         &sweep,
         format!(
-            "dir = {runs:?}\n[base]\nepochs = 2\n{TINY}\n[[zip]]\nalgo = [\"maple\", \"sac-offline\", \
+            "dir = {runs:?}\n[base]\nenv = \"hopper\"\nepochs = 2\n{TINY}\n[[zip]]\nalgo = [\"maple\", \"sac-offline\", \
              \"mopo\"]\ndataset = [{data:?}, {data:?}, {:?}]\n",
             dir.join("missing.hdf5")
         ),
@@ -127,7 +95,7 @@ fn slurm_runs_a_sweep_reports_a_failed_task_and_resumes_a_cancelled_run() {
         &long,
         format!(
             "dir = {long_runs:?}\n[base]\nalgo = \"maple\"\ndataset = {data:?}\nepochs = 400\n\
-             checkpoint_every = 1000\n{TINY}"
+             checkpoint_every = 1000\nenv = \"hopper\"\n{TINY}"
         ),
     )
     .unwrap();

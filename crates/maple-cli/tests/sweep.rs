@@ -9,53 +9,12 @@ use std::time::{Duration, Instant};
 
 use maple_train::run::RunLock;
 
-fn maple() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_maple"));
-    c.arg("--threads").arg("1");
-    c
-}
+mod common;
+use common::{TINY, both, dataset, maple, ok};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("maple-sweep-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::tmp("sweep", name)
 }
-
-fn ok(o: &Output) -> String {
-    let text =
-        format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(o.status.success(), "failed ({}):\n{text}", o.status);
-    text
-}
-
-fn both(o: &Output) -> String {
-    format!("{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
-}
-
-/// 2,000 steps of a random Hopper policy.
-fn dataset(dir: &Path) -> PathBuf {
-    let path = dir.join("hopper-random.hdf5");
-    let o = maple()
-        .args(["collect", "--env", "hopper", "--kind", "random", "--steps", "2000", "--out"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    ok(&o);
-    path
-}
-
-/// `maple train` flags of a tiny run.
-const TINY: &str = r#"
-kind = "random"
-reduced = true
-updates = 5
-rollout_batch = 50
-eval_episodes = 1
-models = 3
-dynamics_max_epochs = 1
-set = ["eval_max_steps=20", "model_pool_rows=500", "rnn_hidden=8", "mlp_hidden=[16]", "batch_rows=16"]
-"#;
 
 #[test]
 fn a_sweep_plans_runs_skips_finished_reports_failures_and_leaves_locked_runs() {

@@ -1,6 +1,7 @@
 //! Shared foundations for every MAPLE crate: the project's explicit, seeded random-number
 //! generator ([`Rng`]), crash-safe file writes ([`atomic_write`]) and training-state files
-//! ([`tensor_file`]: streaming, digest-checked safetensors used to resume training bitwise).
+//! ([`tensor_file`]: streaming, digest-checked safetensors used to resume training bitwise) and
+//! a protobuf writer ([`proto`]) for the TensorBoard and ONNX files.
 //!
 //! Nothing here knows about networks, datasets or environments; every other crate may depend on
 //! it. The generator is written here rather than taken from a crate so that a seed keeps giving
@@ -17,6 +18,7 @@
 #![deny(missing_docs)]
 
 mod fsio;
+pub mod proto;
 mod rng;
 pub mod tensor_file;
 

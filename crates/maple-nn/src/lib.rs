@@ -18,6 +18,7 @@
 //! | [`Adam`], [`AdamState`], [`polyak`], [`clip_grad_norm`] | optimisation; the full optimiser state for resume |
 //! | [`Checkpoint`] | safetensors checkpoints, atomic writes |
 //! | [`check_gradient`] | central finite differences |
+//! | [`onnx`] | ONNX graphs of the layers ([`onnx::OnnxGraph`]) for exporting policies |
 //!
 //! Matrix products go through the `gemm` crate single-threaded; parallelism is coarse (members,
 //! critics, row blocks) via rayon, and each unit of work is computed identically whatever the
@@ -65,6 +66,7 @@ mod linear;
 pub mod loss;
 mod matmul;
 mod mlp;
+pub mod onnx;
 mod optim;
 pub mod parallel;
 pub mod rows;

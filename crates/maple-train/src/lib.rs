@@ -18,6 +18,7 @@
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
 //! | [`env`](mod@env) | the evaluation environment: [`env::EnvConfig`] (MuJoCo, or the drift probe of a task's shape) and the [`env::EvalEnvs`] trait the evaluation steps |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
+//! | [`export`] | a trained run's deterministic policy as an ONNX model (stateful step for MAPLE) |
 //! | `online_sac` (feature `mujoco`) | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
 //! | [`treasure`] | Appendix B: PPO on Treasure Explorer (adaptable GRU policy vs conservative MLP policy), the exact optimal / probe-reduce references, and Theorem 1's terms |
 //!
@@ -120,6 +121,7 @@ pub mod config;
 pub mod env;
 mod error;
 pub mod eval;
+pub mod export;
 pub mod offline;
 #[cfg(feature = "mujoco")]
 pub mod online_sac;

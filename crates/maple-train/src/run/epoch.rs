@@ -27,6 +27,7 @@ use crate::run::dir::{Meta, RunDir, Status, checkpoint_name, save_checkpoint, sa
 use crate::run::guard::check_updates;
 use crate::run::metrics::EpochMetrics;
 use crate::run::resolved::ResolvedConfig;
+use crate::run::tensorboard::{EVENTS_FILE, events_from_csv};
 use crate::run::{Algorithm, Control, Observer, RunOptions, RunOutcome, RunRngs};
 
 /// What the loop carries from epoch to epoch besides the algorithm.
@@ -111,12 +112,14 @@ pub(crate) fn epochs(
     })
 }
 
-/// Step 6: the epoch's row appended to `metrics.csv` (rewritten atomically) and `meta.json`'s
+/// Step 6: the epoch's row appended to `metrics.csv` (rewritten atomically, and the
+/// TensorBoard events file derived from it: [`crate::run::tensorboard`]) and `meta.json`'s
 /// counters.
 fn record(l: &mut Loop<'_>, m: &EpochMetrics) -> Result<(), RunError> {
     l.csv.push_str(&m.csv_row());
     l.csv.push('\n');
     write_atomic(&l.dir.root.join("metrics.csv"), l.csv.as_bytes())?;
+    write_atomic(&l.dir.root.join(EVENTS_FILE), &events_from_csv(l.csv))?;
     l.meta.epochs_done = m.epoch + 1;
     l.meta.updates = m.updates;
     Ok(())

@@ -12,10 +12,12 @@
 //! | [`dir`] | the run directory: [`Meta`] (`meta.json`), the resume checkpoints, the inference checkpoint |
 //! | [`resolved`] | [`ResolvedConfig`] (`config.toml`) |
 //! | [`identity`] | the run id and what an existing run directory holds |
+//! | [`tensorboard`] | the TensorBoard events file, derived from `metrics.csv` after every epoch |
 //! | [`lock`] | [`RunLock`]: one process trains a run directory at a time (stale locks of killed processes are free) |
 //!
 //! Run directory: `config.toml` ([`ResolvedConfig`]), `meta.json` ([`Meta`], rewritten at the
-//! start, after every epoch and at the end), `metrics.csv`, `checkpoints/epoch-NNNN/` (resume
+//! start, after every epoch and at the end), `metrics.csv` (and the same scalars as TensorBoard
+//! events in [`tensorboard::EVENTS_FILE`]), `checkpoints/epoch-NNNN/` (resume
 //! state: see [`CHECKPOINTS_KEPT`]) and at the end `checkpoints/agent.safetensors` +
 //! `checkpoints/agent.json` (the inference checkpoint `maple eval` loads: `ContextSac::load`
 //! for `maple`, `Sac::load` for the others).
@@ -40,6 +42,7 @@ pub mod identity;
 pub mod lock;
 pub mod metrics;
 pub mod resolved;
+pub mod tensorboard;
 
 pub use dir::{CHECKPOINTS_KEPT, Meta, Status, checkpoint_name};
 pub use guard::{check_updates, non_finite_tensor};
@@ -206,6 +209,7 @@ pub fn drive(
         rngs = RunRngs::from_states(p.rngs);
         csv = std::fs::read_to_string(path.join("metrics.csv")).map_err(|e| io_err(&path, e))?;
         write_atomic(&run_dir.join("metrics.csv"), csv.as_bytes())?;
+        write_atomic(&run_dir.join(tensorboard::EVENTS_FILE), &tensorboard::events_from_csv(&csv))?;
         start = n;
         last_checkpoint = Some(format!("checkpoints/{}", checkpoint_name(n)));
     }

@@ -1,0 +1,229 @@
+//! TensorBoard event files beside `metrics.csv`: `tensorboard/events.out.tfevents.maple`, the
+//! same scalars under the same names (`train/qf1_loss`, `eval/normalized_score`, …), one event
+//! per column per epoch at `step = epoch`.
+//!
+//! The file is **derived from `metrics.csv`** and rewritten atomically with it after every
+//! epoch ([`events_from_csv`]), so it always says exactly what the CSV says: a resumed run's
+//! file carries no epochs of the interrupted tail, and identical runs write identical files up
+//! to the `time/*` columns. Rewriting costs a few milliseconds at a thousand epochs (about 60
+//! bytes per scalar), which is why it is always on.
+//!
+//! Format (TensorFlow's `TFRecord` framing of `tensorflow.Event` protos, written by hand — no
+//! protobuf dependency: [`maple_core::proto`]): each record is `u64 length (LE) · u32 masked_crc32c(length) · data ·
+//! u32 masked_crc32c(data)`, with CRC-32C (Castagnoli) masked as `((c >> 15) | (c << 17)) +
+//! 0xa282ead8`. The first event carries `file_version = "brain.Event:2"`; each scalar event
+//! is `Event { wall_time, step, summary { value { tag, simple_value } } }`. `wall_time` is the
+//! run's cumulative `time/epoch_secs` at the end of that epoch (seconds of training, from 0),
+//! not the calendar: the file stays a pure function of the CSV. Empty and NaN cells (metrics
+//! that did not exist in that epoch, such as `eval/*` between evaluations) write no event.
+
+use maple_core::proto::Proto;
+
+/// The events file, relative to the run directory.
+pub const EVENTS_FILE: &str = "tensorboard/events.out.tfevents.maple";
+
+/// The event file's version string (the first record).
+const FILE_VERSION: &str = "brain.Event:2";
+
+/// CRC-32C (Castagnoli, reflected polynomial `0x82F63B78`) of `data`.
+pub fn crc32c(data: &[u8]) -> u32 {
+    const TABLE: [u32; 256] = {
+        let mut t = [0u32; 256];
+        let mut i = 0;
+        while i < 256 {
+            let mut c = i as u32;
+            let mut k = 0;
+            while k < 8 {
+                c = if c & 1 == 1 { (c >> 1) ^ 0x82F6_3B78 } else { c >> 1 };
+                k += 1;
+            }
+            t[i] = c;
+            i += 1;
+        }
+        t
+    };
+    let mut c = !0u32;
+    for &b in data {
+        c = TABLE[((c ^ b as u32) & 0xff) as usize] ^ (c >> 8);
+    }
+    !c
+}
+
+/// TFRecord's masked CRC.
+pub fn masked_crc32c(data: &[u8]) -> u32 {
+    let c = crc32c(data);
+    ((c >> 15) | (c << 17)).wrapping_add(0xa282_ead8)
+}
+
+/// `tensorflow.Event` with `file_version`.
+fn version_event() -> Vec<u8> {
+    let mut e = Proto::new();
+    e.double(1, 0.0);
+    e.string(3, FILE_VERSION);
+    e.into_bytes()
+}
+
+/// `tensorflow.Event { wall_time, step, summary { value { tag, simple_value } } }`.
+fn scalar_event(wall_time: f64, step: i64, tag: &str, value: f32) -> Vec<u8> {
+    let mut v = Proto::new();
+    v.string(1, tag);
+    v.float(2, value);
+    let mut s = Proto::new();
+    s.message(1, &v);
+    let mut e = Proto::new();
+    e.double(1, wall_time);
+    e.int(2, step);
+    e.message(5, &s);
+    e.into_bytes()
+}
+
+/// Appends one TFRecord holding `data` to `out`.
+fn push_record(out: &mut Vec<u8>, data: &[u8]) {
+    let len = (data.len() as u64).to_le_bytes();
+    out.extend_from_slice(&len);
+    out.extend_from_slice(&masked_crc32c(&len).to_le_bytes());
+    out.extend_from_slice(data);
+    out.extend_from_slice(&masked_crc32c(data).to_le_bytes());
+}
+
+/// The whole events file for a `metrics.csv` text (header line, then one row per epoch): every
+/// column but `epoch` as a scalar at `step = epoch`. Rows or cells that do not parse as
+/// numbers are skipped (the CSV is ours, so this only happens to a hand-edited file).
+pub fn events_from_csv(csv: &str) -> Vec<u8> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().map(|h| h.split(',').collect()).unwrap_or_default();
+    let epoch_col = header.iter().position(|&c| c == "epoch");
+    let secs_col = header.iter().position(|&c| c == "time/epoch_secs");
+    let mut out = Vec::new();
+    push_record(&mut out, &version_event());
+    let mut wall = 0.0f64;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let Some(step) = epoch_col.and_then(|i| cells.get(i)?.parse::<i64>().ok()) else {
+            continue;
+        };
+        if let Some(s) = secs_col.and_then(|i| cells.get(i)?.parse::<f64>().ok()) {
+            wall += s;
+        }
+        for (i, (&tag, cell)) in header.iter().zip(&cells).enumerate() {
+            if Some(i) == epoch_col {
+                continue;
+            }
+            match cell.parse::<f64>() {
+                Ok(v) if v.is_finite() => {
+                    push_record(&mut out, &scalar_event(wall, step, tag, v as f32));
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A minimal reader of what [`events_from_csv`] writes: checks both CRCs of every record
+    /// and returns `(step, tag, value)` of the scalar events.
+    fn read_back(bytes: &[u8]) -> Vec<(i64, String, f32)> {
+        fn varint(b: &[u8], i: &mut usize) -> u64 {
+            let (mut v, mut shift) = (0u64, 0);
+            loop {
+                let x = b[*i];
+                *i += 1;
+                v |= ((x & 0x7f) as u64) << shift;
+                if x < 0x80 {
+                    return v;
+                }
+                shift += 7;
+            }
+        }
+        /// `(field, payload)` of a message's fields; fixed-width payloads as their bytes.
+        fn fields(b: &[u8]) -> Vec<(u64, Vec<u8>)> {
+            let mut i = 0;
+            let mut out = Vec::new();
+            while i < b.len() {
+                let key = varint(b, &mut i);
+                let payload = match key & 7 {
+                    0 => varint(b, &mut i).to_le_bytes().to_vec(),
+                    1 => {
+                        i += 8;
+                        b[i - 8..i].to_vec()
+                    }
+                    5 => {
+                        i += 4;
+                        b[i - 4..i].to_vec()
+                    }
+                    2 => {
+                        let n = varint(b, &mut i) as usize;
+                        i += n;
+                        b[i - n..i].to_vec()
+                    }
+                    w => panic!("wire type {w}"),
+                };
+                out.push((key >> 3, payload));
+            }
+            out
+        }
+        let mut i = 0;
+        let mut out = Vec::new();
+        while i < bytes.len() {
+            let len_bytes = &bytes[i..i + 8];
+            let n = u64::from_le_bytes(len_bytes.try_into().unwrap()) as usize;
+            let crc = u32::from_le_bytes(bytes[i + 8..i + 12].try_into().unwrap());
+            assert_eq!(crc, masked_crc32c(len_bytes));
+            let data = &bytes[i + 12..i + 12 + n];
+            let crc = u32::from_le_bytes(bytes[i + 12 + n..i + 16 + n].try_into().unwrap());
+            assert_eq!(crc, masked_crc32c(data));
+            i += 16 + n;
+            let ev = fields(data);
+            let Some((_, summary)) = ev.iter().find(|f| f.0 == 5) else { continue };
+            let step = ev
+                .iter()
+                .find(|f| f.0 == 2)
+                .map(|f| i64::from_le_bytes(f.1[..8].try_into().unwrap()))
+                .unwrap_or(0);
+            for (_, value) in fields(summary) {
+                let v = fields(&value);
+                let tag = String::from_utf8(v[0].1.clone()).unwrap();
+                let x = f32::from_le_bytes(v[1].1[..4].try_into().unwrap());
+                out.push((step, tag, x));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn crc32c_matches_the_standard_check_values() {
+        // RFC 3720 B.4 and the usual "123456789" check value of CRC-32C.
+        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
+        assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
+        assert_eq!(crc32c(&[0xffu8; 32]), 0x62A8_AB43);
+        assert_eq!(crc32c(b""), 0);
+    }
+
+    #[test]
+    fn every_finite_cell_becomes_one_scalar_at_its_epoch() {
+        let csv = "epoch,updates,time/epoch_secs,eval/return_mean\n0,10,1.5,NaN\n1,20,2.5,312.25\n";
+        let got = read_back(&events_from_csv(csv));
+        let want = [
+            (0, "updates", 10.0),
+            (0, "time/epoch_secs", 1.5),
+            (1, "updates", 20.0),
+            (1, "time/epoch_secs", 2.5),
+            (1, "eval/return_mean", 312.25),
+        ];
+        assert_eq!(got.len(), want.len());
+        for ((s, t, v), (ws, wt, wv)) in got.iter().zip(want) {
+            assert_eq!((*s, t.as_str(), *v), (ws, wt, wv));
+        }
+    }
+
+    #[test]
+    fn a_header_only_csv_writes_the_version_record_alone() {
+        let b = events_from_csv("epoch,updates\n");
+        assert_eq!(read_back(&b).len(), 0);
+        assert_eq!(b.len(), 16 + version_event().len());
+    }
+}
