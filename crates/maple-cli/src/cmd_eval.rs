@@ -7,7 +7,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use maple_train::eval::{EvalSettings, RunEvaluation, evaluate_run, parse_perturbation};
+use maple_train::eval::{
+    EvalSettings, RunEvaluation, RunInfo, evaluate_run, parse_perturbation, reference_perturbations,
+};
 
 /// Arguments of `maple eval`.
 #[derive(clap::Args, Clone, Debug)]
@@ -21,7 +23,9 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Perturbed dynamics: scales of gravity, friction and body masses, e.g.
-    /// `gravity=1.5,friction=0.8,mass=1.2` (unnamed scales stay 1).
+    /// `gravity=1.5,friction=0.8,mass=1.2` (unnamed scales stay 1), or `reference`: the
+    /// official code's robustness set for the run's task (HalfCheetah gravity, Hopper friction,
+    /// Walker2d mass, each ×0.5 and ×1.5), one evaluation and file each.
     #[arg(long)]
     pub perturb: Option<String>,
     /// Step cap per episode (the task's time limit is 1000).
@@ -76,14 +80,32 @@ pub fn summary_text(ev: &RunEvaluation) -> String {
 
 /// Runs `maple eval`.
 pub fn run(a: &EvalArgs) -> Result<()> {
-    let settings = settings(a)?;
-    let (ev, path) = evaluate_run(&a.run, &settings)
-        .with_context(|| format!("evaluating {}", a.run.display()))?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&ev)?);
+    let all = if a.perturb.as_deref() == Some("reference") {
+        let task = RunInfo::read(&a.run)?.task;
+        let base = EvalArgs { perturb: None, ..a.clone() };
+        let mut v = Vec::new();
+        for p in reference_perturbations(task) {
+            v.push(EvalSettings { perturbation: p, ..settings(&base)? });
+        }
+        v
     } else {
-        println!("{}", summary_text(&ev));
-        println!("  -> {} ({:.1} s)", path.display(), ev.secs);
+        vec![settings(a)?]
+    };
+    let mut results = Vec::with_capacity(all.len());
+    for s in &all {
+        let (ev, path) =
+            evaluate_run(&a.run, s).with_context(|| format!("evaluating {}", a.run.display()))?;
+        if !a.json {
+            println!("{}", summary_text(&ev));
+            println!("  -> {} ({:.1} s)", path.display(), ev.secs);
+        }
+        results.push(ev);
+    }
+    if a.json {
+        match results.as_slice() {
+            [one] => println!("{}", serde_json::to_string_pretty(one)?),
+            many => println!("{}", serde_json::to_string_pretty(many)?),
+        }
     }
     Ok(())
 }

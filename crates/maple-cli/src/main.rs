@@ -5,6 +5,7 @@
 mod bench;
 mod cmd_bench;
 mod cmd_collect;
+mod cmd_context;
 mod cmd_dynamics;
 mod cmd_eval;
 mod cmd_export;
@@ -32,6 +33,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Appendix F.5 on a MAPLE run: the context per member in the learned models, in deployment, under hidden-state disturbances.
+    Context(cmd_context::ContextArgs),
     /// Engine micro-benchmarks at MAPLE's shapes, optionally side by side with PyTorch.
     Bench(cmd_bench::BenchArgs),
     /// Behaviour datasets for Hopper / HalfCheetah / Walker2d by D4RL's protocol (random, medium, expert, medium-replay, medium-expert), training SAC online when needed.
@@ -61,6 +64,7 @@ fn main() {
     let threads = maple_nn::parallel::set_threads(cli.threads);
     let result = match &cli.command {
         Command::Bench(a) => cmd_bench::run(a, threads),
+        Command::Context(a) => cmd_context::run(a),
         Command::Collect(a) => cmd_collect::run(a),
         Command::Dynamics(a) => cmd_dynamics::run(a),
         Command::Eval(a) => cmd_eval::run(a),

@@ -26,6 +26,20 @@ pub const PALETTE: [Rgb; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// The full Tableau 10 palette, for plots with more curves than [`PALETTE`] has colours.
+pub const TAB10: [Rgb; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
 /// A neutral grey for reference lines (data levels, bounds).
 pub const GREY: Rgb = RGBColor(110, 110, 110);
 
@@ -313,8 +327,11 @@ fn draw_line<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &LinePlot) ->
             _ => chart.draw_series(LineSeries::new(pts, style)),
         }
         .map_err(err)?;
-        anno.label(&s.name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        // A series without a name (a marker line, say) gets no legend entry.
+        if !s.name.is_empty() {
+            anno.label(&s.name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+        }
         if s.markers {
             chart
                 .draw_series(

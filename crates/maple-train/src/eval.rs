@@ -408,6 +408,35 @@ pub fn evaluate_task(
     Ok(EvalSummary::new(task, settings.clone(), eps))
 }
 
+/// The official code's robustness protocol (`performance_ns`, docs/REFERENCES.md): per task one
+/// physical property scaled by ×0.5 and ×1.5 — HalfCheetah gravity, Hopper friction, Walker2d
+/// body mass. `maple eval --perturb reference` evaluates each.
+pub fn reference_perturbations(task: Task) -> Vec<Perturbation> {
+    [0.5, 1.5]
+        .into_iter()
+        .map(|k| {
+            let mut p = Perturbation::default();
+            match task {
+                Task::HalfCheetah => p.gravity = k,
+                Task::Hopper => p.friction = k,
+                Task::Walker2d => p.mass = k,
+            }
+            p
+        })
+        .collect()
+}
+
+/// A short label of a perturbation: `nominal`, or the scales that differ from 1, e.g.
+/// `gravity×1.5`.
+pub fn perturbation_label(p: &Perturbation) -> String {
+    let parts: Vec<String> = [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)]
+        .into_iter()
+        .filter(|(_, v)| *v != 1.0)
+        .map(|(k, v)| format!("{k}×{v}"))
+        .collect();
+    if parts.is_empty() { "nominal".into() } else { parts.join(",") }
+}
+
 /// Parses `gravity=1.5,friction=0.8,mass=1.2` (any subset, any order; unnamed scales stay 1).
 pub fn parse_perturbation(s: &str) -> Result<Perturbation, EvalError> {
     let bad = |value: &str, why| EvalError::Setting { field: "perturb", value: value.into(), why };

@@ -17,6 +17,7 @@
 //! | [`offline`] | the library entry point: dataset → trajectories → ensemble fitted or reused → resolve → build → run ([`offline::train_offline`]) |
 //! | [`rollout`] | the model-rollout engine: `H`-step policy rollouts inside the dynamics ensemble into sequence-pool windows (penalty, clips, termination, member per trajectory or per step) |
 //! | [`env`](mod@env) | the evaluation environment: [`env::EnvConfig`] (MuJoCo, or the drift probe of a task's shape) and the [`env::EvalEnvs`] trait the evaluation steps |
+//! | [`context`] | Appendix F.5: the context `z` per step in the model with each member fixed (separability), and in deployment (perturbed dynamics, hidden-state disturbances) |
 //! | [`eval`] | deterministic evaluation of any trained agent (context or plain SAC) in the real task, perturbed dynamics, D4RL score, run-directory reading and `eval.json` |
 //! | [`export`] | a trained run's deterministic policy as an ONNX model (stateful step for MAPLE) |
 //! | `online_sac` (feature `mujoco`) | online SAC on a MuJoCo task with periodic deterministic evaluation, and recorded policy rollouts (the behaviour data of `maple collect`) |
@@ -118,6 +119,7 @@
 
 pub mod algos;
 pub mod config;
+pub mod context;
 pub mod env;
 mod error;
 pub mod eval;

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Appendix F.5 on a reduced-budget Walker2d MAPLE run, end to end in one session on one core:
+# a fast SAC stream as the dataset (the quickstart's configuration on walker2d, 150k steps),
+# a 7-member ensemble, MAPLE at the reduced budget of docs/RESULTS.md's grid (GRU 64 / [64, 64],
+# 20 epochs x 250 updates, 5,000 rollouts per epoch), then `maple context` with the appendix's
+# settings (10,000 states x 10 steps in each member, 1000-step deployment episodes, hidden
+# state replaced at 200, 400, 600). Idempotent: finished steps are skipped.
+#   scripts/f5_demo.sh [ROOT]     (default runs/f5; M overrides the binary, THREADS the threads)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=${1:-runs/f5}
+M=${M:-./target/release/maple}
+T=${THREADS:-1}
+mkdir -p "$ROOT"
+data=$ROOT/walker2d-replay.hdf5
+if [[ ! -f $data ]]; then
+  "$M" --threads "$T" collect --env walker2d --kind full-replay --train-steps 150000 \
+      --hidden 64,64 --update-every 2 --batch-size 128 --start-steps 5000 --seed 0 --out "$data"
+fi
+run=$ROOT/maple-s0
+if [[ ! -f $run/checkpoints/agent.safetensors ]]; then
+  "$M" --threads "$T" train --algo maple --dataset "$data" --env walker2d --models 7 \
+      --dynamics-seed 0 --dynamics-max-epochs 20 --seed 0 --reduced --epochs 20 --updates 250 \
+      --rollout-batch 5000 --eval-episodes 5 --set eval_max_steps=1000 \
+      --set model_pool_rows=50000 --out "$run" --quiet
+fi
+"$M" --threads "$T" context "$run" --members 7
+"$M" --threads "$T" context "$run" --members 7 --disturb-kind random --out "$run/context-random"
