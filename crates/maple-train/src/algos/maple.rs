@@ -38,6 +38,7 @@ use crate::run::{Algorithm, RunRngs, UpdateMeans};
 pub fn agent_config(cfg: &RunConfig, task: Task, bounds: &RolloutBounds) -> ContextSacConfig {
     let mut c = ContextSacConfig::new(task.obs_dim(), task.act_dim());
     c.rnn_hidden = cfg.context.rnn_hidden;
+    c.embed_dim = cfg.context.embed_dim;
     c.actor_hidden = cfg.sac.mlp_hidden.clone();
     c.critic_hidden = cfg.sac.mlp_hidden.clone();
     c.batch_rows = cfg.sac.batch_rows;

@@ -23,6 +23,7 @@
 
 use maple_env::Task;
 
+use crate::config::settings::SKIPPED_AT_DEFAULT;
 use crate::config::{Algo, DatasetKind, Preset, RunConfig, Scale, mopo_config, task_row};
 use crate::error::RunError;
 
@@ -189,6 +190,14 @@ pub fn with_settings(
         reason: format!("serialising the loop config: {e}"),
     })?;
     for (key, value) in pairs {
+        // Settings left out of the table at their default (see `SKIPPED_AT_DEFAULT`) are put
+        // back so they can be set.
+        if let Some(t) = root.as_table_mut()
+            && SKIPPED_AT_DEFAULT.contains(&key.as_str())
+            && !t.contains_key(key)
+        {
+            t.insert(key.clone(), value.clone());
+        }
         let mut at = &mut root;
         for part in key.split('.') {
             at = at.as_table_mut().and_then(|t| t.get_mut(part)).ok_or_else(|| {

@@ -117,6 +117,11 @@ pub struct SacSettings {
 pub struct ContextSettings {
     /// GRU width of both extractors. Reference: 128.
     pub rnn_hidden: usize,
+    /// Width of the tanh embedding `z` each extractor ends in. Reference: 16 (Table 1; App.
+    /// D.1 recommends 128 or more on HalfCheetah). Written to `config.toml` only when it is not
+    /// 16, so the run ids of requests from before the setting existed do not change.
+    #[serde(default = "default_embed_dim", skip_serializing_if = "is_default_embed_dim")]
+    pub embed_dim: usize,
     /// Refresh the env pool's hidden states when `epoch % refresh_every == 0`. Reference: 4.
     pub refresh_every: usize,
     /// Keep the policy extractor at its initialisation (reproduces the official code's bug).
@@ -129,6 +134,18 @@ fn default_checkpoint_every() -> usize {
 
 fn default_eval_every() -> usize {
     1
+}
+
+/// Top-level settings that `config.toml` leaves out while they hold their default (so that run
+/// ids from before they existed stay the same); `--set` may still set them.
+pub const SKIPPED_AT_DEFAULT: &[&str] = &["embed_dim"];
+
+fn default_embed_dim() -> usize {
+    16
+}
+
+fn is_default_embed_dim(v: &usize) -> bool {
+    *v == default_embed_dim()
 }
 
 fn default_lr() -> f32 {
@@ -189,6 +206,7 @@ impl RunConfig {
             },
             context: ContextSettings {
                 rnn_hidden: 128,
+                embed_dim: default_embed_dim(),
                 refresh_every: 4,
                 freeze_policy_extractor: false,
             },
@@ -245,6 +263,7 @@ impl RunConfig {
             ("eval_max_steps", s.eval_max_steps),
             ("eval_every", s.eval_every),
             ("rnn_hidden", c.rnn_hidden),
+            ("embed_dim", c.embed_dim),
         ] {
             if v == 0 {
                 return bad(f, "0".into(), "must be positive");
@@ -338,6 +357,26 @@ mod tests {
         c.sac.real_ratio = 2.0;
         let msg = c.validate().unwrap_err().to_string();
         assert!(msg.contains("real_ratio") && msg.contains("[0, 1]"), "{msg}");
+    }
+
+    /// `embed_dim` is written only away from its default (old run ids stay), and can be set.
+    #[test]
+    fn embed_dim_is_left_out_at_its_default_and_settable() {
+        let c = RunConfig::paper();
+        let text = toml::to_string(&c).unwrap();
+        assert!(!text.contains("embed_dim"), "{text}");
+        let set = crate::config::resolve::with_settings(
+            c.clone(),
+            &[("embed_dim".into(), toml::Value::Integer(128))],
+        )
+        .unwrap();
+        assert_eq!(set.context.embed_dim, 128);
+        let text = toml::to_string(&set).unwrap();
+        assert!(text.contains("embed_dim = 128"), "{text}");
+        assert_eq!(toml::from_str::<RunConfig>(&text).unwrap(), set);
+        let mut zero = c;
+        zero.context.embed_dim = 0;
+        assert!(zero.validate().is_err());
     }
 
     /// The parts serialise as one flat table (the keys of `config.toml` and `--set`), and a
