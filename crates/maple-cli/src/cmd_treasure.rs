@@ -7,7 +7,7 @@ use crate::plot::{
 };
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use maple_env::treasure::Dynamics;
+use maple_env::treasure::{Dynamics, DynamicsDraw};
 use maple_train::treasure::{self, TreasureResults, TreasureRunConfig};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -31,6 +31,10 @@ pub struct TreasureArgs {
     /// Base seed; sweep seed s uses stream s of it.
     #[arg(long, default_value_t = 0)]
     pub base_seed: u64,
+    /// App. B.3: train the adaptable policy with the treasure dynamics this often (percent;
+    /// ghost and nothing share the rest). Default: uniform over the three (App. B.2).
+    #[arg(long)]
+    pub treasure_percent: Option<u8>,
 }
 
 const ADAPT: plotters::style::RGBColor = PALETTE[0];
@@ -45,6 +49,9 @@ pub fn run(args: &TreasureArgs) -> Result<()> {
     cfg.seed = args.base_seed;
     if let Some(it) = args.iterations {
         cfg.iterations = it;
+    }
+    if let Some(percent) = args.treasure_percent {
+        cfg.adaptable_draw = DynamicsDraw::TreasureFavoured { percent };
     }
     cfg.validate().context("invalid treasure configuration")?;
     anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
@@ -499,6 +506,7 @@ mod tests {
             out: out.clone(),
             iterations: Some(2),
             base_seed: 0,
+            treasure_percent: Some(60),
         };
         run(&args).unwrap();
         for f in [

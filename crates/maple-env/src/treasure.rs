@@ -75,6 +75,13 @@ pub enum DynamicsDraw {
     Fixed(Dynamics),
     /// Uniformly from the three (the paper's training distribution, App. B.2).
     Uniform,
+    /// The treasure dynamics with probability `percent`/100, else ghost or nothing with equal
+    /// probability (App. B.3: "with a larger probability of training with the treasure dynamics
+    /// model, the return of adaptable policy would be larger").
+    TreasureFavoured {
+        /// Chance of the treasure dynamics, in percent (0–100).
+        percent: u8,
+    },
 }
 
 impl From<Dynamics> for DynamicsDraw {
@@ -242,7 +249,7 @@ impl TreasureExplorer {
     pub fn new(cfg: TreasureConfig, draw: DynamicsDraw) -> Self {
         let dynamics = match draw {
             DynamicsDraw::Fixed(d) => d,
-            DynamicsDraw::Uniform => Dynamics::Ghost,
+            DynamicsDraw::Uniform | DynamicsDraw::TreasureFavoured { .. } => Dynamics::Ghost,
         };
         TreasureExplorer { cfg, draw, dynamics, t: 0, last: Object::None, active: false }
     }
@@ -272,12 +279,20 @@ impl Env for TreasureExplorer {
         Space::Discrete(N_ACTIONS)
     }
 
-    /// Draws the dynamics (one `rng.below(3)` draw under [`DynamicsDraw::Uniform`], none when
-    /// fixed) and puts the agent in the lower-left room.
+    /// Draws the dynamics (one `rng.below(3)` draw under [`DynamicsDraw::Uniform`]; under
+    /// [`DynamicsDraw::TreasureFavoured`] one `rng.below(100)`, then one `rng.below(2)` when it
+    /// is not the treasure; none when fixed) and puts the agent in the lower-left room.
     fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {
         self.dynamics = match self.draw {
             DynamicsDraw::Fixed(d) => d,
             DynamicsDraw::Uniform => Dynamics::ALL[rng.below(3)],
+            DynamicsDraw::TreasureFavoured { percent } => {
+                if rng.below(100) < usize::from(percent) {
+                    Dynamics::Treasure
+                } else {
+                    [Dynamics::Ghost, Dynamics::Nothing][rng.below(2)]
+                }
+            }
         };
         self.t = 0;
         self.last = Object::None;
@@ -391,5 +406,32 @@ mod tests {
             assert!((70..130).contains(&n), "{d:?}: {n}");
         }
         env.reset(&mut Rng::new(0));
+    }
+
+    #[test]
+    fn the_treasure_favoured_draw_has_its_frequencies() {
+        let draw = DynamicsDraw::TreasureFavoured { percent: 60 };
+        let mut env = TreasureExplorer::new(TreasureConfig::default(), draw);
+        let mut rng = Rng::new(3);
+        let mut counts = [0usize; 3];
+        for _ in 0..30_000 {
+            env.reset(&mut rng);
+            counts[Dynamics::ALL.iter().position(|&d| d == env.dynamics()).unwrap()] += 1;
+        }
+        // Expected 6000 / 6000 / 18000; 4 standard deviations of a binomial are < 350.
+        let [ghost, nothing, treasure] = counts;
+        assert!((treasure as i64 - 18_000).abs() < 350, "{counts:?}");
+        assert!(
+            (ghost as i64 - 6_000).abs() < 350 && (nothing as i64 - 6_000).abs() < 350,
+            "{counts:?}"
+        );
+        let mut none = TreasureExplorer::new(
+            TreasureConfig::default(),
+            DynamicsDraw::TreasureFavoured { percent: 0 },
+        );
+        for _ in 0..100 {
+            none.reset(&mut rng);
+            assert_ne!(none.dynamics(), Dynamics::Treasure);
+        }
     }
 }

@@ -82,6 +82,16 @@ pub struct TreasureRunConfig {
     pub eval_every: usize,
     /// Base seed of the run; seed `s` of the sweep forks stream `s` of it. Default 0.
     pub seed: u64,
+    /// How the adaptable policy's training episodes draw their dynamics. Default uniform (App.
+    /// B.2); App. B.3's variant favours the treasure dynamics
+    /// ([`DynamicsDraw::TreasureFavoured`]). The conservative policy and every evaluation use
+    /// the uniform draw.
+    #[serde(default = "uniform_draw")]
+    pub adaptable_draw: DynamicsDraw,
+}
+
+fn uniform_draw() -> DynamicsDraw {
+    DynamicsDraw::Uniform
 }
 
 impl Default for TreasureRunConfig {
@@ -99,6 +109,7 @@ impl Default for TreasureRunConfig {
             anneal_lr: true,
             eval_every: 5,
             seed: 0,
+            adaptable_draw: DynamicsDraw::Uniform,
         }
     }
 }
@@ -112,6 +123,11 @@ impl TreasureRunConfig {
         let err = |field, value: String, why| Err(TrainError::Config { field, value, why });
         if self.iterations == 0 {
             return err("treasure.iterations", "0".into(), "must be at least 1");
+        }
+        if let DynamicsDraw::TreasureFavoured { percent } = self.adaptable_draw
+            && percent > 100
+        {
+            return err("treasure.adaptable_draw", percent.to_string(), "a percentage: 0 to 100");
         }
         if self.episodes_per_iter < self.ppo.minibatches {
             return err(
@@ -198,10 +214,12 @@ pub fn mean_expected_return(ac: &ActorCritic, env: &TreasureConfig) -> f64 {
     Dynamics::ALL.iter().map(|&d| expected_return(ac, env, d)).sum::<f64>() / 3.0
 }
 
-/// Collects `n` whole episodes with the sampling policy, dynamics drawn uniformly.
+/// Collects `n` whole episodes with the sampling policy, dynamics drawn by `draw`.
+#[allow(clippy::too_many_arguments)]
 fn collect(
     ac: &ActorCritic,
     env_cfg: &TreasureConfig,
+    draw: DynamicsDraw,
     n: usize,
     reward_scale: f32,
     ppo_cfg: &PpoConfig,
@@ -209,7 +227,7 @@ fn collect(
 ) -> Result<(EpisodeBatch, f64), TrainError> {
     let (h, o) = (env_cfg.horizon, OBS_DIM);
     let mut envs: Vec<TreasureExplorer> =
-        (0..n).map(|_| TreasureExplorer::new(*env_cfg, DynamicsDraw::Uniform)).collect();
+        (0..n).map(|_| TreasureExplorer::new(*env_cfg, draw)).collect();
     let mut obs: Vec<f32> = envs.iter_mut().flat_map(|e| e.reset(rng)).collect();
     let mut b = EpisodeBatch {
         batch: n,
@@ -288,9 +306,14 @@ pub fn train_policy(
             let frac = 1.0 - it as f32 / cfg.iterations as f32;
             opt.cfg.lr = cfg.ppo.adam.lr * frac;
         }
+        let draw = match kind {
+            PolicyKind::Adaptable => cfg.adaptable_draw,
+            PolicyKind::Conservative => DynamicsDraw::Uniform,
+        };
         let (batch, train_return) = collect(
             &ac,
             &train_env,
+            draw,
             cfg.episodes_per_iter,
             cfg.reward_scale,
             &cfg.ppo,
