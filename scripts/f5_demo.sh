@@ -24,5 +24,9 @@ if [[ ! -f $run/checkpoints/agent.safetensors ]]; then
       --rollout-batch 5000 --eval-episodes 5 --set eval_max_steps=1000 \
       --set model_pool_rows=50000 --out "$run" --quiet
 fi
+# The appendix's settings; this reduced policy falls after about 180 steps, so the
+# disturbances of 200/400/600 never happen: a second pass disturbs at 60, 100 and 140.
 "$M" --threads "$T" context "$run" --members 7
-"$M" --threads "$T" context "$run" --members 7 --disturb-kind random --out "$run/context-random"
+"$M" --threads "$T" context "$run" --members 7 --disturb 60,100,140 --out "$run/context-early"
+"$M" --threads "$T" context "$run" --members 7 --disturb 60,100,140 --disturb-kind random \
+    --out "$run/context-early-random"

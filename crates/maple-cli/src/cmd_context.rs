@@ -8,7 +8,7 @@
 //!    robustness perturbations of the task (or `--perturb` ones), `y` over time;
 //! 3. **disturbance** — the nominal episode again with the policy GRU's state replaced at
 //!    `--disturb` steps (zeros, or noise of the episode's hidden-state scale), the steps until
-//!    `y` is back in its band of the 50 steps before (held for 5 steps).
+//!    `y` is back in the band of the undisturbed episode's 50 steps before (held for 5 steps).
 //!
 //! Writes `context.json` and `f5-model`, `f5-deployment`, `f5-disturbance` (`.png` and `.svg`)
 //! into `--out` (default `runs/R/context/`).
@@ -35,6 +35,8 @@ use crate::plot::{Figure, GREY, LegendPos, LinePlot, Panel, RefLine, Series, Sty
 const BAND_WINDOW: usize = 50;
 /// Consecutive steps back inside the band that count as recovered.
 const BAND_HOLD: usize = 5;
+/// Standard errors apart from which the members' mean curves count as apart.
+const CURVES_APART_SE: f64 = 3.0;
 
 /// Arguments of `maple context`.
 #[derive(clap::Args, Clone, Debug)]
@@ -95,6 +97,8 @@ struct Report<'a> {
     seed: u64,
     model: &'a ModelExperiment,
     separable_after: Option<usize>,
+    curves_apart_se: f64,
+    curves_apart_after: Option<usize>,
     deployment: &'a [Trace],
     disturbance: &'a Trace,
     disturb_kind: DisturbKind,
@@ -158,6 +162,7 @@ pub fn run(a: &ContextArgs) -> Result<()> {
     let model =
         model_experiment(&agent, &ensemble, info.task, &starts, &bounds, &settings, &rng.fork(2))?;
     let separable_after = model.separable_after(1.0);
+    let curves_apart_after = model.curves_apart_after(CURVES_APART_SE);
 
     let perturbations = if a.perturb.is_empty() {
         reference_perturbations(info.task)
@@ -196,7 +201,14 @@ pub fn run(a: &ContextArgs) -> Result<()> {
         .enumerate()
         .map(|(i, &t)| Recovery {
             at: t,
-            steps: recovery_steps(&disturbed.y, t, BAND_WINDOW, BAND_HOLD, at.get(i + 1).copied()),
+            steps: recovery_steps(
+                &disturbed.y,
+                &deployment[0].y,
+                t,
+                BAND_WINDOW,
+                BAND_HOLD,
+                at.get(i + 1).copied(),
+            ),
         })
         .collect();
 
@@ -209,6 +221,8 @@ pub fn run(a: &ContextArgs) -> Result<()> {
         seed: a.seed,
         model: &model,
         separable_after,
+        curves_apart_se: CURVES_APART_SE,
+        curves_apart_after,
         deployment: &deployment,
         disturbance: &disturbed,
         disturb_kind: kind,
@@ -246,6 +260,22 @@ pub fn run(a: &ContextArgs) -> Result<()> {
             tr.label,
             tr.y.len(),
             tr.rewards.iter().sum::<f64>()
+        );
+    }
+    match curves_apart_after {
+        Some(k) => println!(
+            "model: the members' mean y curves are ≥ {CURVES_APART_SE} standard errors apart from step {k} (last {:.1})",
+            model.mean_separation.last().copied().unwrap_or(f64::NAN)
+        ),
+        None => println!(
+            "model: the members' mean y curves are within {CURVES_APART_SE} standard errors at the last step ({:.1})",
+            model.mean_separation.last().copied().unwrap_or(f64::NAN)
+        ),
+    }
+    for &t in a.disturb.iter().filter(|t| !disturbed.disturbed_at.contains(t)) {
+        println!(
+            "disturbance at {t}: not applied, the episode ended after {} steps",
+            disturbed.y.len()
         );
     }
     for r in &recovery {
@@ -307,6 +337,21 @@ fn model_figure(m: &ModelExperiment, y_label: &str, task: &str) -> Figure {
         vec![Series { markers: true, ..Series::line("separability", sep, TAB10[0]) }],
     );
     sep_plot.ref_lines = vec![RefLine { name: "1".into(), y: 1.0, color: GREY }];
+    let apart: Vec<(f64, f64)> = m
+        .mean_separation
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.is_finite())
+        .map(|(k, &s)| (k as f64, s))
+        .collect();
+    let mut apart_plot = line_plot(
+        "spread of the members' mean y, in standard errors",
+        "rollout step",
+        "standard errors",
+        vec![Series { markers: true, ..Series::line("spread / s.e.", apart, TAB10[1]) }],
+    );
+    apart_plot.ref_lines =
+        vec![RefLine { name: format!("{CURVES_APART_SE}"), y: CURVES_APART_SE, color: GREY }];
     Figure {
         title: format!(
             "{task}: context in the learned models, each member fixed ({} states)",
@@ -315,8 +360,9 @@ fn model_figure(m: &ModelExperiment, y_label: &str, task: &str) -> Figure {
         panels: vec![
             Panel::Line(line_plot("y per member (mean ± std)", "rollout step", y_label, curves)),
             Panel::Line(sep_plot),
+            Panel::Line(apart_plot),
         ],
-        cols: 2,
+        cols: 3,
         panel_size: (560, 400),
     }
 }

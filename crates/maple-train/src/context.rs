@@ -154,24 +154,59 @@ pub struct ModelExperiment {
     pub horizon: usize,
     /// One curve per member.
     pub curves: Vec<MemberCurve>,
-    /// [`separability`] of the members' contexts `z`, per step.
+    /// [`separability`] of the members' contexts `z`, per step: can one context tell its
+    /// member (start-state variation counts against it).
     pub separability: Vec<f64>,
+    /// Per step, the spread of the members' mean `y` (population std over members) in units of
+    /// the standard error of a member's mean (`sqrt(mean_k std_k² / n_k)`): whether the curves
+    /// of Fig. 12 differ by more than their sampling noise. Large with many states even where
+    /// single contexts overlap.
+    pub mean_separation: Vec<f64>,
+}
+
+/// The first index from which `v` stays at or above `threshold` to its end (NaN counts as
+/// below); `None` if its last entry is below.
+fn stays_above_from(v: &[f64], threshold: f64) -> Option<usize> {
+    let mut first = None;
+    for (i, &s) in v.iter().enumerate() {
+        if s >= threshold {
+            first.get_or_insert(i);
+        } else {
+            first = None;
+        }
+    }
+    first
 }
 
 impl ModelExperiment {
     /// The first step (0-based) from which the separability stays at or above `threshold` to
     /// the horizon; `None` if the last step is below it.
     pub fn separable_after(&self, threshold: f64) -> Option<usize> {
-        let mut first = None;
-        for (i, &s) in self.separability.iter().enumerate() {
-            if s >= threshold {
-                first.get_or_insert(i);
-            } else {
-                first = None;
-            }
-        }
-        first
+        stays_above_from(&self.separability, threshold)
     }
+
+    /// The first step from which [`ModelExperiment::mean_separation`] stays at or above
+    /// `threshold` standard errors.
+    pub fn curves_apart_after(&self, threshold: f64) -> Option<usize> {
+        stays_above_from(&self.mean_separation, threshold)
+    }
+}
+
+/// [`ModelExperiment::mean_separation`] at step `i` of `curves`.
+fn mean_separation_at(curves: &[MemberCurve], i: usize) -> f64 {
+    let live: Vec<&MemberCurve> =
+        curves.iter().filter(|c| c.rows.get(i).is_some_and(|&n| n > 0)).collect();
+    if live.len() < 2 {
+        return f64::NAN;
+    }
+    let means: Vec<f64> = live.iter().map(|c| c.mean[i]).collect();
+    let (_, spread) = mean_std(&means);
+    let se2 =
+        live.iter().map(|c| c.std[i].powi(2) / c.rows[i] as f64).sum::<f64>() / live.len() as f64;
+    if se2 == 0.0 {
+        return if spread == 0.0 { 0.0 } else { f64::INFINITY };
+    }
+    spread / se2.sqrt()
 }
 
 /// A [`RolloutPolicy`] that acts like training rollouts (sampled [`ContextSac::act_into`] on all
@@ -274,12 +309,14 @@ pub fn model_experiment(
             separability(&groups, e)
         })
         .collect();
+    let mean_separation = (0..steps).map(|i| mean_separation_at(&curves, i)).collect();
     Ok(ModelExperiment {
         statistic: settings.statistic,
         states: n,
         horizon: settings.horizon,
         curves,
         separability,
+        mean_separation,
     })
 }
 
@@ -389,33 +426,35 @@ pub fn deployment_trace(
     Ok(trace)
 }
 
-/// Steps after the disturbance at `t` until `y` is back inside its band before it — `[min,
-/// max]` of `y[t − window .. t]` — and stays there for `hold` consecutive steps (the count
-/// is to the first of them; 0 = never left). `None` when the trace ends, or another
-/// disturbance comes, first; or there is no history before `t`.
+/// Steps after the disturbance at `t` until `y` is back inside its band before it and stays
+/// there for `hold` consecutive steps (the count is to the first of them; 0 = never left). The
+/// band is `[min, max]` of `reference[t − window .. t]` — the **undisturbed** episode from the
+/// same start (so earlier disturbances do not widen it) — widened on each side by 5 % of its
+/// width plus 1 % of the window's mean `|y|` (a near-constant `y` would otherwise leave a band
+/// no float noise fits in). `None` when the trace ends, or another disturbance comes, first;
+/// or the reference has no history before `t`.
 pub fn recovery_steps(
     y: &[f64],
+    reference: &[f64],
     t: usize,
     window: usize,
     hold: usize,
     next_disturbance: Option<usize>,
 ) -> Option<usize> {
-    if t == 0 || t > y.len() {
+    if t == 0 || t > y.len() || t > reference.len() {
         return None;
     }
-    let before = &y[t.saturating_sub(window)..t];
+    let before = &reference[t.saturating_sub(window)..t];
     let lo = before.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = before.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mean_abs = before.iter().map(|v| v.abs()).sum::<f64>() / before.len() as f64;
+    let slack = 0.05 * (hi - lo) + 0.01 * mean_abs;
+    let (lo, hi) = (lo - slack, hi + slack);
     let end = next_disturbance.unwrap_or(y.len()).min(y.len());
     let inside = |v: f64| v >= lo && v <= hi;
-    let mut k = t;
-    while k + hold <= end {
-        if y[k..k + hold].iter().all(|&v| inside(v)) {
-            return Some(k - t);
-        }
-        k += 1;
-    }
-    None
+    (t..end.saturating_sub(hold) + 1)
+        .find(|&k| k + hold <= end && y[k..k + hold].iter().all(|&v| inside(v)))
+        .map(|k| k - t)
 }
 
 #[cfg(test)]
@@ -453,24 +492,48 @@ mod tests {
             horizon: 6,
             curves: vec![],
             separability: vec![0.1, 1.5, 0.5, 1.2, 2.0, 3.0],
+            mean_separation: vec![0.0, f64::NAN, 4.0],
         };
+        assert_eq!(m.curves_apart_after(3.0), Some(2));
         assert_eq!(m.separable_after(1.0), Some(3));
         m.separability[5] = 0.2;
         assert_eq!(m.separable_after(1.0), None);
     }
 
     #[test]
+    fn mean_separation_is_the_spread_of_the_means_in_standard_errors() {
+        let c = |member, mean, std, rows| MemberCurve {
+            member,
+            mean: vec![mean],
+            std: vec![std],
+            rows: vec![rows],
+        };
+        // Means 1 and 3 (spread 1), std 2 over 4 rows each (s.e. 1): 1 standard error.
+        assert!(
+            (mean_separation_at(&[c(0, 1.0, 2.0, 4), c(1, 3.0, 2.0, 4)], 0) - 1.0).abs() < 1e-12
+        );
+        // A member without live rows is left out.
+        assert!(mean_separation_at(&[c(0, 1.0, 2.0, 4), c(1, 3.0, 2.0, 0)], 0).is_nan());
+    }
+
+    #[test]
     fn recovery_counts_steps_back_into_the_band() {
-        // Band [1, 2] before t = 4; after it: out, out, in, in, in.
+        // Band [1, 2] (widened by 0.05 + 0.01·1.425) before t = 4; after it: out, out, in, in, in.
         let y = [1.0, 2.0, 1.5, 1.2, 5.0, 3.0, 1.5, 1.9, 1.1];
-        assert_eq!(recovery_steps(&y, 4, 4, 3, None), Some(2));
+        assert_eq!(recovery_steps(&y, &y, 4, 4, 3, None), Some(2));
         // A hold longer than what is left: never back.
-        assert_eq!(recovery_steps(&y, 4, 4, 4, None), None);
+        assert_eq!(recovery_steps(&y, &y, 4, 4, 4, None), None);
         // The next disturbance comes before the hold completes.
-        assert_eq!(recovery_steps(&y, 4, 4, 3, Some(8)), None);
+        assert_eq!(recovery_steps(&y, &y, 4, 4, 3, Some(8)), None);
         // Never left the band.
         let flat = [1.0, 2.0, 1.5, 1.5, 1.5];
-        assert_eq!(recovery_steps(&flat, 3, 3, 2, None), Some(0));
-        assert_eq!(recovery_steps(&flat, 0, 3, 2, None), None);
+        assert_eq!(recovery_steps(&flat, &flat, 3, 3, 2, None), Some(0));
+        assert_eq!(recovery_steps(&flat, &flat, 0, 3, 2, None), None);
+        // The band comes from the reference: an earlier dip of the disturbed trace (index 1)
+        // does not widen it.
+        let reference = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0];
+        let disturbed = [10.0, 2.0, 10.0, 10.0, 2.0, 6.0, 10.0, 10.0];
+        assert_eq!(recovery_steps(&disturbed, &reference, 4, 4, 2, None), Some(2));
+        assert_eq!(recovery_steps(&disturbed, &reference[..3], 4, 4, 2, None), None);
     }
 }
