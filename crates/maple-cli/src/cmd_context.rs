@@ -8,7 +8,7 @@
 //!    robustness perturbations of the task (or `--perturb` ones), `y` over time;
 //! 3. **disturbance** — the nominal episode again with the policy GRU's state replaced at
 //!    `--disturb` steps (zeros, or noise of the episode's hidden-state scale), the steps until
-//!    `y` is back in the band of the undisturbed episode's 50 steps before (held for 5 steps).
+//!    `y` is back beside the undisturbed episode's (`context::recovery_steps`, held 5 steps).
 //!
 //! Writes `context.json` and `f5-model`, `f5-deployment`, `f5-disturbance` (`.png` and `.svg`)
 //! into `--out` (default `runs/R/context/`).
@@ -31,9 +31,9 @@ use serde::Serialize;
 
 use crate::plot::{Figure, GREY, LegendPos, LinePlot, Panel, RefLine, Series, Style, TAB10};
 
-/// Steps before a disturbance whose `y` range is its band.
+/// Steps of the undisturbed `y` before a disturbance that set the recovery tolerance.
 const BAND_WINDOW: usize = 50;
-/// Consecutive steps back inside the band that count as recovered.
+/// Consecutive steps back beside the undisturbed `y` that count as recovered.
 const BAND_HOLD: usize = 5;
 /// Standard errors apart from which the members' mean curves count as apart.
 const CURVES_APART_SE: f64 = 3.0;
@@ -280,8 +280,11 @@ pub fn run(a: &ContextArgs) -> Result<()> {
     }
     for r in &recovery {
         match r.steps {
-            Some(k) => println!("disturbance at {}: y back in its band after {k} steps", r.at),
-            None => println!("disturbance at {}: y not back in its band", r.at),
+            Some(k) => println!(
+                "disturbance at {}: y back beside the undisturbed episode after {k} steps",
+                r.at
+            ),
+            None => println!("disturbance at {}: y not back beside the undisturbed episode", r.at),
         }
     }
     println!("  -> {}", out.display());

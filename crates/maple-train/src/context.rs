@@ -426,13 +426,14 @@ pub fn deployment_trace(
     Ok(trace)
 }
 
-/// Steps after the disturbance at `t` until `y` is back inside its band before it and stays
-/// there for `hold` consecutive steps (the count is to the first of them; 0 = never left). The
-/// band is `[min, max]` of `reference[t − window .. t]` — the **undisturbed** episode from the
-/// same start (so earlier disturbances do not widen it) — widened on each side by 5 % of its
-/// width plus 1 % of the window's mean `|y|` (a near-constant `y` would otherwise leave a band
-/// no float noise fits in). `None` when the trace ends, or another disturbance comes, first;
-/// or the reference has no history before `t`.
+/// Steps after the disturbance at `t` until `y` is back beside the **undisturbed** episode from
+/// the same start — within `tol` of `reference[k]` at each step `k` — and stays there for
+/// `hold` consecutive steps (the count is to the first of them; 0 = never left). `tol` is 5 %
+/// of the range of `reference[t − window .. t]` plus 1 % of its mean `|y|` (the spread of the
+/// context just before, with room for float noise where it is flat). Following the reference
+/// rather than a fixed band keeps a context that drifts with the episode (as it does when the
+/// walker slows down) from counting as never back. `None` when the trace ends, another
+/// disturbance comes or the reference ends first, or there is no history before `t`.
 pub fn recovery_steps(
     y: &[f64],
     reference: &[f64],
@@ -448,12 +449,11 @@ pub fn recovery_steps(
     let lo = before.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = before.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let mean_abs = before.iter().map(|v| v.abs()).sum::<f64>() / before.len() as f64;
-    let slack = 0.05 * (hi - lo) + 0.01 * mean_abs;
-    let (lo, hi) = (lo - slack, hi + slack);
-    let end = next_disturbance.unwrap_or(y.len()).min(y.len());
-    let inside = |v: f64| v >= lo && v <= hi;
+    let tol = 0.05 * (hi - lo) + 0.01 * mean_abs;
+    let end = next_disturbance.unwrap_or(y.len()).min(y.len()).min(reference.len());
+    let near = |k: usize| (y[k] - reference[k]).abs() <= tol;
     (t..end.saturating_sub(hold) + 1)
-        .find(|&k| k + hold <= end && y[k..k + hold].iter().all(|&v| inside(v)))
+        .find(|&k| k + hold <= end && (k..k + hold).all(near))
         .map(|k| k - t)
 }
 
@@ -517,23 +517,24 @@ mod tests {
     }
 
     #[test]
-    fn recovery_counts_steps_back_into_the_band() {
-        // Band [1, 2] (widened by 0.05 + 0.01·1.425) before t = 4; after it: out, out, in, in, in.
-        let y = [1.0, 2.0, 1.5, 1.2, 5.0, 3.0, 1.5, 1.9, 1.1];
-        assert_eq!(recovery_steps(&y, &y, 4, 4, 3, None), Some(2));
+    fn recovery_counts_steps_back_beside_the_undisturbed_episode() {
+        // tol = 0.05·(2 − 1) + 0.01·1.425 before t = 4; the disturbed trace is off at 4 and 5.
+        let reference = [1.0, 2.0, 1.5, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7];
+        let mut y = reference;
+        (y[4], y[5]) = (5.0, 3.0);
+        assert_eq!(recovery_steps(&y, &reference, 4, 4, 3, None), Some(2));
         // A hold longer than what is left: never back.
-        assert_eq!(recovery_steps(&y, &y, 4, 4, 4, None), None);
+        assert_eq!(recovery_steps(&y, &reference, 4, 4, 4, None), None);
         // The next disturbance comes before the hold completes.
-        assert_eq!(recovery_steps(&y, &y, 4, 4, 3, Some(8)), None);
-        // Never left the band.
-        let flat = [1.0, 2.0, 1.5, 1.5, 1.5];
-        assert_eq!(recovery_steps(&flat, &flat, 3, 3, 2, None), Some(0));
-        assert_eq!(recovery_steps(&flat, &flat, 0, 3, 2, None), None);
-        // The band comes from the reference: an earlier dip of the disturbed trace (index 1)
-        // does not widen it.
-        let reference = [10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0];
-        let disturbed = [10.0, 2.0, 10.0, 10.0, 2.0, 6.0, 10.0, 10.0];
-        assert_eq!(recovery_steps(&disturbed, &reference, 4, 4, 2, None), Some(2));
-        assert_eq!(recovery_steps(&disturbed, &reference[..3], 4, 4, 2, None), None);
+        assert_eq!(recovery_steps(&y, &reference, 4, 4, 3, Some(8)), None);
+        // Never left: 0; no history: None; a shorter reference ends the search.
+        assert_eq!(recovery_steps(&reference, &reference, 3, 3, 2, None), Some(0));
+        assert_eq!(recovery_steps(&reference, &reference, 0, 3, 2, None), None);
+        assert_eq!(recovery_steps(&y, &reference[..6], 4, 4, 2, None), None);
+        // A drifting context: back beside the reference even though it left the level before.
+        let drift: Vec<f64> = (0..12).map(|k| 10.0 - 0.5 * k as f64).collect();
+        let mut d = drift.clone();
+        d[6] = 0.0;
+        assert_eq!(recovery_steps(&d, &drift, 6, 6, 3, None), Some(1));
     }
 }
