@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The project's whole test suite: MuJoCo setup, formatting, lints, docs (broken links are
-# errors), then every crate's tests
-# (optimised test profile). Needs the Rust toolchain, crates.io and pip (PyPI wheels are only
-# unzipped, see scripts/setup_mujoco.sh); idempotent.
+# errors), then every crate's tests (optimised test profile), the Python package's tests
+# (scripts/test_python.sh) and the Slurm test. Needs the Rust toolchain, crates.io, python3
+# with venv and pip, and PyPI (MuJoCo's wheel is only unzipped, scripts/setup_mujoco.sh; the
+# Python tests install pinned packages into target/py-venv); idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup_mujoco.sh  # MuJoCo 3.17.0 + Gymnasium XMLs for maple-env (PyPI wheels; idempotent)
@@ -22,6 +23,10 @@ cargo test -p maple-train --no-default-features --locked
 # MAPLE and links MuJoCo).
 export LD_LIBRARY_PATH="$PWD/third_party/mujoco/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 cargo test --workspace --locked
+# The `maple_rs` Python package (crates/maple-py) and the Python-side checks of `maple export`
+# (onnxruntime) and the TensorBoard files: a venv of pinned PyPI packages in target/py-venv,
+# the wheel built by maturin, pytest (docs/PYTHON.md).
+scripts/test_python.sh
 # `maple sweep submit` against a real single-node Slurm (Debian's slurm-wlm with munge, no
 # systemd: scripts/slurm/start.sh installs and starts it in about 20 s). Where it cannot be
 # started (not root, no apt-get, no Debian packages), the Slurm test is reported as skipped,

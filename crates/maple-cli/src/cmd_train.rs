@@ -13,10 +13,13 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use maple_dynamics::{DynamicsConfig, default_elites};
+use maple_dynamics::DynamicsConfig;
 use maple_env::Task;
-use maple_train::config::{self, Layers, LoopFlags};
-use maple_train::config::{DatasetKind, MOPO_MEMBERS, Preset, RunConfig, Scale};
+use maple_train::config::{self, LoopFlags};
+use maple_train::config::{DatasetKind, Preset, RunConfig, Scale};
+use maple_train::offline::spec::TrainSpec;
+// The library's request builders, also used by `maple quickstart` through this module.
+pub use maple_train::offline::spec::{dynamics_config, run_request as request};
 use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
 use maple_train::run::identity::{self as run_id, Existing, RunRequest};
 use maple_train::run::{Control, EpochMetrics, Observer, ResolvedConfig, Status};
@@ -317,23 +320,14 @@ pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
     }
 }
 
-/// Ensemble members K: `--models`, else MOPO's 7 for `mopo` and MAPLE's 20 otherwise.
-pub fn members(a: &TrainArgs) -> usize {
-    a.models.unwrap_or(match a.algo {
-        Algo::Mopo => MOPO_MEMBERS,
-        _ => scale(a).members(),
-    })
-}
-
 /// MAPLE (20 members) or MAPLE-200.
 fn scale(a: &TrainArgs) -> Scale {
     if a.maple_200 { Scale::Maple200 } else { Scale::Maple20 }
 }
 
-/// The resolved loop config of `a`: the flags turned into [`Layers`] and resolved by the
-/// library ([`config::resolve_loop`]: preset → task row → `--reduced` → `--config` → flags →
-/// `--seed` → `--set`).
-pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
+/// The flags of `a` for `task` as the library's [`TrainSpec`]: the kind, `--config`'s file and
+/// the `--set` assignments read and checked here (with messages naming the flags).
+pub fn spec(a: &TrainArgs, task: Task) -> Result<TrainSpec> {
     let preset = match a.preset {
         PresetArg::Paper => Preset::Paper,
         PresetArg::Official => Preset::Official,
@@ -348,7 +342,7 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
                     "unknown --kind {k:?}: expected random, medium, medium-replay or medium-expert"
                 )
             })?),
-            None => a.dataset.as_deref().and_then(DatasetKind::from_file_name),
+            None => None, // the spec reads it from the dataset's file name
         },
     };
     let file = match &a.config {
@@ -366,7 +360,10 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
         .map(|kv| config::setting_from_assignment(kv))
         .collect::<Result<Vec<_>, _>>()
         .context("--set")?;
-    let layers = Layers {
+    Ok(TrainSpec {
+        algo: a.algo.to_run(),
+        task,
+        dataset: a.dataset.clone().unwrap_or_default(),
         preset,
         scale: scale(a),
         kind,
@@ -380,10 +377,20 @@ pub fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
             eval_every: a.eval_every,
             checkpoint_every: a.checkpoint_every,
         },
+        models: a.models,
+        dynamics_max_epochs: a.dynamics_max_epochs,
         seed: a.seed,
+        dynamics_seed: a.dynamics_seed,
         overrides,
-    };
-    Ok(config::resolve_loop(a.algo.to_run(), task, &layers)?)
+    })
+}
+
+/// The resolved loop config of `a`: the flags as a [`TrainSpec`] resolved by the library
+/// ([`config::resolve_loop`]: preset → task row → `--reduced` → `--config` → flags →
+/// `--seed` → `--set`).
+#[cfg(test)]
+fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
+    Ok(spec(a, task)?.resolve()?)
 }
 
 /// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
@@ -400,26 +407,6 @@ pub struct Plan {
     finished: Option<usize>,
     /// Epochs the run directory records as done (0 for a new run).
     epochs_done: usize,
-}
-
-/// The run identity of a request resolved by the library: `dataset` is recorded canonicalised.
-pub fn request(
-    algo: config::Algo,
-    task: Task,
-    dataset: &Path,
-    cfg: RunConfig,
-    dynamics: Option<DynamicsConfig>,
-    mopo_kind: Option<DatasetKind>,
-) -> RunRequest {
-    let label = std::fs::canonicalize(dataset).unwrap_or_else(|_| dataset.to_path_buf());
-    RunRequest {
-        algo,
-        task,
-        dataset: label.to_string_lossy().to_string(),
-        mopo_kind,
-        dynamics,
-        settings: cfg,
-    }
 }
 
 impl Plan {
@@ -462,18 +449,6 @@ impl Plan {
     }
 }
 
-/// The ensemble's fit settings of a run with `members` members (elites by the reference's
-/// rule), at most `max_epochs` epochs, seed `seed`.
-pub fn dynamics_config(members: usize, max_epochs: Option<usize>, seed: u64) -> DynamicsConfig {
-    DynamicsConfig {
-        members,
-        elites: default_elites(members),
-        max_epochs,
-        seed,
-        ..DynamicsConfig::default()
-    }
-}
-
 /// The plan of `maple train`'s arguments.
 pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
     if let Some(dir) = &a.resume {
@@ -500,20 +475,14 @@ pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
     Plan::new(r, out)
 }
 
-/// The run identity `maple train`'s flags (without `--resume`) ask for.
+/// The run identity `maple train`'s flags (without `--resume`) ask for ([`TrainSpec::request`]).
 pub fn request_of(a: &TrainArgs) -> Result<RunRequest> {
     let env = a.env.as_deref().context("--env is required")?;
     let Some(task) = Task::parse(env) else {
         bail!("unknown --env {env:?}: expected hopper, halfcheetah or walker2d");
     };
-    let dataset = a.dataset.clone().context("--dataset is required")?;
-    let cfg = config(a, task)?;
-    let algo = a.algo.to_run();
-    let dynamics = algo.uses_model().then(|| {
-        dynamics_config(members(a), a.dynamics_max_epochs, a.dynamics_seed.unwrap_or(a.seed))
-    });
-    let mopo_kind = if a.algo == Algo::Mopo { Some(dataset_kind(a)?) } else { None };
-    Ok(request(algo, task, &dataset, cfg, dynamics, mopo_kind))
+    a.dataset.as_ref().context("--dataset is required")?;
+    Ok(spec(a, task)?.request()?)
 }
 
 /// `runs/<run id>` for a request ([`run_id::run_id`]).
@@ -641,7 +610,8 @@ mod tests {
         a.maple_200 = true;
         a.dataset = Some(PathBuf::from("hopper-medium-v2.hdf5"));
         let c = config(&a, Task::Hopper).unwrap();
-        assert_eq!((c.model.horizon, c.model.lambda, members(&a)), (20, 1.0, 200));
+        assert_eq!((c.model.horizon, c.model.lambda), (20, 1.0));
+        assert_eq!(spec(&a, Task::Hopper).unwrap().members(), 200);
         // Halfcheetah without a kind in the name needs --kind.
         a.dataset = Some(PathBuf::from("cheetah.hdf5"));
         let e = format!("{:#}", config(&a, Task::HalfCheetah).unwrap_err());

@@ -6,11 +6,11 @@
 //! (scripts/test.sh prints why Slurm could not be started).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{TINY, both, dataset, maple, ok, tmp};
+use common::{TINY, dataset, maple, ok, tmp};
 
 /// The job id `maple sweep submit` printed.
 fn job_id(out: &str) -> String {

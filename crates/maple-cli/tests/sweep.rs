@@ -4,7 +4,6 @@
 //! its checkpoint, exits 143 and resumes to the same metrics as an uninterrupted run.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use maple_train::run::RunLock;

@@ -301,7 +301,7 @@ impl Mlp {
 }
 
 impl Gru {
-    /// One step `h_t = GRU(x_t, h_{t−1})` in `g` (the formulation of [`crate::gru`]: gates r,
+    /// One step `h_t = GRU(x_t, h_{t−1})` in `g` (the formulation of the engine's GRU: gates r,
     /// z, n with `W_hn h + b_hn` inside the reset product), parameters from `p`; `x` is
     /// `[batch, in_dim]`, `h` is `[batch, hidden]`. Each gate's weights are stored as their own
     /// initialiser (three `Gemm`s per side), so no `Split` is needed.

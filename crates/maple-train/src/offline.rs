@@ -3,7 +3,10 @@
 //! ensemble (fitted, or reused from `<out>/dynamics/` when data and settings match) → the
 //! algorithm resolved, built and run ([`crate::algos::train`]). `maple train` and `maple quickstart`
 //! go through [`train_offline`], which holds the run directory's [`RunLock`] throughout; a Rust caller resolves its settings with
-//! [`crate::config::resolve_loop`] and calls the same function.
+//! [`crate::config::resolve_loop`] and calls the same function. [`spec`] turns a front end's
+//! choices (`maple train`'s flags, `maple_rs.train`'s keywords) into the run's identity.
+
+pub mod spec;
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,132 @@
+//! `maple_rs.train`: an offline run through the library entry point `maple train` uses — the
+//! spec's [`RunRequest`](maple_train::run::identity::RunRequest), the run directory inspected
+//! as `maple train` inspects it (fresh, resumed, finished, or another run: refused), then
+//! [`train_offline`] with the GIL released. After every epoch the observer takes the GIL
+//! briefly: it calls the optional `progress(epoch, metrics)` callback and
+//! `Python::check_signals`; a Ctrl-C (or an exception from the callback) asks the driver to
+//! stop with a checkpoint ([`Control::Stop`], as `maple train` does on a signal), and the
+//! exception is raised once the checkpoint is written. Ctrl-C during the dynamics fit is seen
+//! at the first epoch's end.
+
+use std::path::PathBuf;
+
+use maple_dynamics::FitOutcome;
+use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
+use maple_train::run::identity::{Existing, inspect};
+use maple_train::run::{Control, EpochMetrics, METRIC_COLUMNS, Observer};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{maple_error, value_error};
+use crate::settings::train_call;
+
+/// The driver's observer: the progress callback and the Ctrl-C check.
+struct PyObserver {
+    progress: Option<Py<PyAny>>,
+    until: Option<usize>,
+    /// The exception that stopped the run (KeyboardInterrupt, or the callback's), raised after
+    /// the driver returns.
+    error: Option<PyErr>,
+}
+
+impl PyObserver {
+    /// Calls the callback (if any) and checks for signals, with the GIL held.
+    fn on_epoch_py(&self, py: Python<'_>, m: &EpochMetrics) -> PyResult<()> {
+        if let Some(cb) = &self.progress {
+            cb.call1(py, (m.epoch, metrics_dict(py, m)?))?;
+        }
+        py.check_signals()
+    }
+}
+
+impl Observer for PyObserver {
+    fn on_epoch(&mut self, m: &EpochMetrics, _epochs: usize) -> Control {
+        if self.error.is_none() {
+            self.error = Python::attach(|py| self.on_epoch_py(py, m).err());
+        }
+        match self.until {
+            _ if self.error.is_some() => Control::Stop,
+            Some(u) if m.epoch + 1 >= u => Control::Stop,
+            _ => Control::Continue,
+        }
+    }
+}
+
+impl OfflineObserver for PyObserver {
+    fn on_dynamics_done(&mut self, _f: &FitOutcome) {
+        // A Ctrl-C during the fit: stop after the first epoch.
+        self.error = Python::attach(|py| py.check_signals().err());
+    }
+}
+
+/// The epoch's `metrics.csv` row as a dict of floats (the same column names).
+fn metrics_dict<'py>(py: Python<'py>, m: &EpochMetrics) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, value) in METRIC_COLUMNS.iter().zip(m.csv_row().split(',')) {
+        d.set_item(*name, value.parse::<f64>().unwrap_or(f64::NAN))?;
+    }
+    Ok(d)
+}
+
+/// Trains `algo` on `dataset` for the task `env` into the run directory `out` and returns
+/// `out`: the same run `maple train --algo ALGO --dataset DATASET --env ENV --out OUT` with
+/// the flags given as keywords trains (same `config.toml`, same run identity).
+///
+/// Keywords: `maple train`'s flags (`epochs`, `updates`, `rollout_batch`, `eval_episodes`,
+/// `eval_every`, `checkpoint_every`, `models`, `maple_200`, `kind`, `dynamics_max_epochs`,
+/// `seed`, `dynamics_seed`, `preset`, `reduced`, `config`, `set`, `until_epoch`); any other
+/// keyword is a `[settings]` key of the run config (`eval_max_steps=20`, `mlp_hidden=[16]`);
+/// `progress=callback(epoch, metrics)` is called after every epoch (`epoch` 0-based, `metrics`
+/// the `metrics.csv` row as a dict). A directory holding the same unfinished run is resumed,
+/// a finished one is returned untouched, another run is refused (`MapleError`). Ctrl-C stops
+/// after the current epoch with a checkpoint (the same call resumes) and raises
+/// `KeyboardInterrupt`. Errors: `ValueError` (bad names, settings, values), `MapleError`
+/// (dataset, run directory, training).
+#[pyfunction]
+#[pyo3(signature = (algo, dataset, env, out, **settings))]
+pub fn train(
+    py: Python<'_>,
+    algo: &str,
+    dataset: PathBuf,
+    env: &str,
+    out: PathBuf,
+    settings: Option<&Bound<'_, PyDict>>,
+) -> PyResult<String> {
+    let call = train_call(algo, dataset, env, settings)?;
+    let request = call.spec.request().map_err(|e| value_error(e.to_string()))?;
+    let (resume, done) = match inspect(&out, &request).map_err(|e| maple_error(&e))? {
+        Existing::Fresh => (false, 0),
+        Existing::Resume { epochs_done } => (true, epochs_done),
+        Existing::Finished { .. } => return Ok(shown(&out)),
+    };
+    if call.until_epoch.is_some_and(|u| done >= u) {
+        return Ok(shown(&out));
+    }
+    let req = OfflineRequest {
+        algo: request.algo,
+        task: request.task,
+        dataset: PathBuf::from(&request.dataset),
+        cfg: request.settings,
+        dynamics: request.dynamics,
+        mopo_kind: request.mopo_kind,
+        env: None,
+        out: out.clone(),
+        resume,
+    };
+    let mut observer = PyObserver { progress: call.progress, until: call.until_epoch, error: None };
+    let result = py.detach(|| run(&req, &mut observer));
+    if let Some(e) = observer.error {
+        return Err(e);
+    }
+    result.map(|()| shown(&out))
+}
+
+/// A path as Python gets it back.
+fn shown(p: &std::path::Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+/// [`train_offline`] with its error as a [`crate::errors::MapleError`].
+fn run(req: &OfflineRequest, observer: &mut PyObserver) -> PyResult<()> {
+    train_offline(req, observer).map(|_| ()).map_err(|e| maple_error(&e))
+}

@@ -1,0 +1,145 @@
+"""`maple_rs.train`: the same run as `maple train`, progress callbacks, resuming, and Ctrl-C
+stopping cleanly with a checkpoint."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+import maple_rs
+from conftest import TINY
+from test_errors import maple_binary
+
+
+def meta(run):
+    with open(os.path.join(run, "meta.json")) as f:
+        return json.load(f)
+
+
+def no_time(csv_text):
+    """metrics.csv without its wall-time columns."""
+    rows = [line.split(",") for line in csv_text.strip().splitlines()]
+    keep = [i for i, c in enumerate(rows[0]) if not c.startswith("time/")]
+    return [[r[i] for i in keep] for r in rows]
+
+
+def read(path):
+    with open(path) as f:
+        return f.read()
+
+
+def test_the_maple_run_finished_with_its_files(maple_run):
+    m = meta(maple_run)
+    assert (m["status"], m["epochs_done"]) == ("finished", 2)
+    cfg = read(os.path.join(maple_run, "config.toml"))
+    assert 'algo = "maple"' in cfg and "rnn_hidden = 8" in cfg and "eval_max_steps = 20" in cfg
+    assert os.path.isfile(os.path.join(maple_run, "checkpoints", "agent.safetensors"))
+    assert len(read(os.path.join(maple_run, "metrics.csv")).strip().splitlines()) == 3
+
+
+def test_progress_is_called_after_every_epoch_and_a_finished_run_is_left_alone(
+        tmp_path, hopper_data):
+    seen = []
+    out = str(tmp_path / "sac")
+    got = maple_rs.train("sac-offline", hopper_data, "hopper", out, epochs=3, seed=2,
+                         progress=lambda e, m: seen.append((e, m)), **TINY)
+    assert got == out
+    assert [e for e, _ in seen] == [0, 1, 2]
+    header = read(os.path.join(out, "metrics.csv")).splitlines()[0].split(",")
+    assert list(seen[0][1]) == header
+    assert seen[2][1]["updates"] == 15.0 and seen[2][1]["epoch"] == 2.0
+    assert all(isinstance(v, float) for v in seen[0][1].values())
+    # The same call again trains nothing.
+    before = read(os.path.join(out, "meta.json"))
+    seen.clear()
+    maple_rs.train("sac-offline", hopper_data, "hopper", out, epochs=3, seed=2,
+                   progress=lambda e, m: seen.append(e), **TINY)
+    assert seen == [] and read(os.path.join(out, "meta.json")) == before
+
+
+def test_an_exception_in_progress_stops_with_a_checkpoint_and_the_run_resumes(
+        tmp_path, hopper_data):
+    straight = str(tmp_path / "straight")
+    maple_rs.train("sac-offline", str(hopper_data), "hopper", straight, epochs=3, seed=3,
+                   checkpoint_every=1, **TINY)
+
+    def interrupt(epoch, metrics):
+        if epoch == 0:
+            raise KeyboardInterrupt
+
+    out = str(tmp_path / "interrupted")
+    with pytest.raises(KeyboardInterrupt):
+        maple_rs.train("sac-offline", str(hopper_data), "hopper", out, epochs=3, seed=3,
+                       checkpoint_every=1, progress=interrupt, **TINY)
+    m = meta(out)
+    assert (m["status"], m["epochs_done"]) == ("stopped", 1)
+    assert os.path.isdir(os.path.join(out, "checkpoints", "epoch-0001"))
+    # The same call resumes it to the uninterrupted run's end.
+    maple_rs.train("sac-offline", str(hopper_data), "hopper", out, epochs=3, seed=3,
+                   checkpoint_every=1, **TINY)
+    m = meta(out)
+    assert (m["status"], m["epochs_done"], m["resumes"]) == ("finished", 3, 1)
+    assert no_time(read(os.path.join(out, "metrics.csv"))) == \
+        no_time(read(os.path.join(straight, "metrics.csv")))
+    # until_epoch stops a run after that many epochs, resumably.
+    staged = str(tmp_path / "staged")
+    maple_rs.train("sac-offline", str(hopper_data), "hopper", staged, epochs=3, seed=3,
+                   checkpoint_every=1, until_epoch=2, **TINY)
+    assert (meta(staged)["status"], meta(staged)["epochs_done"]) == ("stopped", 2)
+
+
+def test_ctrl_c_stops_training_with_a_checkpoint(tmp_path, hopper_data):
+    """A real SIGINT to a Python process training (the GIL released, no callback): it stops
+    after the epoch with a checkpoint and raises KeyboardInterrupt."""
+    out = str(tmp_path / "long")
+    script = textwrap.dedent(f"""
+        import maple_rs
+        tiny = {TINY!r}
+        tiny["eval_episodes"] = 0
+        maple_rs.train("sac-offline", {str(hopper_data)!r}, "hopper", {out!r},
+                       epochs=100000, seed=4, checkpoint_every=0, **tiny)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    metrics = os.path.join(out, "metrics.csv")
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if os.path.exists(metrics) and len(read(metrics).splitlines()) >= 3:
+            break
+        if child.poll() is not None:
+            break
+        time.sleep(0.05)
+    assert child.poll() is None, child.stderr.read()
+    child.send_signal(signal.SIGINT)
+    _, err = child.communicate(timeout=120)
+    assert child.returncode != 0
+    assert "KeyboardInterrupt" in err, err
+    m = meta(out)
+    assert m["status"] == "stopped" and 2 <= m["epochs_done"] < 100000, m
+    ck = os.path.join(out, "checkpoints", "epoch-%04d" % m["epochs_done"])
+    assert os.path.isdir(ck), os.listdir(os.path.join(out, "checkpoints"))
+
+
+def test_python_and_the_command_line_train_the_same_run(tmp_path, hopper_data):
+    maple = maple_binary()
+    if maple is None:
+        pytest.skip("no `maple` binary built to compare with")
+    cli = str(tmp_path / "cli")
+    py = str(tmp_path / "py")
+    sets = ["eval_max_steps=20", "model_pool_rows=500", "rnn_hidden=8", "mlp_hidden=[16]",
+            "batch_rows=16"]
+    argv = [maple, "train", "--algo", "sac-offline", "--dataset", str(hopper_data), "--env",
+            "hopper", "--out", cli, "--kind", "random", "--reduced", "--epochs", "2",
+            "--updates", "5", "--rollout-batch", "50", "--eval-episodes", "1", "--models", "3",
+            "--dynamics-max-epochs", "1", "--seed", "5", "--quiet"]
+    for s in sets:
+        argv += ["--set", s]
+    subprocess.run(argv, check=True, capture_output=True)
+    maple_rs.train("sac-offline", str(hopper_data), "hopper", py, epochs=2, seed=5, **TINY)
+    assert read(os.path.join(cli, "config.toml")) == read(os.path.join(py, "config.toml"))
+    assert no_time(read(os.path.join(cli, "metrics.csv"))) == \
+        no_time(read(os.path.join(py, "metrics.csv")))
