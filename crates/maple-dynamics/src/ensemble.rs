@@ -170,6 +170,9 @@ pub struct Ensemble {
     pub(crate) net: Net,
     pub(crate) scaler: Normalizer,
     pub(crate) elites: Vec<usize>,
+    /// `net`'s parameters with the weights transposed, for the inference passes
+    /// ([`Net::transposed`]: the faster product layout, bitwise the same results).
+    pub(crate) transposed: Vec<f32>,
 }
 
 impl Ensemble {
@@ -181,7 +184,8 @@ impl Ensemble {
         scaler: Normalizer,
         elites: Vec<usize>,
     ) -> Self {
-        Ensemble { config, obs_dim, act_dim, net, scaler, elites }
+        let transposed = net.transposed();
+        Ensemble { config, obs_dim, act_dim, net, scaler, elites, transposed }
     }
 
     /// The configuration it was fitted with.
@@ -321,7 +325,8 @@ impl Ensemble {
         out.logvar.resize(k * n * o, 0.0);
         out.computed.clear();
         out.computed.extend_from_slice(which);
-        self.net.infer_normalized_where(&out.inputs, n, which, &mut out.mean, &mut out.logvar);
+        let t = Some(&self.transposed[..]);
+        self.net.infer_normalized_where(&out.inputs, n, which, &mut out.mean, &mut out.logvar, t);
         // Δs → s′ = s + Δs; members not computed are NaN.
         out.mean
             .par_chunks_mut(n * o)
@@ -361,7 +366,8 @@ impl Ensemble {
         check_len("standardised inputs", x.len(), n * d)?;
         check_len("mean", mean.len(), k * n * o)?;
         check_len("logvar", logvar.len(), k * n * o)?;
-        self.net.infer_normalized(x, n, mean, logvar);
+        let all = vec![true; self.net.members];
+        self.net.infer_normalized_where(x, n, &all, mean, logvar, Some(&self.transposed));
         Ok(())
     }
 
@@ -405,7 +411,7 @@ impl Ensemble {
                 }
                 let mut mu = vec![0.0; rows.len() * o];
                 let mut lv = vec![0.0; rows.len() * o];
-                self.net.infer_member(m, &xm, rows.len(), &mut mu, &mut lv);
+                self.net.infer_member(m, &xm, rows.len(), &mut mu, &mut lv, Some(&self.transposed));
                 (mu, lv)
             })
             .collect();

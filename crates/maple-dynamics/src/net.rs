@@ -13,7 +13,7 @@
 //! The learned log-variance bounds (`[out]` each, shared by all members) live outside.
 
 use maple_core::Rng;
-use maple_nn::{Init, Linear, ParamArena, Slot};
+use maple_nn::{Init, Linear, ParamArena, Slot, Trans, matmul};
 use rayon::prelude::*;
 
 /// Rows per inference task. 128 rows × 200 units × 4 B = 100 KB per activation buffer, so a
@@ -167,6 +167,10 @@ impl Net {
     /// Forward of member `e` on one block of `n ≤ INFER_BLOCK` rows (`x` `[n, in]`,
     /// standardised), writing mean `[n, out]` and bounded log-variance `[n, out]`. `a` and `b`
     /// are `[INFER_BLOCK, hidden]` scratch, `head` `[INFER_BLOCK, 2·out]`.
+    ///
+    /// With `transposed` ([`Net::transposed`]) the products read each weight as `[in, out]`
+    /// (the `gemm` kernel's faster `NN` layout at these shapes); the results are bitwise the
+    /// same (`transposed_inference_is_bitwise_the_same`).
     #[allow(clippy::too_many_arguments)]
     fn forward_block(
         &self,
@@ -178,18 +182,26 @@ impl Net {
         head: &mut [f32],
         mean: &mut [f32],
         logvar: &mut [f32],
+        transposed: Option<&[f32]>,
     ) {
         let lay = &self.layout;
         let (h, o) = (lay.hidden, lay.out_dim);
-        let p = self.member(e);
-        lay.layers[0].forward(p, x, n, a);
+        let p = match transposed {
+            Some(t) => &t[e * lay.member_len..(e + 1) * lay.member_len],
+            None => self.member(e),
+        };
+        let fwd = |l: &Linear, x: &[f32], y: &mut [f32]| match transposed {
+            Some(_) => forward_nn(l, p, x, n, y),
+            None => l.forward(p, x, n, y),
+        };
+        fwd(&lay.layers[0], x, a);
         swish(&mut a[..n * h]);
         for l in &lay.layers[1..] {
-            l.forward(p, &a[..n * h], n, b);
+            fwd(l, &a[..n * h], b);
             swish(&mut b[..n * h]);
             std::mem::swap(a, b);
         }
-        lay.head.forward(p, &a[..n * h], n, head);
+        fwd(&lay.head, &a[..n * h], head);
         let (mx, mn) = (&self.max_logvar, &self.min_logvar);
         for ((row, m), v) in head[..n * 2 * o]
             .chunks_exact(2 * o)
@@ -209,7 +221,29 @@ impl Net {
     /// runs the whole network on cache-resident buffers. Results do not depend on the thread
     /// count (every task is computed the same way whatever runs it).
     pub fn infer_normalized(&self, x: &[f32], n: usize, mean: &mut [f32], logvar: &mut [f32]) {
-        self.infer_normalized_where(x, n, &vec![true; self.members], mean, logvar);
+        self.infer_normalized_where(x, n, &vec![true; self.members], mean, logvar, None);
+    }
+
+    /// The parameters with every weight stored transposed, `[in, out]` (biases as they are),
+    /// for the inference passes' `transposed` argument: worth it for a net that will run many
+    /// forward passes without changing (a fitted ensemble).
+    pub fn transposed(&self) -> Vec<f32> {
+        let lay = &self.layout;
+        let mut t = self.params.clone();
+        for e in 0..self.members {
+            let base = e * lay.member_len;
+            for l in lay.layers.iter().chain(std::iter::once(&lay.head)) {
+                let (i, o) = (l.in_dim, l.out_dim);
+                let w = &self.params[base + l.weight.offset..base + l.weight.offset + i * o];
+                let wt = &mut t[base + l.weight.offset..base + l.weight.offset + i * o];
+                for r in 0..o {
+                    for c in 0..i {
+                        wt[c * o + r] = w[r * i + c];
+                    }
+                }
+            }
+        }
+        t
     }
 
     /// [`Net::infer_normalized`] for the members `k` with `which[k]` only: their slots of
@@ -222,6 +256,7 @@ impl Net {
         which: &[bool],
         mean: &mut [f32],
         logvar: &mut [f32],
+        transposed: Option<&[f32]>,
     ) {
         let lay = &self.layout;
         let (i, h, o) = (lay.in_dim, lay.hidden, lay.out_dim);
@@ -254,7 +289,8 @@ impl Net {
                 |(a, b, head), (k, j, mb, vb)| {
                     let rows = mb.len() / o;
                     let r0 = j * INFER_BLOCK;
-                    self.forward_block(k, &x[r0 * i..(r0 + rows) * i], rows, a, b, head, mb, vb);
+                    let x = &x[r0 * i..(r0 + rows) * i];
+                    self.forward_block(k, x, rows, a, b, head, mb, vb, transposed);
                 },
             );
     }
@@ -267,6 +303,7 @@ impl Net {
         n: usize,
         mean: &mut [f32],
         logvar: &mut [f32],
+        transposed: Option<&[f32]>,
     ) {
         let (i, h, o) = (self.layout.in_dim, self.layout.hidden, self.layout.out_dim);
         let mut a = vec![0.0f32; INFER_BLOCK * h];
@@ -283,9 +320,21 @@ impl Net {
                 &mut head,
                 &mut mean[r0 * o..(r0 + rows) * o],
                 &mut logvar[r0 * o..(r0 + rows) * o],
+                transposed,
             );
         }
     }
+}
+
+/// [`Linear::forward`] with the weight read from a transposed copy `[in, out]` in `pt` (same
+/// slots): bias rows first, then the product accumulated onto them, as `Linear::forward` does.
+fn forward_nn(l: &Linear, pt: &[f32], x: &[f32], n: usize, y: &mut [f32]) {
+    let y = &mut y[..n * l.out_dim];
+    let b = l.bias.of(pt);
+    for row in y.chunks_exact_mut(l.out_dim) {
+        row.copy_from_slice(b);
+    }
+    matmul(y, x, Trans::N, l.weight.of(pt), Trans::N, n, l.in_dim, l.out_dim, true);
 }
 
 /// Per-member training buffers, sized for one minibatch, allocated once per fit.
@@ -439,6 +488,31 @@ impl MemberWork {
 mod tests {
     use super::*;
     use maple_nn::check_gradient;
+
+    #[test]
+    fn transposed_inference_is_bitwise_the_same() {
+        // The paper's sizes (4 × 200, in 14 = 11 + 3, out 12) and a narrower one; 300 rows
+        // (two whole blocks and a partial one).
+        for (i, o, h, l) in [(14, 12, 200, 4), (5, 3, 7, 2)] {
+            let mut net = Net::zeros(Layout::new(i, o, h, l), 3, 0.5, -10.0);
+            net.init(Init::TorchLinear, &Rng::new(4));
+            let mut rng = Rng::new(5);
+            let n = 300;
+            let x: Vec<f32> = (0..n * i).map(|_| rng.normal()).collect();
+            let t = net.transposed();
+            let (mut m1, mut v1) = (vec![0.0; 3 * n * o], vec![0.0; 3 * n * o]);
+            let (mut m2, mut v2) = (m1.clone(), v1.clone());
+            let which = [true, false, true];
+            net.infer_normalized_where(&x, n, &which, &mut m1, &mut v1, None);
+            net.infer_normalized_where(&x, n, &which, &mut m2, &mut v2, Some(&t));
+            let bits =
+                |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(bits(&m1, &m2) && bits(&v1, &v2));
+            let (mut m3, mut v3) = (vec![0.0; n * o], vec![0.0; n * o]);
+            net.infer_member(2, &x, n, &mut m3, &mut v3, Some(&t));
+            assert!(bits(&m3, &m1[2 * n * o..]) && bits(&v3, &v1[2 * n * o..]));
+        }
+    }
 
     #[test]
     fn fast_softplus_matches_the_definition() {
