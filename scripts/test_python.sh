@@ -10,6 +10,10 @@
 # extension finds through its rpath `$ORIGIN/../mujoco` (checked below with ldd).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The package must find MuJoCo the way an installed wheel does, through its rpath into the
+# venv's `mujoco` wheel — not through a library path a caller set (scripts/test.sh exports one
+# to the repository's copy for the Rust doctests).
+unset LD_LIBRARY_PATH
 
 PY="${PYTHON:-python3}"
 VENV="${MAPLE_PY_VENV:-target/py-venv}"

@@ -16,17 +16,7 @@ use std::sync::Once;
 /// A colour.
 pub type Rgb = RGBColor;
 
-/// A qualitative palette (Tableau 10), readable on white.
-pub const PALETTE: [Rgb; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
-
-/// The full Tableau 10 palette, for plots with more curves than [`PALETTE`] has colours.
+/// The Tableau 10 palette, readable on white, for plots with many curves.
 pub const TAB10: [Rgb; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -39,6 +29,9 @@ pub const TAB10: [Rgb; 10] = [
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
 ];
+
+/// Its first six colours: the palette of the plots with a few curves.
+pub const PALETTE: [Rgb; 6] = [TAB10[0], TAB10[1], TAB10[2], TAB10[3], TAB10[4], TAB10[5]];
 
 /// A neutral grey for reference lines (data levels, bounds).
 pub const GREY: Rgb = RGBColor(110, 110, 110);
