@@ -297,6 +297,11 @@ fn range(v: &[f64]) -> (f64, f64) {
     (lo, hi)
 }
 
+/// `(step, value)` of the finite values of `v`.
+fn per_step(v: &[f64]) -> Vec<(f64, f64)> {
+    v.iter().enumerate().filter(|(_, y)| y.is_finite()).map(|(k, &y)| (k as f64, y)).collect()
+}
+
 fn line_plot(title: &str, x_label: &str, y_label: &str, series: Vec<Series>) -> LinePlot {
     LinePlot {
         title: title.into(),
@@ -317,44 +322,44 @@ fn model_figure(m: &ModelExperiment, y_label: &str, task: &str) -> Figure {
         .iter()
         .enumerate()
         .map(|(i, c)| {
-            let pts: Vec<(f64, f64)> =
-                c.mean.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect();
-            let band = c.mean.iter().zip(&c.std).map(|(&y, &s)| (y - s, y + s)).collect();
+            let pts = per_step(&c.mean);
+            // The band of the same (finite) steps as the points.
+            let band = c
+                .mean
+                .iter()
+                .zip(&c.std)
+                .filter(|(y, _)| y.is_finite())
+                .map(|(&y, &s)| (y - s, y + s))
+                .collect();
             let mut s = Series::line(format!("member {}", c.member), pts, TAB10[i % TAB10.len()]);
             s.band = Some(band);
             s.markers = true;
             s
         })
         .collect();
-    let sep: Vec<(f64, f64)> = m
-        .separability
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.is_finite())
-        .map(|(k, &s)| (k as f64, s))
-        .collect();
-    let mut sep_plot = line_plot(
+    // One marked curve per step against a dashed threshold.
+    let ratio_panel = |title: &str, y_label: &str, name: &str, v: &[f64], color, at: f64| {
+        let series = Series { markers: true, ..Series::line(name, per_step(v), color) };
+        let mut p = line_plot(title, "rollout step", y_label, vec![series]);
+        p.ref_lines = vec![RefLine { name: format!("{at}"), y: at, color: GREY }];
+        p
+    };
+    let sep_plot = ratio_panel(
         "separability of z: between- / within-member variance",
-        "rollout step",
         "ratio",
-        vec![Series { markers: true, ..Series::line("separability", sep, TAB10[0]) }],
+        "separability",
+        &m.separability,
+        TAB10[0],
+        1.0,
     );
-    sep_plot.ref_lines = vec![RefLine { name: "1".into(), y: 1.0, color: GREY }];
-    let apart: Vec<(f64, f64)> = m
-        .mean_separation
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.is_finite())
-        .map(|(k, &s)| (k as f64, s))
-        .collect();
-    let mut apart_plot = line_plot(
+    let apart_plot = ratio_panel(
         "spread of the members' mean y, in standard errors",
-        "rollout step",
         "standard errors",
-        vec![Series { markers: true, ..Series::line("spread / s.e.", apart, TAB10[1]) }],
+        "spread / s.e.",
+        &m.mean_separation,
+        TAB10[1],
+        CURVES_APART_SE,
     );
-    apart_plot.ref_lines =
-        vec![RefLine { name: format!("{CURVES_APART_SE}"), y: CURVES_APART_SE, color: GREY }];
     Figure {
         title: format!(
             "{task}: context in the learned models, each member fixed ({} states)",
@@ -375,10 +380,7 @@ fn deployment_figure(traces: &[Trace], y_label: &str) -> Figure {
     let series = traces
         .iter()
         .enumerate()
-        .map(|(i, t)| {
-            let pts = t.y.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect();
-            Series::line(t.label.clone(), pts, TAB10[i % TAB10.len()])
-        })
+        .map(|(i, t)| Series::line(t.label.clone(), per_step(&t.y), TAB10[i % TAB10.len()]))
         .collect();
     Figure {
         title: "context in deployment".into(),
@@ -390,32 +392,25 @@ fn deployment_figure(traces: &[Trace], y_label: &str) -> Figure {
 
 /// The disturbed episode against the undisturbed one: `y` and reward over time.
 fn disturbance_figure(clean: &Trace, disturbed: &Trace, y_label: &str) -> Figure {
-    let pts = |v: &[f64]| v.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect::<Vec<_>>();
-    let marks = |v: &[f64]| {
-        let (lo, hi) = range(v);
-        disturbed
-            .disturbed_at
-            .iter()
-            .map(|&t| Series {
-                name: String::new(),
-                points: vec![(t as f64, lo), (t as f64, hi)],
-                band: None,
-                color: GREY,
-                style: Style::Dashed,
-                markers: false,
-            })
-            .collect::<Vec<_>>()
+    // The two episodes' curves of one quantity, with a dashed mark at each disturbance.
+    let panel = |clean_v: &[f64], disturbed_v: &[f64]| {
+        let (lo, hi) = range(&[clean_v, disturbed_v].concat());
+        let mut v = vec![
+            Series::line("undisturbed", per_step(clean_v), TAB10[0]),
+            Series::line("hidden state replaced", per_step(disturbed_v), TAB10[3]),
+        ];
+        v.extend(disturbed.disturbed_at.iter().map(|&t| Series {
+            name: String::new(),
+            points: vec![(t as f64, lo), (t as f64, hi)],
+            band: None,
+            color: GREY,
+            style: Style::Dashed,
+            markers: false,
+        }));
+        v
     };
-    let mut ys = vec![
-        Series::line("undisturbed", pts(&clean.y), TAB10[0]),
-        Series::line("hidden state replaced", pts(&disturbed.y), TAB10[3]),
-    ];
-    ys.extend(marks(&[&clean.y[..], &disturbed.y[..]].concat()));
-    let mut rs = vec![
-        Series::line("undisturbed", pts(&clean.rewards), TAB10[0]),
-        Series::line("hidden state replaced", pts(&disturbed.rewards), TAB10[3]),
-    ];
-    rs.extend(marks(&[&clean.rewards[..], &disturbed.rewards[..]].concat()));
+    let ys = panel(&clean.y, &disturbed.y);
+    let rs = panel(&clean.rewards, &disturbed.rewards);
     Figure {
         title: format!("hidden-state disturbances at steps {:?}", disturbed.disturbed_at),
         panels: vec![

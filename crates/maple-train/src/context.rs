@@ -247,8 +247,10 @@ pub struct ModelExperimentSettings {
     pub statistic: Statistic,
 }
 
-/// Rolls every start of `start_obs` (`[n, S]`) out in each member of `settings.members` (same
-/// starts, same seed per member: `rng.fork(member)`), from a zero hidden state and a zero
+/// Rolls every start of `start_obs` (`[n, S]`) out in each member of `settings.members` (the
+/// same starts; each member its own noise stream `rng.fork(member)`, so two members' mean
+/// curves differ by independent sampling noise — the standard error
+/// [`ModelExperiment::mean_separation`] measures against), from a zero hidden state and a zero
 /// previous action, with the task's termination and the data's state bounds (`bounds`) — a
 /// training rollout with the member fixed — and reads the context out per step.
 pub fn model_experiment(

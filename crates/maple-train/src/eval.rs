@@ -426,14 +426,17 @@ pub fn reference_perturbations(task: Task) -> Vec<Perturbation> {
         .collect()
 }
 
+/// The scales of `p` that differ from 1, by name, in the order gravity, friction, mass.
+fn changed_scales(p: &Perturbation) -> impl Iterator<Item = (&'static str, f64)> {
+    [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)]
+        .into_iter()
+        .filter(|(_, v)| *v != 1.0)
+}
+
 /// A short label of a perturbation: `nominal`, or the scales that differ from 1, e.g.
 /// `gravity×1.5`.
 pub fn perturbation_label(p: &Perturbation) -> String {
-    let parts: Vec<String> = [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)]
-        .into_iter()
-        .filter(|(_, v)| *v != 1.0)
-        .map(|(k, v)| format!("{k}×{v}"))
-        .collect();
+    let parts: Vec<String> = changed_scales(p).map(|(k, v)| format!("{k}×{v}")).collect();
     if parts.is_empty() { "nominal".into() } else { parts.join(",") }
 }
 
@@ -461,14 +464,9 @@ pub fn parse_perturbation(s: &str) -> Result<Perturbation, EvalError> {
 /// `eval-gravity1.5-friction0.8.json` (the scales that differ from 1) for a perturbed one, so a
 /// robustness check never overwrites the nominal result.
 pub fn eval_file_name(p: &Perturbation) -> String {
-    if p.is_identity() {
-        return "eval.json".into();
-    }
     let mut name = String::from("eval");
-    for (k, v) in [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)] {
-        if v != 1.0 {
-            name.push_str(&format!("-{k}{v}"));
-        }
+    for (k, v) in changed_scales(p) {
+        name.push_str(&format!("-{k}{v}"));
     }
     name.push_str(".json");
     name

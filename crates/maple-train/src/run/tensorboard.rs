@@ -5,8 +5,11 @@
 //! The file is **derived from `metrics.csv`** and rewritten atomically with it after every
 //! epoch ([`events_from_csv`]), so it always says exactly what the CSV says: a resumed run's
 //! file carries no epochs of the interrupted tail, and identical runs write identical files up
-//! to the `time/*` columns. Rewriting costs a few milliseconds at a thousand epochs (about 60
-//! bytes per scalar), which is why it is always on.
+//! to the `time/*` columns. At a thousand epochs the file is 1.7 MB (about 54 bytes per scalar)
+//! and rebuilding plus writing it takes about 24 ms (18 ms build, 5.5 ms atomic write with
+//! fsync; `cargo run --release -p maple-train --example tensorboard_cost`, AMD EPYC Zen 3,
+//! 2026-12-18) — 0.02 % of a paper-size epoch, about 12 s over a 1,000-epoch run — which is
+//! why it is always on.
 //!
 //! Format (TensorFlow's `TFRecord` framing of `tensorflow.Event` protos, written by hand — no
 //! protobuf dependency: [`maple_core::proto`]): each record is `u64 length (LE) · u32 masked_crc32c(length) · data ·
