@@ -83,6 +83,10 @@ use maple_nn::{
 
 use crate::sac_core::{self, UpdateOrder};
 
+pub mod vae;
+pub use vae::{VaeConfig, VaeLosses};
+use vae::{VaeHead, VaeInputs};
+
 /// What can go wrong building, updating, saving or loading a [`ContextSac`].
 #[derive(Debug, thiserror::Error)]
 pub enum ContextSacError {
@@ -170,6 +174,12 @@ pub struct ContextSacConfig {
     /// valid entries, for the comparison with [`crate::sac::Sac`] and as an ablation.
     #[serde(default = "context_default")]
     pub context: bool,
+    /// VariBAD-MAPLE's auxiliary task ([`vae`]): a Gaussian posterior over each extractor's
+    /// context, a decoder of the step's transition, and the reconstruction + KL loss added to
+    /// that extractor's side. `None` (MAPLE; the default, also for configs written before the
+    /// field existed) builds none of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vae: Option<VaeConfig>,
 }
 
 /// [`ContextSacConfig::context`]'s default: on.
@@ -202,6 +212,7 @@ impl ContextSacConfig {
             horizon: 10,
             update_order: UpdateOrder::context_sac_default(),
             context: true,
+            vae: None,
         }
     }
 
@@ -267,6 +278,14 @@ impl ContextSacConfig {
         {
             return bad("q_target_bounds", format!("({lo}, {hi}): need lo < hi"));
         }
+        if let Some(v) = &self.vae {
+            if !self.context {
+                return bad("vae", "the auxiliary task needs the contexts (context = true)".into());
+            }
+            if let Some((field, reason)) = v.invalid() {
+                return bad(field, reason);
+            }
+        }
         Ok(())
     }
 }
@@ -312,6 +331,9 @@ pub struct ContextSacMetrics {
     pub entropy: f32,
     /// Valid `(row, t)` entries in the batch.
     pub valid: usize,
+    /// VariBAD-MAPLE's auxiliary losses, the mean of the two extractors' (`None` without
+    /// [`ContextSacConfig::vae`]).
+    pub vae: Option<VaeLosses>,
 }
 
 /// Preallocated buffers of one update, `N = batch_rows · horizon` entries.
@@ -610,6 +632,16 @@ pub struct ContextSac {
     updates: u64,
     caches: Caches,
     sc: Scratch,
+    /// VariBAD-MAPLE's heads and decoders, when [`ContextSacConfig::vae`] is set.
+    vae: Option<Vaes>,
+}
+
+/// Both extractors' auxiliary heads and their last losses.
+struct Vaes {
+    policy: VaeHead,
+    value: VaeHead,
+    last_policy: VaeLosses,
+    last_value: VaeLosses,
 }
 
 impl std::fmt::Debug for ContextSac {
@@ -748,6 +780,13 @@ fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: u
     }
 }
 
+/// `acc[i] += add[i]` over `acc`'s length.
+fn add_into(acc: &mut [f32], add: &[f32]) {
+    for (x, &y) in acc.iter_mut().zip(add) {
+        *x += y;
+    }
+}
+
 /// Whether two slices hold the same bits.
 fn bits_eq(x: &[f32], y: &[f32]) -> bool {
     x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits())
@@ -799,6 +838,17 @@ impl ContextSac {
             qj.init(&mut value.data, Init::TorchLinear, rng);
         }
         let target = value.clone();
+        // Drawn after every MAPLE parameter, so the networks both share start the same.
+        let vae = cfg.vae.as_ref().map(|v| {
+            let policy = VaeHead::new(v, (s, a, hd, e), n, cfg.actor_lr, rng);
+            let value = VaeHead::new(v, (s, a, hd, e), n, cfg.critic_lr, rng);
+            Vaes {
+                policy,
+                value,
+                last_policy: VaeLosses::default(),
+                last_value: VaeLosses::default(),
+            }
+        });
         let caches = Caches {
             p_gru: p_gru.cache(b, t),
             v_gru: v_gru.cache(b, t),
@@ -838,6 +888,7 @@ impl ContextSac {
             value,
             target,
             caches,
+            vae,
             cfg,
         })
     }
@@ -1387,6 +1438,20 @@ impl ContextSac {
                 sc.dz[i * e + k] = sc.dcin[0][i * w + k] + sc.dcin[1][i * w + k];
             }
         }
+        // VariBAD-MAPLE: the value extractor's reconstruction + KL term joins the critic loss.
+        if let Some(v) = self.vae.as_mut() {
+            let inputs = VaeInputs {
+                h: &sc.yc_v[..n * hd],
+                mu: &sc.zv[..n * e],
+                obs: &sc.obs_c,
+                act: &sc.act_c,
+                next: &sc.next_c,
+                rew: &sc.rew_c,
+                vidx: &sc.vidx,
+            };
+            v.last_value = v.value.loss_and_backward(&inputs);
+            add_into(&mut sc.dz[..n * e], &v.value.d_mu);
+        }
         let (p, g) = (&data[..], &mut grad[..]);
         self.nets.v_emb.backward(
             p,
@@ -1396,6 +1461,9 @@ impl ContextSac {
             &mut self.caches.v_emb,
             Some(&mut sc.dh_c[..n * hd]),
         );
+        if let Some(v) = &self.vae {
+            add_into(&mut sc.dh_c[..n * hd], &v.value.d_h);
+        }
         scatter_rows(&sc.dh_c, &sc.vidx, hd, &mut sc.dh[..sc.mask.len() * hd]);
         let nt = self.caches.v_gru.batch() * self.caches.v_gru.steps();
         self.nets.v_gru.backward(
@@ -1438,6 +1506,9 @@ impl ContextSac {
             self.extractor_opt.step(&mut data[..k], &grad[..k]);
         }
         self.actor_opt.step(&mut data[k..], &grad[k..]);
+        if let Some(v) = self.vae.as_mut() {
+            v.policy.step();
+        }
         actor_loss
     }
 
@@ -1508,6 +1579,20 @@ impl ContextSac {
             sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
                 .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
         }
+        // VariBAD-MAPLE: the policy extractor's reconstruction + KL term joins the actor loss
+        // (with the extractor frozen, only its head and decoder learn from it).
+        if let Some(v) = self.vae.as_mut() {
+            let inputs = VaeInputs {
+                h: &sc.yc_p[..n * hd],
+                mu: &sc.zp[..n * e],
+                obs: &sc.obs_c,
+                act: &sc.act_c,
+                next: &sc.next_c,
+                rew: &sc.rew_c,
+                vidx: &sc.vidx,
+            };
+            v.last_policy = v.policy.loss_and_backward(&inputs);
+        }
         self.policy.zero_grad();
         let (p, g) = self.policy.split();
         let frozen = self.cfg.freeze_policy_extractor || !self.cfg.context;
@@ -1524,6 +1609,9 @@ impl ContextSac {
             for i in 0..n {
                 sc.dz[i * e..(i + 1) * e].copy_from_slice(&sc.dain[i * (e + s)..i * (e + s) + e]);
             }
+            if let Some(v) = &self.vae {
+                add_into(&mut sc.dz[..n * e], &v.policy.d_mu);
+            }
             self.nets.p_emb.backward(
                 p,
                 g,
@@ -1532,6 +1620,9 @@ impl ContextSac {
                 &mut self.caches.p_emb,
                 Some(&mut sc.dh_c[..n * hd]),
             );
+            if let Some(v) = &self.vae {
+                add_into(&mut sc.dh_c[..n * hd], &v.policy.d_h);
+            }
             let nt = self.caches.p_gru.batch() * self.caches.p_gru.steps();
             scatter_rows(&sc.dh_c, &sc.vidx, hd, &mut sc.dh[..nt * hd]);
             self.nets.p_gru.backward(
@@ -1559,6 +1650,13 @@ impl ContextSac {
         let n = batch.rows * batch.dims.horizon * self.cfg.act_dim;
         rng.fill_normal(&mut self.sc.eps_next[..n]);
         rng.fill_normal(&mut self.sc.eps_pi[..n]);
+        if let Some(v) = self.vae.as_mut() {
+            // Then `rows·H·E` for the value extractor's posterior sample, and as many for the
+            // policy extractor's.
+            let k = batch.rows * batch.dims.horizon * self.cfg.embed_dim;
+            rng.fill_normal(&mut v.value.eps[..k]);
+            rng.fill_normal(&mut v.policy.eps[..k]);
+        }
         Ok(self.update_with_noise(batch))
     }
 
@@ -1572,6 +1670,9 @@ impl ContextSac {
         let (qf1_loss, qf2_loss, q1_mean) = self.critic_backward(batch);
         let ParamArena { data, grad, .. } = &mut self.value;
         self.value_opt.step(data, grad);
+        if let Some(v) = self.vae.as_mut() {
+            v.value.step();
+        }
         // 4./5. Temperature and actor (+ policy extractor) on one fresh sample ã, in the
         // configured order.
         self.policy_sample(false);
@@ -1601,6 +1702,7 @@ impl ContextSac {
             alpha_loss,
             entropy: -mean_logp,
             valid: self.sc.n_valid,
+            vae: self.vae.as_ref().map(|v| v.last_policy.mean_with(&v.last_value)),
         }
     }
 
@@ -1614,6 +1716,10 @@ impl ContextSac {
         ck.insert_arena("value.", &self.value);
         ck.insert_arena("target.", &self.target);
         ck.insert("log_alpha", &[1], &[self.log_alpha]);
+        if let Some(v) = &self.vae {
+            ck.insert_arena("vae_policy.", &v.policy.arena);
+            ck.insert_arena("vae_value.", &v.value.arena);
+        }
         ck.metadata.insert(
             "context_sac_config".into(),
             serde_json::to_string(&self.cfg).unwrap_or_default(),
@@ -1644,6 +1750,10 @@ impl ContextSac {
         ck.load_arena("policy.", &mut agent.policy, path)?;
         ck.load_arena("value.", &mut agent.value, path)?;
         ck.load_arena("target.", &mut agent.target, path)?;
+        if let Some(v) = agent.vae.as_mut() {
+            ck.load_arena("vae_policy.", &mut v.policy.arena, path)?;
+            ck.load_arena("vae_value.", &mut v.value.arena, path)?;
+        }
         let (_, la) = ck.tensors.get("log_alpha").ok_or_else(|| ContextSacError::Config {
             field: "log_alpha",
             reason: format!("{} has no log_alpha tensor", path.display()),
@@ -1671,6 +1781,12 @@ impl ContextSac {
         crate::state::put_adam(&mut w, "opt.actor.", &self.actor_opt);
         crate::state::put_adam(&mut w, "opt.value.", &self.value_opt);
         crate::state::put_adam(&mut w, "opt.alpha.", &self.alpha_opt);
+        if let Some(v) = &self.vae {
+            crate::state::put_arena(&mut w, "vae_policy.", &v.policy.arena);
+            crate::state::put_arena(&mut w, "vae_value.", &v.value.arena);
+            crate::state::put_adam(&mut w, "opt.vae_policy.", &v.policy.opt);
+            crate::state::put_adam(&mut w, "opt.vae_value.", &v.value.opt);
+        }
         crate::state::put_config(&mut w, "context_sac_config", &self.cfg).map_err(|e| {
             ContextSacError::Config { field: "context_sac_config", reason: e.to_string() }
         })?;
@@ -1694,6 +1810,12 @@ impl ContextSac {
         crate::state::get_adam(&mut f, "opt.actor.", &mut agent.actor_opt)?;
         crate::state::get_adam(&mut f, "opt.value.", &mut agent.value_opt)?;
         crate::state::get_adam(&mut f, "opt.alpha.", &mut agent.alpha_opt)?;
+        if let Some(v) = agent.vae.as_mut() {
+            crate::state::get_arena(&mut f, "vae_policy.", &mut v.policy.arena)?;
+            crate::state::get_arena(&mut f, "vae_value.", &mut v.value.arena)?;
+            crate::state::get_adam(&mut f, "opt.vae_policy.", &mut v.policy.opt)?;
+            crate::state::get_adam(&mut f, "opt.vae_value.", &mut v.value.opt)?;
+        }
         agent.updates = f.parse("updates")?;
         Ok(agent)
     }

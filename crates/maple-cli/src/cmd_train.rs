@@ -36,6 +36,12 @@ pub enum Algo {
     MopoLoose,
     /// Plain SAC on the real data only (no model, no rollouts).
     SacOffline,
+    /// VariBAD-MAPLE (App. F.6): MAPLE plus the reconstruction of (Δs, r) from each context's
+    /// Gaussian posterior sample and its KL to N(0, I).
+    VaribadMaple,
+    /// VariBAD in the learned models: VariBAD-MAPLE's learner without MAPLE's penalty (λ = 0)
+    /// and truncation (H = 50).
+    Varibad,
 }
 
 impl Algo {
@@ -46,6 +52,8 @@ impl Algo {
             Algo::Mopo => config::Algo::Mopo,
             Algo::MopoLoose => config::Algo::MopoLoose,
             Algo::SacOffline => config::Algo::SacOffline,
+            Algo::VaribadMaple => config::Algo::VaribadMaple,
+            Algo::Varibad => config::Algo::Varibad,
         }
     }
 

@@ -14,7 +14,7 @@
 
 use std::path::{Path, PathBuf};
 
-use maple_agents::context_sac::ContextSac;
+use maple_agents::context_sac::{ContextSac, VaeConfig};
 use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_data::{SegmentOptions, Trajectories, Transitions, segment};
@@ -23,7 +23,7 @@ use maple_env::Task;
 use maple_nn::Checkpoint;
 use maple_train::RunError;
 use maple_train::algos::{self, RunInputs};
-use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config};
+use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config, without_maple_constraints};
 use maple_train::env::EnvConfig;
 use maple_train::run::{
     Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions, RunOutcome, Status,
@@ -96,8 +96,13 @@ fn tiny(algo: Algo, epochs: usize) -> RunConfig {
     (m.rollout_batch, m.model_pool_rows, m.horizon) = (40, 400, 4);
     (base.context.rnn_hidden, base.context.refresh_every) = (8, 2);
     (base.sac.mlp_hidden, base.sac.batch_rows) = (vec![16], 16);
+    if algo.varibad() {
+        base.context.vae = Some(VaeConfig { decoder_hidden: vec![8], ..VaeConfig::default() });
+    }
     match algo {
         Algo::Mopo => mopo_config(&base, Task::Hopper, DatasetKind::Medium),
+        // H = 50 over 40·4/50 = 4 rollouts per epoch.
+        Algo::Varibad => without_maple_constraints(base),
         _ => base,
     }
 }
@@ -177,7 +182,7 @@ fn same_params(a: &Checkpoint, b: &Checkpoint) -> bool {
 /// Deterministic actions of an agent loaded from `path` (inference checkpoint or state).
 fn actions(algo: Algo, path: &Path, state: bool, obs: &[f32], n: usize) -> Vec<f32> {
     let mut noise = Rng::new(0);
-    if algo == Algo::Maple {
+    if algo.context_agent() {
         let a = if state { ContextSac::load_state(path) } else { ContextSac::load(path) }.unwrap();
         let last = vec![0.0; n * A];
         let hid = a.initial_hidden(n);
@@ -217,19 +222,22 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
             for (name, v) in m.train.named() {
                 assert!(v.is_finite(), "{}: {name} = {v}", algo.name());
             }
-            assert_eq!(m.train.target_q_mean.is_some(), algo == Algo::Maple);
+            assert_eq!(m.train.target_q_mean.is_some(), algo.context_agent());
+            assert_eq!(m.train.vae.is_some(), algo.varibad());
             assert!(m.eval_return_mean.is_finite() && m.eval_normalized_score.is_finite());
             assert!(m.eval_length_mean >= 1.0 && m.eval_length_mean <= 15.0);
-            let rows = if algo.uses_model() { 40 } else { 0 };
+            let rows = if algo.uses_model() { cfg.model.rollout_batch } else { 0 };
             assert_eq!(m.rollout.rows, rows, "{}", algo.name());
             assert!(m.rollout.valid_steps <= rows * cfg.model.horizon);
             assert_eq!(m.updates, 6 * (m.epoch as u64 + 1));
         }
-        assert_eq!(o.epochs[0].refreshed, algo == Algo::Maple);
+        assert_eq!(o.epochs[0].refreshed, algo.context_agent());
         assert!(!o.epochs[1].refreshed);
         let m1 = &o.epochs[1];
         match algo {
-            Algo::Maple => assert_eq!(m1.model_pool_rows, 80),
+            _ if algo.context_agent() => {
+                assert_eq!(m1.model_pool_rows, 2 * cfg.model.rollout_batch)
+            }
             Algo::SacOffline => assert_eq!(m1.model_pool_rows, 0),
             _ => assert!(m1.model_pool_rows > 0 && m1.model_pool_rows <= 80 * cfg.model.horizon),
         }
@@ -252,7 +260,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
         assert_eq!(a1.len(), 5 * A);
         assert!(a1.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
         assert_eq!(a1, a2, "{}", algo.name());
-        let loaded = if algo == Algo::Maple {
+        let loaded = if algo.context_agent() {
             ContextSac::load(&inference).unwrap().checkpoint()
         } else {
             Sac::load(&inference).unwrap().checkpoint()
@@ -340,7 +348,7 @@ fn resume_equals_an_uninterrupted_run_for_every_algorithm() {
 #[test]
 fn divergence_stops_with_the_epoch_and_metric_and_keeps_the_last_good_checkpoint() {
     let fx = Fixture::new();
-    for algo in [Algo::Maple, Algo::SacOffline] {
+    for algo in [Algo::Maple, Algo::SacOffline, Algo::VaribadMaple] {
         let cfg = tiny(algo, 4);
         // Reference: the same run stopped after 2 epochs.
         let good = tmp(&format!("good-{}", algo.name()));

@@ -891,3 +891,292 @@ fn context_off_matches_plain_sac() {
         assert!(bits_eq(&ctx.value.data[..c], &extractors.1));
     }
 }
+
+// ------------------------------------------------------------ VariBAD-MAPLE's auxiliary task
+
+mod vae_tests {
+    use super::*;
+
+    fn tiny_vae() -> ContextSacConfig {
+        let v = VaeConfig { decoder_hidden: vec![4], ..VaeConfig::default() };
+        ContextSacConfig { vae: Some(v), ..tiny() }
+    }
+
+    /// The noise of an update: the SAC draws and both posterior samples.
+    fn draw_all_noise(ag: &mut ContextSac, b: &SequenceBatch, rng: &mut Rng) {
+        draw_noise(ag, b, rng);
+        let k = b.rows * b.dims.horizon * ag.cfg.embed_dim;
+        let v = ag.vae.as_mut().unwrap();
+        rng.fill_normal(&mut v.value.eps[..k]);
+        rng.fill_normal(&mut v.policy.eps[..k]);
+    }
+
+    #[test]
+    fn kl_to_the_standard_normal_has_its_closed_form() {
+        assert_eq!(vae::kl_to_standard_normal(&[0.0, 0.0], &[0.0, 0.0]), 0.0);
+        // ½(μ² + σ² − 1 − 2 log σ) at μ = 0.5, σ = 2: ½(0.25 + 4 − 1 − 2 ln 2).
+        let want = 0.5 * (0.25 + 4.0 - 1.0 - 2.0 * 2f64.ln());
+        let got = vae::kl_to_standard_normal(&[0.5], &[2f32.ln()]);
+        assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+    }
+
+    /// `½(L1 + L2) + L_vae^v` against finite differences, in the value arena (GRU, embedding,
+    /// critics) and in the value extractor's head and decoder.
+    #[test]
+    fn critic_and_value_vae_gradients_match_finite_differences() {
+        let cfg = tiny_vae();
+        let mut rng = Rng::new(15);
+        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+        let b = batch(&cfg, &mut rng);
+        draw_all_noise(&mut ag, &b, &mut rng);
+        ag.forward_extractors(&b);
+        ag.compute_target(&b);
+        ag.critic_backward(&b);
+        assert!(ag.vae.as_ref().unwrap().last_value.total > 0.0);
+        let loss = |ag: &mut ContextSac| {
+            ag.forward_extractors(&b);
+            let (l1, l2, _) = ag.critic_backward(&b);
+            0.5 * (l1 as f64 + l2 as f64) + ag.vae.as_ref().unwrap().last_value.total as f64
+        };
+        let analytic = ag.value.grad.clone();
+        let idx = value_indices(&ag);
+        let mut x = ag.value.data.clone();
+        let res = check_gradient(
+            &mut x,
+            &analytic,
+            |x| {
+                ag.value.data.copy_from_slice(x);
+                loss(&mut ag)
+            },
+            3e-3,
+            Some(&idx),
+            1e-3,
+        );
+        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+        let analytic = ag.vae.as_ref().unwrap().value.arena.grad.clone();
+        let mut x = ag.vae.as_ref().unwrap().value.arena.data.clone();
+        let res = check_gradient(
+            &mut x,
+            &analytic,
+            |x| {
+                ag.vae.as_mut().unwrap().value.arena.data.copy_from_slice(x);
+                loss(&mut ag)
+            },
+            3e-3,
+            None,
+            1e-3,
+        );
+        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+        assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= 10, "{res:?}");
+    }
+
+    /// `L_actor + L_vae^π` against finite differences, in the policy arena and in the policy
+    /// extractor's head and decoder.
+    #[test]
+    fn actor_and_policy_vae_gradients_match_finite_differences() {
+        let cfg = tiny_vae();
+        let mut rng = Rng::new(16);
+        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+        let b = batch(&cfg, &mut rng);
+        draw_all_noise(&mut ag, &b, &mut rng);
+        let loss = |ag: &mut ContextSac| {
+            ag.forward_extractors(&b);
+            ag.policy_sample(false);
+            let l = ag.actor_backward(&b) as f64;
+            l + ag.vae.as_ref().unwrap().last_policy.total as f64
+        };
+        loss(&mut ag);
+        let analytic = ag.policy.grad.clone();
+        let idx = policy_indices(&ag);
+        let mut x = ag.policy.data.clone();
+        let res = check_gradient(
+            &mut x,
+            &analytic,
+            |x| {
+                ag.policy.data.copy_from_slice(x);
+                loss(&mut ag)
+            },
+            3e-3,
+            Some(&idx),
+            1e-3,
+        );
+        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+        loss(&mut ag);
+        let analytic = ag.vae.as_ref().unwrap().policy.arena.grad.clone();
+        let mut x = ag.vae.as_ref().unwrap().policy.arena.data.clone();
+        let res = check_gradient(
+            &mut x,
+            &analytic,
+            |x| {
+                ag.vae.as_mut().unwrap().policy.arena.data.copy_from_slice(x);
+                loss(&mut ag)
+            },
+            3e-3,
+            None,
+            1e-3,
+        );
+        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+    }
+
+    /// At weight 0 the auxiliary task changes nothing of MAPLE's update (same noise given).
+    #[test]
+    fn at_weight_zero_the_update_is_maples() {
+        let off = tiny();
+        let on = ContextSacConfig {
+            vae: Some(VaeConfig { loss_weight: 0.0, ..tiny_vae().vae.unwrap() }),
+            ..tiny()
+        };
+        let mut a = ContextSac::new(off.clone(), &mut Rng::new(3)).unwrap();
+        let mut b = ContextSac::new(on, &mut Rng::new(3)).unwrap();
+        assert_eq!(a.policy.data, b.policy.data);
+        let mut rng = Rng::new(4);
+        for _ in 0..4 {
+            let batch = batch(&off, &mut rng);
+            draw_all_noise(&mut b, &batch, &mut rng.clone());
+            draw_noise(&mut a, &batch, &mut rng);
+            let (ma, mb) = (a.update_with_noise(&batch), b.update_with_noise(&batch));
+            assert_eq!(ma.actor_loss, mb.actor_loss);
+            assert!(mb.vae.is_some_and(|v| v.total == 0.0 && v.state > 0.0));
+        }
+        assert_eq!(a.policy.data, b.policy.data);
+        assert_eq!(a.value.data, b.value.data);
+        assert_eq!(a.target.data, b.target.data);
+    }
+
+    /// The heads, decoders and their optimisers survive save/load and save_state/load_state;
+    /// a resumed agent continues bitwise.
+    #[test]
+    fn checkpoints_and_states_keep_the_auxiliary_task() {
+        let cfg = ContextSacConfig { freeze_policy_extractor: true, ..tiny_vae() };
+        let mut rng = Rng::new(9);
+        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+        let policy_before = ag.policy.data.clone();
+        let vae_before = ag.vae.as_ref().unwrap().policy.arena.data.clone();
+        for _ in 0..3 {
+            let b = batch(&cfg, &mut rng);
+            ag.update(&b, &mut rng).unwrap();
+        }
+        // Frozen: the policy extractor keeps its values, its decoder still learns.
+        let k = ag.nets.actor_start;
+        assert_eq!(ag.policy.data[..k], policy_before[..k]);
+        assert_ne!(ag.vae.as_ref().unwrap().policy.arena.data, vae_before);
+        let dir = std::env::temp_dir().join(format!("maple-vae-sac-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        ag.save(&dir.join("agent.safetensors")).unwrap();
+        let back = ContextSac::load(&dir.join("agent.safetensors")).unwrap();
+        assert_eq!(back.config(), &cfg);
+        let (v0, v1) = (ag.vae.as_ref().unwrap(), back.vae.as_ref().unwrap());
+        assert_eq!(v0.value.arena.data, v1.value.arena.data);
+        assert_eq!(v0.policy.arena.data, v1.policy.arena.data);
+        ag.save_state(&dir.join("state.safetensors")).unwrap();
+        let mut resumed = ContextSac::load_state(&dir.join("state.safetensors")).unwrap();
+        let b = batch(&cfg, &mut rng);
+        let m0 = ag.update(&b, &mut rng.clone()).unwrap();
+        let m1 = resumed.update(&b, &mut rng).unwrap();
+        assert_eq!(m0.vae, m1.vae);
+        assert_eq!(ag.value.data, resumed.value.data);
+        assert_eq!(
+            ag.vae.as_ref().unwrap().value.arena.data,
+            resumed.vae.as_ref().unwrap().value.arena.data
+        );
+        std::fs::remove_dir_all(&dir).ok();
+        let bad = ContextSacConfig { context: false, ..tiny_vae() };
+        assert!(matches!(
+            ContextSac::new(bad, &mut Rng::new(0)),
+            Err(ContextSacError::Config { field: "vae", .. })
+        ));
+        let neg = VaeConfig { kl_weight: -1.0, ..VaeConfig::default() };
+        assert!(matches!(
+            ContextSac::new(ContextSacConfig { vae: Some(neg), ..tiny() }, &mut Rng::new(0)),
+            Err(ContextSacError::Config { field: "vae.kl_weight", .. })
+        ));
+    }
+
+    /// A probe where only the reconstruction can identify the dynamics: `s_{t+1} = s_t + 2c·a_t`
+    /// with `c ∈ {−1, +1}` per window, every reward 0 (the RL losses carry no information
+    /// about `c`). With the auxiliary task the decoder's state error falls well below what any
+    /// predictor blind to `c` can reach (`E[(2a)²] = 4/3` per step), so the contexts carry
+    /// `c`; and the value context separates the two dynamics far better than MAPLE's after the
+    /// same updates.
+    #[test]
+    fn only_the_reconstruction_identifies_the_dynamics() {
+        let (t, rows) = (4usize, 64usize);
+        let mut base = ContextSacConfig::new(1, 1);
+        base.rnn_hidden = 16;
+        base.embed_dim = 4;
+        base.actor_hidden = vec![16];
+        base.critic_hidden = vec![16];
+        base.batch_rows = rows;
+        base.horizon = t;
+        (base.actor_lr, base.critic_lr, base.alpha_lr) = (3e-3, 3e-3, 3e-3);
+        let vae = VaeConfig { decoder_hidden: vec![32, 32], ..VaeConfig::default() };
+        let fill = |b: &mut SequenceBatch, rng: &mut Rng, cs: &mut Vec<f32>| {
+            cs.clear();
+            b.valid.fill(1.0);
+            for r in 0..rows {
+                let c = if rng.below(2) == 0 { -1.0 } else { 1.0 };
+                cs.push(c);
+                let mut s = rng.uniform_range(-1.0, 1.0);
+                let mut last = 0.0;
+                for k in 0..t {
+                    let o = r * t + k;
+                    let a = rng.uniform_range(-1.0, 1.0);
+                    b.observations[o] = s;
+                    b.last_actions[o] = last;
+                    b.actions[o] = a;
+                    s += 2.0 * c * a;
+                    b.next_observations[o] = s;
+                    b.rewards[o] = 0.0;
+                    b.terminals[o] = 0.0;
+                    last = a;
+                }
+            }
+        };
+        // Fisher separation of the value context at the last column: ‖m₊ − m₋‖² over the
+        // pooled within-class variance.
+        let separation = |ag: &mut ContextSac, rng: &mut Rng| {
+            let mut b = SequenceBatch::new(dims(&ag.cfg), rows);
+            let mut cs = Vec::new();
+            fill(&mut b, rng, &mut cs);
+            ag.forward_extractors(&b);
+            let e = ag.cfg.embed_dim;
+            let (mut m, mut n) = ([vec![0.0f64; e], vec![0.0f64; e]], [0.0f64; 2]);
+            let z = |r: usize| &ag.sc.zv[(r * t + t - 1) * e..(r * t + t) * e];
+            for r in 0..rows {
+                let j = usize::from(cs[r] > 0.0);
+                n[j] += 1.0;
+                m[j].iter_mut().zip(z(r)).for_each(|(m, &v)| *m += v as f64);
+            }
+            for j in 0..2 {
+                m[j].iter_mut().for_each(|v| *v /= n[j]);
+            }
+            let mut within = 0.0;
+            for r in 0..rows {
+                let j = usize::from(cs[r] > 0.0);
+                within += z(r).iter().zip(&m[j]).map(|(&v, m)| (v as f64 - m).powi(2)).sum::<f64>();
+            }
+            let between: f64 = m[0].iter().zip(&m[1]).map(|(a, b)| (a - b).powi(2)).sum();
+            between / (within / rows as f64).max(1e-12)
+        };
+        let train = |cfg: ContextSacConfig| {
+            let mut rng = Rng::new(1);
+            let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+            let mut b = SequenceBatch::new(dims(&cfg), rows);
+            let mut cs = Vec::new();
+            let mut last = None;
+            for _ in 0..600 {
+                fill(&mut b, &mut rng, &mut cs);
+                last = ag.update(&b, &mut rng).unwrap().vae;
+            }
+            let sep = separation(&mut ag, &mut Rng::new(99));
+            (last, sep)
+        };
+        let (vae_losses, sep_vae) = train(ContextSacConfig { vae: Some(vae), ..base.clone() });
+        let (_, sep_maple) = train(base);
+        let blind = 4.0 / 3.0;
+        let state = vae_losses.unwrap().state;
+        // Step 0 has seen no transition (a quarter of the entries): its floor is blind/4.
+        assert!(state < 0.6 * blind, "state reconstruction {state} vs blind {blind}");
+        assert!(sep_vae > 1.0 && sep_vae > 5.0 * sep_maple, "separation {sep_vae} vs {sep_maple}");
+    }
+}

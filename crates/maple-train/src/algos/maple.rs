@@ -45,6 +45,7 @@ pub fn agent_config(cfg: &RunConfig, task: Task, bounds: &RolloutBounds) -> Cont
     c.horizon = cfg.model.horizon;
     c.target_entropy = cfg.sac.target_entropy;
     c.freeze_policy_extractor = cfg.context.freeze_policy_extractor;
+    c.vae = cfg.context.vae.clone();
     (c.actor_lr, c.critic_lr, c.alpha_lr) = (cfg.sac.lr, cfg.sac.lr, cfg.sac.lr);
     let b = match cfg.model.reward_clip {
         RewardClip::Official { lower_scale } => lower_scale,

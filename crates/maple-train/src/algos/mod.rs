@@ -46,6 +46,24 @@ pub fn resolve(
     inputs: &RunInputs,
 ) -> Result<ResolvedConfig, RunError> {
     cfg.validate()?;
+    match (algo.varibad(), cfg.context.vae.is_some()) {
+        (true, false) => {
+            return Err(RunError::Config {
+                field: "vae",
+                value: "absent".into(),
+                why: "varibad-maple and varibad train VariBAD's auxiliary task: the settings need \
+                      its [settings.vae] table (config::resolve_loop adds the defaults)",
+            });
+        }
+        (false, true) => {
+            return Err(RunError::Config {
+                field: "vae",
+                value: algo.name().into(),
+                why: "only varibad-maple and varibad train the auxiliary task: drop [settings.vae]",
+            });
+        }
+        _ => {}
+    }
     let task = inputs.task;
     check_env(task, inputs.env)?;
     match (algo.uses_model(), inputs.ensemble) {
@@ -62,7 +80,9 @@ pub fn resolve(
         bounds = RolloutBounds::unbounded(task.obs_dim(), bounds.reward_min, bounds.reward_max);
     }
     let agent = match algo {
-        Algo::Maple => AgentConfig::Context(maple::agent_config(cfg, task, &bounds)),
+        Algo::Maple | Algo::VaribadMaple | Algo::Varibad => {
+            AgentConfig::Context(maple::agent_config(cfg, task, &bounds))
+        }
         Algo::Mopo | Algo::MopoLoose | Algo::SacOffline => {
             AgentConfig::Plain(sac::agent_config(cfg, task))
         }
@@ -100,15 +120,17 @@ pub fn build<'a>(
     let no_ensemble = || RunError::NoEnsemble { algo: resolved.algo.name() };
     let rollout = || resolved.rollout.unwrap_or_else(|| cfg.rollout_config(resolved.task));
     Ok(match (resolved.algo, &resolved.agent) {
-        (Algo::Maple, AgentConfig::Context(a)) => Box::new(maple::MapleAlgorithm::new(
-            cfg,
-            a.clone(),
-            rollout(),
-            resolved.bounds.clone(),
-            inputs.traj,
-            inputs.ensemble.ok_or_else(no_ensemble)?,
-            &mut rng_init,
-        )?),
+        (Algo::Maple | Algo::VaribadMaple | Algo::Varibad, AgentConfig::Context(a)) => {
+            Box::new(maple::MapleAlgorithm::new(
+                cfg,
+                a.clone(),
+                rollout(),
+                resolved.bounds.clone(),
+                inputs.traj,
+                inputs.ensemble.ok_or_else(no_ensemble)?,
+                &mut rng_init,
+            )?)
+        }
         (Algo::Mopo | Algo::MopoLoose, AgentConfig::Plain(a)) => {
             let ensemble = inputs.ensemble.ok_or_else(no_ensemble)?;
             Box::new(sac::SacAlgorithm::new(

@@ -14,6 +14,13 @@ pub enum Algo {
     MopoLoose,
     /// Plain SAC on the real data only.
     SacOffline,
+    /// VariBAD-MAPLE (Appendix F.6): MAPLE plus the auxiliary reconstruction of `(Δs, r)` and
+    /// the KL of each context's Gaussian posterior to `N(0, I)`
+    /// ([`maple_agents::context_sac::vae`]).
+    VaribadMaple,
+    /// VariBAD in the learned models (Table 2's column): VariBAD-MAPLE's learner without
+    /// MAPLE's penalty (λ = 0) and truncated horizon (`H` = [`crate::config::VARIBAD_HORIZON`]).
+    Varibad,
 }
 
 impl std::fmt::Display for Algo {
@@ -23,8 +30,15 @@ impl std::fmt::Display for Algo {
 }
 
 impl Algo {
-    /// All four.
-    pub const ALL: [Algo; 4] = [Algo::Maple, Algo::Mopo, Algo::MopoLoose, Algo::SacOffline];
+    /// All six.
+    pub const ALL: [Algo; 6] = [
+        Algo::Maple,
+        Algo::Mopo,
+        Algo::MopoLoose,
+        Algo::SacOffline,
+        Algo::VaribadMaple,
+        Algo::Varibad,
+    ];
 
     /// The name in `config.toml` and on the command line.
     pub fn name(self) -> &'static str {
@@ -33,18 +47,27 @@ impl Algo {
             Algo::Mopo => "mopo",
             Algo::MopoLoose => "mopo-loose",
             Algo::SacOffline => "sac-offline",
+            Algo::VaribadMaple => "varibad-maple",
+            Algo::Varibad => "varibad",
         }
     }
 
-    /// The algorithm of a name (`maple`, `mopo`, `mopo-loose`, `sac-offline`).
+    /// The algorithm of a name (`maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple`,
+    /// `varibad`).
     pub fn from_name(name: &str) -> Option<Algo> {
         Algo::ALL.into_iter().find(|a| a.name() == name)
     }
 
-    /// Whether its agent is MAPLE's context-aware SAC (`maple_agents::ContextSac`); the others
-    /// train plain SAC (`maple_agents::sac::Sac`).
+    /// Whether its agent is MAPLE's context-aware SAC (`maple_agents::ContextSac`, with the
+    /// auxiliary task for the VariBAD pair); the others train plain SAC
+    /// (`maple_agents::sac::Sac`).
     pub fn context_agent(self) -> bool {
-        self == Algo::Maple
+        matches!(self, Algo::Maple | Algo::VaribadMaple | Algo::Varibad)
+    }
+
+    /// Whether it trains VariBAD's auxiliary task (`varibad-maple`, `varibad`).
+    pub fn varibad(self) -> bool {
+        matches!(self, Algo::VaribadMaple | Algo::Varibad)
     }
 
     /// Whether the algorithm rolls out a dynamics ensemble.

@@ -81,12 +81,33 @@ impl Default for Layers {
     }
 }
 
-/// The resolved loop settings of `algo` on `task` (see the module docs for the order).
+/// `varibad`'s horizon in the learned models: 50 steps, VariBAD's own truncated-BPTT length
+/// and ELBO subsampling (`tbptt_stepsize`, `vae_subsample_elbos`) on its MuJoCo tasks.
+pub const VARIBAD_HORIZON: usize = 50;
+
+/// `varibad` (Table 2's column): the learner of `varibad-maple` without MAPLE's two
+/// constraints — no penalty (λ = 0) and rollouts of [`VARIBAD_HORIZON`] steps instead of the
+/// task row's `H` — with the rollouts per epoch and the pool's windows scaled by
+/// `H / VARIBAD_HORIZON`, so an epoch makes as many model steps and the pool holds as many
+/// epochs of them as MAPLE's.
+pub fn without_maple_constraints(mut cfg: RunConfig) -> RunConfig {
+    let h = cfg.model.horizon;
+    let long = VARIBAD_HORIZON.max(h);
+    cfg.model.lambda = 0.0;
+    cfg.model.horizon = long;
+    cfg.model.rollout_batch = (cfg.model.rollout_batch * h).div_ceil(long);
+    cfg.model.model_pool_rows = (cfg.model.model_pool_rows * h).div_ceil(long);
+    cfg
+}
+
+/// The resolved loop settings of `algo` on `task` (see the module docs for the order; the
+/// VariBAD pair add their auxiliary task after the row, and `varibad` drops MAPLE's
+/// constraints after the reduced budget: [`without_maple_constraints`]).
 pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, RunError> {
     let mut cfg = RunConfig::from_preset(l.preset);
     match algo {
-        // MOPO-loose shares MAPLE's constraints, so MAPLE's row.
-        Algo::Maple | Algo::MopoLoose => {
+        // MOPO-loose shares MAPLE's constraints, so MAPLE's row; so do the VariBAD pair.
+        Algo::Maple | Algo::MopoLoose | Algo::VaribadMaple | Algo::Varibad => {
             cfg = cfg.with_task_row(task_row(l.preset, l.scale, task, l.kind)?);
         }
         Algo::Mopo => {
@@ -100,8 +121,14 @@ pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, Run
         }
         Algo::SacOffline => {}
     }
+    if algo.varibad() {
+        cfg.context.vae = Some(maple_agents::context_sac::VaeConfig::default());
+    }
     if l.reduced {
         cfg = cfg.reduced();
+    }
+    if algo == Algo::Varibad {
+        cfg = without_maple_constraints(cfg);
     }
     cfg = with_settings(cfg, &l.file)?;
     let f = &l.flags;
@@ -225,6 +252,42 @@ pub fn with_settings(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The VariBAD pair: MAPLE's row plus the auxiliary task (settable by dotted key);
+    /// `varibad` without the penalty and with 50-step rollouts, as many model steps per epoch.
+    #[test]
+    fn the_varibad_pair_resolve_from_maples_row() {
+        let l = Layers::default();
+        let maple = resolve_loop(Algo::Maple, Task::Hopper, &l).unwrap();
+        assert_eq!(maple.context.vae, None);
+        let vm = resolve_loop(Algo::VaribadMaple, Task::Hopper, &l).unwrap();
+        assert_eq!(vm.context.vae, Some(maple_agents::context_sac::VaeConfig::default()));
+        assert_eq!((vm.model.lambda, vm.model.horizon), (maple.model.lambda, maple.model.horizon));
+        let vb = resolve_loop(Algo::Varibad, Task::Hopper, &l).unwrap();
+        assert_eq!((vb.model.lambda, vb.model.horizon), (0.0, VARIBAD_HORIZON));
+        assert_eq!(
+            vb.model.rollout_batch * vb.model.horizon,
+            maple.model.rollout_batch * maple.model.horizon
+        );
+        assert_eq!(vb.model.model_pool_rows * 5, maple.model.model_pool_rows);
+        let set = Layers {
+            overrides: vec![
+                setting_from_assignment("vae.kl_weight=1").unwrap(),
+                setting_from_assignment("horizon=20").unwrap(),
+            ],
+            reduced: true,
+            ..Layers::default()
+        };
+        let c = resolve_loop(Algo::Varibad, Task::Hopper, &set).unwrap();
+        assert_eq!((c.context.vae.unwrap().kl_weight, c.model.horizon), (1.0, 20));
+        // The reduced budget's 1000 rollouts of 10 steps become 200 of 50.
+        assert_eq!(c.model.rollout_batch, 200);
+        // MAPLE has no auxiliary task to set.
+        assert!(resolve_loop(Algo::Maple, Task::Hopper, &set).is_err());
+        let text = toml::to_string(&vm).unwrap();
+        assert!(text.contains("[vae]") && text.contains("kl_weight = 0.1"), "{text}");
+        assert!(!toml::to_string(&maple).unwrap().contains("vae"));
+    }
 
     /// The layers in order: the task row, then the file, then a flag, then the override; a
     /// library caller gets the per-task constants without the CLI.

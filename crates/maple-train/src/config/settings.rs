@@ -126,6 +126,10 @@ pub struct ContextSettings {
     pub refresh_every: usize,
     /// Keep the policy extractor at its initialisation (reproduces the official code's bug).
     pub freeze_policy_extractor: bool,
+    /// VariBAD's auxiliary task (`varibad-maple`, `varibad`; `[settings.vae]` in
+    /// `config.toml`, `--set vae.kl_weight=…`): absent for every other algorithm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vae: Option<maple_agents::context_sac::VaeConfig>,
 }
 
 fn default_checkpoint_every() -> usize {
@@ -209,6 +213,7 @@ impl RunConfig {
                 embed_dim: default_embed_dim(),
                 refresh_every: 4,
                 freeze_policy_extractor: false,
+                vae: None,
             },
         }
     }
@@ -300,6 +305,13 @@ impl RunConfig {
         }
         if !a.target_entropy.is_finite() {
             return bad("target_entropy", a.target_entropy.to_string(), "must be finite");
+        }
+        if let Some((field, value)) = c.vae.as_ref().and_then(|v| v.invalid()) {
+            return bad(
+                field,
+                value,
+                "the VAE's weights must be finite and >= 0, its widths positive",
+            );
         }
         Ok(())
     }

@@ -51,6 +51,8 @@ mod tests {
         assert!(e.to_string().contains("train/q1_mean") && e.to_string().contains("|Q|"), "{e}");
         let e = check_updates(1, &UpdateMeans { target_q_mean: Some(f64::INFINITY), ..ok }, 1e6);
         assert!(e.unwrap_err().to_string().contains("train/target_q_mean"));
+        let e = check_updates(2, &UpdateMeans { vae: Some([0.1, f64::NAN, 0.3]), ..ok }, 1e6);
+        assert!(e.unwrap_err().to_string().contains("train/vae_reward"));
         let mut ck = Checkpoint::new();
         ck.insert("a", &[2], &[1.0, 2.0]);
         assert_eq!(non_finite_tensor(&ck), None);

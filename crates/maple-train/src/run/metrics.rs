@@ -29,6 +29,9 @@ pub struct UpdateMeans {
     pub target_clipped_low: Option<f64>,
     /// `train/target_clipped_high`: share lowered to the Q upper bound.
     pub target_clipped_high: Option<f64>,
+    /// `train/vae_state`, `train/vae_reward`, `train/vae_kl`: the VariBAD auxiliary task's
+    /// unweighted terms, mean of both extractors (`varibad-maple`, `varibad`; NaN otherwise).
+    pub vae: Option<[f64; 3]>,
 }
 
 impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
@@ -44,6 +47,7 @@ impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
             entropy: m.entropy as f64,
             target_clipped_low: Some(m.target_clipped_low as f64),
             target_clipped_high: Some(m.target_clipped_high as f64),
+            vae: m.vae.map(|v| [v.state as f64, v.reward as f64, v.kl as f64]),
         }
     }
 }
@@ -61,6 +65,7 @@ impl From<&maple_agents::sac::SacMetrics> for UpdateMeans {
             entropy: m.entropy as f64,
             target_clipped_low: None,
             target_clipped_high: None,
+            vae: None,
         }
     }
 }
@@ -97,6 +102,9 @@ impl UpdateMeans {
         if let Some(x) = self.target_clipped_high {
             v.push(("train/target_clipped_high", x));
         }
+        if let Some([st, rw, kl]) = self.vae {
+            v.extend([("train/vae_state", st), ("train/vae_reward", rw), ("train/vae_kl", kl)]);
+        }
         v
     }
 
@@ -108,6 +116,10 @@ impl UpdateMeans {
         self.target_q_mean = add_opt(self.target_q_mean, x.target_q_mean);
         self.target_clipped_low = add_opt(self.target_clipped_low, x.target_clipped_low);
         self.target_clipped_high = add_opt(self.target_clipped_high, x.target_clipped_high);
+        self.vae = match (self.vae, x.vae) {
+            (Some(a), Some(b)) => Some([a[0] + b[0], a[1] + b[1], a[2] + b[2]]),
+            (a, b) => a.or(b),
+        };
         self.actor_loss += x.actor_loss;
         self.alpha += x.alpha;
         self.alpha_loss += x.alpha_loss;
@@ -135,12 +147,15 @@ impl UpdateMeans {
         {
             *t *= k;
         }
+        for t in self.vae.iter_mut().flatten() {
+            *t *= k;
+        }
     }
 }
 
 /// `metrics.csv`'s header, one entry per column; the order never changes (new columns are only
 /// ever appended to a group). `time/*` are wall seconds (they differ between identical runs).
-pub const METRIC_COLUMNS: [&str; 32] = [
+pub const METRIC_COLUMNS: [&str; 35] = [
     "epoch",
     "updates",
     "time/epoch_secs",
@@ -168,6 +183,9 @@ pub const METRIC_COLUMNS: [&str; 32] = [
     "train/entropy",
     "train/target_clipped_low",
     "train/target_clipped_high",
+    "train/vae_state",
+    "train/vae_reward",
+    "train/vae_kl",
     "eval/return_mean",
     "eval/return_std",
     "eval/length_mean",
@@ -242,6 +260,9 @@ impl EpochMetrics {
             t.entropy.to_string(),
             t.target_clipped_low.unwrap_or(f64::NAN).to_string(),
             t.target_clipped_high.unwrap_or(f64::NAN).to_string(),
+            t.vae.map_or(f64::NAN, |v| v[0]).to_string(),
+            t.vae.map_or(f64::NAN, |v| v[1]).to_string(),
+            t.vae.map_or(f64::NAN, |v| v[2]).to_string(),
             self.eval_return_mean.to_string(),
             self.eval_return_std.to_string(),
             self.eval_length_mean.to_string(),
