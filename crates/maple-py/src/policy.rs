@@ -14,9 +14,10 @@ use crate::run::load_run;
 
 /// A trained policy loaded from a run directory, acting like `maple eval` does.
 ///
-/// For MAPLE (`algo == "maple"`) the policy is recurrent: a GRU state and the previous action
-/// per environment, both zero after `reset`, carried from one `act` to the next. For the SAC
-/// baselines (`mopo`, `mopo-loose`, `sac-offline`) acting is stateless. Observations are the
+/// For MAPLE and the VariBAD pair (`algo` = `maple`, `varibad-maple`, `varibad`) the policy is
+/// recurrent: a GRU state and the previous action per environment, both zero after `reset`,
+/// carried from one `act` to the next. For the SAC baselines (`mopo`, `mopo-loose`,
+/// `sac-offline`) acting is stateless. Observations are the
 /// environment's raw observations (nothing is normalised). Sampled actions
 /// (`deterministic=False`) draw from one random stream, seeded by the constructor's or
 /// `reset`'s `seed` (or `act`'s), so they repeat for the same seeds.
@@ -140,7 +141,8 @@ impl Policy {
         self.actor.envs()
     }
 
-    /// The run's algorithm: `maple`, `mopo`, `mopo-loose` or `sac-offline`.
+    /// The run's algorithm: `maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple` or
+    /// `varibad`.
     #[getter]
     fn algo(&self) -> &'static str {
         self.algo

@@ -50,7 +50,7 @@ class Policy:
     def n_envs(self) -> int: ...
     @property
     def algo(self) -> str:
-        """``maple``, ``mopo``, ``mopo-loose`` or ``sac-offline``."""
+        """``maple``, ``mopo``, ``mopo-loose``, ``sac-offline``, ``varibad-maple`` or ``varibad``."""
     @property
     def task(self) -> str:
         """``hopper``, ``halfcheetah`` or ``walker2d``."""
