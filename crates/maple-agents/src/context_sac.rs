@@ -336,6 +336,47 @@ pub struct ContextSacMetrics {
     pub vae: Option<VaeLosses>,
 }
 
+/// Wall seconds of the parts of the updates since [`ContextSac::set_profiling`] switched the
+/// clock on (`maple bench`'s roofline of the update). Each part is timed around the calls that
+/// do it, whatever runs inside in parallel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct UpdateProfile {
+    /// Updates timed.
+    pub updates: u64,
+    /// Step 1: both GRUs over the windows and the extra step, and the embeddings.
+    pub gru_forward: f64,
+    /// The actor at the current inputs, its sample for the temperature and actor steps, and
+    /// the temperature step.
+    pub actor_forward: f64,
+    /// Step 2: the next-state actor and both target critics, the Bellman target.
+    pub target: f64,
+    /// Step 3's critics: forward, loss, backward of both.
+    pub critics: f64,
+    /// Step 3's value embedding and value GRU backward.
+    pub value_extractor_backward: f64,
+    /// Step 5 without the extractor: both critics on the actor's actions, their input
+    /// gradients, the head, the actor's backward.
+    pub actor_backward: f64,
+    /// Step 5's policy embedding and policy GRU backward.
+    pub policy_extractor_backward: f64,
+    /// VariBAD's auxiliary heads and decoders (forward, loss, backward), both sides.
+    pub vae: f64,
+    /// The Adam steps and the Polyak averaging.
+    pub optimisers: f64,
+}
+
+/// The clock of [`UpdateProfile`]: `Some(now)` only while profiling.
+fn tick(on: bool) -> Option<std::time::Instant> {
+    on.then(std::time::Instant::now)
+}
+
+/// Adds the seconds since `t` to `slot` (nothing when not profiling).
+fn tock(slot: &mut f64, t: Option<std::time::Instant>) {
+    if let Some(t) = t {
+        *slot += t.elapsed().as_secs_f64();
+    }
+}
+
 /// Preallocated buffers of one update, `N = batch_rows · horizon` entries.
 struct Scratch {
     /// `[N, S+A]` GRU inputs `concat(s_t, a_{t−1})`.
@@ -634,6 +675,9 @@ pub struct ContextSac {
     sc: Scratch,
     /// VariBAD-MAPLE's heads and decoders, when [`ContextSacConfig::vae`] is set.
     vae: Option<Vaes>,
+    /// Whether updates time their parts, and the times so far.
+    profiling: bool,
+    profile: UpdateProfile,
 }
 
 /// Both extractors' auxiliary heads and their last losses.
@@ -889,8 +933,22 @@ impl ContextSac {
             target,
             caches,
             vae,
+            profiling: false,
+            profile: UpdateProfile::default(),
             cfg,
         })
+    }
+
+    /// Switches the timing of the update's parts on or off and resets the times
+    /// ([`ContextSac::profile`]). Off by default; it adds two clock reads per part.
+    pub fn set_profiling(&mut self, on: bool) {
+        self.profiling = on;
+        self.profile = UpdateProfile::default();
+    }
+
+    /// The update's parts timed since [`ContextSac::set_profiling`].
+    pub fn profile(&self) -> UpdateProfile {
+        self.profile
     }
 
     /// The configuration.
@@ -1254,12 +1312,16 @@ impl ContextSac {
             zn: &mut sc.zvn,
         };
         let sh = &shared;
+        let t = tick(self.profiling);
         if self.cfg.context {
             maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
         }
+        tock(&mut self.profile.gru_forward, t);
         // The actor on the current inputs: the policy's parameters do not change before step 5,
         // and the target reuses most of its rows.
+        let t = tick(self.profiling);
         self.actor_forward_current();
+        tock(&mut self.profile.actor_forward, t);
     }
 
     /// The actor on `[z^π_t, s_t]` of every valid entry (cache `actor` and `actor_in` kept for
@@ -1419,6 +1481,7 @@ impl ContextSac {
             nets.q_local[j].backward(p, g, cin, &dq[..n], cache, Some(&mut dcin[..n * w]));
             (loss, qsum)
         };
+        let t = tick(self.profiling);
         let (_, g_critics) = grad.split_at_mut(nets.q_range[0].start);
         let (g0, g1) = g_critics.split_at_mut(nets.q_range[0].len());
         let [c0, c1] = &mut self.caches.q;
@@ -1430,6 +1493,7 @@ impl ContextSac {
         );
         let nv = sc.n_valid as f64;
         let losses = ((l1 / nv) as f32, (l2 / nv) as f32, (q1_sum / nv) as f32);
+        tock(&mut self.profile.critics, t);
         if !self.cfg.context {
             return losses;
         }
@@ -1439,6 +1503,7 @@ impl ContextSac {
             }
         }
         // VariBAD-MAPLE: the value extractor's reconstruction + KL term joins the critic loss.
+        let t = tick(self.profiling && self.vae.is_some());
         if let Some(v) = self.vae.as_mut() {
             let inputs = VaeInputs {
                 h: &sc.yc_v[..n * hd],
@@ -1452,6 +1517,8 @@ impl ContextSac {
             v.last_value = v.value.loss_and_backward(&inputs);
             add_into(&mut sc.dz[..n * e], &v.value.d_mu);
         }
+        tock(&mut self.profile.vae, t);
+        let t = tick(self.profiling);
         let (p, g) = (&data[..], &mut grad[..]);
         self.nets.v_emb.backward(
             p,
@@ -1476,6 +1543,7 @@ impl ContextSac {
             None,
             None,
         );
+        tock(&mut self.profile.value_extractor_backward, t);
         losses
     }
 
@@ -1500,6 +1568,7 @@ impl ContextSac {
     /// frozen) the policy extractor. Returns the actor loss.
     fn actor_step(&mut self, batch: &SequenceBatch) -> f32 {
         let actor_loss = self.actor_backward(batch);
+        let t = tick(self.profiling);
         let k = self.nets.actor_start;
         let ParamArena { data, grad, .. } = &mut self.policy;
         if self.cfg.context && !self.cfg.freeze_policy_extractor {
@@ -1509,6 +1578,7 @@ impl ContextSac {
         if let Some(v) = self.vae.as_mut() {
             v.policy.step();
         }
+        tock(&mut self.profile.optimisers, t);
         actor_loss
     }
 
@@ -1521,6 +1591,7 @@ impl ContextSac {
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width(), self.cfg.rnn_hidden);
         let w = e + s + a;
         let alpha = self.alpha();
+        let t = tick(self.profiling);
         let sc = &mut self.sc;
         let n = sc.vidx.len();
         let inv = 1.0 / sc.n_valid as f32;
@@ -1579,8 +1650,10 @@ impl ContextSac {
             sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
                 .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
         }
+        tock(&mut self.profile.actor_backward, t);
         // VariBAD-MAPLE: the policy extractor's reconstruction + KL term joins the actor loss
         // (with the extractor frozen, only its head and decoder learn from it).
+        let t = tick(self.profiling && self.vae.is_some());
         if let Some(v) = self.vae.as_mut() {
             let inputs = VaeInputs {
                 h: &sc.yc_p[..n * hd],
@@ -1593,6 +1666,8 @@ impl ContextSac {
             };
             v.last_policy = v.policy.loss_and_backward(&inputs);
         }
+        tock(&mut self.profile.vae, t);
+        let t = tick(self.profiling);
         self.policy.zero_grad();
         let (p, g) = self.policy.split();
         let frozen = self.cfg.freeze_policy_extractor || !self.cfg.context;
@@ -1605,6 +1680,8 @@ impl ContextSac {
             &mut self.caches.actor,
             dain,
         );
+        tock(&mut self.profile.actor_backward, t);
+        let t = tick(self.profiling);
         if !frozen {
             for i in 0..n {
                 sc.dz[i * e..(i + 1) * e].copy_from_slice(&sc.dain[i * (e + s)..i * (e + s) + e]);
@@ -1636,6 +1713,7 @@ impl ContextSac {
                 None,
             );
         }
+        tock(&mut self.profile.policy_extractor_backward, t);
         (loss / sc.n_valid as f64) as f32
     }
 
@@ -1665,17 +1743,23 @@ impl ContextSac {
         // 1. Context: both extractors over the window.
         self.forward_extractors(batch);
         // 2. Target y (stop-gradient).
+        let t = tick(self.profiling);
         let (target_q_mean, target_clipped_low, target_clipped_high) = self.compute_target(batch);
+        tock(&mut self.profile.target, t);
         // 3. Critics + value extractor.
         let (qf1_loss, qf2_loss, q1_mean) = self.critic_backward(batch);
+        let t = tick(self.profiling);
         let ParamArena { data, grad, .. } = &mut self.value;
         self.value_opt.step(data, grad);
         if let Some(v) = self.vae.as_mut() {
             v.value.step();
         }
+        tock(&mut self.profile.optimisers, t);
         // 4./5. Temperature and actor (+ policy extractor) on one fresh sample ã, in the
         // configured order.
+        let t = tick(self.profiling);
         self.policy_sample(false);
+        tock(&mut self.profile.actor_forward, t);
         let (actor_loss, (alpha_loss, mean_logp)) = match self.cfg.update_order {
             UpdateOrder::CriticAlphaActor => {
                 let alpha = self.alpha_step(batch);
@@ -1687,8 +1771,11 @@ impl ContextSac {
             }
         };
         // 6. Polyak averaging of the target critics (the extractor part of `target` is unused).
+        let t = tick(self.profiling);
         let c = self.nets.critic_start;
         sac_core::polyak_targets(&mut self.target.data[c..], &self.value.data[c..], self.cfg.tau);
+        tock(&mut self.profile.optimisers, t);
+        self.profile.updates += u64::from(self.profiling);
         self.updates += 1;
         ContextSacMetrics {
             qf1_loss,

@@ -348,12 +348,33 @@ fn roofline_rows(
     let g = total_flop / total_s / 1e9;
     rows.push(serde_json::json!({ "phase": "epoch (products only)", "gflop": total_flop / 1e9,
         "secs": total_s, "gflops": g, "peak_share_pct": share(g) }));
+    // The update's parts, per update (the timed updates' mean): what the FLOPs of each part
+    // run at, and the element-wise rest (sampling the batch included) without FLOPs.
+    let prof = serde_json::to_value(rust.update_profile).unwrap_or_default();
+    let timed = rust.update_profile.updates.max(1) as f64;
+    let mut parts: Vec<serde_json::Value> = dims
+        .update_parts(rust.update_valid_mean)
+        .iter()
+        .map(|&(what, flop)| {
+            let s = prof[what].as_f64().unwrap_or(f64::NAN) / timed;
+            let g = flop / s / 1e9;
+            serde_json::json!({ "part": what, "mflop": flop / 1e6, "ms": s * 1e3, "gflops": g,
+                "peak_share_pct": share(g) })
+        })
+        .collect();
+    let timed_s: f64 = parts.iter().map(|p| p["ms"].as_f64().unwrap_or(0.0)).sum::<f64>()
+        + 1e3 * (rust.update_profile.optimisers + rust.update_profile.vae) / timed;
+    parts.push(serde_json::json!({ "part": "optimisers", "mflop": 0.0,
+        "ms": 1e3 * rust.update_profile.optimisers / timed }));
+    parts.push(serde_json::json!({ "part": "sampling + untimed", "mflop": 0.0,
+        "ms": rust.update_mean_ms - timed_s }));
     serde_json::json!({
         "threads": threads,
         "fma_peak_gflops_1_thread": peak1,
         "fma_peak_gflops": peak,
         "gemm": gemm,
         "phases": rows,
+        "update_parts": parts,
         "update_valid_mean": rust.update_valid_mean,
         "update_entries": dims.batch * dims.horizon,
         "members_predicted": rust.members_predicted,
@@ -385,6 +406,17 @@ fn print_roofline(r: &serde_json::Value) {
             p["phase"].as_str().unwrap_or(""),
             f(p, "gflop"),
             f(p, "secs"),
+            f(p, "gflops"),
+            f(p, "peak_share_pct")
+        );
+    }
+    println!("{:<28} {:>8} {:>8} {:>10} {:>8}", "update part", "MFLOP", "ms", "GFLOP/s", "% peak");
+    for p in r["update_parts"].as_array().into_iter().flatten() {
+        println!(
+            "{:<28} {:>8.0} {:>8.2} {:>10.1} {:>7.1}%",
+            p["part"].as_str().unwrap_or(""),
+            f(p, "mflop"),
+            f(p, "ms"),
             f(p, "gflops"),
             f(p, "peak_share_pct")
         );

@@ -107,6 +107,8 @@ pub struct EpochTimes {
     pub update_valid_mean: f64,
     /// Ensemble members the rollout predicts per step (the elites under the `paper` preset).
     pub members_predicted: usize,
+    /// The timed updates' parts ([`ContextSac::set_profiling`]), seconds summed over them.
+    pub update_profile: maple_agents::context_sac::UpdateProfile,
 }
 
 fn vm_hwm_mb() -> f64 {
@@ -183,6 +185,8 @@ struct Bench {
     windows: SequenceBatch,
     batch: SequenceBatch,
     root: Rng,
+    /// The parts of the last timed updates.
+    profile: maple_agents::context_sac::UpdateProfile,
 }
 
 impl Bench {
@@ -229,6 +233,7 @@ impl Bench {
             env_pool,
             model_pool,
             root,
+            profile: Default::default(),
         })
     }
 
@@ -320,6 +325,9 @@ impl Bench {
         let mut times = Vec::with_capacity(timed);
         let (mut sample_s, mut qf1, mut valid) = (0.0f64, 0.0f64, 0.0f64);
         for k in 0..warmup + timed {
+            if k == warmup {
+                self.agent.set_profiling(true);
+            }
             let t0 = Instant::now();
             sample_mixed(
                 &self.env_pool,
@@ -338,6 +346,8 @@ impl Bench {
                 valid += m.valid as f64;
             }
         }
+        self.profile = self.agent.profile();
+        self.agent.set_profiling(false);
         let n = times.len().max(1) as f64;
         let mean = times.iter().sum::<f64>() / n;
         times.sort_by(f64::total_cmp);
@@ -416,6 +426,7 @@ pub fn run(
                 (out.update_median_ms, out.update_mean_ms, out.sample_mean_ms, out.qf1_loss_mean) =
                     (med, mean, samp, q);
                 out.update_valid_mean = valid;
+                out.update_profile = b.profile;
                 out.timed_updates = sizes.timed_updates;
                 out.updates_s = mean * sizes.updates_per_epoch as f64 / 1e3;
             }

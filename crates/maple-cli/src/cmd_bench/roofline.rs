@@ -155,6 +155,29 @@ impl Dims {
         2.0 * (windowed + valid * per_valid)
     }
 
+    /// [`Dims::update_flops`] split as `maple_agents::context_sac::UpdateProfile` times the
+    /// update: `(part, FLOPs)` for the GRUs forward (with the embeddings forward), the current
+    /// actor, the target, the critics, the value extractor's backward, the actor's backward
+    /// (with the critics on its actions) and the policy extractor's backward. The parts sum to
+    /// [`Dims::update_flops`].
+    pub fn update_parts(&self, valid: f64) -> [(&'static str, f64); 7] {
+        let n = (self.batch * self.horizon) as f64;
+        let b = self.batch as f64;
+        let g = self.gru_step();
+        let g_back = g + (3 * self.rnn * self.rnn) as f64;
+        let (a, c) = (self.actor(), self.critic());
+        let e = (self.rnn * self.embed) as f64;
+        [
+            ("gru_forward", 2.0 * (2.0 * n * g + 2.0 * b * g + 4.0 * valid * e)),
+            ("actor_forward", 2.0 * valid * a),
+            ("target", 2.0 * valid * (a + 2.0 * c)),
+            ("critics", 2.0 * valid * 6.0 * c),
+            ("value_extractor_backward", 2.0 * (n * g_back + valid * e)),
+            ("actor_backward", 2.0 * valid * (2.0 * a + 4.0 * c)),
+            ("policy_extractor_backward", 2.0 * (n * g_back + valid * e)),
+        ]
+    }
+
     /// FLOPs of the hidden-state refresh over `steps` real steps: both GRUs, one step each.
     pub fn refresh_flops(&self, steps: f64) -> f64 {
         2.0 * 2.0 * steps * self.gru_step()
@@ -168,6 +191,24 @@ mod tests {
     /// The model's counts at the paper's sizes against the hand counts of
     /// docs/PERFORMANCE.md ("The bars, in FLOPs"): ensemble member 127,600 MACs, policy GRU
     /// step 54,528, actor 73,984.
+    #[test]
+    fn the_update_parts_sum_to_the_update() {
+        let d = Dims {
+            obs: 11,
+            act: 3,
+            rnn: 128,
+            embed: 16,
+            mlp: 256,
+            ens_hidden: 200,
+            ens_layers: 4,
+            members_predicted: 14,
+            batch: 256,
+            horizon: 10,
+        };
+        let sum: f64 = d.update_parts(2278.0).iter().map(|p| p.1).sum();
+        assert!((sum / d.update_flops(2278.0) - 1.0).abs() < 1e-12);
+    }
+
     #[test]
     fn flop_model_matches_the_hand_counts() {
         let d = Dims {
