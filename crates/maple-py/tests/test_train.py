@@ -9,6 +9,7 @@ import sys
 import textwrap
 import time
 
+import numpy as np
 import pytest
 
 import maple_rs
@@ -143,3 +144,21 @@ def test_python_and_the_command_line_train_the_same_run(tmp_path, hopper_data):
     assert read(os.path.join(cli, "config.toml")) == read(os.path.join(py, "config.toml"))
     assert no_time(read(os.path.join(cli, "metrics.csv"))) == \
         no_time(read(os.path.join(py, "metrics.csv")))
+
+
+def test_varibad_maple_trains_and_acts_like_maple(tmp_path, hopper_data):
+    """Table 2's VariBAD-MAPLE from Python: the auxiliary task recorded with its settings,
+    its metrics reported to the progress callback, and a recurrent policy loaded back."""
+    seen = []
+    out = str(tmp_path / "varibad-maple")
+    maple_rs.train("varibad-maple", hopper_data, "hopper", out, epochs=2, seed=1,
+                   progress=lambda e, m: seen.append(m), set=["vae.kl_weight=0.5"], **TINY)
+    cfg = read(os.path.join(out, "config.toml"))
+    assert 'algo = "varibad-maple"' in cfg and "[settings.vae]" in cfg and "kl_weight = 0.5" in cfg
+    assert all(m["train/vae_state"] >= 0 and m["train/vae_kl"] >= 0 for m in seen)
+    policy = maple_rs.load_policy(out, n=2)
+    assert policy.algo == "varibad-maple"
+    obs = np.zeros((2, 11), np.float32)
+    a1 = policy.act(obs)
+    assert a1.shape == (2, 3) and np.all(np.abs(a1) <= 1)
+    assert policy.hidden_state.shape == (2, 8) and np.any(policy.hidden_state != 0)
