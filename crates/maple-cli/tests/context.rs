@@ -3,18 +3,10 @@
 //! have no context.
 
 mod common;
-use common::{TINY_FLAGS, both, dataset, maple, ok, tmp};
+use common::{both, dataset, maple, ok, tmp, train_tiny};
 
 fn train(data: &std::path::Path, run: &std::path::Path, algo: &str) {
-    ok(&maple()
-        .args(["train", "--algo", algo, "--env", "hopper", "--epochs", "2", "--quiet"])
-        .arg("--dataset")
-        .arg(data)
-        .arg("--out")
-        .arg(run)
-        .args(TINY_FLAGS)
-        .output()
-        .unwrap());
+    ok(&train_tiny(data, run, algo, &[]));
 }
 
 #[test]

@@ -4,21 +4,10 @@
 //! `maple eval`, `context`, `export` and `report` as MAPLE's; bad VAE settings are refused.
 
 mod common;
-use common::{TINY_FLAGS, both, dataset, maple, ok, tmp};
+use common::{both, dataset, maple, ok, tmp, train_tiny};
 
 fn train(data: &std::path::Path, run: &std::path::Path, algo: &str, extra: &[&str]) -> String {
-    both(
-        &maple()
-            .args(["train", "--algo", algo, "--env", "hopper", "--epochs", "2", "--quiet"])
-            .arg("--dataset")
-            .arg(data)
-            .arg("--out")
-            .arg(run)
-            .args(TINY_FLAGS)
-            .args(extra)
-            .output()
-            .unwrap(),
-    )
+    both(&train_tiny(data, run, algo, extra))
 }
 
 /// The value of `column` in every row of `metrics.csv`.

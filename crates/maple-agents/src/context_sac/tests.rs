@@ -920,6 +920,44 @@ mod vae_tests {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 
+    fn value_arena(ag: &mut ContextSac) -> &mut ParamArena {
+        &mut ag.value
+    }
+    fn policy_arena(ag: &mut ContextSac) -> &mut ParamArena {
+        &mut ag.policy
+    }
+    fn value_vae(ag: &mut ContextSac) -> &mut ParamArena {
+        &mut ag.vae.as_mut().unwrap().value.arena
+    }
+    fn policy_vae(ag: &mut ContextSac) -> &mut ParamArena {
+        &mut ag.vae.as_mut().unwrap().policy.arena
+    }
+
+    /// `loss`'s gradient in the arena `params` picks (at `idx`, or everywhere) against
+    /// finite differences; returns how many of the checked entries are clearly non-zero.
+    fn fd_passes(
+        ag: &mut ContextSac,
+        params: fn(&mut ContextSac) -> &mut ParamArena,
+        idx: Option<&[usize]>,
+        loss: &dyn Fn(&mut ContextSac) -> f64,
+    ) -> usize {
+        loss(ag);
+        let (mut x, analytic) = (params(ag).data.clone(), params(ag).grad.clone());
+        let res = check_gradient(
+            &mut x,
+            &analytic,
+            |x| {
+                params(ag).data.copy_from_slice(x);
+                loss(ag)
+            },
+            3e-3,
+            idx,
+            1e-3,
+        );
+        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+        res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count()
+    }
+
     /// `½(L1 + L2) + L_vae^v` against finite differences, in the value arena (GRU, embedding,
     /// critics) and in the value extractor's head and decoder.
     #[test]
@@ -931,43 +969,15 @@ mod vae_tests {
         draw_all_noise(&mut ag, &b, &mut rng);
         ag.forward_extractors(&b);
         ag.compute_target(&b);
-        ag.critic_backward(&b);
-        assert!(ag.vae.as_ref().unwrap().last_value.total > 0.0);
         let loss = |ag: &mut ContextSac| {
             ag.forward_extractors(&b);
             let (l1, l2, _) = ag.critic_backward(&b);
             0.5 * (l1 as f64 + l2 as f64) + ag.vae.as_ref().unwrap().last_value.total as f64
         };
-        let analytic = ag.value.grad.clone();
         let idx = value_indices(&ag);
-        let mut x = ag.value.data.clone();
-        let res = check_gradient(
-            &mut x,
-            &analytic,
-            |x| {
-                ag.value.data.copy_from_slice(x);
-                loss(&mut ag)
-            },
-            3e-3,
-            Some(&idx),
-            1e-3,
-        );
-        assert!(res.passes(2e-4, 2e-2), "{res:?}");
-        let analytic = ag.vae.as_ref().unwrap().value.arena.grad.clone();
-        let mut x = ag.vae.as_ref().unwrap().value.arena.data.clone();
-        let res = check_gradient(
-            &mut x,
-            &analytic,
-            |x| {
-                ag.vae.as_mut().unwrap().value.arena.data.copy_from_slice(x);
-                loss(&mut ag)
-            },
-            3e-3,
-            None,
-            1e-3,
-        );
-        assert!(res.passes(2e-4, 2e-2), "{res:?}");
-        assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= 10, "{res:?}");
+        assert!(fd_passes(&mut ag, value_arena, Some(&idx), &loss) >= idx.len() / 2);
+        assert!(ag.vae.as_ref().unwrap().last_value.total > 0.0);
+        assert!(fd_passes(&mut ag, value_vae, None, &loss) >= 10);
     }
 
     /// `L_actor + L_vae^π` against finite differences, in the policy arena and in the policy
@@ -985,37 +995,9 @@ mod vae_tests {
             let l = ag.actor_backward(&b) as f64;
             l + ag.vae.as_ref().unwrap().last_policy.total as f64
         };
-        loss(&mut ag);
-        let analytic = ag.policy.grad.clone();
         let idx = policy_indices(&ag);
-        let mut x = ag.policy.data.clone();
-        let res = check_gradient(
-            &mut x,
-            &analytic,
-            |x| {
-                ag.policy.data.copy_from_slice(x);
-                loss(&mut ag)
-            },
-            3e-3,
-            Some(&idx),
-            1e-3,
-        );
-        assert!(res.passes(2e-4, 2e-2), "{res:?}");
-        loss(&mut ag);
-        let analytic = ag.vae.as_ref().unwrap().policy.arena.grad.clone();
-        let mut x = ag.vae.as_ref().unwrap().policy.arena.data.clone();
-        let res = check_gradient(
-            &mut x,
-            &analytic,
-            |x| {
-                ag.vae.as_mut().unwrap().policy.arena.data.copy_from_slice(x);
-                loss(&mut ag)
-            },
-            3e-3,
-            None,
-            1e-3,
-        );
-        assert!(res.passes(2e-4, 2e-2), "{res:?}");
+        assert!(fd_passes(&mut ag, policy_arena, Some(&idx), &loss) >= idx.len() / 2);
+        assert!(fd_passes(&mut ag, policy_vae, None, &loss) >= 10);
     }
 
     /// At weight 0 the auxiliary task changes nothing of MAPLE's update (same noise given).

@@ -188,12 +188,9 @@ impl Dims {
 mod tests {
     use super::*;
 
-    /// The model's counts at the paper's sizes against the hand counts of
-    /// docs/PERFORMANCE.md ("The bars, in FLOPs"): ensemble member 127,600 MACs, policy GRU
-    /// step 54,528, actor 73,984.
-    #[test]
-    fn the_update_parts_sum_to_the_update() {
-        let d = Dims {
+    /// The paper's sizes with `members` predicted per rollout step.
+    fn paper_dims(members: usize) -> Dims {
+        Dims {
             obs: 11,
             act: 3,
             rnn: 128,
@@ -201,28 +198,25 @@ mod tests {
             mlp: 256,
             ens_hidden: 200,
             ens_layers: 4,
-            members_predicted: 14,
+            members_predicted: members,
             batch: 256,
             horizon: 10,
-        };
+        }
+    }
+
+    #[test]
+    fn the_update_parts_sum_to_the_update() {
+        let d = paper_dims(14);
         let sum: f64 = d.update_parts(2278.0).iter().map(|p| p.1).sum();
         assert!((sum / d.update_flops(2278.0) - 1.0).abs() < 1e-12);
     }
 
+    /// The model's counts at the paper's sizes against the hand counts of
+    /// docs/PERFORMANCE.md ("The bars, in FLOPs"): ensemble member 127,600 MACs, policy GRU
+    /// step 54,528, actor 73,984.
     #[test]
     fn flop_model_matches_the_hand_counts() {
-        let d = Dims {
-            obs: 11,
-            act: 3,
-            rnn: 128,
-            embed: 16,
-            mlp: 256,
-            ens_hidden: 200,
-            ens_layers: 4,
-            members_predicted: 20,
-            batch: 256,
-            horizon: 10,
-        };
+        let d = paper_dims(20);
         assert_eq!(d.member(), 127_600.0);
         assert_eq!(d.gru_step(), 54_528.0);
         assert_eq!(d.actor(), 73_984.0);

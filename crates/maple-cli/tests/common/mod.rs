@@ -80,3 +80,18 @@ pub const TINY_FLAGS: &[&str] = &[
     "--set",
     "batch_rows=16",
 ];
+
+/// `maple train --algo ALGO` on `data` into `run` for 2 epochs of the [`TINY_FLAGS`] run, plus
+/// `extra` flags; the output, whether it succeeded or not.
+pub fn train_tiny(data: &Path, run: &Path, algo: &str, extra: &[&str]) -> Output {
+    maple()
+        .args(["train", "--algo", algo, "--env", "hopper", "--epochs", "2", "--quiet"])
+        .arg("--dataset")
+        .arg(data)
+        .arg("--out")
+        .arg(run)
+        .args(TINY_FLAGS)
+        .args(extra)
+        .output()
+        .unwrap()
+}
