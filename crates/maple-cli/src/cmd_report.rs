@@ -391,7 +391,7 @@ pub fn table(c: &Collected) -> String {
 }
 
 /// The diagnostics columns: `(metrics.csv column, header)`.
-const DIAGNOSTICS: [(&str, &str); 7] = [
+const DIAGNOSTICS: [(&str, &str); 9] = [
     ("rollout/mean_length", "rollout length"),
     ("rollout/penalty_mean", "penalty U"),
     ("rollout/bound_cut_frac", "cut by bound"),
@@ -399,6 +399,8 @@ const DIAGNOSTICS: [(&str, &str); 7] = [
     ("train/target_clipped_low", "y clipped low"),
     ("train/target_clipped_high", "y clipped high"),
     ("train/alpha", "α"),
+    ("train/vae_state", "VAE Δs error"),
+    ("train/vae_kl", "VAE KL"),
 ];
 
 /// Mean over the group's runs of each diagnostic at the last epoch, and the ensemble's holdout
@@ -540,7 +542,7 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
         md,
         "\n`data` is the behaviour data's own score (mean normalised episode return of the \
          dataset, also the dashed line of the curves); `paper (Table 2)` is the appendix's \
-         OSI-MAPLE, MOPO or SAC number for the same task and dataset kind (\"mixed\" = \
+         OSI-MAPLE, VariBAD-MAPLE, VariBAD, MOPO or SAC number for the same task and dataset kind (\"mixed\" = \
          medium-replay).\n\nLearning curves: `{}` and `{}`.\n",
         out.join("curves.png").display(),
         out.join("curves.svg").display()
@@ -549,8 +551,9 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
         "## Diagnostics (last epoch)\n\nFrom each run's last `metrics.csv` row, mean over the \
          group's runs: mean rollout length (of H), mean clipped penalty, share of rollouts ended \
          by the ±100 state bound, mean Q1 on the batches, shares of Bellman targets clipped up to \
-         the lower and down to the upper Q bound (MAPLE only), α; and the mean final holdout MSE \
-         of the ensemble's elites.\n\n",
+         the lower and down to the upper Q bound (context agents only), α, the VariBAD pair's \
+         reconstruction error of Δs and KL to N(0, I) (mean of both extractors); and the mean \
+         final holdout MSE of the ensemble's elites.\n\n",
     );
     md.push_str(&diagnostics_table(c));
     md.push('\n');
@@ -801,8 +804,9 @@ mod tests {
         assert!(walker_row.ends_with("| – | 76.7 ± 3.8 |"), "{walker_row}");
         let d = diagnostics_table(&c);
         let w = d.lines().find(|l| l.contains("| walker2d |")).unwrap();
-        // Last row: length 8, α 0.25, clipped-low NaN → "–"; holdout over elites (1 + 3) / 2.
-        assert!(w.contains("| 8.000 | – |") && w.contains("| – | 0.250 | 2.000 |"), "{w}");
+        // Last row: length 8, α 0.25, clipped-low NaN → "–", no VAE columns (MAPLE) → "–";
+        // holdout over elites (1 + 3) / 2.
+        assert!(w.contains("| 8.000 | – |") && w.contains("| – | 0.250 | – | – | 2.000 |"), "{w}");
         let md = markdown(&c, &root);
         assert!(md.contains("## Diagnostics (last epoch)"), "{md}");
         let f = figure(&c);

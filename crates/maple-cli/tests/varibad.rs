@@ -65,6 +65,18 @@ fn the_varibad_pair_train_evaluate_export_and_report_like_maple() {
     for algo in ["varibad-maple", "varibad", "maple"] {
         assert!(md.contains(&format!("| {algo} ")), "{algo} missing from\n{md}");
     }
+    // The diagnostics show the auxiliary task's last-epoch terms for the pair only.
+    let diag = |algo: &str| {
+        let row = md.lines().filter(|l| l.contains(&format!("| {algo} |"))).last().unwrap();
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        (cells[cells.len() - 4].to_string(), cells[cells.len() - 3].to_string())
+    };
+    assert!(md.contains("VAE Δs error | VAE KL"), "{md}");
+    for algo in ["varibad-maple", "varibad"] {
+        let (st, kl) = diag(algo);
+        assert!(st.parse::<f64>().is_ok() && kl.parse::<f64>().is_ok(), "{algo}: {st} {kl}");
+    }
+    assert_eq!(diag("maple"), ("–".to_string(), "–".to_string()));
     // Bad settings: a negative weight, and a VAE setting for an algorithm without one.
     let bad = train(&data, &dir.join("bad"), "varibad-maple", &["--set", "vae.kl_weight=-1"]);
     assert!(bad.contains("vae.kl_weight"), "{bad}");
