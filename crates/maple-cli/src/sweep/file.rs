@@ -404,6 +404,28 @@ env = "walker2d"
         assert!(f.points()[0].argv().unwrap_err().to_string().contains("KEY=VALUE"));
     }
 
+    /// Every sweep file shipped in `sweeps/` parses and plans (every point a valid `maple
+    /// train` request), with the run count its header states.
+    #[test]
+    fn the_shipped_sweep_files_plan() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let f = SweepFile::read(&path).unwrap();
+            let plan = crate::sweep::plan::plan(&f).unwrap_or_else(|e| panic!("{path:?}: {e:#}"));
+            assert!(!plan.runs.is_empty(), "{path:?}");
+            if path.ends_with("table2.toml") {
+                assert_eq!(plan.runs.len(), 120);
+            }
+            seen += 1;
+        }
+        assert!(seen >= 5, "{seen} sweep files in {dir:?}");
+    }
+
     #[test]
     fn no_axes_is_one_run() {
         let f = parse("[base]\nalgo = \"maple\"").unwrap();
