@@ -171,7 +171,8 @@ pub struct Ensemble {
     pub(crate) scaler: Normalizer,
     pub(crate) elites: Vec<usize>,
     /// `net`'s parameters with the weights transposed, for the inference passes
-    /// ([`Net::transposed`]: the faster product layout, bitwise the same results).
+    /// ([`Net::transposed`]: the faster product layout; within rounding of the `[out, in]`
+    /// path, see `Net::forward_block`).
     pub(crate) transposed: Vec<f32>,
 }
 

@@ -169,8 +169,11 @@ impl Net {
     /// are `[INFER_BLOCK, hidden]` scratch, `head` `[INFER_BLOCK, 2·out]`.
     ///
     /// With `transposed` ([`Net::transposed`]) the products read each weight as `[in, out]`
-    /// (the `gemm` kernel's faster `NN` layout at these shapes); the results are bitwise the
-    /// same (`transposed_inference_is_bitwise_the_same`).
+    /// (the `gemm` kernel's faster `NN` layout at these shapes). On the Zen 3 this was measured
+    /// on, the results are bitwise those of the `[out, in]` path for blocks of 8 rows or more;
+    /// for blocks of 1–7 rows `gemm`'s small-row kernel rounds differently (within 1e-5
+    /// relative: `transposed_inference_matches_the_plain_path`). Either way a row's result
+    /// depends only on its block, never on the thread count.
     #[allow(clippy::too_many_arguments)]
     fn forward_block(
         &self,
@@ -490,27 +493,44 @@ mod tests {
     use maple_nn::check_gradient;
 
     #[test]
-    fn transposed_inference_is_bitwise_the_same() {
-        // The paper's sizes (4 × 200, in 14 = 11 + 3, out 12) and a narrower one; 300 rows
-        // (two whole blocks and a partial one).
-        for (i, o, h, l) in [(14, 12, 200, 4), (5, 3, 7, 2)] {
+    fn transposed_inference_matches_the_plain_path() {
+        // The paper's sizes (4 × 200) on Hopper (in 14, out 12) and Walker2d / HalfCheetah
+        // (in 23, out 18), and a narrower net; every row count 1..=300 through the per-member
+        // path (the rollout's members see any count: blocks of 1–7 rows take gemm's small-row
+        // kernel, whose rounding differs from the [out, in] path's), and 300 rows through the
+        // all-member path with a member subset.
+        let bits = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        let close = |a: &[f32], b: &[f32]| {
+            a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-5 * (1.0 + x.abs().max(y.abs())))
+        };
+        for (i, o, h, l) in [(14, 12, 200, 4), (23, 18, 200, 4), (5, 3, 7, 2)] {
             let mut net = Net::zeros(Layout::new(i, o, h, l), 3, 0.5, -10.0);
             net.init(Init::TorchLinear, &Rng::new(4));
             let mut rng = Rng::new(5);
+            let t = net.transposed();
+            for n in 1..=300 {
+                let x: Vec<f32> = (0..n * i).map(|_| rng.normal()).collect();
+                let (mut m1, mut v1) = (vec![0.0; n * o], vec![0.0; n * o]);
+                let (mut m2, mut v2) = (m1.clone(), v1.clone());
+                net.infer_member(1, &x, n, &mut m1, &mut v1, None);
+                net.infer_member(1, &x, n, &mut m2, &mut v2, Some(&t));
+                assert!(close(&m1, &m2) && close(&v1, &v2), "{n} rows");
+                // The same rows again give the same bits (nothing depends on state or threads).
+                let (mut m3, mut v3) = (vec![0.0; n * o], vec![0.0; n * o]);
+                net.infer_member(1, &x, n, &mut m3, &mut v3, Some(&t));
+                assert!(bits(&m2, &m3) && bits(&v2, &v3), "{n} rows");
+            }
             let n = 300;
             let x: Vec<f32> = (0..n * i).map(|_| rng.normal()).collect();
-            let t = net.transposed();
             let (mut m1, mut v1) = (vec![0.0; 3 * n * o], vec![0.0; 3 * n * o]);
             let (mut m2, mut v2) = (m1.clone(), v1.clone());
             let which = [true, false, true];
             net.infer_normalized_where(&x, n, &which, &mut m1, &mut v1, None);
             net.infer_normalized_where(&x, n, &which, &mut m2, &mut v2, Some(&t));
-            let bits =
-                |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-            assert!(bits(&m1, &m2) && bits(&v1, &v2));
+            assert!(close(&m1, &m2) && close(&v1, &v2));
             let (mut m3, mut v3) = (vec![0.0; n * o], vec![0.0; n * o]);
             net.infer_member(2, &x, n, &mut m3, &mut v3, Some(&t));
-            assert!(bits(&m3, &m1[2 * n * o..]) && bits(&v3, &v1[2 * n * o..]));
+            assert!(bits(&m3, &m2[2 * n * o..]) && bits(&v3, &v2[2 * n * o..]));
         }
     }
 
