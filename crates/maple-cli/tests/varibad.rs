@@ -67,7 +67,7 @@ fn the_varibad_pair_train_evaluate_export_and_report_like_maple() {
     }
     // The diagnostics show the auxiliary task's last-epoch terms for the pair only.
     let diag = |algo: &str| {
-        let row = md.lines().filter(|l| l.contains(&format!("| {algo} |"))).last().unwrap();
+        let row = md.lines().rfind(|l| l.contains(&format!("| {algo} |"))).unwrap();
         let cells: Vec<&str> = row.split('|').map(str::trim).collect();
         (cells[cells.len() - 4].to_string(), cells[cells.len() - 3].to_string())
     };
