@@ -13,10 +13,7 @@ M=${M:-./target/release/maple}
 T=${THREADS:-1}
 mkdir -p "$ROOT"
 data=$ROOT/walker2d-replay.hdf5
-if [[ ! -f $data ]]; then
-  "$M" --threads "$T" collect --env walker2d --kind full-replay --train-steps 150000 \
-      --hidden 64,64 --update-every 2 --batch-size 128 --start-steps 5000 --seed 0 --out "$data"
-fi
+M="$M" THREADS="$T" scripts/walker2d_replay.sh "$data"
 run=$ROOT/maple-s0
 if [[ ! -f $run/checkpoints/agent.safetensors ]]; then
   "$M" --threads "$T" train --algo maple --dataset "$data" --env walker2d --models 7 \
