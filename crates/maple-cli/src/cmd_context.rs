@@ -41,7 +41,8 @@ const CURVES_APART_SE: f64 = 3.0;
 /// Arguments of `maple context`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ContextArgs {
-    /// A MAPLE run directory (written by `maple train --algo maple`).
+    /// A run directory of a context agent (`maple train --algo maple`, `varibad-maple` or
+    /// `varibad`).
     pub run: PathBuf,
     /// Dataset states rolled out in each member. Appendix F.5: 10,000.
     #[arg(long, default_value_t = 10_000)]
