@@ -274,6 +274,33 @@ impl EpochMetrics {
     }
 }
 
+/// `csv` (a `metrics.csv`) in [`METRIC_COLUMNS`]' order: every column found by its name, a
+/// column its header lacks written `NaN` (a file from before that column existed), columns
+/// no longer known dropped. A file already in today's columns comes back unchanged.
+pub fn with_current_columns(csv: &str) -> String {
+    let mut lines = csv.lines();
+    let Some(header) = lines.next() else {
+        return format!("{}\n", METRIC_COLUMNS.join(","));
+    };
+    let current = METRIC_COLUMNS.join(",");
+    if header == current {
+        return csv.to_string();
+    }
+    let old: Vec<&str> = header.split(',').collect();
+    let at: Vec<Option<usize>> =
+        METRIC_COLUMNS.iter().map(|c| old.iter().position(|o| o == c)).collect();
+    let mut out = current;
+    out.push('\n');
+    for line in lines.filter(|l| !l.is_empty()) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let row: Vec<&str> =
+            at.iter().map(|k| k.and_then(|k| cells.get(k).copied()).unwrap_or("NaN")).collect();
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,5 +328,33 @@ mod tests {
             refreshed: true,
         };
         assert_eq!(m.csv_row().split(',').count(), METRIC_COLUMNS.len());
+    }
+
+    /// A `metrics.csv` from before the `train/vae_*` columns (the 32 of then) resumes into
+    /// today's columns: its values kept by name, the new columns NaN; today's file unchanged.
+    #[test]
+    fn an_older_metrics_csv_is_brought_to_the_current_columns() {
+        let old: Vec<&str> =
+            METRIC_COLUMNS.iter().copied().filter(|c| !c.starts_with("train/vae_")).collect();
+        assert_eq!(old.len(), 32);
+        let row = |cols: &[&str]| -> String {
+            cols.iter().enumerate().map(|(i, _)| i.to_string()).collect::<Vec<_>>().join(",")
+        };
+        let csv = format!("{}\n{}\n{}\n", old.join(","), row(&old), row(&old));
+        let new = with_current_columns(&csv);
+        let lines: Vec<&str> = new.lines().collect();
+        assert_eq!(lines.len(), 3);
+        assert_eq!(lines[0], METRIC_COLUMNS.join(","));
+        for l in &lines[1..] {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), METRIC_COLUMNS.len());
+            for (c, v) in METRIC_COLUMNS.iter().zip(&cells) {
+                match old.iter().position(|o| o == c) {
+                    Some(k) => assert_eq!(*v, k.to_string(), "{c}"),
+                    None => assert_eq!(*v, "NaN", "{c}"),
+                }
+            }
+        }
+        assert_eq!(with_current_columns(&new), new);
     }
 }

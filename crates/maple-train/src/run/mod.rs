@@ -208,6 +208,8 @@ pub fn drive(
             .and_then(|t| serde_json::from_str(&t).map_err(|e| io_err(&path, e)))?;
         rngs = RunRngs::from_states(p.rngs);
         csv = std::fs::read_to_string(path.join("metrics.csv")).map_err(|e| io_err(&path, e))?;
+        // A checkpoint written before a column was added keeps its rows, in today's columns.
+        csv = metrics::with_current_columns(&csv);
         write_atomic(&run_dir.join("metrics.csv"), csv.as_bytes())?;
         write_atomic(&run_dir.join(tensorboard::EVENTS_FILE), &tensorboard::events_from_csv(&csv))?;
         start = n;
