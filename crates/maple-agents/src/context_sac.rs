@@ -448,6 +448,24 @@ struct Scratch {
 }
 
 impl Scratch {
+    /// What `which` extractor's auxiliary task reads: its GRU outputs and embeddings of the
+    /// valid entries, and their data (needs [`ContextSac::forward_extractors`]).
+    fn vae_inputs(&self, which: Extractor) -> VaeInputs<'_> {
+        let (h, mu) = match which {
+            Extractor::Policy => (&self.yc_p, &self.zp),
+            Extractor::Value => (&self.yc_v, &self.zv),
+        };
+        VaeInputs {
+            h,
+            mu,
+            obs: &self.obs_c,
+            act: &self.act_c,
+            next: &self.next_c,
+            rew: &self.rew_c,
+            vidx: &self.vidx,
+        }
+    }
+
     fn new(c: &ContextSacConfig) -> Self {
         let (b, s, a, hd, e) = (c.batch_rows, c.obs_dim, c.act_dim, c.rnn_hidden, c.embed_dim);
         let n = b * c.horizon;
@@ -1505,16 +1523,7 @@ impl ContextSac {
         // VariBAD-MAPLE: the value extractor's reconstruction + KL term joins the critic loss.
         let t = tick(self.profiling && self.vae.is_some());
         if let Some(v) = self.vae.as_mut() {
-            let inputs = VaeInputs {
-                h: &sc.yc_v[..n * hd],
-                mu: &sc.zv[..n * e],
-                obs: &sc.obs_c,
-                act: &sc.act_c,
-                next: &sc.next_c,
-                rew: &sc.rew_c,
-                vidx: &sc.vidx,
-            };
-            v.last_value = v.value.loss_and_backward(&inputs);
+            v.last_value = v.value.loss_and_backward(&sc.vae_inputs(Extractor::Value));
             add_into(&mut sc.dz[..n * e], &v.value.d_mu);
         }
         tock(&mut self.profile.vae, t);
@@ -1655,16 +1664,7 @@ impl ContextSac {
         // (with the extractor frozen, only its head and decoder learn from it).
         let t = tick(self.profiling && self.vae.is_some());
         if let Some(v) = self.vae.as_mut() {
-            let inputs = VaeInputs {
-                h: &sc.yc_p[..n * hd],
-                mu: &sc.zp[..n * e],
-                obs: &sc.obs_c,
-                act: &sc.act_c,
-                next: &sc.next_c,
-                rew: &sc.rew_c,
-                vidx: &sc.vidx,
-            };
-            v.last_policy = v.policy.loss_and_backward(&inputs);
+            v.last_policy = v.policy.loss_and_backward(&sc.vae_inputs(Extractor::Policy));
         }
         tock(&mut self.profile.vae, t);
         let t = tick(self.profiling);

@@ -292,6 +292,44 @@ fn policy_indices(ag: &ContextSac) -> Vec<usize> {
     idx
 }
 
+fn value_arena(ag: &mut ContextSac) -> &mut ParamArena {
+    &mut ag.value
+}
+fn policy_arena(ag: &mut ContextSac) -> &mut ParamArena {
+    &mut ag.policy
+}
+fn value_vae(ag: &mut ContextSac) -> &mut ParamArena {
+    &mut ag.vae.as_mut().unwrap().value.arena
+}
+fn policy_vae(ag: &mut ContextSac) -> &mut ParamArena {
+    &mut ag.vae.as_mut().unwrap().policy.arena
+}
+
+/// `loss`'s gradient in the arena `params` picks (at `idx`, or everywhere) against
+/// finite differences; returns how many of the checked entries are clearly non-zero.
+fn fd_passes(
+    ag: &mut ContextSac,
+    params: fn(&mut ContextSac) -> &mut ParamArena,
+    idx: Option<&[usize]>,
+    loss: &dyn Fn(&mut ContextSac) -> f64,
+) -> usize {
+    loss(ag);
+    let (mut x, analytic) = (params(ag).data.clone(), params(ag).grad.clone());
+    let res = check_gradient(
+        &mut x,
+        &analytic,
+        |x| {
+            params(ag).data.copy_from_slice(x);
+            loss(ag)
+        },
+        3e-3,
+        idx,
+        1e-3,
+    );
+    assert!(res.passes(2e-4, 2e-2), "{res:?}");
+    res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count()
+}
+
 #[test]
 fn critic_gradient_matches_finite_differences() {
     let cfg = tiny();
@@ -301,25 +339,13 @@ fn critic_gradient_matches_finite_differences() {
     draw_noise(&mut ag, &b, &mut rng);
     ag.forward_extractors(&b);
     ag.compute_target(&b);
-    ag.critic_backward(&b);
-    let analytic = ag.value.grad.clone();
+    let loss = |ag: &mut ContextSac| {
+        ag.forward_extractors(&b);
+        let (l1, l2, _) = ag.critic_backward(&b);
+        0.5 * (l1 as f64 + l2 as f64)
+    };
     let idx = value_indices(&ag);
-    let mut x = ag.value.data.clone();
-    let res = check_gradient(
-        &mut x,
-        &analytic,
-        |x| {
-            ag.value.data.copy_from_slice(x);
-            ag.forward_extractors(&b);
-            let (l1, l2, _) = ag.critic_backward(&b);
-            0.5 * (l1 as f64 + l2 as f64)
-        },
-        3e-3,
-        Some(&idx),
-        1e-3,
-    );
-    assert!(res.passes(2e-4, 2e-2), "{res:?}");
-    assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= idx.len() / 2, "{res:?}");
+    assert!(fd_passes(&mut ag, value_arena, Some(&idx), &loss) >= idx.len() / 2);
 }
 
 #[test]
@@ -329,27 +355,13 @@ fn actor_gradient_matches_finite_differences() {
     let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
     let b = batch(&cfg, &mut rng);
     draw_noise(&mut ag, &b, &mut rng);
-    ag.forward_extractors(&b);
-    ag.policy_sample(false);
-    ag.actor_backward(&b);
-    let analytic = ag.policy.grad.clone();
+    let loss = |ag: &mut ContextSac| {
+        ag.forward_extractors(&b);
+        ag.policy_sample(false);
+        ag.actor_backward(&b) as f64
+    };
     let idx = policy_indices(&ag);
-    let mut x = ag.policy.data.clone();
-    let res = check_gradient(
-        &mut x,
-        &analytic,
-        |x| {
-            ag.policy.data.copy_from_slice(x);
-            ag.forward_extractors(&b);
-            ag.policy_sample(false);
-            ag.actor_backward(&b) as f64
-        },
-        3e-3,
-        Some(&idx),
-        1e-3,
-    );
-    assert!(res.passes(2e-4, 2e-2), "{res:?}");
-    assert!(res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count() >= idx.len() / 2, "{res:?}");
+    assert!(fd_passes(&mut ag, policy_arena, Some(&idx), &loss) >= idx.len() / 2);
 }
 
 /// Overwrites every padding entry of `b` with large garbage.
@@ -918,44 +930,6 @@ mod vae_tests {
         let want = 0.5 * (0.25 + 4.0 - 1.0 - 2.0 * 2f64.ln());
         let got = vae::kl_to_standard_normal(&[0.5], &[2f32.ln()]);
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
-    }
-
-    fn value_arena(ag: &mut ContextSac) -> &mut ParamArena {
-        &mut ag.value
-    }
-    fn policy_arena(ag: &mut ContextSac) -> &mut ParamArena {
-        &mut ag.policy
-    }
-    fn value_vae(ag: &mut ContextSac) -> &mut ParamArena {
-        &mut ag.vae.as_mut().unwrap().value.arena
-    }
-    fn policy_vae(ag: &mut ContextSac) -> &mut ParamArena {
-        &mut ag.vae.as_mut().unwrap().policy.arena
-    }
-
-    /// `loss`'s gradient in the arena `params` picks (at `idx`, or everywhere) against
-    /// finite differences; returns how many of the checked entries are clearly non-zero.
-    fn fd_passes(
-        ag: &mut ContextSac,
-        params: fn(&mut ContextSac) -> &mut ParamArena,
-        idx: Option<&[usize]>,
-        loss: &dyn Fn(&mut ContextSac) -> f64,
-    ) -> usize {
-        loss(ag);
-        let (mut x, analytic) = (params(ag).data.clone(), params(ag).grad.clone());
-        let res = check_gradient(
-            &mut x,
-            &analytic,
-            |x| {
-                params(ag).data.copy_from_slice(x);
-                loss(ag)
-            },
-            3e-3,
-            idx,
-            1e-3,
-        );
-        assert!(res.passes(2e-4, 2e-2), "{res:?}");
-        res.pairs.iter().filter(|p| p.0.abs() > 1e-4).count()
     }
 
     /// `½(L1 + L2) + L_vae^v` against finite differences, in the value arena (GRU, embedding,

@@ -32,7 +32,7 @@ pub struct VaeConfig {
     pub reward_weight: f32,
     /// Weight `β` of `KL(q(z|h) ‖ N(0, I))`. Default 0.1: the official MAPLE code's VariBAD
     /// variant, whose KL is, like Appendix F.6's, to the fixed prior (VariBAD's own 1.0 weighs a
-    /// KL to the previous posterior, a much weaker constraint).
+    /// KL to the previous posterior, a different term).
     pub kl_weight: f32,
     /// Weight `w_vae` of the whole term against the RL loss. Default 1: VariBAD's
     /// `vae_loss_coeff`.
@@ -111,7 +111,8 @@ impl VaeLosses {
     }
 }
 
-/// What one side's auxiliary term reads: the valid entries' GRU outputs, embeddings and data.
+/// What one side's auxiliary term reads: the valid entries' GRU outputs, embeddings and data
+/// (each buffer's first `V` rows, `V = vidx.len()`).
 pub(crate) struct VaeInputs<'a> {
     /// `[V, Hd]` GRU outputs `h_t`.
     pub h: &'a [f32],
@@ -138,7 +139,6 @@ pub(crate) struct VaeHead {
     /// `[B·T, E]` standard-normal draws of the batch (gathered to the valid entries).
     pub eps: Vec<f32>,
     eps_c: Vec<f32>,
-    ls: Vec<f32>,
     dec_in: Vec<f32>,
     d_out: Vec<f32>,
     d_in: Vec<f32>,
@@ -188,7 +188,6 @@ impl VaeHead {
             arena,
             eps: z(n * e),
             eps_c: z(n * e),
-            ls: z(n * e),
             dec_in: z(n * (e + s + a)),
             d_out: z(n * (s + 1)),
             d_in: z(n * (e + s + a)),
@@ -211,18 +210,15 @@ impl VaeHead {
         gather_rows(&self.eps, x.vidx, e, &mut self.eps_c);
         self.arena.zero_grad();
         let (p, g) = self.arena.split();
-        self.ls[..v * e].copy_from_slice(self.log_std.forward(
-            p,
-            &x.h[..v * hd],
-            v,
-            &mut self.ls_cache,
-        ));
+        self.log_std.forward(p, &x.h[..v * hd], v, &mut self.ls_cache);
+        // log σ, `[V, E]`: the head's output, read from its cache until its backward.
+        let ls = self.ls_cache.output();
         // z̃ = μ + σ ε, then the decoder's input [z̃, s, a].
         for i in 0..v {
             let row = &mut self.dec_in[i * w..(i + 1) * w];
             for k in 0..e {
                 let j = i * e + k;
-                row[k] = x.mu[j] + self.ls[j].exp() * self.eps_c[j];
+                row[k] = x.mu[j] + ls[j].exp() * self.eps_c[j];
             }
             row[e..e + s].copy_from_slice(&x.obs[i * s..(i + 1) * s]);
             row[e + s..].copy_from_slice(&x.act[i * a..(i + 1) * a]);
@@ -239,7 +235,7 @@ impl VaeHead {
             let err = out[i * (s + 1) + s] - x.rew[i];
             ls_rew += (err as f64) * (err as f64);
             self.d_out[i * (s + 1) + s] = 2.0 * wr * err * inv;
-            kl += kl_to_standard_normal(&x.mu[i * e..(i + 1) * e], &self.ls[i * e..(i + 1) * e]);
+            kl += kl_to_standard_normal(&x.mu[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e]);
         }
         self.decoder.backward(
             p,
@@ -255,7 +251,7 @@ impl VaeHead {
             for k in 0..e {
                 let j = i * e + k;
                 let dz = self.d_in[i * w + k];
-                let sigma = self.ls[j].exp();
+                let sigma = ls[j].exp();
                 self.d_mu[j] = dz + beta * x.mu[j];
                 self.d_ls[j] = dz * sigma * self.eps_c[j] + beta * (sigma * sigma - 1.0);
             }

@@ -185,8 +185,6 @@ struct Bench {
     windows: SequenceBatch,
     batch: SequenceBatch,
     root: Rng,
-    /// The parts of the last timed updates.
-    profile: maple_agents::context_sac::UpdateProfile,
 }
 
 impl Bench {
@@ -233,7 +231,6 @@ impl Bench {
             env_pool,
             model_pool,
             root,
-            profile: Default::default(),
         })
     }
 
@@ -317,8 +314,9 @@ impl Bench {
         Ok(((t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64()))
     }
 
-    /// `warmup` then `timed` updates; returns (median ms, mean ms, mean sampling ms, mean
-    /// qf1 loss, mean valid entries).
+    /// `warmup` then `timed` updates, the agent timing its parts from the first timed one on
+    /// (`ContextSac::profile`); returns (median ms, mean ms, mean sampling ms, mean qf1 loss,
+    /// mean valid entries).
     fn updates(&mut self, warmup: usize, timed: usize) -> Result<(f64, f64, f64, f64, f64)> {
         let mut rng_batch = self.root.fork(4);
         let mut rng_update = self.root.fork(5);
@@ -346,8 +344,6 @@ impl Bench {
                 valid += m.valid as f64;
             }
         }
-        self.profile = self.agent.profile();
-        self.agent.set_profiling(false);
         let n = times.len().max(1) as f64;
         let mean = times.iter().sum::<f64>() / n;
         times.sort_by(f64::total_cmp);
@@ -426,7 +422,8 @@ pub fn run(
                 (out.update_median_ms, out.update_mean_ms, out.sample_mean_ms, out.qf1_loss_mean) =
                     (med, mean, samp, q);
                 out.update_valid_mean = valid;
-                out.update_profile = b.profile;
+                // The timed updates' parts (the clock was switched on after the warm-up).
+                out.update_profile = b.agent.profile();
                 out.timed_updates = sizes.timed_updates;
                 out.updates_s = mean * sizes.updates_per_epoch as f64 / 1e3;
             }
