@@ -9,26 +9,39 @@
 # takes each run of each DATASET up to STAGE epochs (`maple train --until-epoch STAGE`), so all
 # cells reach 100 epochs before any reaches 200. A run continues where it stopped (the same
 # command resumes it bitwise from its newest checkpoint, every 5 epochs). Order per dataset:
-# MAPLE and MOPO seeds 0-2 first, then MOPO-loose and offline SAC seeds 0-2 (ALL=0 skips those).
+# MAPLE and MOPO seeds 0-2 first, then MOPO-loose and offline SAC seeds 0-2 (ALL=0 skips those;
+# ALGOS="mopo sac-offline" runs just those algorithms, in that order).
 # One ensemble per dataset and member count (20 for MAPLE / MOPO-loose, 7 for MOPO), fitted once
 # with dynamics seed 0 and copied into each run, where `maple train` recognises and loads it.
 #
 # One run at a time, one thread; for two cores start two copies: a run (or fit) another copy
 # holds is skipped (flock), so the copies share out the cells:
-#   nohup nice -n 19 scripts/campaign.sh 100 walker2d-medium-replay > $HOME/maple-campaign/logs/campaign-a.log 2>&1 &
-#   nohup nice -n 19 scripts/campaign.sh 100 walker2d-medium-replay > $HOME/maple-campaign/logs/campaign-b.log 2>&1 &
-# Files live in MAPLE_CAMPAIGN (default $HOME/maple-campaign): data/ (from collect_d4rl.sh),
+#   nohup nice -n 19 scripts/campaign.sh 100 walker2d-medium-replay > campaign/logs/campaign-a.log 2>&1 &
+#   nohup nice -n 19 scripts/campaign.sh 100 walker2d-medium-replay > campaign/logs/campaign-b.log 2>&1 &
+# Exit status: 0 when every cell reached STAGE, 75 when some cell was left to another copy (it held
+# the cell or was fitting its ensemble: call again later), 1 when a cell failed.
+# Files live in MAPLE_CAMPAIGN (default campaign/ in the work tree, an ignored folder, so they
+# outlive a replaced machine as long as the work tree does): data/ (from
+# ../shared/datasets/install.sh or collect_d4rl.sh),
 # ens/<dataset>-m<K>/, runs/<dataset>/<algo>-s<seed>/, locks/. The binary is copied to
 # bin/campaign/ at the first start and reused, so resumed runs continue with the same code.
-# The report: maple report $HOME/maple-campaign/runs/<dataset>/* --out docs/img/campaign-<dataset>
+# The small files of every run go to docs/campaign/ (scripts/campaign_snapshot.sh), and the report
+# is made from those alone (scripts/campaign_report.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 stage=${1:?usage: campaign.sh STAGE DATASET...}
 shift
 [[ $# -gt 0 ]] || { echo "usage: campaign.sh STAGE DATASET..." >&2; exit 2; }
-root=${MAPLE_CAMPAIGN:-$HOME/maple-campaign}
+root=${MAPLE_CAMPAIGN:-$PWD/campaign}
 threads=${THREADS:-1}
 all=${ALL:-1}
+algos=${ALGOS:-}
+if [[ -z $algos ]]; then
+  algos="maple mopo"
+  [[ $all == 1 ]] && algos="$algos mopo-loose sac-offline"
+fi
+left=0     # cells left to another copy
+failed=0   # cells that failed
 seeds=${SEEDS:-0 1 2}
 maple_models=${MAPLE_MODELS:-20}   # MAPLE and MOPO-loose (the paper's 20 / 14 elites)
 mopo_models=${MOPO_MODELS:-7}      # MOPO (its 7 / 5)
@@ -82,9 +95,11 @@ cell() {
     ensure_ensemble "$ds" "$k" || fit=$?
     if [[ $fit == 75 ]]; then
       echo "campaign: $ds $algo seed $seed skipped: another copy is fitting its $k-member ensemble"
+      left=1
       return 0
     elif [[ $fit != 0 ]]; then
       echo "campaign: $ds $algo seed $seed skipped: its ensemble fit FAILED (exit $fit)"
+      failed=1
       return 0
     fi
     if [[ ! -f "$out/dynamics/ensemble.safetensors" ]]; then
@@ -103,8 +118,8 @@ cell() {
     || rc=$?
   case $rc in
     0) ;;
-    75) echo "campaign: $ds $algo seed $seed is being trained by another copy: skipped" ;;
-    *) echo "campaign: $ds $algo seed $seed FAILED (exit $rc); going on" ;;
+    75) echo "campaign: $ds $algo seed $seed is being trained by another copy: skipped"; left=1 ;;
+    *) echo "campaign: $ds $algo seed $seed FAILED (exit $rc); going on"; failed=1 ;;
   esac
 }
 
@@ -117,9 +132,13 @@ for ds in "$@"; do
     cp "$early" "$root/data/.$ds.tmp" && mv "$root/data/.$ds.tmp" "$root/data/$ds.hdf5"
   fi
   [[ -f "$root/data/$ds.hdf5" ]] || { echo "campaign: $root/data/$ds.hdf5 missing (scripts/collect_d4rl.sh)"; continue; }
-  for algo in maple mopo; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
-  if [[ $all == 1 ]]; then
-    for algo in mopo-loose sac-offline; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
-  fi
+  for algo in $algos; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
 done
-echo "campaign: stage $stage done for $* ($(date -u +%H:%M:%S))"
+if [[ $failed == 1 ]]; then
+  echo "campaign: stage $stage for $* ($algos): some cell FAILED ($(date -u +%H:%M:%S))"
+  exit 1
+elif [[ $left == 1 ]]; then
+  echo "campaign: stage $stage for $* ($algos): some cells left to another copy ($(date -u +%H:%M:%S))"
+  exit 75
+fi
+echo "campaign: stage $stage done for $* ($algos) ($(date -u +%H:%M:%S))"

@@ -7,7 +7,7 @@
 #   scripts/campaign_report.sh walker2d-medium-replay
 set -euo pipefail
 cd "$(dirname "$0")/.."
-root=${MAPLE_CAMPAIGN:-$HOME/maple-campaign}
+root=${MAPLE_CAMPAIGN:-$PWD/campaign}
 bin="$root/bin/campaign/maple"
 [[ -x "$bin" ]] || bin="target/release/maple"
 export MAPLE_MUJOCO_ASSETS="${MAPLE_MUJOCO_ASSETS:-$root/third_party/mujoco/assets}"

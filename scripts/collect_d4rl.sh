@@ -14,14 +14,13 @@
 #   <task>-random         1M transitions of the untrained actor
 # Every finished file is skipped; `maple inspect --json` summaries go to docs/datasets/.
 #
-# Files live outside the work tree (it is laid anew each session): MAPLE_CAMPAIGN, default
-# $HOME/maple-campaign. The binary is copied there at the first start and reused, so a resumed
+# Files live in MAPLE_CAMPAIGN, default campaign/ (an ignored folder of the work tree). The binary is copied there at the first start and reused, so a resumed
 # run continues with the code that started it. Run it in the background, one thread, niced:
-#   nohup nice -n 19 scripts/collect_d4rl.sh walker2d > ~/maple-campaign/logs/collect-walker2d.log 2>&1 &
+#   nohup nice -n 19 scripts/collect_d4rl.sh walker2d > campaign/logs/collect-walker2d.log 2>&1 &
 set -euo pipefail
 cd "$(dirname "$0")/.."
 task=${1:?usage: collect_d4rl.sh hopper|halfcheetah|walker2d}
-root=${MAPLE_CAMPAIGN:-$HOME/maple-campaign}
+root=${MAPLE_CAMPAIGN:-$PWD/campaign}
 steps=${STEPS:-1000000}
 train_steps=${TRAIN_STEPS:-1000000}
 threads=${THREADS:-1}

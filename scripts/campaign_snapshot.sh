@@ -1,0 +1,114 @@
+#!/usr/bin/env bash
+# Copies the small files of every campaign run into docs/campaign/, where they are committed and
+# from which the report is made (scripts/campaign_report.sh) — so a lost machine costs compute,
+# never evidence:
+#
+#   scripts/campaign_snapshot.sh            # copy (and check) every run of $MAPLE_CAMPAIGN
+#   scripts/campaign_snapshot.sh --commit   # the same, then commit docs/campaign/ alone
+#
+# Per run `runs/<dataset>/<run>/` → `docs/campaign/<dataset>/<run>/`: config.toml, meta.json,
+# metrics.csv, eval*.json, dynamics/fit_report.json. Per dataset: dataset.json (`maple inspect
+# --json` of the data) and, per fitted or fitting ensemble, ensembles/m<K>/fit_report.json or the
+# unfinished fit's fit_state.json (its epoch, steps and wall seconds).
+#
+# A run that restarted from the shared inputs after a lost machine must reproduce the committed
+# epochs bit for bit: before a metrics.csv is replaced, every committed row is compared with the
+# live file's row of the same epoch, all columns but the wall times (`time/*`). A difference is
+# reported (exit 3) and that run's committed files are left as they are. A live file with fewer
+# rows than the committed one (a restarted run still catching up) is checked on its rows and not
+# copied, so the committed evidence never shrinks.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=${MAPLE_CAMPAIGN:-$PWD/campaign}
+commit=0
+[[ ${1:-} == --commit ]] && commit=1
+dest=docs/campaign
+bin="$root/bin/campaign/maple"
+[[ -x $bin ]] || bin=target/release/maple
+export MAPLE_MUJOCO_ASSETS="${MAPLE_MUJOCO_ASSETS:-$root/third_party/mujoco/assets}"
+
+# strip FILE: metrics.csv without its time/* columns.
+strip() {
+  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) keep[i] = ($i !~ /^time\//) }
+    { o = ""; for (i = 1; i <= NF; i++) if (keep[i]) o = o (o == "" ? "" : ",") $i; print o }' "$1"
+}
+
+# copy_small SRC DST FILE...: each FILE that exists in SRC, atomically, if it changed.
+copy_small() {
+  local src=$1 dst=$2 f
+  shift 2
+  for f in "$@"; do
+    [[ -f $src/$f ]] || continue
+    mkdir -p "$(dirname "$dst/$f")"
+    if ! cmp -s "$src/$f" "$dst/$f"; then
+      cp "$src/$f" "$dst/$f.tmp" && mv "$dst/$f.tmp" "$dst/$f"
+    fi
+  done
+}
+
+status=0
+for dsdir in "$root"/runs/*/; do
+  [[ -d $dsdir ]] || continue
+  ds=$(basename "$dsdir")
+  mkdir -p "$dest/$ds"
+  if [[ ! -f $dest/$ds/dataset.json && -f $root/data/$ds.hdf5 ]]; then
+    "$bin" inspect "$root/data/$ds.hdf5" --json > "$dest/$ds/dataset.json.tmp" \
+      && mv "$dest/$ds/dataset.json.tmp" "$dest/$ds/dataset.json"
+  fi
+  for ens in "$root"/ens/"$ds"-m*/; do
+    [[ -d $ens ]] || continue
+    k=${ens%/}; k=${k##*-m}
+    if [[ -f $ens/dynamics/fit_report.json ]]; then
+      copy_small "$ens/dynamics" "$dest/$ds/ensembles/m$k" fit_report.json
+      rm -f "$dest/$ds/ensembles/m$k/fit_state.json"
+    else
+      newest=$( (ls -d "$ens"/dynamics/fit_state/epoch-* 2>/dev/null || true) | sort | tail -n 1)
+      if [[ -n $newest && -f $newest/state.json ]]; then
+        mkdir -p "$dest/$ds/ensembles/m$k"
+        cp "$newest/state.json" "$dest/$ds/ensembles/m$k/fit_state.json"
+      fi
+    fi
+  done
+  for run in "$dsdir"*/; do
+    [[ -f $run/config.toml ]] || continue
+    name=$(basename "$run")
+    out="$dest/$ds/$name"
+    if [[ -f $out/metrics.csv && -f $run/metrics.csv ]]; then
+      committed=$(strip "$out/metrics.csv")
+      live=$(strip "$run/metrics.csv")
+      nc=$(wc -l <<< "$committed")
+      nl=$(wc -l <<< "$live")
+      n=$((nc < nl ? nc : nl))
+      if [[ $(head -n "$n" <<< "$committed") != "$(head -n "$n" <<< "$live")" ]]; then
+        echo "campaign_snapshot: $ds/$name DIFFERS from its committed rows (first $n lines, time/* aside); left as committed" >&2
+        status=3
+        continue
+      fi
+      if ((nl < nc)); then
+        echo "campaign_snapshot: $ds/$name: $((n - 1)) epochs equal the committed ones; catching up ($((nc - 1)) committed)"
+        continue
+      fi
+      echo "campaign_snapshot: $ds/$name: $((nc - 1)) committed epochs reproduced, $((nl - 1)) now"
+    fi
+    copy_small "$run" "$out" config.toml meta.json metrics.csv dynamics/fit_report.json
+    for e in "$run"eval*.json; do
+      [[ -f $e ]] && copy_small "$run" "$out" "$(basename "$e")"
+    done
+  done
+done
+
+if [[ $commit == 1 ]]; then
+  # Only docs/campaign/ goes into this commit, whatever else the work tree holds; a concurrent
+  # git command of the foreground (index.lock) is waited for.
+  for _ in $(seq 30); do
+    if [[ ! -f .git/index.lock ]]; then
+      git add -- "$dest" && break
+    fi
+    sleep 10
+  done
+  if ! git diff --cached --quiet -- "$dest"; then
+    git commit -q -m "docs/campaign: snapshot of the campaign's runs ($(date -u +%Y-%m-%dT%H:%MZ))" \
+      -- "$dest" && echo "campaign_snapshot: committed"
+  fi
+fi
+exit $status
