@@ -47,9 +47,12 @@ copy_small() {
 }
 
 status=0
-for dsdir in "$root"/runs/*/; do
-  [[ -d $dsdir ]] || continue
-  ds=$(basename "$dsdir")
+# Every dataset with runs or an ensemble (fitted or fitting).
+datasets=$( { for d in "$root"/runs/*/; do [[ -d $d ]] && basename "$d"; done
+              for e in "$root"/ens/*-m*/; do [[ -d $e ]] && basename "$e" | sed 's/-m[0-9]*$//'; done
+            } | sort -u)
+for ds in $datasets; do
+  dsdir="$root/runs/$ds/"
   mkdir -p "$dest/$ds"
   if [[ ! -f $dest/$ds/dataset.json && -f $root/data/$ds.hdf5 ]]; then
     "$bin" inspect "$root/data/$ds.hdf5" --json > "$dest/$ds/dataset.json.tmp" \

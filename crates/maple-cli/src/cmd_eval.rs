@@ -228,8 +228,7 @@ pub(crate) mod tests {
         // report: two MAPLE runs of different planned lengths (so different settings: two
         // groups, labelled by the setting that differs), one MOPO run, one run without scores.
         let out = dir.join("report");
-        cmd_report::run(&cmd_report::ReportArgs { runs: vec![runs.clone()], out: out.clone() })
-            .unwrap();
+        cmd_report::run(&cmd_report::ReportArgs::new(vec![runs.clone()], out.clone())).unwrap();
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         println!("{md}");
         let row = |algo: &str| {
@@ -254,7 +253,7 @@ pub(crate) mod tests {
         assert!(svg.contains("maple [epochs=2] (1 seed)") && svg.contains("mopo (1 seed)"), "svg");
         assert_eq!(&std::fs::read(out.join("curves.png")).unwrap()[1..4], b"PNG");
         // Only runs without scores: a clear error.
-        let e = cmd_report::run(&cmd_report::ReportArgs { runs: vec![quiet], out }).unwrap_err();
+        let e = cmd_report::run(&cmd_report::ReportArgs::new(vec![quiet], out)).unwrap_err();
         assert!(e.to_string().contains("no evaluation scores"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

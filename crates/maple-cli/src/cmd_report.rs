@@ -22,6 +22,22 @@
 //!   share of rollouts cut by the state bound, Q1, share of Bellman targets clipped to the Q
 //!   bounds, α) and its ensemble's holdout MSE (`dynamics/fit_report.json`, mean over elites).
 //!
+//! - a plain reading per task and dataset: where each algorithm stands against the behaviour
+//!   data and the other algorithms, and how far its runs got ([`reading::reading`]);
+//! - the fitted (or still fitting) ensembles found beside the runs (`ensembles/m<K>/`).
+//!
+//! A run directory needs only its small files — `config.toml`, `metrics.csv`, and optionally
+//! `eval*.json`, `dynamics/fit_report.json` — so the committed copies of `docs/campaign/` report
+//! as the live runs do. Where the recorded dataset file is not readable here, its score comes from
+//! a `dataset.json` (`maple inspect --json`) in the run's folder or the one above.
+//!
+//! `--anchor FILE` draws a reference learning curve (a CSV with `epoch` and `mean` columns, e.g.
+//! the official MAPLE repository's logged runs) in every panel, clipped to the epochs the
+//! panel's runs reached; `--anchor-label` names it. `--section FILE` also writes the report into
+//! `FILE` between the lines `<!-- BEGIN maple report NAME -->` and `<!-- END maple report NAME -->`
+//! (NAME: the last component of `--out`; appended if the markers are missing), with the figure
+//! linked relative to `FILE`, so a results document regenerates from one command.
+//!
 //! Writes `DIR/curves.png`, `DIR/curves.svg` (one panel per task and dataset, one curve per
 //! algorithm) and `DIR/report.md` (also printed). Runs without evaluation columns or values, and
 //! unreadable run directories, are listed with the reason and left out.
@@ -36,6 +52,7 @@ use maple_train::eval::{RunEvaluation, RunInfo};
 use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, RefLine, Series};
 
 mod paper;
+mod reading;
 
 /// The metrics column the report reads.
 pub const SCORE_COLUMN: &str = "eval/normalized_score";
@@ -49,6 +66,63 @@ pub struct ReportArgs {
     /// Where the plots and `report.md` go.
     #[arg(long, default_value = "runs/report")]
     pub out: PathBuf,
+    /// A reference learning curve to draw in every panel: a CSV with `epoch` and `mean` columns.
+    #[arg(long)]
+    pub anchor: Option<PathBuf>,
+    /// The reference curve's legend entry (default: the file's stem).
+    #[arg(long, requires = "anchor")]
+    pub anchor_label: Option<String>,
+    /// Also write the report into this markdown file, between its `maple report` markers.
+    #[arg(long)]
+    pub section: Option<PathBuf>,
+}
+
+impl ReportArgs {
+    /// A report of `runs` into `out`, without an anchor or a section.
+    #[cfg(test)]
+    pub fn new(runs: Vec<PathBuf>, out: PathBuf) -> Self {
+        ReportArgs { runs, out, anchor: None, anchor_label: None, section: None }
+    }
+}
+
+/// A reference learning curve (`--anchor`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Anchor {
+    /// Legend entry.
+    pub label: String,
+    /// `(epoch, score)`.
+    pub points: Vec<(f64, f64)>,
+}
+
+impl Anchor {
+    /// Reads a CSV with `epoch` and `mean` columns (other columns ignored, non-numbers refused).
+    pub fn read(path: &Path, label: Option<&str>) -> Result<Anchor> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read the anchor curve", path.display()))?;
+        let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+        let header: Vec<&str> = lines.next().unwrap_or("").split(',').map(str::trim).collect();
+        let col = |name: &str| header.iter().position(|h| *h == name);
+        let (Some(e), Some(m)) = (col("epoch"), col("mean")) else {
+            bail!("{}: an anchor curve needs `epoch` and `mean` columns", path.display());
+        };
+        let mut points = Vec::new();
+        for (i, line) in lines.enumerate() {
+            let f: Vec<&str> = line.split(',').map(str::trim).collect();
+            let num = |j: usize| f.get(j).and_then(|v| v.parse::<f64>().ok());
+            let (Some(x), Some(y)) = (num(e), num(m)) else {
+                bail!("{}: row {}: not a number in `epoch` or `mean`", path.display(), i + 1);
+            };
+            points.push((x, y));
+        }
+        if points.is_empty() {
+            bail!("{}: the anchor curve has no rows", path.display());
+        }
+        let label = label.map_or_else(
+            || path.file_stem().map_or("anchor".into(), |s| s.to_string_lossy().into_owned()),
+            str::to_string,
+        );
+        Ok(Anchor { label, points })
+    }
 }
 
 /// One run's curve and identity.
@@ -222,7 +296,9 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             .collect();
         let key =
             (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
-        c.data_scores.entry(info.dataset.clone()).or_insert_with(|| data_score(&info.dataset));
+        if c.data_scores.get(&info.dataset).is_none_or(Option::is_none) {
+            c.data_scores.insert(info.dataset.clone(), data_score(&info.dataset, dir));
+        }
         let run = RunCurve {
             dir: dir.clone(),
             seed: info.seed,
@@ -293,10 +369,17 @@ pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
     out
 }
 
-/// The mean normalised episode score of the dataset at `path` (`maple inspect`'s).
-fn data_score(path: &str) -> Option<f64> {
-    let r = maple_data::inspect(path).ok()?;
-    Some(r.normalized_score?.score.mean)
+/// The mean normalised episode score of the dataset at `path` (`maple inspect`'s), or, where
+/// that file is not readable here, of the `dataset.json` (`maple inspect --json`) in the run
+/// directory `run` or its parent.
+fn data_score(path: &str, run: &Path) -> Option<f64> {
+    if let Ok(r) = maple_data::inspect(path) {
+        return Some(r.normalized_score?.score.mean);
+    }
+    [run.join("dataset.json"), run.parent()?.join("dataset.json")].iter().find_map(|p| {
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
+        v.pointer("/normalized_score/score/mean")?.as_f64()
+    })
 }
 
 /// The last row of a `metrics.csv`, by column name (empty if unreadable).
@@ -432,8 +515,9 @@ pub fn diagnostics_table(c: &Collected) -> String {
     t
 }
 
-/// The learning-curve figure: one panel per `(task, dataset)`, one curve per algorithm.
-pub fn figure(c: &Collected) -> Figure {
+/// The learning-curve figure: one panel per `(task, dataset)`, one curve per algorithm, and the
+/// anchor curve (if any) up to the last epoch the panel's runs reached.
+pub fn figure(c: &Collected, anchor: Option<&Anchor>) -> Figure {
     let algos: Vec<&String> = {
         let mut v: Vec<&String> = c.groups.keys().map(|k| &k.2).collect();
         v.sort();
@@ -461,6 +545,16 @@ pub fn figure(c: &Collected) -> Figure {
         s.band = Some(pts.iter().map(|p| (p.1 - p.2, p.1 + p.2)).collect());
         s.markers = pts.len() < 30;
         panels.entry((task.clone(), data.clone())).or_default().push(s);
+    }
+    if let Some(a) = anchor {
+        for series in panels.values_mut() {
+            let last = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(0.0, f64::max);
+            let points: Vec<(f64, f64)> =
+                a.points.iter().copied().filter(|p| p.0 <= last.max(1.0)).collect();
+            let mut s = Series::line(a.label.clone(), points, crate::plot::TAB10[7]);
+            s.style = crate::plot::Style::Dashed;
+            series.push(s);
+        }
     }
     let n = panels.len();
     Figure {
@@ -527,11 +621,20 @@ pub fn robustness_table(c: &Collected) -> Option<String> {
     Some(t)
 }
 
-/// The whole `report.md`.
-pub fn markdown(c: &Collected, out: &Path) -> String {
+/// The whole `report.md`; the figure is linked as `figure` (a path or URL).
+pub fn markdown(c: &Collected, figure: &Path) -> String {
+    let mut md = String::from("# Report\n\n");
+    md.push_str(&body(c, figure, None, &[]));
+    md
+}
+
+/// The report without its title: scores, reading, diagnostics, ensembles (also those in the
+/// folders `given`), runs. The figure is linked as `figure`; `anchor` names the reference curve
+/// drawn in it.
+pub fn body(c: &Collected, figure: &Path, anchor: Option<&str>, given: &[PathBuf]) -> String {
     let runs: usize = c.groups.values().map(Vec::len).sum();
     let mut md = format!(
-        "# Report\n\n{runs} run(s) in {} group(s) (task, dataset, algo). Scores are `{SCORE_COLUMN}` \
+        "{runs} run(s) in {} group(s) (task, dataset, algo). Scores are `{SCORE_COLUMN}` \
          of `metrics.csv` (D4RL-normalised, ×100); `last 10 %` is the mean over the last tenth \
          of the evaluated epochs; `maple eval` is `eval.json`; every cell is mean ± std \
          (population) over the group's runs.\n\n",
@@ -543,10 +646,15 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
         "\n`data` is the behaviour data's own score (mean normalised episode return of the \
          dataset, also the dashed line of the curves); `paper (Table 2)` is the appendix's \
          OSI-MAPLE, VariBAD-MAPLE, VariBAD, MOPO or SAC number for the same task and dataset kind (\"mixed\" = \
-         medium-replay).\n\nLearning curves: `{}` and `{}`.\n",
-        out.join("curves.png").display(),
-        out.join("curves.svg").display()
+         medium-replay).\n\n![learning curves]({})\n\nLearning curves (mean ± std over seeds; \
+         the behaviour data dashed{}): `{}` and its SVG.\n",
+        figure.display(),
+        anchor.map_or(String::new(), |a| format!("; the reference curve \"{a}\" dashed grey")),
+        figure.display()
     );
+    md.push_str("\n## Reading\n\n");
+    md.push_str(&reading::reading(c));
+    md.push('\n');
     md.push_str(
         "## Diagnostics (last epoch)\n\nFrom each run's last `metrics.csv` row, mean over the \
          group's runs: mean rollout length (of H), mean clipped penalty, share of rollouts ended \
@@ -557,6 +665,7 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
     );
     md.push_str(&diagnostics_table(c));
     md.push('\n');
+    md.push_str(&ensembles_part(c, given));
     if let Some(t) = robustness_table(c) {
         md.push_str(
             "## Perturbed dynamics\n\n`maple eval --perturb` scores (`eval-<scales>.json`; the \
@@ -589,11 +698,31 @@ pub fn markdown(c: &Collected, out: &Path) -> String {
     md
 }
 
+/// The name of the results section a report into `out` writes: `out`'s last component.
+fn section_name(out: &Path) -> String {
+    out.file_name().map_or("report".into(), |s| s.to_string_lossy().into_owned())
+}
+
+/// The ensembles' part of the report (empty when there are none).
+fn ensembles_part(c: &Collected, given: &[PathBuf]) -> String {
+    reading::ensembles(c, given).map_or(String::new(), |t| {
+        format!(
+            "## Ensembles\n\nThe dynamics ensembles beside the runs (`ensembles/m<K>/`): a \
+             finished fit's `fit_report.json`, or an unfinished fit's newest state.\n\n{t}\n"
+        )
+    })
+}
+
 /// Runs `maple report`.
 pub fn run(a: &ReportArgs) -> Result<()> {
     let mut dirs = Vec::new();
     for p in &a.runs {
-        discover(p, &a.out, &mut dirs)?;
+        if let Err(e) = discover(p, &a.out, &mut dirs) {
+            // A results section still says what there is (the ensembles, no run yet).
+            if a.section.is_none() || !p.is_dir() {
+                return Err(e);
+            }
+        }
     }
     dirs.sort();
     dirs.dedup();
@@ -601,18 +730,38 @@ pub fn run(a: &ReportArgs) -> Result<()> {
     for (d, why) in &c.skipped {
         eprintln!("report: leaving out {}: {why}", d.display());
     }
+    if let (true, Some(file)) = (c.groups.is_empty(), &a.section) {
+        let name = section_name(&a.out);
+        let mut md = format!(
+            "No run here has an evaluated epoch yet ({} run folder(s) found).\n\n",
+            dirs.len()
+        );
+        md.push_str(&ensembles_part(&c, &a.runs));
+        reading::write_section(file, &name, &reading::demote(&md))?;
+        println!("-> {} (section {name}: no runs yet)", file.display());
+        return Ok(());
+    }
     if c.groups.is_empty() {
         bail!(
             "no evaluation scores to report in the {} run(s) found (see the reasons above)",
             dirs.len()
         );
     }
+    let anchor =
+        a.anchor.as_deref().map(|p| Anchor::read(p, a.anchor_label.as_deref())).transpose()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    figure(&c).save(&a.out.join("curves"))?;
-    let md = markdown(&c, &a.out);
+    figure(&c, anchor.as_ref()).save(&a.out.join("curves"))?;
+    let label = anchor.as_ref().map(|x| x.label.as_str());
+    let md = format!("# Report\n\n{}", body(&c, Path::new("curves.png"), label, &a.runs));
     let path = a.out.join("report.md");
     maple_core::atomic_write(&path, md.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
+    if let Some(file) = &a.section {
+        let name = section_name(&a.out);
+        let fig = reading::relative_to(&a.out.join("curves.png"), file);
+        reading::write_section(file, &name, &reading::demote(&body(&c, &fig, label, &a.runs)))?;
+        println!("-> {} (section {name})", file.display());
+    }
     print!("{md}");
     println!("-> {}", path.display());
     Ok(())
@@ -685,7 +834,7 @@ mod tests {
             t.contains("| hopper | hopper-medium | maple | 2 | 50.0 ± 10.0 | – | 20.0 ± 10.0 |")
         );
         assert!(t.contains("| hopper | hopper-medium | mopo | 1 | – | 7.0 ± 0.0 | – |"), "{t}");
-        assert!(markdown(&c, &root).contains("## Perturbed dynamics"));
+        assert!(markdown(&c, &root.join("curves.png")).contains("## Perturbed dynamics"));
         // Without perturbed files there is no such table.
         std::fs::remove_file(root.join("c/eval-gravity0.5.json")).unwrap();
         std::fs::remove_file(root.join("a/eval-mass1.2.json")).unwrap();
@@ -749,7 +898,7 @@ mod tests {
         );
         // The whole command: files written, the out folder not mistaken for a run.
         let out = root.join("out");
-        run(&ReportArgs { runs: vec![root.clone()], out: out.clone() }).unwrap();
+        run(&ReportArgs::new(vec![root.clone()], out.clone())).unwrap();
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(md.contains("## Left out") && md.contains("noeval"), "{md}");
         assert!(
@@ -757,11 +906,10 @@ mod tests {
         );
         assert_eq!(&std::fs::read(out.join("curves.png")).unwrap()[1..4], b"PNG");
         // Nothing to report is an error that says why.
-        let e = run(&ReportArgs { runs: vec![root.join("noeval")], out: out.clone() })
-            .unwrap_err()
-            .to_string();
+        let e =
+            run(&ReportArgs::new(vec![root.join("noeval")], out.clone())).unwrap_err().to_string();
         assert!(e.contains("no evaluation scores"), "{e}");
-        let e = run(&ReportArgs { runs: vec![root.join("missing")], out }).unwrap_err();
+        let e = run(&ReportArgs::new(vec![root.join("missing")], out)).unwrap_err();
         assert!(e.to_string().contains("no such directory"), "{e}");
         std::fs::remove_dir_all(&root).unwrap();
     }
@@ -807,9 +955,9 @@ mod tests {
         // Last row: length 8, α 0.25, clipped-low NaN → "–", no VAE columns (MAPLE) → "–";
         // holdout over elites (1 + 3) / 2.
         assert!(w.contains("| 8.000 | – |") && w.contains("| – | 0.250 | – | – | 2.000 |"), "{w}");
-        let md = markdown(&c, &root);
+        let md = markdown(&c, &root.join("curves.png"));
         assert!(md.contains("## Diagnostics (last epoch)"), "{md}");
-        let f = figure(&c);
+        let f = figure(&c, None);
         let lines: usize = f
             .panels
             .iter()
@@ -855,6 +1003,122 @@ mod tests {
         // Without the horizon-5 run, the two seeds form one plain `maple` group.
         let c = collect(&dirs[..2]);
         assert_eq!(c.groups.keys().map(|k| k.2.as_str()).collect::<Vec<_>>(), ["maple"]);
+        std::fs::remove_dir_all(&root).ok();
+    }
+
+    /// The committed-files path of the campaign: run folders holding only their small files
+    /// (the dataset file absent, its score in the folder's `dataset.json`), ensembles beside
+    /// them, an anchor curve, and the report written into a results document's section —
+    /// twice, the second time replacing the first.
+    #[test]
+    fn committed_small_files_regenerate_a_results_section() {
+        let root = std::env::temp_dir().join(format!("maple-report-camp-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let ds = root.join("campaign/walker2d-medium-replay");
+        let fake = |name: &str, algo: &str, seed: u64, scores: &[f64]| {
+            let dir = ds.join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            let cfg = format!(
+                "algo = \"{algo}\"\ntask = \"walker2d\"\n\
+                 dataset = \"/gone/walker2d-medium-replay.hdf5\"\n[settings]\nseed = {seed}\n"
+            );
+            std::fs::write(dir.join("config.toml"), cfg).unwrap();
+            let mut csv =
+                String::from("epoch,updates,rollout/penalty_mean,eval/normalized_score\n");
+            for (e, s) in scores.iter().enumerate() {
+                csv.push_str(&format!("{e},{},0.5,{s}\n", 1000 * (e + 1)));
+            }
+            std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        };
+        fake("maple-s0", "maple", 0, &[5.0, 20.0, 30.0]);
+        fake("maple-s1", "maple", 1, &[5.0, 10.0, 20.0]);
+        fake("mopo-s0", "mopo", 0, &[1.0, 2.0, 3.0, 4.0]);
+        std::fs::write(
+            ds.join("dataset.json"),
+            r#"{"normalized_score": {"score": {"mean": 7.07, "std": 7.2}}}"#,
+        )
+        .unwrap();
+        std::fs::create_dir_all(ds.join("ensembles/m20")).unwrap();
+        std::fs::write(
+            ds.join("ensembles/m20/fit_state.json"),
+            r#"{"epoch": 120, "wall_secs": 7200.0, "best_epoch": [119, 100]}"#,
+        )
+        .unwrap();
+        std::fs::create_dir_all(ds.join("ensembles/m7")).unwrap();
+        std::fs::write(
+            ds.join("ensembles/m7/fit_report.json"),
+            r#"{"epochs": 90, "stop": "EarlyStopped", "wall_secs": 3600.0,
+               "elites": [0, 1], "final_holdout_mse": [0.25, 0.75, 9.0]}"#,
+        )
+        .unwrap();
+        let anchor = root.join("official.csv");
+        std::fs::write(&anchor, "epoch,seed8,mean\n0,5,6\n1,7,8\n2,9,10\n50,60,61\n").unwrap();
+        let results = root.join("docs/RESULTS.md");
+        std::fs::create_dir_all(results.parent().unwrap()).unwrap();
+        std::fs::write(&results, "# Results\n\n## Campaign\n").unwrap();
+        let out = root.join("docs/img/campaign-walker2d-medium-replay");
+        let args = ReportArgs {
+            runs: vec![ds.clone()],
+            out: out.clone(),
+            anchor: Some(anchor),
+            anchor_label: Some("official MAPLE-200 (walker2d-medium-expert)".into()),
+            section: Some(results.clone()),
+        };
+        run(&args).unwrap();
+        let first = std::fs::read_to_string(&results).unwrap();
+        assert!(first.starts_with("# Results\n\n## Campaign\n"), "{first}");
+        assert!(first.contains("<!-- BEGIN maple report campaign-walker2d-medium-replay -->"));
+        // The data's score from dataset.json; MAPLE's last-10 % means 30 and 20 → 25 ± 5.
+        let row = first.lines().find(|l| l.contains("| maple |")).unwrap();
+        assert!(
+            row.contains("| 2 | 3 | 25.0 ± 5.0 | 25.0 ± 5.0 |") && row.contains("| 7.1 |"),
+            "{row}"
+        );
+        assert!(first.contains("(behaviour data 7.1)"), "{first}");
+        let maple_line = first.lines().find(|l| l.contains("  - **maple**")).unwrap();
+        assert!(maple_line.contains("above the data, above mopo (at 4 epochs)"), "{maple_line}");
+        let mopo_line = first.lines().find(|l| l.contains("  - **mopo**")).unwrap();
+        assert!(
+            mopo_line.contains("below the data") && mopo_line.contains("after 4000 updates"),
+            "{mopo_line}"
+        );
+        assert!(first.contains("not reported yet: MOPO-loose, offline SAC."), "{first}");
+        assert!(
+            first.contains(
+                "| `ensembles/m20` | fitting (unfinished; 1 of 2 members improved in its last \
+                 epoch) | 120 | 2.00 | – |"
+            ),
+            "{first}"
+        );
+        assert!(first.contains("\n#### Reading\n"), "headings sit under the document's ###");
+        assert!(
+            first.contains("| `ensembles/m7` | fitted (EarlyStopped) | 90 | 1.00 | 0.500 |"),
+            "{first}"
+        );
+        assert!(
+            first.contains("![learning curves](img/campaign-walker2d-medium-replay/curves.png)")
+        );
+        // The anchor is drawn up to the runs' last epoch (3 points of 4), dashed, labelled.
+        let svg = std::fs::read_to_string(out.join("curves.svg")).unwrap();
+        assert!(
+            svg.contains("official MAPLE-200 (walker2d-medium-expert)"),
+            "anchor not in the figure"
+        );
+        let c = collect(&[ds.join("maple-s0")]);
+        let a = Anchor::read(&root.join("official.csv"), None).unwrap();
+        assert_eq!(a.label, "official");
+        let Panel::Line(p) = &figure(&c, Some(&a)).panels[0] else { panic!("a line panel") };
+        assert_eq!(p.series.last().unwrap().points, vec![(0.0, 6.0), (1.0, 8.0), (2.0, 10.0)]);
+        // Again with a longer run: the section is replaced, not repeated.
+        fake("maple-s1", "maple", 1, &[5.0, 10.0, 20.0, 40.0]);
+        run(&args).unwrap();
+        let second = std::fs::read_to_string(&results).unwrap();
+        assert_eq!(second.matches("BEGIN maple report").count(), 1, "{second}");
+        assert!(second.contains("| 2 | 3–4 |"), "{second}");
+        // A malformed anchor is an error that names the file.
+        std::fs::write(root.join("bad.csv"), "x,y\n1,2\n").unwrap();
+        let e = Anchor::read(&root.join("bad.csv"), None).unwrap_err().to_string();
+        assert!(e.contains("bad.csv") && e.contains("`epoch` and `mean`"), "{e}");
         std::fs::remove_dir_all(&root).ok();
     }
 }

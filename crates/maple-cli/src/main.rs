@@ -1,6 +1,7 @@
 //! The `maple` command-line tool: offline model-based RL (MAPLE) in Rust.
 //!
-//! Errors are printed with their cause chain and the process exits with status 2.
+//! Errors are printed with the causes that add information ([`errors::render`]) and the
+//! process exits with status 2.
 
 mod bench;
 mod cmd_bench;
@@ -14,6 +15,7 @@ mod cmd_quickstart;
 mod cmd_report;
 mod cmd_train;
 mod cmd_treasure;
+mod errors;
 mod plot;
 mod signals;
 mod sweep;
@@ -77,10 +79,7 @@ fn main() {
         Command::Treasure(a) => cmd_treasure::run(a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e}");
-        for cause in e.chain().skip(1) {
-            eprintln!("  caused by: {cause}");
-        }
+        eprint!("{}", errors::render(&e));
         std::process::exit(2);
     }
 }

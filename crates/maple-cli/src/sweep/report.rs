@@ -147,7 +147,7 @@ pub fn report(a: &ReportArgs) -> Result<String> {
     let dirs: Vec<PathBuf> = p.runs.iter().map(|r| r.dir.clone()).filter(|d| d.is_dir()).collect();
     let c = cmd_report::collect(&dirs);
     if !c.groups.is_empty() {
-        cmd_report::figure(&c).save(&out.join("curves"))?;
+        cmd_report::figure(&c, None).save(&out.join("curves"))?;
         md.push_str("\n![curves](curves.png)\n\n`curves.png`: learning curves per setting (mean ± std over seeds).\n");
     }
     let path = out.join("report.md");

@@ -1,0 +1,65 @@
+//! How the binary prints an error: its message, then each cause that adds information. A cause
+//! whose text is already contained in what was printed (a library error that repeats its
+//! source's message, an I/O error restated in context) is left out, so each fact appears once.
+
+/// The lines printed for `e`: `error: …`, then `  caused by: …` for each cause not already said.
+pub fn render(e: &anyhow::Error) -> String {
+    let mut said: Vec<String> = Vec::new();
+    let mut out = String::new();
+    for (i, cause) in e.chain().enumerate() {
+        let text = cause.to_string();
+        if i > 0 && said.iter().any(|s| s.contains(text.trim())) {
+            continue;
+        }
+        out.push_str(if i == 0 { "error: " } else { "  caused by: " });
+        out.push_str(&text);
+        out.push('\n');
+        said.push(text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use anyhow::Context;
+
+    #[derive(Debug)]
+    struct Repeats(std::io::Error);
+    impl std::fmt::Display for Repeats {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "/nonexistent.hdf5: cannot open: {}", self.0)
+        }
+    }
+    impl std::error::Error for Repeats {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn a_cause_that_repeats_what_was_said_is_left_out() {
+        let io = std::io::Error::from(std::io::ErrorKind::NotFound);
+        let e = anyhow::Error::new(Repeats(io));
+        let r = render(&e);
+        assert_eq!(r.lines().count(), 1, "{r}");
+        assert!(r.starts_with("error: /nonexistent.hdf5: cannot open: "), "{r}");
+        // The same repeated in a context line: the context, then the message once.
+        let e = anyhow::Error::new(Repeats(std::io::Error::from(std::io::ErrorKind::NotFound)))
+            .context("training maple into runs/x");
+        let r = render(&e);
+        assert_eq!(r.lines().count(), 2, "{r}");
+        assert!(r.lines().nth(1).unwrap().starts_with("  caused by: /nonexistent.hdf5"), "{r}");
+    }
+
+    #[test]
+    fn causes_that_add_information_are_all_kept() {
+        let e: anyhow::Result<()> =
+            Err(anyhow::anyhow!("disk full")).context("writing metrics.csv");
+        let e = e.context("training maple").unwrap_err();
+        assert_eq!(
+            render(&e),
+            "error: training maple\n  caused by: writing metrics.csv\n  caused by: disk full\n"
+        );
+    }
+}
