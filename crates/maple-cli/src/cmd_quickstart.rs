@@ -57,8 +57,8 @@ pub struct Budget {
 impl Default for Budget {
     fn default() -> Self {
         Budget {
-            models: 5,
-            dynamics_max_epochs: 8,
+            models: maple_train::config::REDUCED_MEMBERS,
+            dynamics_max_epochs: maple_train::config::REDUCED_FIT_EPOCHS,
             epochs: 10,
             updates: 150,
             rollout_batch: 2000,

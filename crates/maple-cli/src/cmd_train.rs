@@ -88,7 +88,9 @@ pub struct TrainArgs {
     /// The preset.
     #[arg(long, value_enum, default_value = "paper", conflicts_with = "resume")]
     pub preset: PresetArg,
-    /// Start from the reduced budget (2 epochs × 50 updates, 1000 rollouts, small networks).
+    /// Start from the reduced budget: 2 epochs × 50 updates, 1000 rollouts, small networks, and
+    /// an ensemble of 5 members fitted for at most 8 epochs (unless --models /
+    /// --dynamics-max-epochs say otherwise).
     #[arg(long, conflicts_with = "resume")]
     pub reduced: bool,
     /// Epochs (preset: 1000).
@@ -109,7 +111,7 @@ pub struct TrainArgs {
     /// Write a resume checkpoint every N epochs (default 10; 0 = only after the last).
     #[arg(long, conflicts_with = "resume")]
     pub checkpoint_every: Option<usize>,
-    /// Ensemble members K (default: MAPLE's 20; MOPO's 7 with --algo mopo).
+    /// Ensemble members K (default: MAPLE's 20; MOPO's 7 with --algo mopo; 5 with --reduced).
     #[arg(long, conflicts_with = "resume")]
     pub models: Option<usize>,
     /// MAPLE-200: 200 members (142 elites) and the MAPLE-200 rows of the per-task table
@@ -120,7 +122,7 @@ pub struct TrainArgs {
     /// medium, medium-replay, medium-expert); default: read from the dataset's file name.
     #[arg(long, conflicts_with = "resume")]
     pub kind: Option<String>,
-    /// Cap on the dynamics fit's epochs (default: until early stopping).
+    /// Cap on the dynamics fit's epochs (default: until early stopping; 8 with --reduced).
     #[arg(long, conflicts_with = "resume")]
     pub dynamics_max_epochs: Option<usize>,
     /// Seed of the run (and of the dynamics fit unless `--dynamics-seed` is given).
@@ -237,6 +239,21 @@ impl Progress {
     }
 }
 
+/// One line per fit epoch: the epoch, the members' mean holdout MSE, how many improved, the
+/// early-stopping count and the epoch's seconds.
+pub fn fit_epoch_line(log: &maple_dynamics::EpochLog) -> String {
+    let n = log.holdout_mse.len().max(1);
+    let mse = log.holdout_mse.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
+    format!(
+        "dynamics: fit epoch {}: holdout MSE {mse:.4} (mean of {n}), {} improved, {} epochs \
+         without improvement, {:.1} s",
+        log.epoch + 1,
+        log.improved,
+        log.epochs_since_update,
+        log.secs
+    )
+}
+
 fn hms(secs: f64) -> String {
     let s = secs.max(0.0).round() as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
@@ -297,6 +314,12 @@ impl OfflineObserver for Progress {
                 cfg.members,
                 dir.display()
             );
+        }
+    }
+
+    fn on_dynamics_epoch(&mut self, log: &maple_dynamics::EpochLog) {
+        if !self.quiet {
+            eprintln!("{}", fit_epoch_line(log));
         }
     }
 

@@ -7,12 +7,15 @@
 //! |---|---|---|---|---|
 //! | hopper | finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | s′ ∈ (−100, 100) ∧ finite ∧ `s′[1:]` < 100 ∧ h > 0.7 ∧ \|θ\| < 0.2 | finite ∧ s′ ∈ (−100, 100) ∧ h > 0.7 ∧ \|θ\| < 0.2 |
 //! | walker2d | 0.8 < h < 2 ∧ −1 < θ < 1 | the same ∧ s′ ∈ (−100, 100) | as MAPLE | as MAPLE |
-//! | halfcheetah | never | terminates iff some dim ≥ 100 or ≤ −100 | as MAPLE | terminates unless every dim ∈ (−100, 100) (so NaN terminates) |
+//! | halfcheetah | never | terminates unless every dim ∈ (−100, 100) (so NaN terminates) | as MAPLE | as MAPLE |
 //!
 //! [`Variant::Paper`] is Appendix D.2 read literally ("truncate trajectories when the predicted
 //! next states are out of range of [−100, 100]") on top of the task's posture test; for Hopper
 //! it accepts exactly the states [`Variant::Polixir`] accepts, and on every task a non-finite
-//! `s′` ends the rollout (the official HalfCheetah test keeps a NaN alive).
+//! `s′` ends the rollout. HalfCheetah's official and polixir tests compute
+//! `not_done = all(s′ > −100) ∧ all(s′ < 100)` (official `static/halfcheetah.py`, polixir
+//! `terminal_check.py`), so a NaN prediction terminates there too: all three variants are one
+//! test on HalfCheetah.
 //!
 //! The Hopper "< 100" tests are one-sided on purpose: the references take `abs` of a boolean
 //! (`np.abs(next_obs[:, 1:] < 100)`), so the intended `|s′| < 100` is really an upper bound
@@ -92,13 +95,9 @@ pub fn alive(task: Task, variant: Variant, s: &[f32]) -> bool {
         }
         Task::HalfCheetah => match variant {
             Variant::Mopo => true,
-            // "terminates if any dim ≥ 100 or ≤ −100": NaN is neither, so it stays alive.
-            Variant::MapleOfficial | Variant::Polixir => {
-                !s.iter().any(|&x| x >= 100.0 || x <= -100.0)
-            }
-            // D.2 literally: every dimension in (−100, 100) — a NaN is not, so it ends the
-            // rollout instead of becoming a fabricated state.
-            Variant::Paper => bounded(s),
+            // Both references: `all(s′ > −100) ∧ all(s′ < 100)`; D.2 literally: every
+            // dimension in (−100, 100). A NaN is not, so it ends the rollout.
+            Variant::MapleOfficial | Variant::Polixir | Variant::Paper => bounded(s),
         },
     }
 }
@@ -248,11 +247,13 @@ mod tests {
         assert!(alive(Task::HalfCheetah, Variant::Paper, &s));
         s[3] = -99.99;
         assert!(alive(Task::HalfCheetah, Variant::Polixir, &s));
-        // NaN: the official test keeps it alive (it is neither ≥ 100 nor ≤ −100); the paper's
-        // range test ends the rollout, on every task.
+        // NaN: the references' `all(s′ > −100) ∧ all(s′ < 100)` is false, so it terminates in
+        // every variant but MOPO's (which never terminates HalfCheetah).
         s[3] = f32::NAN;
-        assert!(alive(Task::HalfCheetah, Variant::MapleOfficial, &s));
-        assert!(!alive(Task::HalfCheetah, Variant::Paper, &s));
+        for v in [Variant::MapleOfficial, Variant::Polixir, Variant::Paper] {
+            assert!(!alive(Task::HalfCheetah, v, &s), "{v:?} keeps a NaN alive");
+        }
+        assert!(alive(Task::HalfCheetah, Variant::Mopo, &s));
         let mut w = vec![0.0f32; 17];
         w[0] = 1.25;
         w[5] = f32::NAN;

@@ -19,13 +19,19 @@ pyo3::create_exception!(
 );
 
 /// `e` and its causes as `maple` prints them (without the `error: ` prefix): the error, then
-/// `\n  caused by: <cause>` for every source.
+/// `\n  caused by: <cause>` for every source that adds information (a cause whose text is
+/// already part of what was said is left out, so each fact appears once).
 pub fn chain_message(e: &(dyn std::error::Error + 'static)) -> String {
     let mut text = e.to_string();
+    let mut said = vec![text.clone()];
     let mut cause = e.source();
     while let Some(c) = cause {
-        text.push_str("\n  caused by: ");
-        text.push_str(&c.to_string());
+        let line = c.to_string();
+        if !said.iter().any(|s| s.contains(line.trim())) {
+            text.push_str("\n  caused by: ");
+            text.push_str(&line);
+            said.push(line);
+        }
         cause = c.source();
     }
     text

@@ -22,8 +22,19 @@ pub struct TrainCall {
     pub spec: TrainSpec,
     /// Stop (with a checkpoint) once this many epochs are done.
     pub until_epoch: Option<usize>,
-    /// `progress(epoch, metrics)` after every epoch.
-    pub progress: Option<Py<PyAny>>,
+    /// What to say while training.
+    pub progress: Progress,
+}
+
+/// `maple_rs.train`'s `progress=`: log lines on `sys.stderr` (the default, or `True`), nothing
+/// (`False`), or a callback `progress(epoch, metrics)` after every training epoch.
+pub enum Progress {
+    /// A line per fit epoch and per training epoch on `sys.stderr`.
+    Print,
+    /// Nothing.
+    Off,
+    /// The caller's callback (nothing printed).
+    Callback(Py<PyAny>),
 }
 
 /// The algorithm named `name` (`mopo_loose` is accepted for `mopo-loose`).
@@ -49,7 +60,7 @@ pub fn train_call(
     kwargs: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<TrainCall> {
     let spec = TrainSpec::new(algo(algo_name)?, task(env)?, dataset);
-    let mut call = TrainCall { spec, until_epoch: None, progress: None };
+    let mut call = TrainCall { spec, until_epoch: None, progress: Progress::Print };
     let mut extra = Vec::new();
     if let Some(kw) = kwargs {
         for (k, v) in kw.iter() {
@@ -60,10 +71,17 @@ pub fn train_call(
             match key.as_str() {
                 "until_epoch" => call.until_epoch = Some(count(&key, &v)?),
                 "progress" => {
-                    if !v.is_callable() {
-                        return Err(wrong(&key, "a callable progress(epoch, metrics)", &v));
-                    }
-                    call.progress = Some(v.clone().unbind());
+                    call.progress = if v.is_instance_of::<PyBool>() {
+                        if v.extract::<bool>()? { Progress::Print } else { Progress::Off }
+                    } else if v.is_callable() {
+                        Progress::Callback(v.clone().unbind())
+                    } else {
+                        return Err(wrong(
+                            &key,
+                            "True, False or a callable progress(epoch, metrics)",
+                            &v,
+                        ));
+                    };
                 }
                 _ => apply(&mut call.spec, &mut extra, &key, &v)?,
             }

@@ -2,15 +2,15 @@
 //! spec's [`RunRequest`](maple_train::run::identity::RunRequest), the run directory inspected
 //! as `maple train` inspects it (fresh, resumed, finished, or another run: refused), then
 //! [`train_offline`] with the GIL released. After every epoch the observer takes the GIL
-//! briefly: it calls the optional `progress(epoch, metrics)` callback and
-//! `Python::check_signals`; a Ctrl-C (or an exception from the callback) asks the driver to
+//! briefly: it writes a progress line to `sys.stderr` (the default; one per fit epoch too), or
+//! calls the `progress(epoch, metrics)` callback, and calls `Python::check_signals`; a Ctrl-C (or an exception from the callback) asks the driver to
 //! stop with a checkpoint ([`Control::Stop`], as `maple train` does on a signal), and the
 //! exception is raised once the checkpoint is written. Ctrl-C during the dynamics fit is seen
 //! at the first epoch's end.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use maple_dynamics::FitOutcome;
+use maple_dynamics::{EpochLog, FitOutcome};
 use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
 use maple_train::run::identity::{Existing, inspect};
 use maple_train::run::{Control, EpochMetrics, METRIC_COLUMNS, Observer};
@@ -18,11 +18,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::errors::{maple_error, value_error};
-use crate::settings::train_call;
+use crate::settings::{Progress, train_call};
 
-/// The driver's observer: the progress callback and the Ctrl-C check.
+/// The driver's observer: the progress lines or callback, and the Ctrl-C check.
 struct PyObserver {
-    progress: Option<Py<PyAny>>,
+    progress: Progress,
     until: Option<usize>,
     /// The exception that stopped the run (KeyboardInterrupt, or the callback's), raised after
     /// the driver returns.
@@ -31,18 +31,44 @@ struct PyObserver {
 
 impl PyObserver {
     /// Calls the callback (if any) and checks for signals, with the GIL held.
-    fn on_epoch_py(&self, py: Python<'_>, m: &EpochMetrics) -> PyResult<()> {
-        if let Some(cb) = &self.progress {
-            cb.call1(py, (m.epoch, metrics_dict(py, m)?))?;
+    fn on_epoch_py(&self, py: Python<'_>, m: &EpochMetrics, epochs: usize) -> PyResult<()> {
+        match &self.progress {
+            Progress::Callback(cb) => {
+                cb.call1(py, (m.epoch, metrics_dict(py, m)?))?;
+            }
+            Progress::Print => say(py, &epoch_line(m, epochs))?,
+            Progress::Off => {}
         }
         py.check_signals()
     }
 }
 
+/// Writes `line` to Python's `sys.stderr` (where a notebook shows it) and flushes it.
+fn say(py: Python<'_>, line: &str) -> PyResult<()> {
+    let err = py.import("sys")?.getattr("stderr")?;
+    err.call_method1("write", (format!("{line}\n"),))?;
+    err.call_method0("flush")?;
+    Ok(())
+}
+
+/// The training epoch's line: epoch/total, rollout length and penalty, α, score, seconds.
+fn epoch_line(m: &EpochMetrics, epochs: usize) -> String {
+    format!(
+        "maple_rs: epoch {}/{epochs}: mean rollout length {:.2}, penalty {:.3}, alpha {:.3}, \
+         score {:.1}; {:.1} s",
+        m.epoch + 1,
+        m.rollout.valid_steps as f64 / m.rollout.rows.max(1) as f64,
+        m.rollout.penalty_mean,
+        m.train.alpha,
+        m.eval_normalized_score,
+        m.epoch_secs
+    )
+}
+
 impl Observer for PyObserver {
-    fn on_epoch(&mut self, m: &EpochMetrics, _epochs: usize) -> Control {
+    fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
         if self.error.is_none() {
-            self.error = Python::attach(|py| self.on_epoch_py(py, m).err());
+            self.error = Python::attach(|py| self.on_epoch_py(py, m, epochs).err());
         }
         match self.until {
             _ if self.error.is_some() => Control::Stop,
@@ -53,9 +79,37 @@ impl Observer for PyObserver {
 }
 
 impl OfflineObserver for PyObserver {
+    fn on_dynamics_start(&mut self, cfg: &maple_dynamics::DynamicsConfig, dir: &Path) {
+        if matches!(self.progress, Progress::Print) && self.error.is_none() {
+            let line = format!(
+                "maple_rs: dynamics: fitting or loading {} members into {}",
+                cfg.members,
+                dir.display()
+            );
+            self.error = Python::attach(|py| say(py, &line).err());
+        }
+    }
+
+    fn on_dynamics_epoch(&mut self, log: &EpochLog) {
+        if matches!(self.progress, Progress::Print) && self.error.is_none() {
+            let n = log.holdout_mse.len().max(1);
+            let mse = log.holdout_mse.iter().map(|&x| f64::from(x)).sum::<f64>() / n as f64;
+            let line = format!(
+                "maple_rs: dynamics: fit epoch {}: holdout MSE {mse:.4}, {} of {n} members \
+                 improved; {:.1} s",
+                log.epoch + 1,
+                log.improved,
+                log.secs
+            );
+            self.error = Python::attach(|py| say(py, &line).err());
+        }
+    }
+
     fn on_dynamics_done(&mut self, _f: &FitOutcome) {
         // A Ctrl-C during the fit: stop after the first epoch.
-        self.error = Python::attach(|py| py.check_signals().err());
+        if self.error.is_none() {
+            self.error = Python::attach(|py| py.check_signals().err());
+        }
     }
 }
 
@@ -76,8 +130,9 @@ fn metrics_dict<'py>(py: Python<'py>, m: &EpochMetrics) -> PyResult<Bound<'py, P
 /// `eval_every`, `checkpoint_every`, `models`, `maple_200`, `kind`, `dynamics_max_epochs`,
 /// `seed`, `dynamics_seed`, `preset`, `reduced`, `config`, `set`, `until_epoch`); any other
 /// keyword is a `[settings]` key of the run config (`eval_max_steps=20`, `mlp_hidden=[16]`);
-/// `progress=callback(epoch, metrics)` is called after every epoch (`epoch` 0-based, `metrics`
-/// the `metrics.csv` row as a dict). A directory holding the same unfinished run is resumed,
+/// `progress`: `True` (default) writes a line per fit epoch and per training epoch to
+/// `sys.stderr`, `False` nothing, and a callback `progress(epoch, metrics)` is called after
+/// every training epoch instead (`epoch` 0-based, `metrics` the `metrics.csv` row as a dict). A directory holding the same unfinished run is resumed,
 /// a finished one is returned untouched, another run is refused (`MapleError`). Ctrl-C stops
 /// after the current epoch with a checkpoint (the same call resumes) and raises
 /// `KeyboardInterrupt`. Errors: `ValueError` (bad names, settings, values), `MapleError`

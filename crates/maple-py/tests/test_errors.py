@@ -36,6 +36,7 @@ def test_a_missing_dataset_is_a_maple_error_with_the_inspect_message(tmp_path):
         maple_rs.read_dataset(str(path))
     msg = str(e.value)
     assert str(path) in msg
+    assert msg.count("No such file or directory") == 1, msg  # each fact once
     maple = maple_binary()
     if maple is None:
         pytest.skip("no `maple` binary built to compare the message with")

@@ -63,6 +63,21 @@ def test_progress_is_called_after_every_epoch_and_a_finished_run_is_left_alone(
     assert seen == [] and read(os.path.join(out, "meta.json")) == before
 
 
+def test_progress_lines_are_printed_by_default_and_false_is_silent(tmp_path, hopper_data, capfd):
+    """A newcomer sees the fit and every epoch go by on stderr without asking."""
+    out = str(tmp_path / "shown")
+    maple_rs.train("maple", hopper_data, "hopper", out, epochs=2, seed=5, **TINY)
+    err = capfd.readouterr().err
+    assert "maple_rs: dynamics: fitting or loading 3 members" in err, err
+    assert "maple_rs: dynamics: fit epoch 1: holdout MSE" in err, err
+    assert "maple_rs: epoch 1/2:" in err and "maple_rs: epoch 2/2:" in err, err
+    quiet = str(tmp_path / "quiet")
+    maple_rs.train("maple", hopper_data, "hopper", quiet, epochs=2, seed=5, progress=False, **TINY)
+    assert capfd.readouterr().err == ""
+    with pytest.raises(ValueError, match="progress"):
+        maple_rs.train("maple", hopper_data, "hopper", quiet, progress="yes", **TINY)
+
+
 def test_an_exception_in_progress_stops_with_a_checkpoint_and_the_run_resumes(
         tmp_path, hopper_data):
     straight = str(tmp_path / "straight")

@@ -302,7 +302,8 @@ pub fn evaluate(
 /// How to evaluate ([`evaluate_task`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalSettings {
-    /// Episodes. Default 10 (the paper's protocol).
+    /// Episodes. Default 10: the official MAPLE code's count (the appendix gives none; polixir
+    /// OfflineRL evaluates 40).
     pub episodes: usize,
     /// Step cap per episode (also capped by the environment's `max_episode_steps`, 1000).
     /// Default 1000.

@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use maple_data::{
     DataError, NextObsView, ReadOptions, SegmentOptions, Trajectories, read_dataset, segment,
 };
-use maple_dynamics::{DynamicsConfig, DynamicsError, FitOutcome, Silent, fit_or_load};
+use maple_dynamics::{
+    DynamicsConfig, DynamicsError, EpochLog, FitObserver, FitOutcome, fit_or_load,
+};
 use maple_env::Task;
 
 use crate::algos::{self, RunInputs};
@@ -101,6 +103,8 @@ pub enum OfflineError {
 pub trait OfflineObserver: Observer {
     /// Before the ensemble is fitted or loaded into `dir`.
     fn on_dynamics_start(&mut self, _cfg: &DynamicsConfig, _dir: &Path) {}
+    /// After every epoch of the ensemble's fit (not called when it is loaded).
+    fn on_dynamics_epoch(&mut self, _log: &EpochLog) {}
     /// After it was fitted or loaded.
     fn on_dynamics_done(&mut self, _outcome: &FitOutcome) {}
     /// The run directory's lock file names a process that no longer holds it (`previous`: it
@@ -109,6 +113,15 @@ pub trait OfflineObserver: Observer {
 }
 
 impl OfflineObserver for run::Quiet {}
+
+/// The fit's observer inside [`train_offline`]: each fit epoch goes to the run's observer.
+struct FitEpochs<'a, O: OfflineObserver + ?Sized>(&'a mut O);
+
+impl<O: OfflineObserver + ?Sized> FitObserver for FitEpochs<'_, O> {
+    fn on_epoch(&mut self, log: &EpochLog) {
+        self.0.on_dynamics_epoch(log);
+    }
+}
 
 /// The segmented trajectories of a dataset, checked against the task.
 pub fn load_trajectories(path: &Path, task: Task) -> Result<Trajectories, OfflineError> {
@@ -152,7 +165,8 @@ pub fn train_offline(
         Some(dcfg) => {
             let dir = req.out.join("dynamics");
             observer.on_dynamics_start(dcfg, &dir);
-            let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut Silent).map_err(
+            let mut fit_observer = FitEpochs(&mut *observer);
+            let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut fit_observer).map_err(
                 |source| OfflineError::Dynamics { dir: dir.clone(), source: Box::new(source) },
             )?;
             observer.on_dynamics_done(&f);

@@ -89,7 +89,7 @@ def train(
     env: str,
     out: _Path,
     *,
-    progress: Optional[Callable[[int, Dict[str, float]], Any]] = None,
+    progress: Union[bool, Callable[[int, Dict[str, float]], Any], None] = True,
     until_epoch: Optional[int] = None,
     epochs: Optional[int] = None,
     updates: Optional[int] = None,
@@ -109,7 +109,13 @@ def train(
     set: Optional[Union[Dict[str, Any], List[str]]] = None,
     **settings: Any,
 ) -> str:
-    """Trains like ``maple train`` and returns the run directory ``out``."""
+    """Trains like ``maple train`` and returns the run directory ``out``.
+
+    ``progress=True`` (the default) writes a line per ensemble-fit epoch and per training
+    epoch to ``sys.stderr``; ``False`` is silent; a callable ``progress(epoch, metrics)`` is
+    called after every training epoch instead (nothing printed). ``reduced=True`` is one small
+    budget: 2 epochs x 50 updates, small networks, and a 5-member ensemble fitted for at most 8
+    epochs unless ``models`` / ``dynamics_max_epochs`` say otherwise."""
 
 def evaluate(
     run_dir: _Path,

@@ -24,5 +24,8 @@ pub use resolve::{
     Layers, LoopFlags, VARIBAD_HORIZON, flatten_settings, resolve_loop, setting_from_assignment,
     settings_from_toml, with_settings, without_maple_constraints,
 };
-pub use settings::{ContextSettings, ModelRollouts, Preset, RunConfig, SacSettings, Schedule};
+pub use settings::{
+    ContextSettings, ModelRollouts, Preset, REDUCED_FIT_EPOCHS, REDUCED_MEMBERS, RunConfig,
+    SacSettings, Schedule,
+};
 pub use tables::{MOPO_MEMBERS, Scale, TaskRow, mopo_config, mopo_row, task_row};

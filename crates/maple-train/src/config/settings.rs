@@ -170,6 +170,12 @@ impl Default for RunConfig {
     }
 }
 
+/// Ensemble members of the reduced budget (`--reduced`, `reduced=True`) unless named.
+pub const REDUCED_MEMBERS: usize = 5;
+
+/// The cap on the reduced budget's ensemble fit (epochs) unless named (the quickstart's).
+pub const REDUCED_FIT_EPOCHS: usize = 8;
+
 impl RunConfig {
     /// The paper preset: clip 40, a member per trajectory, the penalty over the elites, the
     /// two-sided state bound of D.2; the rest as the official code.
@@ -240,7 +246,9 @@ impl RunConfig {
 
     /// A reduced budget for smoke runs on a laptop: 2 epochs × 50 updates, 1000 rollouts into
     /// a 10,000-window pool, 64-wide GRUs and `[64, 64]` MLPs, 2 evaluation episodes of at most
-    /// 200 steps. Every other setting (penalty, clips, mixing, refresh) is kept.
+    /// 200 steps. Every other setting (penalty, clips, mixing, refresh) is kept. The ensemble's
+    /// part of the reduced budget is [`REDUCED_MEMBERS`] members fitted for at most
+    /// [`REDUCED_FIT_EPOCHS`] epochs (applied by the run request, which owns the fit settings).
     pub fn reduced(mut self) -> Self {
         self.schedule.epochs = 2;
         self.schedule.updates_per_epoch = 50;

@@ -11,7 +11,8 @@ use maple_dynamics::{DynamicsConfig, default_elites};
 use maple_env::Task;
 
 use crate::config::{
-    Algo, DatasetKind, Layers, LoopFlags, MOPO_MEMBERS, Preset, RunConfig, Scale, resolve_loop,
+    Algo, DatasetKind, Layers, LoopFlags, MOPO_MEMBERS, Preset, REDUCED_FIT_EPOCHS,
+    REDUCED_MEMBERS, RunConfig, Scale, resolve_loop,
 };
 use crate::error::RunError;
 use crate::run::identity::RunRequest;
@@ -35,7 +36,9 @@ pub struct TrainSpec {
     /// The dataset kind picking the per-task rows; `None`: read from the dataset's file name
     /// ([`DatasetKind::from_file_name`]), which `mopo` then requires to succeed.
     pub kind: Option<DatasetKind>,
-    /// Start from the reduced budget ([`RunConfig::reduced`]).
+    /// Start from the reduced budget ([`RunConfig::reduced`]; with a model, also
+    /// [`REDUCED_MEMBERS`] members fitted for at most [`REDUCED_FIT_EPOCHS`] epochs unless
+    /// [`TrainSpec::models`] / [`TrainSpec::dynamics_max_epochs`] name others).
     pub reduced: bool,
     /// Loop settings from a file (`(dotted key, value)`, as
     /// [`crate::config::settings_from_toml`] reads them), applied before the flags.
@@ -91,13 +94,20 @@ impl TrainSpec {
         })
     }
 
-    /// Ensemble members `K`: [`TrainSpec::models`], else MOPO's 7 for `mopo` and the scale's
-    /// otherwise.
+    /// Ensemble members `K`: [`TrainSpec::models`], else the reduced budget's
+    /// [`REDUCED_MEMBERS`], else MOPO's 7 for `mopo` and the scale's otherwise.
     pub fn members(&self) -> usize {
         self.models.unwrap_or(match self.algo {
+            _ if self.reduced => REDUCED_MEMBERS,
             Algo::Mopo => MOPO_MEMBERS,
             _ => self.scale.members(),
         })
+    }
+
+    /// The cap on the fit's epochs: [`TrainSpec::dynamics_max_epochs`], else the reduced
+    /// budget's [`REDUCED_FIT_EPOCHS`], else none (early stopping alone).
+    pub fn fit_epochs(&self) -> Option<usize> {
+        self.dynamics_max_epochs.or(self.reduced.then_some(REDUCED_FIT_EPOCHS))
     }
 
     /// The resolved loop settings ([`resolve_loop`]: preset → task row → reduced → file →
@@ -127,7 +137,7 @@ impl TrainSpec {
         let dynamics = self.algo.uses_model().then(|| {
             dynamics_config(
                 self.members(),
-                self.dynamics_max_epochs,
+                self.fit_epochs(),
                 self.dynamics_seed.unwrap_or(self.seed),
             )
         });
@@ -191,7 +201,16 @@ mod tests {
         assert_eq!((r.settings.schedule.epochs, r.settings.schedule.eval_max_steps), (3, 7));
         assert_eq!(r.settings.schedule.seed, DEFAULT_SEED);
         let d = r.dynamics.unwrap();
-        assert_eq!((d.members, d.seed), (5, DEFAULT_SEED));
+        assert_eq!((d.members, d.seed, d.max_epochs), (5, DEFAULT_SEED, None));
+        // The reduced budget includes a small, capped ensemble unless the caller names one.
+        let mut small = TrainSpec::new(Algo::Maple, Task::Hopper, "hopper-random.hdf5");
+        small.reduced = true;
+        let d = small.request().unwrap().dynamics.unwrap();
+        assert_eq!((d.members, d.elites, d.max_epochs), (5, 3, Some(8)));
+        small.models = Some(9);
+        small.dynamics_max_epochs = Some(2);
+        let d = small.request().unwrap().dynamics.unwrap();
+        assert_eq!((d.members, d.max_epochs), (9, Some(2)));
         assert_eq!(r.mopo_kind, None);
         // MOPO: 7 members and the kind recorded; a name without a kind is refused.
         let mut m = TrainSpec::new(Algo::Mopo, Task::Hopper, "hopper-random-v2.hdf5");
