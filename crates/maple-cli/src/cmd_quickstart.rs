@@ -139,7 +139,7 @@ pub fn copy_files(from: &Path, to: &Path) -> Result<()> {
 }
 
 /// What a quickstart produced.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Outcome {
     /// `maple eval` of the MAPLE and the MOPO run.
     pub evals: Vec<RunEvaluation>,
@@ -147,6 +147,8 @@ pub struct Outcome {
     pub report: PathBuf,
     /// Wall seconds per phase: dataset, MAPLE (with the ensemble fit), MOPO, eval + report.
     pub secs: [f64; 4],
+    /// The behaviour data's own normalised score (`maple inspect`), if known.
+    pub data_score: Option<f64>,
 }
 
 /// Runs the quickstart into `out` with budget `b`.
@@ -196,7 +198,9 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
     maple_core::atomic_write(&report.join("report.md"), md.as_bytes())
         .with_context(|| format!("writing {}", report.join("report.md").display()))?;
     secs[3] = t.elapsed().as_secs_f64();
-    Ok(Outcome { evals, report, secs })
+    let data_score =
+        maple_data::inspect(out.join(DATASET)).ok().and_then(|r| Some(r.normalized_score?.score.mean));
+    Ok(Outcome { evals, report, secs, data_score })
 }
 
 /// The short table `maple quickstart` prints.
@@ -218,6 +222,27 @@ pub fn summary(o: &Outcome, b: &Budget) -> String {
             m.normalized_score_std,
             m.length_mean
         ));
+    }
+    if let Some(d) = o.data_score {
+        s.push_str(&format!("| behaviour data | | {d:.1} | |\n"));
+        let below: Vec<String> = o
+            .evals
+            .iter()
+            .filter(|ev| ev.summary.normalized_score <= d)
+            .map(|ev| ev.algo.to_string())
+            .collect();
+        if !below.is_empty() {
+            s.push_str(&format!(
+                "\n{} below the behaviour data: at this budget ({} epochs × {} updates, {:.2} % \
+                 of the paper's 1000 × 1000, reduced networks) the quickstart shows the pipeline \
+                 working, not the methods' scores; `maple train` without --reduced trains at \
+                 the paper's budget.\n",
+                below.join(" and "),
+                b.epochs,
+                b.updates,
+                100.0 * (b.epochs * b.updates) as f64 / 1e6
+            ));
+        }
     }
     let total: f64 = o.secs.iter().sum();
     s.push_str(&format!(
@@ -286,6 +311,15 @@ mod tests {
         let table = summary(&o, &b);
         assert!(table.contains("| maple |") && table.contains("| mopo |"), "{table}");
         assert!(table.contains("curves.png"), "{table}");
+        // The data's own level is shown, and a score below it is explained by the budget.
+        let d = o.data_score.expect("the tiny dataset has a normalised score");
+        assert!(table.contains(&format!("| behaviour data | | {d:.1} | |")), "{table}");
+        let mut low = o.clone();
+        low.data_score = Some(1e9);
+        let t = summary(&low, &b);
+        assert!(t.contains("maple and mopo below the behaviour data") && t.contains("% of the paper"), "{t}");
+        low.data_score = Some(-1e9);
+        assert!(!summary(&low, &b).contains("below the behaviour data"));
         // The printed command lines resolve to the plans the quickstart trained.
         for (algo, dir) in [(Algo::Maple, "maple"), (Algo::Mopo, "mopo")] {
             let argv = train_argv(algo, &out.join(DATASET), &out.join(dir), &b);

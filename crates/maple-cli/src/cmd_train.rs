@@ -202,11 +202,21 @@ struct Progress {
     t0: Instant,
     start: usize,
     last_updates: Option<u64>,
+    /// The behaviour data's normalised score, to say when the policy is below it.
+    data_score: Option<f64>,
 }
 
 impl Progress {
-    fn new(quiet: bool, until: Option<usize>) -> Self {
-        Progress { quiet, until, bar: None, t0: Instant::now(), start: 0, last_updates: None }
+    fn new(quiet: bool, until: Option<usize>, data_score: Option<f64>) -> Self {
+        Progress {
+            quiet,
+            until,
+            bar: None,
+            t0: Instant::now(),
+            start: 0,
+            last_updates: None,
+            data_score,
+        }
     }
 
     /// The per-epoch line: epoch/total, updates/s, rollout seconds, score, ETA.
@@ -222,10 +232,17 @@ impl Progress {
             None => m.updates as f64 / done as f64,
         };
         let ups = n / m.update_secs.max(1e-9);
+        let versus_data = match self.data_score {
+            Some(d) if m.eval_normalized_score <= d => {
+                format!(" (below the data's {d:.1}: more epochs or updates, not --reduced)")
+            }
+            Some(d) if m.eval_normalized_score.is_finite() => format!(" (data {d:.1})"),
+            _ => String::new(),
+        };
         format!(
             "epoch {done}/{epochs}: {ups:.1} updates/s, rollouts {:.1} s (mean length {:.2}, \
-             penalty {:.3}), q1 {:.2}, alpha {:.3}, eval return {:.1}, score {:.1}; {:.1} s/epoch, \
-             ETA {}",
+             penalty {:.3}), q1 {:.2}, alpha {:.3}, eval return {:.1}, score {:.1}{versus_data}; \
+             {:.1} s/epoch, ETA {}",
             m.rollout_secs,
             m.rollout.valid_steps as f64 / m.rollout.rows.max(1) as f64,
             m.rollout.penalty_mean,
@@ -580,7 +597,11 @@ pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> 
         out: p.out.clone(),
         resume: p.resume,
     };
-    let mut progress = Progress::new(quiet, until_epoch);
+    // The data's own level for the progress line (read only when it is shown).
+    let data_score = (!quiet)
+        .then(|| maple_data::inspect(&p.dataset).ok()?.normalized_score.map(|n| n.score.mean))
+        .flatten();
+    let mut progress = Progress::new(quiet, until_epoch, data_score);
     let o = train_offline(&req, &mut progress)?;
     let verb = if o.status == Status::Finished { "trained" } else { "stopped after" };
     match o.epochs.last() {
@@ -624,6 +645,34 @@ pub(crate) fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
 
 #[cfg(test)]
 mod tests {
+    /// The progress line says when the policy is below the behaviour data, and points to the
+    /// budget; above it, the data's level is shown for comparison.
+    #[test]
+    fn the_progress_line_compares_the_score_with_the_data() {
+        let m = |score: f64| EpochMetrics {
+            epoch: 0,
+            updates: 50,
+            epoch_secs: 1.0,
+            rollout_secs: 0.5,
+            update_secs: 0.5,
+            eval_secs: 0.0,
+            rollout: Default::default(),
+            model_pool_rows: 0,
+            train: Default::default(),
+            eval_return_mean: 1.0,
+            eval_return_std: 0.0,
+            eval_length_mean: 1.0,
+            eval_normalized_score: score,
+            refreshed: false,
+        };
+        let line = Progress::new(true, None, Some(9.9)).line(&m(4.9), 10);
+        assert!(line.contains("score 4.9 (below the data's 9.9: more epochs or updates"), "{line}");
+        let line = Progress::new(true, None, Some(9.9)).line(&m(12.0), 10);
+        assert!(line.contains("score 12.0 (data 9.9);"), "{line}");
+        let line = Progress::new(true, None, None).line(&m(12.0), 10);
+        assert!(line.contains("score 12.0;"), "{line}");
+    }
+
     use super::*;
 
     #[test]

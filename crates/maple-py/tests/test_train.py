@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 
 import numpy as np
@@ -109,10 +110,12 @@ def test_an_exception_in_progress_stops_with_a_checkpoint_and_the_run_resumes(
     assert (meta(staged)["status"], meta(staged)["epochs_done"]) == ("stopped", 2)
 
 
-def test_ctrl_c_stops_training_with_a_checkpoint(tmp_path, hopper_data):
-    """A real SIGINT to a Python process training (the GIL released, no callback): it stops
-    after the epoch with a checkpoint and raises KeyboardInterrupt."""
-    out = str(tmp_path / "long")
+def ctrl_c_once(out, hopper_data, delay=None):
+    """Trains a long tiny run in a child Python process and sends it SIGINT: after its second
+    epoch (`delay` None), or `delay` seconds after it started (any phase: start-up, import,
+    data loading, training). The child must exit within 60 s with KeyboardInterrupt and, if it
+    had started training, leave a stopped run with that epoch's checkpoint. Its stderr is read
+    all along, so a full pipe never blocks it."""
     script = textwrap.dedent(f"""
         import maple_rs
         tiny = {TINY!r}
@@ -121,23 +124,62 @@ def test_ctrl_c_stops_training_with_a_checkpoint(tmp_path, hopper_data):
                        epochs=100000, seed=4, checkpoint_every=0, **tiny)
     """)
     child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    err_lines = []
+    reader = threading.Thread(target=lambda: err_lines.extend(child.stderr), daemon=True)
+    reader.start()
     metrics = os.path.join(out, "metrics.csv")
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        if os.path.exists(metrics) and len(read(metrics).splitlines()) >= 3:
-            break
+    start = time.time()
+    while time.time() - start < 120:
         if child.poll() is not None:
             break
-        time.sleep(0.05)
-    assert child.poll() is None, child.stderr.read()
+        if delay is not None and time.time() - start >= delay:
+            break
+        if delay is None and os.path.exists(metrics) and len(read(metrics).splitlines()) >= 3:
+            break
+        time.sleep(0.01)
+    assert child.poll() is None, "".join(err_lines)
     child.send_signal(signal.SIGINT)
-    _, err = child.communicate(timeout=120)
+    sent = time.time()
+    try:
+        child.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        raise AssertionError(f"no exit within 60 s of SIGINT (sent {sent - start:.2f} s after "
+                             f"the start):\n{''.join(err_lines)}")
+    reader.join(timeout=10)
+    err = "".join(err_lines)
     assert child.returncode != 0
     assert "KeyboardInterrupt" in err, err
+    if os.path.exists(os.path.join(out, "meta.json")):
+        m = meta(out)
+        if m["epochs_done"] > 0:
+            assert m["status"] == "stopped" and m["epochs_done"] < 100000, m
+            ck = os.path.join(out, "checkpoints", "epoch-%04d" % m["epochs_done"])
+            assert os.path.isdir(ck), os.listdir(os.path.join(out, "checkpoints"))
+    return time.time() - sent
+
+
+def test_ctrl_c_stops_training_with_a_checkpoint(tmp_path, hopper_data):
+    """A real SIGINT to a Python process training (the GIL released, no callback): it stops
+    after the epoch with a checkpoint and raises KeyboardInterrupt."""
+    out = str(tmp_path / "long")
+    ctrl_c_once(out, hopper_data)
     m = meta(out)
-    assert m["status"] == "stopped" and 2 <= m["epochs_done"] < 100000, m
-    ck = os.path.join(out, "checkpoints", "epoch-%04d" % m["epochs_done"])
-    assert os.path.isdir(ck), os.listdir(os.path.join(out, "checkpoints"))
+    assert m["status"] == "stopped" and m["epochs_done"] >= 2, m
+
+
+@pytest.mark.skipif(not os.environ.get("MAPLE_SIGNAL_STRESS"),
+                    reason="the stress loop runs under scripts/stress_signals.sh")
+def test_ctrl_c_stress(tmp_path, hopper_data):
+    """MAPLE_SIGNAL_STRESS=N rounds: SIGINT after the second epoch, then at a random moment of
+    the child's life (seeded), alternately; every round must exit cleanly."""
+    rounds = int(os.environ["MAPLE_SIGNAL_STRESS"])
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for i in range(rounds):
+        delay = None if i % 2 == 0 else float(rng.uniform(0.0, 3.0))
+        worst = max(worst, ctrl_c_once(str(tmp_path / f"r{i}"), hopper_data, delay))
+    print(f"\n{rounds} SIGINT rounds passed; slowest exit {worst:.2f} s after the signal")
 
 
 def test_python_and_the_command_line_train_the_same_run(tmp_path, hopper_data):

@@ -421,6 +421,20 @@ env = "walker2d"
             if path.ends_with("table2.toml") {
                 assert_eq!(plan.runs.len(), 120);
             }
+            if path.ends_with("f3.toml") {
+                // F.3: Walker2d-medium at λ 0.25, Hopper-medium-expert at λ 1.0, nothing else.
+                assert_eq!(plan.runs.len(), 72);
+                for p in f.points() {
+                    let argv = p.argv().unwrap().join(" ");
+                    let want = if argv.contains("hopper-medium-expert") {
+                        "lambda=1"
+                    } else {
+                        assert!(argv.contains("walker2d-medium.hdf5"), "{argv}");
+                        "lambda=0.25"
+                    };
+                    assert!(argv.contains(want), "{argv}");
+                }
+            }
             seen += 1;
         }
         assert!(seen >= 5, "{seen} sweep files in {dir:?}");

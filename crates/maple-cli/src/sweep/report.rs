@@ -194,19 +194,20 @@ fn table3(scored: &[Scored], columns: &[String]) -> String {
 type SettingScores = (Vec<(String, Value)>, Vec<f64>);
 
 /// Per dataset and value of the first axis: the best setting of the others, and the loosest
-/// (largest H, smallest λ) where both are varied.
+/// (largest H, then smallest λ) wherever H is varied — with λ an axis too (Table 3, Fig. 9) or
+/// fixed per task (F.3's Fig. 10: best against H = 40 per m).
 fn best_vs_loosest(scored: &[Scored], columns: &[String], axes: &[String]) -> String {
     let Some(first) = axes.first() else { return String::new() };
     if axes.len() < 2 {
         return String::new();
     }
     let has = |k: &str| axes.iter().any(|a| a == k);
-    let loose = has("set.horizon") && has("set.lambda");
+    let loose = has("set.horizon");
     let mut md = format!(
         "\n## Best setting per {} (Figs 9–10)\n\n| dataset | {} | best | its score | H* | λ* |{}\n|---|---:|---|---:|---:|---:|{}\n",
         short(first),
         short(first),
-        if loose { " loosest (max H, min λ) | its score |" } else { "" },
+        if loose { " loosest (max H, then min λ) | its score |" } else { "" },
         if loose { "---|---:|" } else { "" },
     );
     for c in columns {
@@ -402,5 +403,21 @@ mod tests {
         );
         // One panel per numeric axis plus the first two axes' interaction.
         assert_eq!(effects(&s, &["w".into()], &axes).panels.len(), 4);
+    }
+
+    /// F.3's grid varies m and H at a fixed λ per task: the loosest column (H = 40) is there.
+    #[test]
+    fn the_loosest_column_is_shown_when_only_h_varies() {
+        let s = vec![
+            run(7, 10, 0.25, "w", 30.0),
+            run(7, 40, 0.25, "w", 10.0),
+            run(50, 10, 0.25, "w", 20.0),
+            run(50, 40, 0.25, "w", 25.0),
+        ];
+        let axes: Vec<String> = ["models", "set.horizon"].map(String::from).into();
+        let t = best_vs_loosest(&s, &["w".into()], &axes);
+        assert!(t.contains("loosest (max H, then min λ)"), "{t}");
+        assert!(t.contains("| w | 7 |") && t.contains("H=40") && t.contains("| 10.0 |"), "{t}");
+        assert!(t.contains("| w | 50 |") && t.contains("| 25.0 |"), "{t}");
     }
 }

@@ -47,18 +47,23 @@ pub fn agent_config(cfg: &RunConfig, task: Task, bounds: &RolloutBounds) -> Cont
     c.freeze_policy_extractor = cfg.context.freeze_policy_extractor;
     c.vae = cfg.context.vae.clone();
     (c.actor_lr, c.critic_lr, c.alpha_lr) = (cfg.sac.lr, cfg.sac.lr, cfg.sac.lr);
+    // The Bellman targets are bounded by `[r_min, r_max]/(1 − γ)` only because the model
+    // rewards are clipped to that range: without a reward clip (`varibad`) they are not.
     let b = match cfg.model.reward_clip {
-        RewardClip::Official { lower_scale } => lower_scale,
-        _ => 1.0,
+        RewardClip::None => None,
+        RewardClip::Official { lower_scale } => Some(lower_scale),
+        RewardClip::Polixir => Some(1.0),
     };
-    c.q_target_bounds = Some(q_target_bounds(
-        bounds.reward_min,
-        bounds.reward_max,
-        cfg.model.penalty_clip,
-        cfg.model.lambda,
-        b,
-        c.gamma,
-    ));
+    c.q_target_bounds = b.map(|b| {
+        q_target_bounds(
+            bounds.reward_min,
+            bounds.reward_max,
+            cfg.model.penalty_clip,
+            cfg.model.lambda,
+            b,
+            c.gamma,
+        )
+    });
     c
 }
 

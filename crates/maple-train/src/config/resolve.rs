@@ -85,15 +85,19 @@ impl Default for Layers {
 /// and ELBO subsampling (`tbptt_stepsize`, `vae_subsample_elbos`) on its MuJoCo tasks.
 pub const VARIBAD_HORIZON: usize = 50;
 
-/// `varibad` (Table 2's column): the learner of `varibad-maple` without MAPLE's two
-/// constraints — no penalty (λ = 0) and rollouts of [`VARIBAD_HORIZON`] steps instead of the
-/// task row's `H` — with the rollouts per epoch and the pool's windows scaled by
+/// `varibad` (Table 2's column): the learner of `varibad-maple` without MAPLE's
+/// conservatism — no penalty (λ = 0), rollouts of [`VARIBAD_HORIZON`] steps instead of the task
+/// row's `H`, no clip of the model rewards to the data's range and therefore no clip of the
+/// Bellman targets to `[r_min, r_max]/(1 − γ)` ([`crate::algos`] sets those bounds only for a
+/// clipped reward) — with the rollouts per epoch and the pool's windows scaled by
 /// `H / VARIBAD_HORIZON`, so an epoch makes as many model steps and the pool holds as many
-/// epochs of them as MAPLE's.
+/// epochs of them as MAPLE's. The state clip and the termination rule stay: they keep imagined
+/// states finite rather than near the data.
 pub fn without_maple_constraints(mut cfg: RunConfig) -> RunConfig {
     let h = cfg.model.horizon;
     let long = VARIBAD_HORIZON.max(h);
     cfg.model.lambda = 0.0;
+    cfg.model.reward_clip = crate::rollout::RewardClip::None;
     cfg.model.horizon = long;
     cfg.model.rollout_batch = (cfg.model.rollout_batch * h).div_ceil(long);
     cfg.model.model_pool_rows = (cfg.model.model_pool_rows * h).div_ceil(long);
