@@ -198,8 +198,9 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
     maple_core::atomic_write(&report.join("report.md"), md.as_bytes())
         .with_context(|| format!("writing {}", report.join("report.md").display()))?;
     secs[3] = t.elapsed().as_secs_f64();
-    let data_score =
-        maple_data::inspect(out.join(DATASET)).ok().and_then(|r| Some(r.normalized_score?.score.mean));
+    let data_score = maple_data::inspect(out.join(DATASET))
+        .ok()
+        .and_then(|r| Some(r.normalized_score?.score.mean));
     Ok(Outcome { evals, report, secs, data_score })
 }
 
@@ -317,7 +318,10 @@ mod tests {
         let mut low = o.clone();
         low.data_score = Some(1e9);
         let t = summary(&low, &b);
-        assert!(t.contains("maple and mopo below the behaviour data") && t.contains("% of the paper"), "{t}");
+        assert!(
+            t.contains("maple and mopo below the behaviour data") && t.contains("% of the paper"),
+            "{t}"
+        );
         low.data_score = Some(-1e9);
         assert!(!summary(&low, &b).contains("below the behaviour data"));
         // The printed command lines resolve to the plans the quickstart trained.
