@@ -1,16 +1,37 @@
 //! Appendix F.5: what the policy's context `z` knows about the dynamics.
 //!
 //! * [`model_experiment`] — dataset states rolled out `H` steps inside the ensemble with **each
-//!   member fixed** for the whole trajectory (`RolloutStarts::members`), the policy acting as in
-//!   training (sampled, from a zero hidden state and a zero previous action, like an episode's
-//!   start); per step and member the statistic `y` of the context ([`Statistic`]) and, per step,
-//!   how well the members' contexts separate ([`separability`]: between-member over
-//!   within-member variance of `z`), so "separable after k steps" is a number
-//!   ([`ModelExperiment::separable_after`]).
+//!   member fixed** for the whole trajectory (`RolloutStarts::members`), under the run's own
+//!   termination rule ([`ModelExperimentSettings::termination`]); per step and member the
+//!   statistic `y` of the context ([`Statistic`]) and, per step, how well the members' contexts
+//!   separate ([`separability`]: between-member over within-member variance of `z`), so
+//!   "separable after k steps" is a number ([`ModelExperiment::separable_after`]).
 //! * [`deployment_trace`] — one episode in the real task (nominal or perturbed), the context
 //!   and reward per step, optionally with the policy GRU's hidden state replaced at given steps
 //!   ([`Disturbance`]) and the steps until `y` is back in its pre-disturbance band
-//!   ([`recovery_steps`]).
+//!   ([`recovery_steps`]); [`deployment_episodes`] and [`mean_trace`]: several episodes and
+//!   their per-step mean.
+//!
+//! Two readings ([`Mode`]), because the appendix leaves the conditions open:
+//!
+//! | | [`Mode::Fresh`] (default) | [`Mode::Reference`] (the official code's `vis`) |
+//! |---|---|---|
+//! | rollout start context | zero hidden state and previous action ([`fresh_starts`]) | the dataset step's stored hidden state and previous action ([`dataset_starts`]) |
+//! | acting in the models | sampled | deterministic `tanh(μ)` |
+//! | model step | a Gaussian sample of the member | the member's mean ([`ModelSampling::Mean`]) |
+//! | episodes per deployment curve | 1 | 20, averaged per step over the live ones |
+//! | disturbance | zeros, before the action of steps 200, 400, 600 | every unit −4 and the previous action 0, after the action of steps 200, 400, 600 (before 201, 401, 601) |
+//!
+//! Both run the model rollouts under the termination rule they are given (`maple context`: the
+//! run's own) and clip states to the data's bounds. [`Mode::Fresh`] stays the default: from a zero state any difference between the
+//! members' contexts is gathered inside the rollout, under the noise of training's acting and
+//! model sampling, which is the appendix's claim ("different dynamics models are
+//! distinguished by z"); and the shipped `vis` cannot have made the appendix's numbers as it
+//! stands — it plots mean |z| of a tanh context (at most 1, where the appendix reports ranges
+//! of 4.0–7.6), feeds back `predict(…)[…, :-1]` (the reward and the first S − 1 state deltas,
+//! not `s + Δs`) and never terminates (a row beyond ±50 in some dimension is replaced by the
+//! data's state). [`Mode::Reference`] takes its settings where they are meaningful;
+//! docs/ALGORITHM.md lists each with its source.
 //!
 //! The statistic: the appendix writes `y_i = |z|_i / Dim(Z)` and reports ranges of
 //! [6.9, 7.6] (HalfCheetah) and [4.0, 4.2] (Walker2d), which a tanh-bounded 16-d `z` cannot give
@@ -20,14 +41,20 @@
 
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_core::Rng;
-use maple_data::{PoolDims, RolloutStarts, SequenceBatch};
+use maple_data::pools::REFRESH_BATCH_TRAJECTORIES;
+use maple_data::{
+    EnvPool, Extractor, PoolDims, PoolError, RolloutStarts, SequenceBatch, Trajectories,
+    Transitions,
+};
 use maple_dynamics::{Ensemble, MemberSet, Penalty};
+use maple_env::termination::Variant;
 use maple_env::{EnvError, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::env::EvalEnvs;
 use crate::rollout::{
-    EnsembleModel, RolloutBounds, RolloutConfig, RolloutError, RolloutPolicy, rollout,
+    EnsembleModel, ModelSampling, RolloutBounds, RolloutConfig, RolloutError, RolloutModel,
+    RolloutPolicy, rollout,
 };
 
 /// What can go wrong in the context experiments.
@@ -49,6 +76,76 @@ pub enum ContextError {
     /// The environment failed.
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// The dataset's env pool could not be built.
+    #[error(transparent)]
+    Pool(#[from] PoolError),
+}
+
+/// Episodes per deployment curve in [`Mode::Reference`] (the official `vis` loop).
+pub const REFERENCE_EPISODES: usize = 20;
+/// The value [`Mode::Reference`] sets every hidden unit to at a disturbance (official `vis`:
+/// a zero state minus 4).
+pub const REFERENCE_DISTURB_VALUE: f32 = -4.0;
+/// Appendix F.5's disturbance steps.
+pub const DISTURB_STEPS: [usize; 3] = [200, 400, 600];
+
+/// Which reading of Appendix F.5 (see the module docs for each setting and why
+/// [`Mode::Fresh`] is the default).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Rollouts from a zero context, acting and the model sampled; one episode per curve;
+    /// disturbances zero the state.
+    #[default]
+    Fresh,
+    /// The official code's `vis`: rollouts from the stored context, deterministic acting, each
+    /// member's mean; 20 episodes per curve; disturbances set the state to −4.
+    Reference,
+}
+
+impl Mode {
+    /// Its name in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Fresh => "fresh",
+            Mode::Reference => "reference",
+        }
+    }
+
+    /// Whether the policy acts deterministically in the model experiment.
+    pub fn deterministic(self) -> bool {
+        self == Mode::Reference
+    }
+
+    /// What the model experiment reads off each member.
+    pub fn sampling(self) -> ModelSampling {
+        match self {
+            Mode::Fresh => ModelSampling::Sample,
+            Mode::Reference => ModelSampling::Mean,
+        }
+    }
+
+    /// Deployment episodes per curve.
+    pub fn episodes(self) -> usize {
+        match self {
+            Mode::Fresh => 1,
+            Mode::Reference => REFERENCE_EPISODES,
+        }
+    }
+
+    /// The disturbances: [`DISTURB_STEPS`] before their action (fresh), or after it — before
+    /// the next one, with the previous action zeroed too — as the official loop replaces
+    /// the state once step `t`'s action is taken.
+    pub fn disturbance(self) -> Disturbance {
+        match self {
+            Mode::Fresh => Disturbance { at: DISTURB_STEPS.to_vec(), ..Disturbance::default() },
+            Mode::Reference => Disturbance {
+                at: DISTURB_STEPS.iter().map(|t| t + 1).collect(),
+                kind: DisturbKind::Constant(REFERENCE_DISTURB_VALUE),
+                zero_last_action: true,
+            },
+        }
+    }
 }
 
 /// The scalar read off a context vector `z` per step.
@@ -152,6 +249,12 @@ pub struct ModelExperiment {
     pub states: usize,
     /// Steps per trajectory.
     pub horizon: usize,
+    /// The termination rule of the rollouts.
+    pub termination: Variant,
+    /// Whether the policy acted deterministically.
+    pub deterministic: bool,
+    /// A sample of each member or its mean.
+    pub sampling: ModelSampling,
     /// One curve per member.
     pub curves: Vec<MemberCurve>,
     /// [`separability`] of the members' contexts `z`, per step: can one context tell its
@@ -209,10 +312,11 @@ fn mean_separation_at(curves: &[MemberCurve], i: usize) -> f64 {
     spread / se2.sqrt()
 }
 
-/// A [`RolloutPolicy`] that acts like training rollouts (sampled [`ContextSac::act_into`] on all
-/// rows at once) and keeps the context of every live row at every step.
+/// A [`RolloutPolicy`] that acts on all rows at once ([`ContextSac::act_into`], sampled as in
+/// training or deterministic) and keeps the context of every live row at every step.
 struct Recorder<'a> {
     agent: &'a ContextSac,
+    deterministic: bool,
     scratch: ContextActScratch,
     /// Per step, the live rows' `z` `[live, E]` in row order.
     steps: Vec<Vec<f32>>,
@@ -229,8 +333,8 @@ impl RolloutPolicy for Recorder<'_> {
         action: &mut [f32],
         new_hidden: &mut [f32],
     ) {
-        let sc = &mut self.scratch;
-        self.agent.act_into(obs, last_action, hidden, n, false, rng, sc, action, new_hidden);
+        let (sc, det) = (&mut self.scratch, self.deterministic);
+        self.agent.act_into(obs, last_action, hidden, n, det, rng, sc, action, new_hidden);
         let e = self.agent.config().embed_dim;
         self.steps.push(sc.contexts()[..n * e].to_vec());
     }
@@ -245,54 +349,192 @@ pub struct ModelExperimentSettings {
     pub members: Vec<usize>,
     /// The statistic `y`.
     pub statistic: Statistic,
+    /// The termination rule: the run's own (`model.termination`, what its training rollouts
+    /// used).
+    pub termination: Variant,
+    /// Act `tanh(μ)` instead of sampling ([`Mode::deterministic`]).
+    pub deterministic: bool,
+    /// A sample of each member or its mean ([`Mode::sampling`]).
+    pub sampling: ModelSampling,
 }
 
-/// Rolls every start of `start_obs` (`[n, S]`) out in each member of `settings.members` (the
-/// same starts; each member its own noise stream `rng.fork(member)`, so two members' mean
-/// curves differ by independent sampling noise — the standard error
-/// [`ModelExperiment::mean_separation`] measures against), from a zero hidden state and a zero
-/// previous action, with the task's termination and the data's state bounds (`bounds`) — a
-/// training rollout with the member fixed — and reads the context out per step.
+impl ModelExperimentSettings {
+    /// `mode`'s settings with the run's `termination` rule.
+    pub fn new(
+        mode: Mode,
+        horizon: usize,
+        members: Vec<usize>,
+        statistic: Statistic,
+        termination: Variant,
+    ) -> Self {
+        ModelExperimentSettings {
+            horizon,
+            members,
+            statistic,
+            termination,
+            deterministic: mode.deterministic(),
+            sampling: mode.sampling(),
+        }
+    }
+}
+
+/// The pool dims of `agent`'s rollouts of `horizon` steps.
+fn agent_dims(agent: &ContextSac, horizon: usize) -> PoolDims {
+    let c = agent.config();
+    PoolDims { hidden: c.rnn_hidden, ..PoolDims::new(c.obs_dim, c.act_dim, horizon) }
+}
+
+/// An error unless every step of `steps` is one of the `m` dataset steps.
+fn check_steps(steps: &[usize], m: usize) -> Result<(), ContextError> {
+    match steps.iter().find(|&&i| i >= m) {
+        None => Ok(()),
+        Some(&i) => Err(ContextError::Setting {
+            field: "steps",
+            value: i.to_string(),
+            why: "past the dataset's last transition",
+        }),
+    }
+}
+
+/// Rollout starts at the dataset steps `steps` of `t` from an episode start's context: `s_t`
+/// with a zero hidden state and a zero previous action ([`Mode::Fresh`]).
+pub fn fresh_starts(
+    agent: &ContextSac,
+    t: &Transitions,
+    steps: &[usize],
+) -> Result<RolloutStarts, ContextError> {
+    check_steps(steps, t.len())?;
+    let s = agent.config().obs_dim;
+    let mut out = RolloutStarts::new(agent_dims(agent, 1), steps.len());
+    for (r, &i) in steps.iter().enumerate() {
+        out.observations[r * s..(r + 1) * s].copy_from_slice(t.observation(i));
+        out.steps[r] = i;
+    }
+    Ok(out)
+}
+
+/// Rollout starts at the dataset steps `steps` of `traj` with the real history's context
+/// ([`Mode::Reference`]): `s_t`, `a_{t−1}` (zero at a trajectory start) and the policy GRU's
+/// state before step `t` — run from zeros along the trajectory on the data's
+/// `(s_k, a_{k−1})`, which is what training stores in its env pool and starts its rollouts
+/// from: built here by the same code ([`EnvPool::refresh_hidden`] with the policy
+/// extractor's [`ContextSac::encoder`]).
+pub fn dataset_starts(
+    agent: &ContextSac,
+    traj: &Trajectories,
+    steps: &[usize],
+) -> Result<RolloutStarts, ContextError> {
+    check_steps(steps, traj.transitions.len())?;
+    let dims = agent_dims(agent, agent.config().horizon.max(1));
+    let mut pool = EnvPool::new(traj, dims)?;
+    let mut encoder = agent.encoder(Extractor::Policy);
+    pool.refresh_hidden(Extractor::Policy, REFRESH_BATCH_TRAJECTORIES, &mut encoder)?;
+    let (s, a, d) = (dims.obs_dim, dims.act_dim, dims.hidden);
+    let mut out = RolloutStarts::new(dims, steps.len());
+    for (r, &i) in steps.iter().enumerate() {
+        out.observations[r * s..(r + 1) * s].copy_from_slice(traj.transitions.observation(i));
+        out.last_actions[r * a..(r + 1) * a]
+            .copy_from_slice(&traj.last_actions[i * a..(i + 1) * a]);
+        out.policy_hidden[r * d..(r + 1) * d].copy_from_slice(pool.hidden(Extractor::Policy, i));
+        out.steps[r] = i;
+    }
+    Ok(out)
+}
+
+/// Rolls every start of `starts` out in each member of `settings.members` (the same starts;
+/// each member its own noise stream `rng.fork(member)`, so two members' mean curves differ by
+/// independent sampling noise — the standard error [`ModelExperiment::mean_separation`]
+/// measures against — or by nothing but their dynamics when acting is deterministic and the
+/// model gives its mean: then no draw is made), with the starts' hidden states and previous
+/// actions ([`fresh_starts`], [`dataset_starts`]), the termination rule
+/// `settings.termination` and the data's state bounds (`bounds`) — a training rollout with
+/// the member fixed — and reads the context out per step.
 pub fn model_experiment(
     agent: &ContextSac,
     ensemble: &Ensemble,
     task: Task,
-    start_obs: &[f32],
+    starts: &RolloutStarts,
     bounds: &RolloutBounds,
     settings: &ModelExperimentSettings,
     rng: &Rng,
 ) -> Result<ModelExperiment, ContextError> {
-    let c = agent.config();
-    let (s, e) = (c.obs_dim, c.embed_dim);
-    let n = start_obs.len() / s.max(1);
+    if let Some(&m) = settings.members.iter().find(|&&m| m >= ensemble.members()) {
+        return Err(ContextError::Setting {
+            field: "members",
+            value: m.to_string(),
+            why: "past the ensemble's last member",
+        });
+    }
+    // The penalty does not reach the context (the GRU reads states and actions only).
+    let penalty = Penalty::MaxStdNorm { members: MemberSet::All };
+    let mut model = EnsembleModel::new(ensemble, penalty).with_sampling(settings.sampling);
+    experiment_in(agent, &mut model, task, starts, bounds, settings, rng)
+}
+
+/// [`model_experiment`] in any model (`settings.sampling` is the model's business).
+fn experiment_in(
+    agent: &ContextSac,
+    model: &mut impl RolloutModel,
+    task: Task,
+    starts: &RolloutStarts,
+    bounds: &RolloutBounds,
+    settings: &ModelExperimentSettings,
+    rng: &Rng,
+) -> Result<ModelExperiment, ContextError> {
     let bad = |field, value: String, why| Err(ContextError::Setting { field, value, why });
-    if n == 0 {
+    if starts.n == 0 {
         return bad("states", "0".into(), "need at least one start state");
     }
     if settings.members.len() < 2 {
         return bad("members", format!("{:?}", settings.members), "need two or more to compare");
     }
-    if let Some(&m) = settings.members.iter().find(|&&m| m >= ensemble.members()) {
-        return bad("members", m.to_string(), "past the ensemble's last member");
-    }
-    let dims = PoolDims { hidden: c.rnn_hidden, ..PoolDims::new(s, c.act_dim, settings.horizon) };
-    let cfg = RolloutConfig::new(task, settings.horizon);
+    let per_member = member_contexts(agent, model, task, starts, bounds, settings, rng)?;
+    Ok(summarise(settings, starts.n, agent.config().embed_dim, &per_member))
+}
+
+/// Per member of `settings.members`, per step, the live rows' contexts `[live, E]`.
+fn member_contexts(
+    agent: &ContextSac,
+    model: &mut impl RolloutModel,
+    task: Task,
+    starts: &RolloutStarts,
+    bounds: &RolloutBounds,
+    settings: &ModelExperimentSettings,
+    rng: &Rng,
+) -> Result<Vec<Vec<Vec<f32>>>, ContextError> {
+    let n = starts.n;
+    let dims = agent_dims(agent, settings.horizon);
+    let cfg = RolloutConfig {
+        termination: settings.termination,
+        ..RolloutConfig::new(task, settings.horizon)
+    };
     cfg.validate()?;
-    // The penalty does not reach the context (the GRU reads states and actions only).
-    let mut model = EnsembleModel::new(ensemble, Penalty::MaxStdNorm { members: MemberSet::All });
-    let mut per_member: Vec<Vec<Vec<f32>>> = Vec::with_capacity(settings.members.len());
+    let mut per_member = Vec::with_capacity(settings.members.len());
     for &k in &settings.members {
-        let mut starts = RolloutStarts::new(dims, n);
-        starts.observations.copy_from_slice(&start_obs[..n * s]);
-        starts.members = Some(vec![k; n]);
-        let mut policy = Recorder { agent, scratch: agent.act_scratch(n), steps: Vec::new() };
+        let starts = RolloutStarts { members: Some(vec![k; n]), ..starts.clone() };
+        let mut policy = Recorder {
+            agent,
+            deterministic: settings.deterministic,
+            scratch: agent.act_scratch(n),
+            steps: Vec::new(),
+        };
         let mut out = SequenceBatch::new(dims, n);
         let mut r = rng.fork(k as u64);
-        rollout(&mut policy, &mut model, &starts, &cfg, bounds, &mut r, &mut out)?;
+        rollout(&mut policy, model, &starts, &cfg, bounds, &mut r, &mut out)?;
         per_member.push(policy.steps);
     }
+    Ok(per_member)
+}
+
+/// The curves, separability and mean separation of the members' contexts.
+fn summarise(
+    settings: &ModelExperimentSettings,
+    n: usize,
+    e: usize,
+    per_member: &[Vec<Vec<f32>>],
+) -> ModelExperiment {
     let mut curves = Vec::with_capacity(per_member.len());
-    for (&member, steps) in settings.members.iter().zip(&per_member) {
+    for (&member, steps) in settings.members.iter().zip(per_member) {
         let mut curve = MemberCurve { member, mean: vec![], std: vec![], rows: vec![] };
         for z in steps {
             let y: Vec<f64> = z.chunks_exact(e).map(|z| settings.statistic.of(z)).collect();
@@ -312,14 +554,17 @@ pub fn model_experiment(
         })
         .collect();
     let mean_separation = (0..steps).map(|i| mean_separation_at(&curves, i)).collect();
-    Ok(ModelExperiment {
+    ModelExperiment {
         statistic: settings.statistic,
         states: n,
         horizon: settings.horizon,
+        termination: settings.termination,
+        deterministic: settings.deterministic,
+        sampling: settings.sampling,
         curves,
         separability,
         mean_separation,
-    })
+    }
 }
 
 /// How the policy GRU's hidden state is replaced at a disturbance.
@@ -331,6 +576,8 @@ pub enum DisturbKind {
     Zeros,
     /// By normal noise with the std of the hidden states seen so far in the episode.
     Random,
+    /// Every unit set to this value (official `vis`: −4, [`REFERENCE_DISTURB_VALUE`]).
+    Constant(f32),
 }
 
 /// Hidden-state disturbances of a deployment trace.
@@ -340,6 +587,41 @@ pub struct Disturbance {
     pub at: Vec<usize>,
     /// The replacement.
     pub kind: DisturbKind,
+    /// Also zero the previous action the GRU reads next (official `vis` resets both with
+    /// `make_init_hidden`).
+    #[serde(default)]
+    pub zero_last_action: bool,
+}
+
+/// The running RMS of an episode's hidden states, the scale of [`DisturbKind::Random`].
+#[derive(Default)]
+struct HiddenScale {
+    sum_sq: f64,
+    count: usize,
+}
+
+impl HiddenScale {
+    fn add(&mut self, h: &[f32]) {
+        self.sum_sq += h.iter().map(|v| f64::from(*v) * f64::from(*v)).sum::<f64>();
+        self.count += h.len();
+    }
+
+    fn rms(&self) -> f32 {
+        if self.count > 0 { (self.sum_sq / self.count as f64).sqrt() as f32 } else { 0.0 }
+    }
+}
+
+/// Replaces the hidden state `h` per `kind` (noise from `noise`, scaled by `scale`).
+fn replace_hidden(kind: DisturbKind, h: &mut [f32], scale: &HiddenScale, noise: &mut Rng) {
+    match kind {
+        DisturbKind::Zeros => h.fill(0.0),
+        DisturbKind::Random => {
+            let sd = scale.rms();
+            noise.fill_normal(h);
+            h.iter_mut().for_each(|v| *v *= sd);
+        }
+        DisturbKind::Constant(c) => h.fill(c),
+    }
 }
 
 /// One deployment episode's context and reward per step.
@@ -385,7 +667,7 @@ pub fn deployment_trace(
     let mut obs = env.reset(0, &mut rng.fork(0));
     let (mut last, mut h) = (vec![0.0f32; a], vec![0.0f32; hd]);
     let (mut act, mut h_next) = (vec![0.0f32; a], vec![0.0f32; hd]);
-    let (mut sum_h2, mut count_h) = (0.0f64, 0usize);
+    let mut scale = HiddenScale::default();
     let mut trace = Trace {
         label: label.into(),
         y: vec![],
@@ -397,14 +679,9 @@ pub fn deployment_trace(
     let mut unused = Rng::new(0); // deterministic acting draws nothing
     for t in 0..steps {
         if disturb.at.contains(&t) {
-            match disturb.kind {
-                DisturbKind::Zeros => h.fill(0.0),
-                DisturbKind::Random => {
-                    let sd =
-                        if count_h > 0 { (sum_h2 / count_h as f64).sqrt() as f32 } else { 0.0 };
-                    noise.fill_normal(&mut h);
-                    h.iter_mut().for_each(|v| *v *= sd);
-                }
+            replace_hidden(disturb.kind, &mut h, &scale, &mut noise);
+            if disturb.zero_last_action {
+                last.fill(0.0);
             }
             trace.disturbed_at.push(t);
         }
@@ -414,8 +691,7 @@ pub fn deployment_trace(
         trace.z.extend_from_slice(z);
         let r = env.step_some(&[0], &act)?.remove(0);
         trace.rewards.push(r.reward);
-        sum_h2 += h_next.iter().map(|v| f64::from(*v) * f64::from(*v)).sum::<f64>();
-        count_h += hd;
+        scale.add(&h_next);
         std::mem::swap(&mut h, &mut h_next);
         last.copy_from_slice(&act);
         let done = r.done();
@@ -426,6 +702,101 @@ pub fn deployment_trace(
         }
     }
     Ok(trace)
+}
+
+/// `episodes` runs of [`deployment_trace`] with the same settings: episode 0 from `rng` itself
+/// (so one episode is exactly [`deployment_trace`]), episode `e ≥ 1` from `rng.fork(e + 1)`
+/// (streams the episodes' own `fork(0)`, `fork(1)` do not meet). Episode `e` of two calls
+/// with the same `rng` starts from the same state, disturbed or not.
+#[allow(clippy::too_many_arguments)]
+pub fn deployment_episodes(
+    agent: &ContextSac,
+    env: &mut dyn EvalEnvs,
+    steps: usize,
+    disturb: &Disturbance,
+    statistic: Statistic,
+    label: &str,
+    episodes: usize,
+    rng: &Rng,
+) -> Result<Vec<Trace>, ContextError> {
+    if episodes == 0 {
+        return Err(ContextError::Setting {
+            field: "episodes",
+            value: "0".into(),
+            why: "need at least one episode",
+        });
+    }
+    (0..episodes)
+        .map(|ep| {
+            let r = if ep == 0 { rng.clone() } else { rng.fork(ep as u64 + 1) };
+            deployment_trace(agent, env, steps, disturb, statistic, label, &r)
+        })
+        .collect()
+}
+
+/// Deployment episodes averaged per step (official `vis`: the mean of 20 episodes).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MeanTrace {
+    /// What the episodes ran in.
+    pub label: String,
+    /// Episodes averaged.
+    pub episodes: usize,
+    /// Per step, the mean `y` over the episodes still running at that step.
+    pub y: Vec<f64>,
+    /// Per step, the mean reward over the same episodes.
+    pub rewards: Vec<f64>,
+    /// Per step, the mean `z` over the same episodes, `[T, E]` row-major.
+    pub z: Vec<f32>,
+    /// Per step, how many episodes are still running (the count behind each mean).
+    pub live: Vec<usize>,
+    /// Each episode's return.
+    pub returns: Vec<f64>,
+    /// Each episode's length.
+    pub lengths: Vec<usize>,
+    /// Episodes that ended by termination (the others by the step cap).
+    pub terminated: usize,
+    /// The disturbance steps applied in at least one episode, ascending.
+    pub disturbed_at: Vec<usize>,
+}
+
+/// The per-step mean of `traces` over the episodes still running at each step (a single trace
+/// is its own mean). `label` names it.
+pub fn mean_trace(traces: &[Trace], label: &str) -> MeanTrace {
+    let len = traces.iter().map(|t| t.y.len()).max().unwrap_or(0);
+    let e = traces.iter().find(|t| !t.y.is_empty()).map_or(0, |t| t.z.len() / t.y.len());
+    let mut m = MeanTrace {
+        label: label.into(),
+        episodes: traces.len(),
+        y: vec![0.0; len],
+        rewards: vec![0.0; len],
+        z: vec![0.0; len * e],
+        live: vec![0; len],
+        returns: traces.iter().map(|t| t.rewards.iter().sum()).collect(),
+        lengths: traces.iter().map(|t| t.y.len()).collect(),
+        terminated: traces.iter().filter(|t| t.terminated).count(),
+        disturbed_at: vec![],
+    };
+    let mut z_sum = vec![0.0f64; len * e];
+    for t in traces {
+        for k in 0..t.y.len() {
+            m.y[k] += t.y[k];
+            m.rewards[k] += t.rewards[k];
+            m.live[k] += 1;
+        }
+        z_sum.iter_mut().zip(&t.z).for_each(|(s, &v)| *s += f64::from(v));
+        m.disturbed_at.extend(&t.disturbed_at);
+    }
+    for k in 0..len {
+        let n = m.live[k] as f64;
+        m.y[k] /= n;
+        m.rewards[k] /= n;
+        for j in 0..e {
+            m.z[k * e + j] = (z_sum[k * e + j] / n) as f32;
+        }
+    }
+    m.disturbed_at.sort_unstable();
+    m.disturbed_at.dedup();
+    m
 }
 
 /// Steps after the disturbance at `t` until `y` is back beside the **undisturbed** episode from
@@ -462,6 +833,289 @@ pub fn recovery_steps(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::EnvConfig;
+    use maple_agents::context_sac::ContextSacConfig;
+    use maple_data::{SegmentOptions, segment};
+    use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
+    use maple_env::probe::DriftConfig;
+
+    /// `n` transitions (S = 2, A = 1) of `s′ = 0.9·s + (0.3, −0.2)·a`, a new trajectory (a
+    /// fresh random state, so `segment` cuts there) every 7 steps.
+    fn transitions(n: usize) -> Transitions {
+        let mut rng = Rng::new(0);
+        let (mut obs, mut actions, mut next) = (vec![], vec![], vec![]);
+        let mut x = [0.0f32; 2];
+        for i in 0..n {
+            if i % 7 == 0 {
+                x = [rng.normal(), rng.normal()];
+            }
+            let u = rng.uniform_range(-1.0, 1.0);
+            let y = [0.9 * x[0] + 0.3 * u, 0.9 * x[1] - 0.2 * u];
+            obs.extend_from_slice(&x);
+            actions.push(u);
+            next.extend_from_slice(&y);
+            x = y;
+        }
+        Transitions {
+            obs_dim: 2,
+            act_dim: 1,
+            rewards: obs.iter().step_by(2).copied().collect(),
+            observations: obs,
+            actions,
+            next_observations: next,
+            terminals: vec![false; n],
+            timeouts: vec![false; n],
+            source_rows: (0..n).collect(),
+        }
+    }
+
+    /// A tiny 3-member ensemble fitted on `t`.
+    fn ensemble(t: &Transitions) -> Ensemble {
+        let dcfg = DynamicsConfig {
+            members: 3,
+            elites: 2,
+            hidden_units: 8,
+            hidden_layers: 2,
+            hidden_decay: vec![2.5e-5, 5e-5],
+            max_epochs: Some(2),
+            ..DynamicsConfig::default()
+        };
+        fit(&TrainingData::from_transitions(t, false).unwrap(), &dcfg, &mut Silent).unwrap().0
+    }
+
+    /// An untrained context agent for S = 2, A = 1 (GRU 4, H = 3).
+    fn agent() -> ContextSac {
+        let mut c = ContextSacConfig::new(2, 1);
+        c.rnn_hidden = 4;
+        c.actor_hidden = vec![8];
+        c.critic_hidden = vec![8];
+        c.horizon = 3;
+        ContextSac::new(c, &mut Rng::new(1)).unwrap()
+    }
+
+    /// The drift probe of S = 2, A = 1 with `steps`-step episodes.
+    fn drift(steps: usize) -> Box<dyn EvalEnvs> {
+        let c = DriftConfig { max_episode_steps: steps, ..DriftConfig::new(2, 1) };
+        EnvConfig::Drift(c).build(1).unwrap()
+    }
+
+    /// `s′ = s`, reward and penalty 0: a model in which nothing moves.
+    struct Still;
+    impl RolloutModel for Still {
+        fn elites(&self) -> &[usize] {
+            &[0, 1]
+        }
+        fn step(
+            &mut self,
+            obs: &[f32],
+            _act: &[f32],
+            _members: &[usize],
+            _rng: &mut Rng,
+            reward: &mut [f32],
+            next_obs: &mut [f32],
+            penalty: &mut [f32],
+        ) -> Result<(), RolloutError> {
+            next_obs.copy_from_slice(obs);
+            reward.fill(0.0);
+            penalty.fill(0.0);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_reference_model_experiment_is_bitwise_repeatable_and_independent_of_the_rng() {
+        let t = transitions(280);
+        let (ens, agent) = (ensemble(&t), agent());
+        let traj = segment(t.clone(), SegmentOptions::reference());
+        let steps: Vec<usize> = (0..40).map(|i| (i * 13) % 280).collect();
+        let starts = dataset_starts(&agent, &traj, &steps).unwrap();
+        let bounds = RolloutBounds::from_transitions(&t);
+        let run = |mode, seed| {
+            let set = ModelExperimentSettings::new(
+                mode,
+                4,
+                vec![0, 1, 2],
+                Statistic::L1,
+                Variant::MapleOfficial,
+            );
+            let m = model_experiment(
+                &agent,
+                &ens,
+                Task::HalfCheetah,
+                &starts,
+                &bounds,
+                &set,
+                &Rng::new(seed),
+            );
+            m.unwrap()
+        };
+        let reference = run(Mode::Reference, 0);
+        assert!(reference.deterministic && reference.sampling == ModelSampling::Mean);
+        // Debug prints NaN alike, so the comparison is of every bit that is printed.
+        let bits = |m: &ModelExperiment| format!("{m:?}");
+        assert_eq!(bits(&run(Mode::Reference, 0)), bits(&reference));
+        assert_eq!(bits(&run(Mode::Reference, 7)), bits(&reference), "no draw is made");
+        // Sampled acting and sampling the members do depend on the stream.
+        assert_ne!(bits(&run(Mode::Fresh, 0)), bits(&run(Mode::Fresh, 7)));
+        // Every member starts from the same context; their dynamics then part them.
+        let (c0, c1) = (&reference.curves[0], &reference.curves[1]);
+        assert_eq!(c0.mean[0], c1.mean[0]);
+        assert_ne!(c0.mean[3], c1.mean[3]);
+        assert_eq!(c0.rows, [40; 4]);
+    }
+
+    #[test]
+    fn dataset_starts_carry_the_gru_state_run_along_the_trajectory_from_zeros() {
+        let t = transitions(30);
+        let traj = segment(t.clone(), SegmentOptions::reference());
+        assert_eq!(traj.count(), 5, "trajectories of 7 steps, longer than the agent's H = 3");
+        let agent = agent();
+        let steps: Vec<usize> = (0..30).rev().collect();
+        let st = dataset_starts(&agent, &traj, &steps).unwrap();
+        let d = 4;
+        let mut sc = agent.act_scratch(1);
+        let (mut act, mut h_next) = ([0.0f32; 1], vec![0.0f32; d]);
+        for range in traj.ranges() {
+            // By hand: the GRU from zeros on the data's (s_k, a_{k−1}), deterministic acting.
+            let (mut h, mut last) = (vec![0.0f32; d], [0.0f32; 1]);
+            for i in range {
+                let r = 29 - i;
+                assert_eq!(st.steps[r], i);
+                assert_eq!(st.observations[2 * r..2 * r + 2], *t.observation(i));
+                assert_eq!(st.last_actions[r..r + 1], last, "step {i}");
+                let got = &st.policy_hidden[r * d..(r + 1) * d];
+                let close = got.iter().zip(&h).all(|(x, y)| (x - y).abs() <= 1e-5);
+                assert!(close, "step {i}: stored {got:?}, by hand {h:?}");
+                let mut unused = Rng::new(0);
+                let o = t.observation(i);
+                agent.act_into(o, &last, &h, 1, true, &mut unused, &mut sc, &mut act, &mut h_next);
+                h.copy_from_slice(&h_next);
+                last.copy_from_slice(t.action(i));
+            }
+        }
+        // Past a trajectory's first step the state is not zero, so the comparison bites.
+        assert!(st.policy_hidden[(29 - 3) * d..(30 - 3) * d].iter().all(|&x| x != 0.0));
+        // The fresh starts: the same states, a zero context.
+        let f = fresh_starts(&agent, &t, &steps).unwrap();
+        assert_eq!(f.observations, st.observations);
+        assert!(f.policy_hidden.iter().chain(&f.last_actions).all(|&x| x == 0.0));
+        let e = dataset_starts(&agent, &traj, &[30]).unwrap_err();
+        assert!(matches!(e, ContextError::Setting { field: "steps", .. }), "{e}");
+        assert!(fresh_starts(&agent, &t, &[30]).is_err());
+    }
+
+    #[test]
+    fn the_model_experiment_ends_rollouts_by_the_rule_it_is_given() {
+        // An upright hopper at height 150 in a model where nothing moves: the official rule
+        // ends it at once (every s′ < 100), MOPO's keeps it (its bound leaves the height out),
+        // the paper's ends it (every s′ in (−100, 100)).
+        let agent = agent();
+        let mut starts = RolloutStarts::new(agent_dims(&agent, 1), 5);
+        starts.observations.chunks_exact_mut(2).for_each(|s| s.copy_from_slice(&[150.0, 0.0]));
+        let bounds = RolloutBounds::unbounded(2, -1.0, 1.0);
+        let run = |termination| {
+            let set = ModelExperimentSettings::new(
+                Mode::Fresh,
+                4,
+                vec![0, 1],
+                Statistic::L1,
+                termination,
+            );
+            let r = Rng::new(0);
+            experiment_in(&agent, &mut Still, Task::Hopper, &starts, &bounds, &set, &r).unwrap()
+        };
+        let official = run(Variant::MapleOfficial);
+        assert_eq!(official.termination, Variant::MapleOfficial);
+        assert_eq!(official.curves[0].rows, [5], "terminated after the first step");
+        assert_eq!(run(Variant::Mopo).curves[1].rows, [5; 4]);
+        assert_eq!(run(Variant::Paper).curves[1].rows, [5]);
+    }
+
+    #[test]
+    fn a_constant_disturbance_sets_every_unit_and_the_reference_zeroes_the_last_action() {
+        let mut h = vec![0.3, -1.2, 0.0, 5.0];
+        let (scale, mut noise) = (HiddenScale::default(), Rng::new(0));
+        replace_hidden(DisturbKind::Constant(REFERENCE_DISTURB_VALUE), &mut h, &scale, &mut noise);
+        assert_eq!(h, [-4.0; 4]);
+        replace_hidden(DisturbKind::Zeros, &mut h, &scale, &mut noise);
+        assert_eq!(h, [0.0; 4]);
+        let reference = Mode::Reference.disturbance();
+        assert_eq!(reference.at, [201, 401, 601], "after the action of 200, 400, 600");
+        assert_eq!(reference.kind, DisturbKind::Constant(-4.0));
+        assert!(reference.zero_last_action);
+        let fresh = Mode::Fresh.disturbance();
+        assert_eq!(
+            (fresh.at, fresh.kind, fresh.zero_last_action),
+            (vec![200, 400, 600], DisturbKind::Zeros, false)
+        );
+        // In an episode: the same as undisturbed before step 10, not from it on; zeroing the
+        // previous action too changes step 10's context again.
+        let (agent, mut env, rng) = (agent(), drift(30), Rng::new(2));
+        let mut trace = |d: &Disturbance| {
+            deployment_trace(&agent, env.as_mut(), 30, d, Statistic::L1, "x", &rng).unwrap().y
+        };
+        let clean = trace(&Disturbance::default());
+        let minus4 = Disturbance {
+            at: vec![10],
+            kind: DisturbKind::Constant(-4.0),
+            zero_last_action: false,
+        };
+        let state_only = trace(&minus4);
+        let both = trace(&Disturbance { zero_last_action: true, ..minus4 });
+        assert_eq!((clean.len(), state_only[..10].to_vec()), (30, clean[..10].to_vec()));
+        assert_ne!(state_only[10], clean[10]);
+        assert_eq!(both[..10], clean[..10]);
+        assert_ne!(both[10], state_only[10]);
+    }
+
+    #[test]
+    fn the_mean_of_episodes_is_the_mean_of_single_traces_over_the_live_ones() {
+        let (agent, mut env, rng) = (agent(), drift(25), Rng::new(3));
+        let none = Disturbance::default();
+        let l1 = Statistic::L1;
+        let eps = deployment_episodes(&agent, env.as_mut(), 25, &none, l1, "n", 20, &rng).unwrap();
+        assert_eq!(eps.len(), 20);
+        // Episode 0 is the single trace of `rng`, episode e ≥ 1 that of `rng.fork(e + 1)`.
+        let mut single = |r: &Rng| deployment_trace(&agent, env.as_mut(), 25, &none, l1, "n", r);
+        assert_eq!(eps[0], single(&rng).unwrap());
+        assert_eq!(eps[7], single(&rng.fork(8)).unwrap());
+        assert_ne!(eps[0].y, eps[1].y, "each episode resets from its own stream");
+        let m = mean_trace(&eps, "nominal");
+        assert_eq!(
+            (m.episodes, m.live.clone(), m.lengths.clone()),
+            (20, vec![20; 25], vec![25; 20])
+        );
+        for k in 0..25 {
+            let mean = |f: &dyn Fn(&Trace) -> f64| eps.iter().map(f).sum::<f64>() / 20.0;
+            assert!((m.y[k] - mean(&|t| t.y[k])).abs() < 1e-12);
+            assert!((m.rewards[k] - mean(&|t| t.rewards[k])).abs() < 1e-12);
+        }
+        assert_eq!(m.returns[3], eps[3].rewards.iter().sum::<f64>());
+        // One trace is its own mean.
+        let one = mean_trace(&eps[..1], "one");
+        assert_eq!((&one.y, &one.z, &one.live), (&eps[0].y, &eps[0].z, &vec![1; 25]));
+        // Ragged episodes: each step's mean is over the episodes still running.
+        let tr = |y: Vec<f64>, terminated, disturbed_at| Trace {
+            label: "t".into(),
+            rewards: y.iter().map(|v| 2.0 * v).collect(),
+            z: y.iter().map(|&v| v as f32).collect(),
+            y,
+            disturbed_at,
+            terminated,
+        };
+        let m = mean_trace(
+            &[tr(vec![1.0, 2.0, 3.0], false, vec![1]), tr(vec![5.0], true, vec![])],
+            "r",
+        );
+        assert_eq!(
+            (m.y, m.rewards, m.z),
+            (vec![3.0, 2.0, 3.0], vec![6.0, 4.0, 6.0], vec![3.0, 2.0, 3.0])
+        );
+        assert_eq!((m.live, m.lengths, m.returns), (vec![2, 1, 1], vec![3, 1], vec![12.0, 10.0]));
+        assert_eq!((m.terminated, m.disturbed_at), (1, vec![1]));
+        let e = deployment_episodes(&agent, env.as_mut(), 25, &none, l1, "n", 0, &rng);
+        assert!(matches!(e, Err(ContextError::Setting { field: "episodes", .. })));
+    }
 
     #[test]
     fn the_statistics_of_a_known_vector() {
@@ -492,6 +1146,9 @@ mod tests {
             statistic: Statistic::L1,
             states: 1,
             horizon: 6,
+            termination: Variant::MapleOfficial,
+            deterministic: false,
+            sampling: ModelSampling::Sample,
             curves: vec![],
             separability: vec![0.1, 1.5, 0.5, 1.2, 2.0, 3.0],
             mean_separation: vec![0.0, f64::NAN, 4.0],

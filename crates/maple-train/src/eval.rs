@@ -14,8 +14,9 @@
 //!
 //! [`RunInfo::read`] reads a run directory written by `maple train` leniently (`config.toml` as
 //! a [`toml::Value`]: only `algo`, the task, `dataset`, `env` and a seed are looked up, anything
-//! else is ignored) and [`RunInfo::load_agent`] loads `checkpoints/agent.safetensors` as the
-//! agent kind its `algo` trains.
+//! else is ignored; [`RunInfo::termination`] looks up the model rollouts' termination rule on
+//! demand) and [`RunInfo::load_agent`] loads `checkpoints/agent.safetensors` as the agent kind
+//! its `algo` trains.
 
 use std::path::{Path, PathBuf};
 
@@ -23,6 +24,7 @@ use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_data::normalized_score;
+use maple_env::termination::Variant;
 use maple_env::{EnvError, Perturbation, Task};
 use serde::{Deserialize, Serialize};
 
@@ -589,6 +591,40 @@ impl RunInfo {
     }
 }
 
+impl RunInfo {
+    /// The termination rule the run's model rollouts used: `[rollout] termination`, else
+    /// `[settings.model] termination` (`[maple.model]` in older files). An error when neither
+    /// is recorded (a run without model rollouts) or the name is not a [`Variant`].
+    pub fn termination(&self) -> Result<Variant, EvalError> {
+        let at = |table: &str, sub: Option<&str>| {
+            let t = self.config.get(table)?;
+            let t = match sub {
+                Some(s) => t.get(s)?,
+                None => t,
+            };
+            t.get("termination").cloned()
+        };
+        let value = at("rollout", None)
+            .or_else(|| at("settings", Some("model")))
+            .or_else(|| at("maple", Some("model")));
+        let path = self.dir.join("config.toml");
+        let value = value.ok_or_else(|| EvalError::Config {
+            path: path.clone(),
+            why: "records no termination rule ([rollout] or [settings.model] termination)".into(),
+        })?;
+        value.clone().try_into().map_err(|_| {
+            let names: Vec<String> = Variant::ALL
+                .iter()
+                .filter_map(|v| toml::Value::try_from(v).ok().map(|t| t.to_string()))
+                .collect();
+            EvalError::Config {
+                path,
+                why: format!("termination {value} is none of {}", names.join(", ")),
+            }
+        })
+    }
+}
+
 fn find_seed(v: &toml::Value) -> Option<u64> {
     let as_u64 = |x: &toml::Value| x.as_integer().and_then(|i| u64::try_from(i).ok());
     let t = v.as_table()?;
@@ -791,6 +827,28 @@ mod tests {
         assert!(e.to_string().contains("needs a MuJoCo environment"), "{e}");
     }
 
+    /// [`RunInfo::termination`] on `base` (a config without any rule) with tables appended:
+    /// none, the settings' rule (and the older `[maple.model]`), the rollout's rule ahead of
+    /// the settings', and a name that is no rule.
+    fn termination_is_read_from_the_config(dir: &Path, base: &toml::Table) {
+        let cfg = dir.join("config.toml");
+        let base = toml::to_string(base).unwrap();
+        let read = |extra: &str| {
+            std::fs::write(&cfg, format!("{base}\n{extra}")).unwrap();
+            RunInfo::read(dir).unwrap().termination()
+        };
+        let e = read("").unwrap_err().to_string();
+        assert!(e.contains("records no termination rule"), "{e}");
+        let settings = "[settings.model]\ntermination = \"polixir\"\n";
+        assert_eq!(read(settings).unwrap(), Variant::Polixir);
+        assert_eq!(read("[maple.model]\ntermination = \"mopo\"\n").unwrap(), Variant::Mopo);
+        let rollout = "[rollout]\ntermination = \"paper\"\n";
+        assert_eq!(read(&format!("{settings}{rollout}")).unwrap(), Variant::Paper);
+        let e = read("[rollout]\ntermination = \"mujoco\"\n").unwrap_err().to_string();
+        assert!(e.contains("\"mujoco\" is none of") && e.contains("\"maple-official\""), "{e}");
+        std::fs::write(&cfg, base).unwrap();
+    }
+
     #[test]
     fn eval_run_directory_reading_and_eval_json() {
         let dir = std::env::temp_dir().join(format!("maple-train-eval-{}", std::process::id()));
@@ -835,6 +893,7 @@ mod tests {
         std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
         let info = RunInfo::read(&dir).unwrap();
         assert_eq!((info.algo, info.task, info.seed), (Algo::Mopo, Task::Hopper, Some(5)));
+        termination_is_read_from_the_config(&dir, &t);
         assert_eq!(info.dataset, "/data/x.hdf5");
         // No checkpoint yet, then a corrupt one, then a real one.
         let e = info.load_agent().unwrap_err().to_string();

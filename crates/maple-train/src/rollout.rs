@@ -9,7 +9,8 @@
 //! 1. the policy acts **stochastically** on `(s, a_{i−1}, h)` ([`RolloutPolicy`]);
 //! 2. the model ([`RolloutModel`]) samples `(r, s′)` from the member chosen for each row
 //!    ([`ModelChoice`]: one uniformly random elite per trajectory drawn at step 0, or a fresh
-//!    one per step) and reports the penalty `U(s, a)` of the configured kind;
+//!    one per step; or takes that member's mean, [`ModelSampling::Mean`]) and reports the
+//!    penalty `U(s, a)` of the configured kind;
 //! 3. termination is tested on the **unclipped** `s′` with the task's termination function;
 //! 4. `U ← min(U, clip)`, the reward is penalised and clipped per [`RewardClip`];
 //! 5. `s′` is clipped to [`RolloutBounds`] (data range widened by 5 %, then to at least
@@ -333,13 +334,27 @@ pub trait RolloutModel {
     ) -> Result<(), RolloutError>;
 }
 
+/// What [`EnsembleModel`] reads off a row's member.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelSampling {
+    /// One Gaussian sample `μ + σ·ε` (training rollouts, both references).
+    #[default]
+    Sample,
+    /// The member's mean `μ`, no noise and no random draws (the official code's `vis`
+    /// analysis, Appendix F.5).
+    Mean,
+}
+
 /// [`RolloutModel`] for the fitted ensemble: every member on every row
 /// ([`Ensemble::predict_into`], the blocked fast path, into reused buffers) — only the elites
 /// when the penalty is over the elites ([`Ensemble::predict_members_into`]) — one Gaussian
-/// sample per row from its member, and the configured [`Penalty`].
+/// sample per row from its member (or its mean: [`EnsembleModel::with_sampling`]), and the
+/// configured [`Penalty`].
 pub struct EnsembleModel<'a> {
     ensemble: &'a Ensemble,
     penalty: Penalty,
+    sampling: ModelSampling,
     pred: Prediction,
     /// The members one step predicts, and the per-member flags that build it (reused).
     needed: Vec<usize>,
@@ -347,15 +362,21 @@ pub struct EnsembleModel<'a> {
 }
 
 impl<'a> EnsembleModel<'a> {
-    /// Wraps `ensemble` with penalty `penalty`.
+    /// Wraps `ensemble` with penalty `penalty`, sampling each row's member.
     pub fn new(ensemble: &'a Ensemble, penalty: Penalty) -> Self {
         EnsembleModel {
             ensemble,
             penalty,
+            sampling: ModelSampling::Sample,
             pred: Prediction::default(),
             needed: Vec::new(),
             wanted: Vec::new(),
         }
+    }
+
+    /// The same model reading `sampling` off each row's member.
+    pub fn with_sampling(self, sampling: ModelSampling) -> Self {
+        EnsembleModel { sampling, ..self }
     }
 }
 
@@ -402,7 +423,10 @@ impl RolloutModel for EnsembleModel<'_> {
         } else {
             self.ensemble.predict_into(obs, act, n, &mut self.pred)?;
         }
-        self.pred.sample(members, rng, reward, next_obs)?;
+        match self.sampling {
+            ModelSampling::Sample => self.pred.sample(members, rng, reward, next_obs)?,
+            ModelSampling::Mean => self.pred.means(members, reward, next_obs)?,
+        }
         self.ensemble.penalty(&self.pred, self.penalty, penalty)?;
         Ok(())
     }
@@ -950,11 +974,9 @@ mod tests {
         assert!(matches!(e, Err(RolloutError::Config { field: "horizon", .. })));
     }
 
-    /// The real path: a tiny fitted ensemble and a context SAC, 4100 rows (two acting chunks).
-    #[test]
-    fn ensemble_and_context_sac_rollout_is_consistent_and_deterministic() {
-        use maple_agents::context_sac::ContextSacConfig;
-        use maple_dynamics::{DynamicsConfig, MemberSet, Silent, TrainingData, fit};
+    /// A tiny fitted 3-member ensemble (2 elites) on `S = 2`, `A = 1` and its data.
+    fn tiny_ensemble() -> (Transitions, Ensemble) {
+        use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
         let (s, a, n) = (2usize, 1usize, 300usize);
         let mut rng = Rng::new(0);
         let obs: Vec<f32> = (0..n * s).map(|_| rng.normal()).collect();
@@ -982,6 +1004,44 @@ mod tests {
         };
         let (ens, _) =
             fit(&TrainingData::from_transitions(&t, false).unwrap(), &dcfg, &mut Silent).unwrap();
+        (t, ens)
+    }
+
+    /// [`ModelSampling::Mean`] writes each row's member mean and draws nothing; the default
+    /// samples around it.
+    #[test]
+    fn the_mean_sampling_reads_each_rows_member_mean_without_draws() {
+        let (t, ens) = tiny_ensemble();
+        let n = 6;
+        let (obs, act) = (&t.observations[..n * 2], &t.actions[..n]);
+        let members: Vec<usize> = (0..n).map(|r| r % 3).collect();
+        let pred = ens.predict(obs, act, n).unwrap();
+        let penalty = Penalty::MaxStdNorm { members: MemberSet::All };
+        let step = |sampling, rng: &mut Rng| {
+            let mut model = EnsembleModel::new(&ens, penalty).with_sampling(sampling);
+            let (mut r, mut s2, mut u) = (vec![0.0; n], vec![0.0; n * 2], vec![0.0; n]);
+            model.step(obs, act, &members, rng, &mut r, &mut s2, &mut u).unwrap();
+            (r, s2)
+        };
+        let mut rng = Rng::new(3);
+        let (r, next) = step(ModelSampling::Mean, &mut rng);
+        assert_eq!(rng, Rng::new(3), "the mean draws nothing");
+        for (row, &k) in members.iter().enumerate() {
+            let m = &pred.member_mean(k)[row * 3..(row + 1) * 3];
+            assert_eq!(r[row], m[0]);
+            assert_eq!(next[row * 2..(row + 1) * 2], m[1..]);
+        }
+        let (rs, _) = step(ModelSampling::Sample, &mut rng);
+        assert_ne!(rng, Rng::new(3));
+        assert!(rs.iter().zip(&r).all(|(a, b)| a != b));
+    }
+
+    /// The real path: a tiny fitted ensemble and a context SAC, 4100 rows (two acting chunks).
+    #[test]
+    fn ensemble_and_context_sac_rollout_is_consistent_and_deterministic() {
+        use maple_agents::context_sac::ContextSacConfig;
+        let (s, a) = (2usize, 1usize);
+        let (t, ens) = tiny_ensemble();
         let mut acfg = ContextSacConfig::new(s, a);
         acfg.rnn_hidden = 4;
         acfg.actor_hidden = vec![8];

@@ -247,4 +247,18 @@ mod tests {
         assert!((lo - (-1.0 - 1.2 * 20.0 * 5.0) / 0.01).abs() < 1.0, "{lo}");
         assert!((hi - 3.0 / 0.01).abs() < 1e-2, "{hi}");
     }
+
+    /// Without a reward clip (`varibad`) the Bellman targets are unbounded; every clipped
+    /// reward bounds them.
+    #[test]
+    fn the_q_target_bounds_exist_only_for_a_clipped_reward() {
+        let bounds = RolloutBounds::unbounded(11, -1.0, 3.0);
+        let mut c = RunConfig::official();
+        for clip in [RewardClip::Official { lower_scale: 1.0 }, RewardClip::Polixir] {
+            c.model.reward_clip = clip;
+            assert!(agent_config(&c, Task::Hopper, &bounds).q_target_bounds.is_some(), "{clip:?}");
+        }
+        c.model.reward_clip = RewardClip::None;
+        assert_eq!(agent_config(&c, Task::Hopper, &bounds).q_target_bounds, None);
+    }
 }

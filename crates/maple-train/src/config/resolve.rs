@@ -274,6 +274,11 @@ mod tests {
             maple.model.rollout_batch * maple.model.horizon
         );
         assert_eq!(vb.model.model_pool_rows * 5, maple.model.model_pool_rows);
+        // VariBAD keeps none of MAPLE's conservatism: its model rewards are not clipped to the
+        // data's range; MAPLE's and VariBAD-MAPLE's are.
+        assert_eq!(vb.model.reward_clip, crate::rollout::RewardClip::None);
+        assert_ne!(maple.model.reward_clip, crate::rollout::RewardClip::None);
+        assert_eq!(vm.model.reward_clip, maple.model.reward_clip);
         let set = Layers {
             overrides: vec![
                 setting_from_assignment("vae.kl_weight=1").unwrap(),
