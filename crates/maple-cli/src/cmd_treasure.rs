@@ -3,7 +3,8 @@
 //! Figures 3–5 (PNG + SVG), Theorem 1 per dynamics, `report.md` and `results.json`.
 
 use crate::plot::{
-    BarPlot, Figure, Grid, LegendPos, LinePlot, PALETTE, Panel, RefLine, Series, Style,
+    BarLegend, BarMember, BarPlot, Figure, Grid, LegendPos, LinePlot, PALETTE, Panel, RefLine,
+    Series, Style,
 };
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -289,15 +290,25 @@ fn fig_theorem1(res: &TreasureResults, stem: &Path) -> Result<()> {
     let t = &res.summary.theorem1_mean;
     let plot = BarPlot {
         title: "Theorem 1 per dynamics (learned greedy policies, mean over seeds)".into(),
+        x_label: String::new(),
         y_label: "return difference".into(),
         categories: t.iter().map(|t| t.dynamics.clone()).collect(),
         members: vec![
-            ("lhs: J(π_a) − J(π_c)".into(), ADAPT, t.iter().map(|t| t.lhs).collect()),
-            ("rhs: Δ_c − Δ_p − γ^(N_m+1)·J_ρΔ(π*)".into(), CONS, t.iter().map(|t| t.rhs).collect()),
-            ("Δ_c".into(), OPT, t.iter().map(|t| t.delta_c).collect()),
-            ("Δ_p".into(), PROBE, t.iter().map(|t| t.delta_p).collect()),
+            BarMember::plain(
+                "lhs: J(π_a) − J(π_c)",
+                ADAPT,
+                &t.iter().map(|t| t.lhs).collect::<Vec<_>>(),
+            ),
+            BarMember::plain(
+                "rhs: Δ_c − Δ_p − γ^(N_m+1)·J_ρΔ(π*)",
+                CONS,
+                &t.iter().map(|t| t.rhs).collect::<Vec<_>>(),
+            ),
+            BarMember::plain("Δ_c", OPT, &t.iter().map(|t| t.delta_c).collect::<Vec<_>>()),
+            BarMember::plain("Δ_p", PROBE, &t.iter().map(|t| t.delta_p).collect::<Vec<_>>()),
         ],
-        legend: LegendPos::UpperLeft,
+        marks: Vec::new(),
+        legend: BarLegend::Inside(LegendPos::UpperLeft),
     };
     Figure {
         title: String::new(),

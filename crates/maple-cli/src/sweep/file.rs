@@ -53,6 +53,9 @@ pub struct SweepFile {
     pub zips: Vec<Vec<(String, Vec<Value>)>>,
     /// Exclusions.
     pub exclude: Vec<BTreeMap<String, Value>>,
+    /// Each axis and zip key's values as the file writes them (`1.0`, `0.25`, a string without
+    /// its quotes), in the list's order: the labels of reports and figures.
+    pub written: BTreeMap<String, Vec<String>>,
 }
 
 /// One run of a sweep: the values its axes take (normalised keys), the base filled in.
@@ -98,12 +101,48 @@ fn list(key: &str, v: &Value, place: &str) -> Result<Vec<Value>> {
 }
 
 /// Numbers compare by value (`1` equals `1.0`); anything else as TOML values.
-fn same(a: &Value, b: &Value) -> bool {
+pub fn same(a: &Value, b: &Value) -> bool {
     let num = |v: &Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
     match (num(a), num(b)) {
         (Some(x), Some(y)) => x == y,
         _ => a == b,
     }
+}
+
+/// The source text of every `[axes]` and `[[zip]]` list item, by normalised key: `1.0` stays
+/// `1.0` (the parsed float would print `1`), a string loses its quotes. Keys the parser could
+/// not span are left out (their values' own text stands in).
+fn spellings(text: &str) -> BTreeMap<String, Vec<String>> {
+    use toml::de::{DeTable, DeValue};
+    let mut out = BTreeMap::new();
+    let Ok(doc) = DeTable::parse(text) else { return out };
+    let mut take = |table: &DeTable| {
+        for (k, v) in table.iter() {
+            if let DeValue::Array(items) = v.get_ref() {
+                let spelled = items.iter().map(|item| match item.get_ref() {
+                    DeValue::String(s) => Some(s.to_string()),
+                    _ => text.get(item.span()).map(|t| t.trim().to_string()),
+                });
+                if let Some(values) = spelled.collect::<Option<Vec<String>>>() {
+                    out.insert(normalise(k.get_ref()), values);
+                }
+            }
+        }
+    };
+    for (k, v) in doc.get_ref().iter() {
+        match (k.get_ref().as_ref(), v.get_ref()) {
+            ("axes", DeValue::Table(t)) => take(t),
+            ("zip", DeValue::Array(groups)) => {
+                for g in groups.iter() {
+                    if let DeValue::Table(t) = g.get_ref() {
+                        take(t);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    out
 }
 
 impl SweepFile {
@@ -195,7 +234,8 @@ impl SweepFile {
                 exclude.push(entry);
             }
         }
-        Ok(SweepFile { path: path.to_path_buf(), dir, base, axes, zips, exclude })
+        let written = spellings(text);
+        Ok(SweepFile { path: path.to_path_buf(), dir, base, axes, zips, exclude, written })
     }
 
     /// Every run of the sweep, in order (the last axis varies fastest; zipped groups after the
@@ -355,6 +395,20 @@ seed = [0, 1]
         // The arguments parse as `maple train`'s.
         let a = crate::cmd_train::parse_train_args(&argv).unwrap();
         assert_eq!((a.seed, a.reduced, a.rollout_batch), (0, true, Some(100)));
+    }
+
+    /// The labels of reports are the values as written: `1.0` is not shortened to `1`, `5e-2`
+    /// is not rewritten as `0.05`, strings lose their quotes; zipped keys too.
+    #[test]
+    fn values_keep_the_spelling_of_the_file() {
+        let text = "[axes]\n\"set.lambda\" = [1.0, 5e-2]\nrollout_batch = [ 100 , 2_000 ]\n\
+                    [[zip]]\nenv = [\"hopper\", 'walker2d']\ndataset = [\"h.hdf5\", \"w.hdf5\"]\n";
+        let f = parse(text).unwrap();
+        let w = |k: &str| f.written[k].iter().map(String::as_str).collect::<Vec<_>>();
+        assert_eq!(w("set.lambda"), ["1.0", "5e-2"]);
+        assert_eq!(w("rollout-batch"), ["100", "2_000"]);
+        assert_eq!(w("env"), ["hopper", "walker2d"]);
+        assert_eq!(f.written.len(), 4);
     }
 
     #[test]

@@ -49,9 +49,9 @@ enum SweepCmd {
         #[arg(long)]
         threads_per_job: Option<usize>,
     },
-    /// The sweep's runs as the appendix reports them: a Table 3 layout (setting × dataset),
-    /// the score by each setting axis (Figs 8, 17), the best against the loosest setting
-    /// (Figs 9–10), the learning curves per setting.
+    /// The sweep's runs as the appendix reports them: Table 3 (a row per task and setting, mean
+    /// ± s.e. over seeds), Fig. 8's grouped bars per setting axis, Table 3's grid as a heatmap,
+    /// the best against the loosest setting (Figs 9–10), the learning curves per setting.
     Report(report::ReportArgs),
     /// Submit the unfinished runs to Slurm as one job array.
     Submit(slurm::SubmitArgs),

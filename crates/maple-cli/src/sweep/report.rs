@@ -2,33 +2,44 @@
 //!
 //! A run's score is its last evaluated epoch's D4RL-normalised score (the paper's "last
 //! iteration"). The varied keys of the sweep split three ways: `seed` (replicates), `env` /
-//! `dataset` (the columns: one per dataset), and the rest (the settings: `H=5 m=7 λ=1`). Then:
-//! - **Table 3 layout** (`table.md`): a row per setting, a column per dataset, mean ± std
-//!   (population) over the seeds with their count;
-//! - **effects** (`effects.png/svg`, Figs 8 and 17): per dataset, the score against each
-//!   setting axis pooled over the other axes, and, with two or more setting axes, the score
-//!   against the second axis with one line per value of the first (Fig. 17's m × H); mean ±
-//!   standard error (the paper's error bars) over the runs pooled;
-//! - **best against loosest** (Figs 9–10): per dataset and value of the first axis, the best
-//!   setting of the others and, where the sweep varies `horizon` and `lambda`, the loosest one
-//!   (largest H, smallest λ), with λ* and H* of the best;
-//! - the learning curves of every setting (`maple report`'s, which groups runs by settings),
-//!   for Fig. 18's MAPLE-200 / MAPLE / MOPO comparison.
+//! `dataset` (the task: one per dataset), and the rest (the setting axes: H, m, λ …). A *cell*
+//! is a task and a setting; its runs are its seeds, summarised as mean ± standard error (the
+//! sample standard deviation over √n; none for a single seed). A setting axis is categorical:
+//! its values in the sweep file's order, each labelled as the file writes it (`λ=1.0`), and no
+//! figure puts a tick at a value that was not run. Then:
+//! - **Table 3** (`report.md`): a row per (task, setting), mean ± s.e. and n, the best cell of
+//!   each task in bold;
+//! - **best against loosest** (Figs 9–10, `report.md`): per task and value of the first axis,
+//!   the best setting of the others and, where the sweep varies H, the loosest one (largest H,
+//!   then smallest λ), with H* and λ* of the best;
+//! - `effects.png/svg` (Fig. 8): per task and setting axis it varies, a group of bars per value
+//!   of that axis and a bar per setting of the other axes (mean over seeds, a ± s.e. whisker, a
+//!   point per seed), the task's best setting marked ▲ and its loosest ✕;
+//! - `grid.png/svg` (Table 3's grid: the interactions of Figs 14–16): per task varying two axes
+//!   or more, a heatmap with a column per value of the last varied axis and a row per setting
+//!   of the others, each cell its mean ± s.e., the best outlined, the loosest named;
+//! - `best-loosest.png/svg` (Figs 9–10): per task, the best and the loosest setting at each
+//!   value of the first axis;
+//! - `curves.png/svg`: the learning curves of every setting (`maple report`'s, which groups
+//!   runs by settings, on a continuous epoch axis), for Fig. 18's MAPLE-200 / MAPLE / MOPO
+//!   comparison.
 //!
-//! Runs not finished count with the epochs they have (the count per cell says how many); runs
+//! Runs not finished count with the epochs they have (n says how many runs a cell has); runs
 //! without any evaluation are listed and left out.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use toml::Value;
 
-use super::file::SweepFile;
+use super::file::{self, SweepFile};
 use super::plan::{self, PlannedRun};
 use crate::cmd_report;
-use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, Series};
+use crate::plot::{
+    Bar, BarLegend, BarMark, BarMember, BarPlot, Figure, HeatCell, Heatmap, MarkShape, Panel, TAB10,
+};
 
 /// Arguments of `maple sweep report`.
 #[derive(clap::Args, Clone, Debug)]
@@ -40,12 +51,103 @@ pub struct ReportArgs {
     pub out: Option<PathBuf>,
 }
 
-/// One scored run: its setting values (axis → value), its column and its score.
+/// A setting axis of the sweep (a varied key other than seed, env and dataset): its values in
+/// grid order, each as the sweep file writes it.
+#[derive(Clone, Debug, PartialEq)]
+struct Axis {
+    key: String,
+    values: Vec<Value>,
+    written: Vec<String>,
+}
+
+impl Axis {
+    /// `H`, `m`, `λ`, or the key.
+    fn name(&self) -> String {
+        short(&self.key)
+    }
+
+    /// The grid position of `v` on this axis (numbers compare by value: `1` is `1.0`).
+    fn position(&self, v: &Value) -> Option<usize> {
+        self.values.iter().position(|x| file::same(x, v))
+    }
+
+    /// Value `i` as written.
+    fn written(&self, i: usize) -> String {
+        self.written.get(i).cloned().unwrap_or_else(|| "?".into())
+    }
+
+    /// `H=10`.
+    fn label(&self, i: usize) -> String {
+        format!("{}={}", self.name(), self.written(i))
+    }
+
+    /// Value `i` as a number, if it is one.
+    fn number(&self, i: usize) -> Option<f64> {
+        self.values.get(i).and_then(num)
+    }
+}
+
+/// One scored run: its task, its setting (its value's position on each setting axis) and its
+/// score.
 #[derive(Clone, Debug)]
 struct Scored {
-    setting: Vec<(String, Value)>,
-    column: String,
+    task: String,
+    setting: Vec<usize>,
     score: f64,
+}
+
+/// One cell of Table 3: a task and a setting, with the score of each of its seeds.
+#[derive(Clone, Debug, PartialEq)]
+struct Cell {
+    task: String,
+    setting: Vec<usize>,
+    scores: Vec<f64>,
+}
+
+impl Cell {
+    fn mean(&self) -> f64 {
+        self.scores.iter().sum::<f64>() / self.scores.len().max(1) as f64
+    }
+
+    /// The standard error of the mean over the seeds: sample standard deviation / √n; `None`
+    /// for a single seed.
+    fn standard_error(&self) -> Option<f64> {
+        let n = self.scores.len();
+        if n < 2 {
+            return None;
+        }
+        let m = self.mean();
+        let var = self.scores.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64;
+        Some((var / n as f64).sqrt())
+    }
+
+    /// `12.3 ± 0.4`; `12.3 ± –` for a single seed.
+    fn mean_se(&self) -> String {
+        match self.standard_error() {
+            Some(se) => format!("{:.1} ± {se:.1}", self.mean()),
+            None => format!("{:.1} ± –", self.mean()),
+        }
+    }
+
+    /// Its bar: the mean, a ± s.e. whisker, a point per seed.
+    fn bar(&self) -> Bar {
+        Bar { height: self.mean(), whisker: self.standard_error(), points: self.scores.clone() }
+    }
+
+    /// `m=7 H=5 λ=1.0` over the axes `which` (all of them: `(all)` when there are none).
+    fn label(&self, axes: &[Axis], which: &[usize]) -> String {
+        let parts: Vec<String> =
+            which.iter().filter_map(|&a| Some(axes.get(a)?.label(*self.setting.get(a)?))).collect();
+        if parts.is_empty() { "(all)".into() } else { parts.join(" ") }
+    }
+
+    /// The written value of the axis `key` in this cell, `–` where the sweep does not vary it.
+    fn value_of(&self, axes: &[Axis], key: &str) -> String {
+        axes.iter()
+            .position(|a| a.key == key)
+            .and_then(|a| Some(axes[a].written(*self.setting.get(a)?)))
+            .unwrap_or_else(|| "–".into())
+    }
 }
 
 fn short(key: &str) -> String {
@@ -57,10 +159,11 @@ fn short(key: &str) -> String {
     }
 }
 
+/// A value's own text (a string without quotes): the label where the file's spelling is not
+/// known.
 fn show(v: &Value) -> String {
     match v {
         Value::String(s) => s.clone(),
-        Value::Float(f) => format!("{f}"),
         other => other.to_string(),
     }
 }
@@ -69,86 +172,215 @@ fn num(v: &Value) -> Option<f64> {
     v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).or_else(|| v.as_bool().map(f64::from))
 }
 
-fn label(setting: &[(String, Value)]) -> String {
-    if setting.is_empty() {
-        return "(all)".into();
-    }
-    setting.iter().map(|(k, v)| format!("{}={}", short(k), show(v))).collect::<Vec<_>>().join(" ")
-}
-
-/// Mean, population std and standard error.
-fn stats(v: &[f64]) -> (f64, f64, f64) {
-    let (m, s) = cmd_report::mean_std(v);
-    (m, s, s / (v.len() as f64).sqrt())
-}
-
-fn column_of(r: &PlannedRun) -> String {
+fn task_of(r: &PlannedRun) -> String {
     let data = r.point.values.get("dataset").and_then(Value::as_str).unwrap_or("");
     cmd_report::dataset_label(data)
 }
 
-/// The setting axes of the sweep (varied, not seed / env / dataset), in the file's order.
-fn setting_axes(file: &SweepFile) -> Vec<String> {
-    let mut keys: Vec<String> = file.axes.iter().map(|(k, _)| k.clone()).collect();
-    keys.extend(file.zips.iter().flatten().map(|(k, _)| k.clone()));
-    keys.retain(|k| !["seed", "env", "dataset"].contains(&k.as_str()));
-    keys
+/// The setting axes of the sweep (varied, not seed / env / dataset), in the file's order, each
+/// value labelled as the file writes it.
+fn setting_axes(file: &SweepFile) -> Vec<Axis> {
+    file.axes
+        .iter()
+        .chain(file.zips.iter().flatten())
+        .filter(|(k, _)| !["seed", "env", "dataset"].contains(&k.as_str()))
+        .map(|(k, values)| Axis {
+            key: k.clone(),
+            values: values.clone(),
+            written: file
+                .written
+                .get(k)
+                .filter(|w| w.len() == values.len())
+                .cloned()
+                .unwrap_or_else(|| values.iter().map(show).collect()),
+        })
+        .collect()
 }
 
-/// Writes the report (see the module docs) and returns its markdown.
-pub fn report(a: &ReportArgs) -> Result<String> {
-    let sweep = SweepFile::read(&a.file)?;
-    let p = plan::plan(&sweep)?;
-    let out = a.out.clone().unwrap_or_else(|| sweep.dir.join("report"));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let axes = setting_axes(&sweep);
+/// The runs with an evaluated epoch, scored; the others as `id (state)`.
+fn score_runs(runs: &[PlannedRun], axes: &[Axis]) -> (Vec<Scored>, Vec<String>) {
     let mut scored = Vec::new();
     let mut left_out = Vec::new();
-    for r in &p.runs {
+    for r in runs {
         let scores =
             cmd_report::read_scores(&r.dir.join("metrics.csv")).map(|x| x.1).unwrap_or_default();
-        match scores.last() {
-            Some(&(_, s)) => scored.push(Scored {
-                setting: axes
-                    .iter()
-                    .filter_map(|k| r.point.values.get(k).map(|v| (k.clone(), v.clone())))
-                    .collect(),
-                column: column_of(r),
-                score: s,
-            }),
-            None => left_out.push(format!("{} ({})", r.id, r.state.describe(r.epochs))),
+        let setting: Option<Vec<usize>> =
+            axes.iter().map(|a| a.position(r.point.values.get(&a.key)?)).collect();
+        match (scores.last(), setting) {
+            (Some(&(_, score)), Some(setting)) => {
+                scored.push(Scored { task: task_of(r), setting, score })
+            }
+            _ => left_out.push(format!("{} ({})", r.id, r.state.describe(r.epochs))),
         }
     }
-    let mut columns: Vec<String> = p.runs.iter().map(column_of).collect();
-    columns.dedup();
-    columns.sort();
-    columns.dedup();
+    (scored, left_out)
+}
+
+/// The cells of the scored runs: by task (sorted), then setting in the sweep's grid order.
+fn cells(scored: &[Scored]) -> Vec<Cell> {
+    let mut by: BTreeMap<(String, Vec<usize>), Vec<f64>> = BTreeMap::new();
+    for s in scored {
+        by.entry((s.task.clone(), s.setting.clone())).or_default().push(s.score);
+    }
+    by.into_iter().map(|((task, setting), scores)| Cell { task, setting, scores }).collect()
+}
+
+/// The tasks of `cells`, in order.
+fn tasks(cells: &[Cell]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for c in cells {
+        if out.last() != Some(&c.task) {
+            out.push(c.task.clone());
+        }
+    }
+    out
+}
+
+fn of_task<'a>(cells: &'a [Cell], task: &str) -> Vec<&'a Cell> {
+    cells.iter().filter(|c| c.task == task).collect()
+}
+
+/// The positions axis `a` takes among `cells`, in grid order.
+fn values_run(cells: &[&Cell], a: usize) -> Vec<usize> {
+    let set: BTreeSet<usize> = cells.iter().filter_map(|c| c.setting.get(a).copied()).collect();
+    set.into_iter().collect()
+}
+
+/// The settings of the axes `which` that `cells` take, in grid order.
+fn settings_run(cells: &[&Cell], which: &[usize]) -> Vec<Vec<usize>> {
+    let set: BTreeSet<Vec<usize>> = cells
+        .iter()
+        .map(|c| which.iter().filter_map(|&a| c.setting.get(a).copied()).collect())
+        .collect();
+    set.into_iter().collect()
+}
+
+/// The axes that take two values or more among `cells`.
+fn varied(cells: &[&Cell], axes: usize) -> Vec<usize> {
+    (0..axes).filter(|&a| values_run(cells, a).len() >= 2).collect()
+}
+
+/// `λ=0.25` for each axis that takes one value only among `cells` (F.3's λ per task).
+fn fixed(cells: &[&Cell], axes: &[Axis]) -> String {
+    (0..axes.len())
+        .filter_map(|a| match values_run(cells, a).as_slice() {
+            [one] => Some(axes[a].label(*one)),
+            _ => None,
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The cell of `cells` at setting `want` of the axes `which`.
+fn find<'a>(cells: &[&'a Cell], which: &[usize], want: &[usize]) -> Option<&'a Cell> {
+    cells
+        .iter()
+        .copied()
+        .find(|c| which.iter().zip(want).all(|(&a, v)| c.setting.get(a) == Some(v)))
+}
+
+/// The best setting: the cell of highest mean (the first such in grid order).
+fn best<'a>(cells: &[&'a Cell]) -> Option<&'a Cell> {
+    cells.iter().copied().fold(None, |top, c| match top {
+        Some(t) if t.mean() >= c.mean() => Some(t),
+        _ => Some(c),
+    })
+}
+
+/// How loose a setting's constraint is: `(H, −λ)`, compared in that order (λ counts 0 where
+/// the sweep does not vary it); `None` where the sweep does not vary H.
+fn looseness(axes: &[Axis], setting: &[usize]) -> Option<(f64, f64)> {
+    let at = |key: &str| axes.iter().position(|a| a.key == key);
+    let value = |a: usize| axes.get(a)?.number(*setting.get(a)?);
+    let h = value(at("set.horizon")?)?;
+    let lambda = at("set.lambda").and_then(value).unwrap_or(0.0);
+    Some((h, -lambda))
+}
+
+/// The loosest settings (Figs 9–10: largest H, then smallest λ) among `cells`: one per setting
+/// of the other axes; none where the sweep does not vary H.
+fn loosest<'a>(axes: &[Axis], cells: &[&'a Cell]) -> Vec<&'a Cell> {
+    let keyed: Vec<(&Cell, (f64, f64))> =
+        cells.iter().filter_map(|c| Some((*c, looseness(axes, &c.setting)?))).collect();
+    let top = keyed
+        .iter()
+        .map(|k| k.1)
+        .reduce(|a, b| if b.0.total_cmp(&a.0).then(b.1.total_cmp(&a.1)).is_gt() { b } else { a });
+    keyed.into_iter().filter(|k| Some(k.1) == top).map(|k| k.0).collect()
+}
+
+fn is_in(c: &Cell, set: &[&Cell]) -> bool {
+    set.iter().any(|x| x.task == c.task && x.setting == c.setting)
+}
+
+/// Writes the report (see the module docs) into `--out` (default `<dir>/report`) and returns
+/// its markdown.
+pub fn report(a: &ReportArgs) -> Result<String> {
+    let sweep = SweepFile::read(&a.file)?;
+    let out = a.out.clone().unwrap_or_else(|| sweep.dir.join("report"));
+    write_report(&sweep, &out)
+}
+
+/// The report of `sweep`'s runs, written into `out`.
+fn write_report(sweep: &SweepFile, out: &Path) -> Result<String> {
+    let p = plan::plan(sweep)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let axes = setting_axes(sweep);
+    let (scored, left_out) = score_runs(&p.runs, &axes);
+    let cells = cells(&scored);
     let mut md = String::new();
     let _ = writeln!(
         md,
         "# Sweep report: {}\n\n{} run(s) in {}, {} with an evaluated epoch. Score: the last \
-         evaluated epoch's D4RL-normalised score; mean ± std (population) over seeds, n = runs.\n",
+         evaluated epoch's D4RL-normalised score; mean ± standard error over seeds (sample \
+         standard deviation / √n; – for one seed), n = seeds.\n",
         sweep.path.display(),
         p.runs.len(),
         sweep.dir.display(),
         scored.len()
     );
-    md.push_str(&table3(&scored, &columns));
-    md.push_str(&best_vs_loosest(&scored, &columns, &axes));
+    md.push_str(&table3(&cells, &axes));
+    md.push_str(&best_vs_loosest(&cells, &axes));
     if !left_out.is_empty() {
         let _ = writeln!(md, "\nNot evaluated yet (left out): {}\n", left_out.join(", "));
     }
-    let fig = effects(&scored, &columns, &axes);
-    if !fig.panels.is_empty() {
-        fig.save(&out.join("effects"))?;
-        md.push_str("\n![effects](effects.png)\n\n`effects.png`: score against each setting axis, pooled over the others, mean ± s.e.\n");
+    let figures = [
+        (
+            "effects",
+            Some(effects(&cells, &axes)),
+            "(Fig. 8): per task, a panel per setting axis it varies; a group of bars per value \
+             run (in the sweep file's order and spelling), a bar per setting of the other axes: \
+             the mean over seeds, a ± s.e. whisker, a point per seed; ▲ the task's best setting, \
+             ✕ its loosest (largest H, then smallest λ).",
+        ),
+        (
+            "grid",
+            grid(&cells, &axes),
+            "(Table 3's grid: the interactions of Figs 14–16): per task, a column per value of \
+             the last axis it varies, a row per setting of the others; each cell the mean ± s.e. \
+             over seeds, coloured by the mean, the best outlined, the loosest named.",
+        ),
+        (
+            "best-loosest",
+            best_and_loosest(&cells, &axes),
+            "(Figs 9–10): per task and value of the first axis, the best setting and the loosest \
+             one (largest H, then smallest λ): mean ± s.e., a point per seed.",
+        ),
+    ];
+    for (stem, fig, caption) in figures {
+        let Some(fig) = fig.filter(|f| !f.panels.is_empty()) else { continue };
+        fig.save(&out.join(stem))?;
+        let _ = writeln!(md, "\n![{stem}]({stem}.png)\n\n`{stem}.png` {caption}");
     }
     // The learning curves of every setting (maple report's grouping by settings).
     let dirs: Vec<PathBuf> = p.runs.iter().map(|r| r.dir.clone()).filter(|d| d.is_dir()).collect();
     let c = cmd_report::collect(&dirs);
     if !c.groups.is_empty() {
         cmd_report::figure(&c, None).save(&out.join("curves"))?;
-        md.push_str("\n![curves](curves.png)\n\n`curves.png`: learning curves per setting (mean ± std over seeds).\n");
+        md.push_str(
+            "\n![curves](curves.png)\n\n`curves.png`: learning curves per setting (mean ± std \
+             over seeds) against the epoch.\n",
+        );
     }
     let path = out.join("report.md");
     maple_core::atomic_write(&path, md.as_bytes())
@@ -156,104 +388,72 @@ pub fn report(a: &ReportArgs) -> Result<String> {
     Ok(md)
 }
 
-/// Rows: settings in first-seen order; columns: datasets.
-fn table3(scored: &[Scored], columns: &[String]) -> String {
-    let mut rows: Vec<String> = Vec::new();
-    let mut cells: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
-    for s in scored {
-        let l = label(&s.setting);
-        if !rows.contains(&l) {
-            rows.push(l.clone());
-        }
-        cells.entry((l, s.column.clone())).or_default().push(s.score);
+/// Table 3: a row per task and setting (the grid's order), mean ± s.e. over the seeds and their
+/// count, the best cell of each task in bold.
+fn table3(cells: &[Cell], axes: &[Axis]) -> String {
+    let mut md = String::from("## Scores per task and setting (Table 3)\n\n| task |");
+    for a in axes {
+        let _ = write!(md, " {} |", a.name());
     }
-    let mut md = String::from("## Scores by setting (Table 3 layout)\n\n| setting |");
-    for c in columns {
-        let _ = write!(md, " {c} |");
-    }
-    md.push_str("\n|---|");
-    md.push_str(&"---:|".repeat(columns.len()));
+    md.push_str(" score | n |\n|---|");
+    md.push_str(&"---:|".repeat(axes.len() + 2));
     md.push('\n');
-    for r in &rows {
-        let _ = write!(md, "| {r} |");
-        for c in columns {
-            match cells.get(&(r.clone(), c.clone())) {
-                Some(v) => {
-                    let (m, s, _) = stats(v);
-                    let _ = write!(md, " {m:.1} ± {s:.1} (n={}) |", v.len());
-                }
-                None => md.push_str(" – |"),
+    for task in tasks(cells) {
+        let here = of_task(cells, &task);
+        let top = best(&here);
+        for c in &here {
+            let _ = write!(md, "| {task} |");
+            for (a, &i) in axes.iter().zip(&c.setting) {
+                let _ = write!(md, " {} |", a.written(i));
             }
+            let score = c.mean_se();
+            let is_best = top.is_some_and(|t| t.setting == c.setting);
+            let score = if is_best { format!("**{score}**") } else { score };
+            let _ = writeln!(md, " {score} | {} |", c.scores.len());
         }
-        md.push('\n');
     }
     md
 }
 
-/// A setting's values and the scores of its runs.
-type SettingScores = (Vec<(String, Value)>, Vec<f64>);
-
-/// Per dataset and value of the first axis: the best setting of the others, and the loosest
-/// (largest H, then smallest λ) wherever H is varied — with λ an axis too (Table 3, Fig. 9) or
-/// fixed per task (F.3's Fig. 10: best against H = 40 per m).
-fn best_vs_loosest(scored: &[Scored], columns: &[String], axes: &[String]) -> String {
+/// Figs 9–10 as a table: per task and value of the first axis, the best setting of the others
+/// and, wherever H is varied, the loosest (largest H, then smallest λ) — with λ an axis too
+/// (Table 3, Fig. 9) or fixed per task (F.3's Fig. 10: best against H = 40 per m).
+fn best_vs_loosest(cells: &[Cell], axes: &[Axis]) -> String {
     let Some(first) = axes.first() else { return String::new() };
     if axes.len() < 2 {
         return String::new();
     }
-    let has = |k: &str| axes.iter().any(|a| a == k);
-    let loose = has("set.horizon");
+    let loose = axes.iter().any(|a| a.key == "set.horizon");
     let mut md = format!(
-        "\n## Best setting per {} (Figs 9–10)\n\n| dataset | {} | best | its score | H* | λ* |{}\n|---|---:|---|---:|---:|---:|{}\n",
-        short(first),
-        short(first),
+        "\n## Best setting per {} (Figs 9–10)\n\n| task | {} | best | its score | H* | λ* |{}\n\
+         |---|---:|---|---:|---:|---:|{}\n",
+        first.name(),
+        first.name(),
         if loose { " loosest (max H, then min λ) | its score |" } else { "" },
         if loose { "---|---:|" } else { "" },
     );
-    for c in columns {
-        // value of the first axis → setting label → scores
-        let mut by: BTreeMap<String, BTreeMap<String, SettingScores>> = BTreeMap::new();
-        let mut order: Vec<String> = Vec::new();
-        for s in scored.iter().filter(|s| &s.column == c) {
-            let Some((_, v)) = s.setting.iter().find(|(k, _)| k == first) else { continue };
-            let key = show(v);
-            if !order.contains(&key) {
-                order.push(key.clone());
-            }
-            let e = by.entry(key).or_default().entry(label(&s.setting)).or_default();
-            e.0 = s.setting.clone();
-            e.1.push(s.score);
-        }
-        for v in &order {
-            let settings = &by[v];
-            let mean = |x: &Vec<f64>| stats(x).0;
-            let Some((best_l, (best_s, best_v))) =
-                settings.iter().max_by(|a, b| mean(&a.1.1).total_cmp(&mean(&b.1.1)))
-            else {
-                continue;
-            };
-            let get = |s: &[(String, Value)], k: &str| {
-                s.iter().find(|(a, _)| a == k).map_or("–".to_string(), |(_, v)| show(v))
-            };
+    let all: Vec<usize> = (0..axes.len()).collect();
+    for task in tasks(cells) {
+        let here = of_task(cells, &task);
+        for v in values_run(&here, 0) {
+            let at_v: Vec<&Cell> =
+                here.iter().copied().filter(|c| c.setting.first() == Some(&v)).collect();
+            let Some(b) = best(&at_v) else { continue };
             let _ = write!(
                 md,
-                "| {c} | {v} | {best_l} | {:.1} | {} | {} |",
-                mean(best_v),
-                get(best_s, "set.horizon"),
-                get(best_s, "set.lambda")
+                "| {task} | {} | {} | {} | {} | {} |",
+                first.written(v),
+                b.label(axes, &all),
+                b.mean_se(),
+                b.value_of(axes, "set.horizon"),
+                b.value_of(axes, "set.lambda")
             );
             if loose {
-                let key = |s: &[(String, Value)]| {
-                    let h = s.iter().find(|(a, _)| a == "set.horizon").and_then(|x| num(&x.1));
-                    let l = s.iter().find(|(a, _)| a == "set.lambda").and_then(|x| num(&x.1));
-                    (h.unwrap_or(0.0), -l.unwrap_or(0.0))
-                };
-                let loosest = settings.iter().max_by(|a, b| {
-                    let (ka, kb) = (key(&a.1.0), key(&b.1.0));
-                    ka.0.total_cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
-                });
-                if let Some((l, (_, sc))) = loosest {
-                    let _ = write!(md, " {l} | {:.1} |", mean(sc));
+                match loosest(axes, &at_v).first() {
+                    Some(l) => {
+                        let _ = write!(md, " {} | {} |", l.label(axes, &all), l.mean_se());
+                    }
+                    None => md.push_str(" – | – |"),
                 }
             }
             md.push('\n');
@@ -262,86 +462,194 @@ fn best_vs_loosest(scored: &[Scored], columns: &[String], axes: &[String]) -> St
     md
 }
 
-/// Score against each numeric setting axis, per dataset; with two axes or more, the second
-/// axis with a line per value of the first.
-fn effects(scored: &[Scored], columns: &[String], axes: &[String]) -> Figure {
+/// Legend column width for these names (about 7 px a character at 13 px).
+fn legend_width<'a>(names: impl Iterator<Item = &'a str>) -> u32 {
+    let longest = names.map(|n| n.chars().count()).max().unwrap_or(0) as u32;
+    (34 + 7 * longest).clamp(90, 240)
+}
+
+const BEST: &str = "best setting";
+const LOOSEST: &str = "loosest (max H, then min λ)";
+
+/// Fig. 8: per task (a row of panels) and setting axis it varies (a panel), the score grouped
+/// by that axis' values ([`grouped_by`]).
+fn effects(cells: &[Cell], axes: &[Axis]) -> Figure {
     let mut panels = Vec::new();
-    let numeric: Vec<&String> = axes
-        .iter()
-        .filter(|k| {
-            let vals: Vec<Option<f64>> = scored
-                .iter()
-                .filter_map(|s| s.setting.iter().find(|(a, _)| a == *k).map(|x| num(&x.1)))
-                .collect();
-            !vals.is_empty() && vals.iter().all(Option::is_some)
-        })
-        .collect();
-    let series_of = |rows: Vec<(f64, f64)>, name: String, color| {
-        let mut by: BTreeMap<i64, (f64, Vec<f64>)> = BTreeMap::new();
-        for (x, y) in rows {
-            by.entry((x * 1e6) as i64).or_insert((x, Vec::new())).1.push(y);
-        }
-        let pts: Vec<(f64, f64, f64)> =
-            by.values().map(|(x, v)| (*x, stats(v).0, stats(v).2)).collect();
-        let mut s = Series::line(name, pts.iter().map(|p| (p.0, p.1)).collect(), color);
-        s.band = Some(pts.iter().map(|p| (p.1 - p.2, p.1 + p.2)).collect());
-        s.markers = true;
-        s
-    };
-    let value =
-        |s: &Scored, k: &str| s.setting.iter().find(|(a, _)| a == k).and_then(|x| num(&x.1));
-    for c in columns {
-        let here: Vec<&Scored> = scored.iter().filter(|s| &s.column == c).collect();
-        for (i, k) in numeric.iter().enumerate() {
-            let rows: Vec<(f64, f64)> =
-                here.iter().filter_map(|s| Some((value(s, k)?, s.score))).collect();
-            panels.push(Panel::Line(LinePlot {
-                title: format!("{c} · by {}", short(k)),
-                x_label: short(k),
-                y_label: "normalised score".into(),
-                series: vec![series_of(rows, "mean ± s.e.".into(), PALETTE[i % PALETTE.len()])],
-                ref_lines: Vec::new(),
-                y_range: None,
-                legend: LegendPos::UpperLeft,
-                integer_x: false,
-            }));
-        }
-        if numeric.len() >= 2 {
-            let (a, b) = (numeric[0], numeric[1]);
-            let mut vals: Vec<f64> = here.iter().filter_map(|s| value(s, a)).collect();
-            vals.sort_by(f64::total_cmp);
-            vals.dedup();
-            let series = vals
-                .iter()
-                .enumerate()
-                .map(|(j, va)| {
-                    let rows = here
-                        .iter()
-                        .filter(|s| value(s, a) == Some(*va))
-                        .filter_map(|s| Some((value(s, b)?, s.score)))
-                        .collect();
-                    series_of(rows, format!("{}={va}", short(a)), PALETTE[j % PALETTE.len()])
-                })
-                .collect();
-            panels.push(Panel::Line(LinePlot {
-                title: format!("{c} · {} × {}", short(a), short(b)),
-                x_label: short(b),
-                y_label: "normalised score".into(),
-                series,
-                ref_lines: Vec::new(),
-                y_range: None,
-                legend: LegendPos::UpperLeft,
-                integer_x: false,
-            }));
+    let mut cols = 1;
+    for task in tasks(cells) {
+        let here = of_task(cells, &task);
+        let varied = varied(&here, axes.len());
+        cols = cols.max(varied.len());
+        for &a in &varied {
+            panels.push(Panel::Bars(grouped_by(axes, &here, a, &varied)));
         }
     }
-    let cols = (numeric.len() + usize::from(numeric.len() >= 2)).clamp(1, 4);
     Figure {
-        title: "score by setting (mean ± standard error over the pooled runs)".into(),
+        title: "score by setting (bar: mean over seeds, whisker: ± s.e., point: a seed)".into(),
         panels,
-        cols,
-        panel_size: (480, 360),
+        cols: cols.min(4),
+        panel_size: (660, 420),
     }
+}
+
+/// One panel of Fig. 8: a group of bars per value of axis `a` that the task ran, a bar per
+/// setting of its other varied axes; the best setting and the loosest marked.
+fn grouped_by(axes: &[Axis], here: &[&Cell], a: usize, varied: &[usize]) -> BarPlot {
+    let groups = values_run(here, a);
+    let others: Vec<usize> = varied.iter().copied().filter(|&o| o != a).collect();
+    let top = best(here);
+    let loose = loosest(axes, here);
+    let mut best_at = Vec::new();
+    let mut loose_at = Vec::new();
+    let mut members = Vec::new();
+    for (j, m) in settings_run(here, &others).iter().enumerate() {
+        let mut bars = Vec::new();
+        for (i, &g) in groups.iter().enumerate() {
+            let which: Vec<usize> = std::iter::once(a).chain(others.iter().copied()).collect();
+            let want: Vec<usize> = std::iter::once(g).chain(m.iter().copied()).collect();
+            let cell = find(here, &which, &want);
+            if let Some(c) = cell {
+                if top.is_some_and(|t| t.setting == c.setting) {
+                    best_at.push((j, i));
+                }
+                if is_in(c, &loose) {
+                    loose_at.push((j, i));
+                }
+            }
+            bars.push(cell.map(Cell::bar));
+        }
+        let name = match others.as_slice() {
+            [] => "mean over seeds".to_string(),
+            _ => {
+                others.iter().zip(m).map(|(&o, &v)| axes[o].label(v)).collect::<Vec<_>>().join(" ")
+            }
+        };
+        members.push(BarMember { name, color: TAB10[j % TAB10.len()], bars });
+    }
+    let mut marks = vec![BarMark { name: BEST.into(), shape: MarkShape::Triangle, at: best_at }];
+    if !loose_at.is_empty() {
+        marks.push(BarMark { name: LOOSEST.into(), shape: MarkShape::Cross, at: loose_at });
+    }
+    let names =
+        members.iter().map(|m| m.name.as_str()).chain(marks.iter().map(|m| m.name.as_str()));
+    let legend = BarLegend::Right(legend_width(names));
+    let task = here.first().map_or("", |c| c.task.as_str());
+    let fixed = fixed(here, axes);
+    BarPlot {
+        title: format!("{task} · by {}{}", axes[a].name(), paren(&fixed)),
+        x_label: axes[a].name(),
+        y_label: "normalised score".into(),
+        categories: groups.iter().map(|&g| axes[a].written(g)).collect(),
+        members,
+        marks,
+        legend,
+    }
+}
+
+/// ` (text)`, or nothing for empty text.
+fn paren(text: &str) -> String {
+    if text.is_empty() { String::new() } else { format!(" ({text})") }
+}
+
+/// Table 3's grid as heatmaps, one per task varying two axes or more: a column per value of
+/// the last varied axis, a row per setting of the others (the grid's order), each cell the
+/// mean ± s.e. over seeds, the best outlined and the loosest named.
+fn grid(cells: &[Cell], axes: &[Axis]) -> Option<Figure> {
+    let mut panels = Vec::new();
+    let (mut width, mut height) = (0u32, 0u32);
+    for task in tasks(cells) {
+        let here = of_task(cells, &task);
+        let varied = varied(&here, axes.len());
+        let Some((&col, row_axes)) = varied.split_last().filter(|(_, rows)| !rows.is_empty())
+        else {
+            continue;
+        };
+        let top = best(&here);
+        let loose = loosest(axes, &here);
+        let cols = values_run(&here, col);
+        let rows = settings_run(&here, row_axes);
+        let row_label = |r: &[usize]| {
+            row_axes.iter().zip(r).map(|(&a, &v)| axes[a].label(v)).collect::<Vec<_>>().join(" ")
+        };
+        let cell_of = |r: &[usize], v: usize| {
+            let which: Vec<usize> = row_axes.iter().copied().chain([col]).collect();
+            let want: Vec<usize> = r.iter().copied().chain([v]).collect();
+            let c = find(&here, &which, &want)?;
+            let is_best = top.is_some_and(|t| t.setting == c.setting);
+            let mut lines = vec![c.mean_se()];
+            match (is_best, is_in(c, &loose)) {
+                (true, true) => lines.push("best · loosest".into()),
+                (true, false) => lines.push("best".into()),
+                (false, true) => lines.push("loosest".into()),
+                (false, false) => {}
+            }
+            Some(HeatCell { value: c.mean(), lines, outline: is_best })
+        };
+        let labels: Vec<String> = rows.iter().map(|r| row_label(r)).collect();
+        let longest = labels.iter().map(|l| l.chars().count()).max().unwrap_or(1) as u32;
+        width = width.max(480).max(90 + 8 * longest + 120 * cols.len() as u32);
+        height = height.max(130 + 44 * rows.len() as u32);
+        let fixed = fixed(&here, axes);
+        panels.push(Panel::Heatmap(Heatmap {
+            title: format!("{task}{} · mean ± s.e.", paren(&fixed)),
+            x_label: axes[col].name(),
+            y_label: String::new(),
+            cols: cols.iter().map(|&v| axes[col].written(v)).collect(),
+            rows: labels,
+            cells: rows.iter().map(|r| cols.iter().map(|&v| cell_of(r, v)).collect()).collect(),
+        }));
+    }
+    let n = panels.len();
+    (n > 0).then(|| Figure {
+        title: "Table 3's grid: mean ± s.e. over seeds (colour: the mean, per task)".into(),
+        panels,
+        cols: n.min(3),
+        panel_size: (width, height),
+    })
+}
+
+/// Figs 9–10 (first row): per task, the best and the loosest setting at each value of the first
+/// axis; only where the sweep varies H and another axis.
+fn best_and_loosest(cells: &[Cell], axes: &[Axis]) -> Option<Figure> {
+    let first = axes.first()?;
+    if axes.len() < 2 || !axes.iter().any(|a| a.key == "set.horizon") {
+        return None;
+    }
+    let mut panels = Vec::new();
+    for task in tasks(cells) {
+        let here = of_task(cells, &task);
+        let groups = values_run(&here, 0);
+        let at = |g: usize| -> Vec<&Cell> {
+            here.iter().copied().filter(|c| c.setting.first() == Some(&g)).collect()
+        };
+        let best_bars = groups.iter().map(|&g| best(&at(g)).map(Cell::bar)).collect();
+        let loose_bars =
+            groups.iter().map(|&g| loosest(axes, &at(g)).first().map(|c| c.bar())).collect();
+        let members = vec![
+            BarMember { name: BEST.into(), color: TAB10[0], bars: best_bars },
+            BarMember { name: LOOSEST.into(), color: TAB10[1], bars: loose_bars },
+        ];
+        let fixed = fixed(&here, axes);
+        panels.push(Panel::Bars(BarPlot {
+            title: format!("{task}{} · per {}", paren(&fixed), first.name()),
+            x_label: first.name(),
+            y_label: "normalised score".into(),
+            categories: groups.iter().map(|&g| first.written(g)).collect(),
+            legend: BarLegend::Right(legend_width([BEST, LOOSEST].into_iter())),
+            members,
+            marks: Vec::new(),
+        }));
+    }
+    let n = panels.len();
+    (n > 0).then(|| Figure {
+        title: format!(
+            "best and loosest setting per {} (mean ± s.e., a point per seed)",
+            first.name()
+        ),
+        panels,
+        cols: n.min(3),
+        panel_size: (560, 400),
+    })
 }
 
 /// Runs `maple sweep report`.
@@ -354,70 +662,324 @@ pub fn run(a: &ReportArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plot::svg_tick_labels;
 
-    fn run(m: i64, h: i64, l: f64, column: &str, score: f64) -> Scored {
-        Scored {
-            setting: vec![
-                ("models".into(), Value::Integer(m)),
-                ("set.horizon".into(), Value::Integer(h)),
-                ("set.lambda".into(), Value::Float(l)),
-            ],
-            column: column.into(),
-            score,
+    fn axis(key: &str, written: &[&str]) -> Axis {
+        let value = |w: &str| match w.parse::<i64>() {
+            Ok(i) => Value::Integer(i),
+            Err(_) => Value::Float(w.parse().unwrap()),
+        };
+        Axis {
+            key: key.into(),
+            values: written.iter().map(|w| value(w)).collect(),
+            written: written.iter().map(|w| w.to_string()).collect(),
         }
     }
 
+    /// Table 3's axes, in the order a sweep file's sorted keys give them.
+    fn table3_axes() -> Vec<Axis> {
+        vec![
+            axis("models", &["7", "20", "50"]),
+            axis("set.horizon", &["5", "10", "40"]),
+            axis("set.lambda", &["1.0", "0.25", "0.05"]),
+        ]
+    }
+
+    fn cell(task: &str, setting: &[usize], scores: &[f64]) -> Cell {
+        Cell { task: task.into(), setting: setting.to_vec(), scores: scores.to_vec() }
+    }
+
     #[test]
-    fn table3_averages_seeds_per_setting_and_dataset_only() {
-        let s = vec![
-            run(7, 5, 1.0, "walker", 10.0),
-            run(7, 5, 1.0, "walker", 20.0),
-            run(7, 5, 1.0, "hopper", 3.0),
-            run(7, 40, 0.05, "walker", 50.0),
-        ];
-        let t = table3(&s, &["hopper".into(), "walker".into()]);
-        assert!(t.contains("| m=7 H=5 λ=1 | 3.0 ± 0.0 (n=1) | 15.0 ± 5.0 (n=2) |"), "{t}");
-        assert!(t.contains("| m=7 H=40 λ=0.05 | – | 50.0 ± 0.0 (n=1) |"), "{t}");
+    fn a_cell_is_mean_and_standard_error_over_its_seeds() {
+        let c = cell("w", &[0, 0, 0], &[10.0, 20.0]);
+        // Sample std 7.07, over √2: 5.
+        assert!((c.standard_error().unwrap() - 5.0).abs() < 1e-12);
+        assert_eq!(c.mean_se(), "15.0 ± 5.0");
+        assert_eq!(cell("w", &[0, 0, 0], &[3.0]).mean_se(), "3.0 ± –");
+        assert_eq!(c.label(&table3_axes(), &[0, 1, 2]), "m=7 H=5 λ=1.0");
+    }
+
+    #[test]
+    fn table3_is_a_row_per_task_and_setting_the_best_of_each_task_in_bold() {
+        let scored = [
+            ("walker", [0, 0, 0], 10.0),
+            ("walker", [0, 0, 0], 20.0),
+            ("hopper", [0, 0, 0], 3.0),
+            ("walker", [0, 2, 2], 50.0),
+        ]
+        .map(|(t, s, score)| Scored { task: t.into(), setting: s.to_vec(), score });
+        let t = table3(&cells(&scored), &table3_axes());
+        let rows: Vec<&str> = t.lines().filter(|l| l.starts_with('|')).collect();
+        assert_eq!(
+            rows,
+            [
+                "| task | m | H | λ | score | n |",
+                "|---|---:|---:|---:|---:|---:|",
+                "| hopper | 7 | 5 | 1.0 | **3.0 ± –** | 1 |",
+                "| walker | 7 | 5 | 1.0 | 15.0 ± 5.0 | 2 |",
+                "| walker | 7 | 40 | 0.05 | **50.0 ± –** | 1 |",
+            ]
+        );
     }
 
     #[test]
     fn best_and_loosest_per_first_axis() {
-        let s = vec![
-            run(7, 5, 1.0, "w", 30.0),
-            run(7, 40, 0.05, "w", 10.0),
-            run(7, 10, 0.25, "w", 20.0),
-            run(20, 40, 0.05, "w", 60.0),
-            run(20, 5, 1.0, "w", 40.0),
+        let cells = vec![
+            cell("w", &[0, 0, 0], &[30.0]),
+            cell("w", &[0, 1, 1], &[20.0]),
+            cell("w", &[0, 2, 2], &[10.0]),
+            cell("w", &[1, 0, 0], &[40.0]),
+            cell("w", &[1, 2, 2], &[60.0]),
         ];
-        let axes: Vec<String> = ["models", "set.horizon", "set.lambda"].map(String::from).into();
-        let t = best_vs_loosest(&s, &["w".into()], &axes);
+        let t = best_vs_loosest(&cells, &table3_axes());
         assert!(
-            t.contains("| w | 7 | m=7 H=5 λ=1 | 30.0 | 5 | 1 | m=7 H=40 λ=0.05 | 10.0 |"),
+            t.contains(
+                "| w | 7 | m=7 H=5 λ=1.0 | 30.0 ± – | 5 | 1.0 | m=7 H=40 λ=0.05 | 10.0 ± – |"
+            ),
             "{t}"
         );
         assert!(
             t.contains(
-                "| w | 20 | m=20 H=40 λ=0.05 | 60.0 | 40 | 0.05 | m=20 H=40 λ=0.05 | 60.0 |"
+                "| w | 20 | m=20 H=40 λ=0.05 | 60.0 ± – | 40 | 0.05 | m=20 H=40 λ=0.05 | 60.0 ± – |"
             ),
             "{t}"
         );
-        // One panel per numeric axis plus the first two axes' interaction.
-        assert_eq!(effects(&s, &["w".into()], &axes).panels.len(), 4);
     }
 
     /// F.3's grid varies m and H at a fixed λ per task: the loosest column (H = 40) is there.
     #[test]
     fn the_loosest_column_is_shown_when_only_h_varies() {
-        let s = vec![
-            run(7, 10, 0.25, "w", 30.0),
-            run(7, 40, 0.25, "w", 10.0),
-            run(50, 10, 0.25, "w", 20.0),
-            run(50, 40, 0.25, "w", 25.0),
+        let axes = vec![axis("models", &["7", "50"]), axis("set.horizon", &["10", "40"])];
+        let cells = vec![
+            cell("w", &[0, 0], &[30.0]),
+            cell("w", &[0, 1], &[10.0]),
+            cell("w", &[1, 0], &[20.0]),
+            cell("w", &[1, 1], &[25.0]),
         ];
-        let axes: Vec<String> = ["models", "set.horizon"].map(String::from).into();
-        let t = best_vs_loosest(&s, &["w".into()], &axes);
+        let t = best_vs_loosest(&cells, &axes);
         assert!(t.contains("loosest (max H, then min λ)"), "{t}");
-        assert!(t.contains("| w | 7 |") && t.contains("H=40") && t.contains("| 10.0 |"), "{t}");
-        assert!(t.contains("| w | 50 |") && t.contains("| 25.0 |"), "{t}");
+        assert!(
+            t.contains("| w | 7 | m=7 H=10 | 30.0 ± – | 10 | – | m=7 H=40 | 10.0 ± – |"),
+            "{t}"
+        );
+        assert!(
+            t.contains("| w | 50 | m=50 H=40 | 25.0 ± – | 40 | – | m=50 H=40 | 25.0 ± – |"),
+            "{t}"
+        );
+    }
+
+    /// Fig. 8's panel by H: a group per H value run, a bar per (m, λ); the best bar and the
+    /// loosest (H = 40, λ = 0.05) of each m marked.
+    #[test]
+    fn fig8_groups_bars_by_one_axis_and_marks_the_best_and_the_loosest() {
+        let axes = table3_axes();
+        let mut cells = Vec::new();
+        for m in 0..2 {
+            for h in [0, 2] {
+                for l in [0, 2] {
+                    let s = 10.0 * m as f64 + h as f64 + l as f64 * 0.1;
+                    cells.push(cell("w", &[m, h, l], &[s, s + 1.0]));
+                }
+            }
+        }
+        let here: Vec<&Cell> = cells.iter().collect();
+        let p = grouped_by(&axes, &here, 1, &varied(&here, 3));
+        assert_eq!(p.categories, ["5", "40"]);
+        let names: Vec<&str> = p.members.iter().map(|m| m.name.as_str()).collect();
+        assert_eq!(names, ["m=7 λ=1.0", "m=7 λ=0.05", "m=20 λ=1.0", "m=20 λ=0.05"]);
+        let bar = p.members[3].bars[1].as_ref().unwrap();
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(close(bar.points[0], 12.2) && close(bar.points[1], 13.2), "{bar:?}");
+        assert!(close(bar.height, 12.7) && close(bar.whisker.unwrap(), 0.5), "{bar:?}");
+        assert_eq!(p.marks[0].name, BEST);
+        assert_eq!(p.marks[0].at, [(3, 1)]);
+        assert_eq!(p.marks[1].at, [(1, 1), (3, 1)]);
+    }
+
+    /// F.3 zips λ with the task: an axis with one value in a task gets no panel of its own and
+    /// is named in the titles instead.
+    #[test]
+    fn an_axis_fixed_per_task_is_named_not_plotted() {
+        let axes = vec![
+            axis("models", &["7", "50"]),
+            axis("set.horizon", &["10", "40"]),
+            axis("set.lambda", &["0.25", "1.0"]),
+        ];
+        let mut cells = Vec::new();
+        for (task, l) in [("hopper", 1), ("walker", 0)] {
+            for m in 0..2 {
+                for h in 0..2 {
+                    cells.push(cell(task, &[m, h, l], &[m as f64 + h as f64]));
+                }
+            }
+        }
+        let titles = |f: Figure| -> Vec<String> {
+            f.panels
+                .iter()
+                .map(|p| match p {
+                    Panel::Bars(b) => b.title.clone(),
+                    Panel::Heatmap(h) => h.title.clone(),
+                    _ => String::new(),
+                })
+                .collect()
+        };
+        assert_eq!(
+            titles(effects(&cells, &axes)),
+            [
+                "hopper · by m (λ=1.0)",
+                "hopper · by H (λ=1.0)",
+                "walker · by m (λ=0.25)",
+                "walker · by H (λ=0.25)"
+            ]
+        );
+        assert_eq!(
+            titles(grid(&cells, &axes).unwrap()),
+            ["hopper (λ=1.0) · mean ± s.e.", "walker (λ=0.25) · mean ± s.e."]
+        );
+    }
+
+    /// A sweep file's runs with synthetic results: `metrics.csv` with two evaluated epochs in
+    /// each planned run directory under `dir`, the last one scoring `score(axes, run)`.
+    fn synthetic_sweep(
+        file: &str,
+        dir: &Path,
+        score: impl Fn(&[Axis], &PlannedRun) -> f64,
+    ) -> SweepFile {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps").join(file);
+        let mut sweep = SweepFile::read(&path).unwrap();
+        sweep.dir = dir.to_path_buf();
+        let axes = setting_axes(&sweep);
+        for r in plan::plan(&sweep).unwrap().runs {
+            let s = score(&axes, &r);
+            std::fs::create_dir_all(&r.dir).unwrap();
+            let csv = format!("epoch,{}\n1,{}\n2,{s}\n", cmd_report::SCORE_COLUMN, s - 1.0);
+            std::fs::write(r.dir.join("metrics.csv"), csv).unwrap();
+        }
+        sweep
+    }
+
+    /// The position of `r`'s value on each axis and its seed.
+    fn grid_point(axes: &[Axis], r: &PlannedRun) -> (Vec<usize>, f64) {
+        let setting = axes.iter().map(|a| a.position(&r.point.values[&a.key]).unwrap()).collect();
+        (setting, num(&r.point.values["seed"]).unwrap())
+    }
+
+    fn ticks(dir: &Path, stem: &str) -> (Vec<String>, Vec<String>) {
+        let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+        assert!(dir.join(format!("{stem}.png")).exists());
+        svg_tick_labels(&svg)
+    }
+
+    fn strings(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// `sweeps/demo.toml` (H ∈ {5, 10} × m ∈ {3, 5} × λ ∈ {1.0, 0.25} × 2 seeds) with
+    /// synthetic results: Table 3's rows, and every figure's setting ticks are exactly the
+    /// file's values, in its order and spelling.
+    #[test]
+    fn the_demo_sweep_reports_in_the_papers_forms() {
+        let dir = std::env::temp_dir().join(format!("maple-sweep-demo-{}", std::process::id()));
+        let sweep = synthetic_sweep("demo.toml", &dir.join("runs"), |axes, r| {
+            let (s, seed) = grid_point(axes, r);
+            2.0 + s[0] as f64 + 0.5 * s[1] as f64 - 0.2 * s[2] as f64 + 0.2 * seed
+        });
+        let out = dir.join("report");
+        let md = write_report(&sweep, &out).unwrap();
+        let rows: Vec<&str> =
+            md.lines().filter(|l| l.starts_with("| hopper-quickstart |")).collect();
+        // 8 rows of Table 3, 2 of the best-per-m table.
+        assert_eq!(rows.len(), 10, "{md}");
+        assert_eq!(rows[0], "| hopper-quickstart | 3 | 5 | 1.0 | 2.1 ± 0.1 | 2 |");
+        assert_eq!(rows[6], "| hopper-quickstart | 5 | 10 | 1.0 | **3.6 ± 0.1** | 2 |");
+        assert_eq!(rows[7], "| hopper-quickstart | 5 | 10 | 0.25 | 3.4 ± 0.1 | 2 |");
+        assert_eq!(md.matches("**").count(), 2, "{md}");
+        // Fig. 8: panels by m, H, λ.
+        let (x, _) = ticks(&out, "effects");
+        assert_eq!(x, strings(&["3", "5", "5", "10", "1.0", "0.25"]));
+        // The grid: λ across, (m, H) down (drawn bottom to top).
+        let (x, y) = ticks(&out, "grid");
+        assert_eq!(x, strings(&["1.0", "0.25"]));
+        assert_eq!(y, strings(&["m=5 H=10", "m=5 H=5", "m=3 H=10", "m=3 H=5"]));
+        let (x, _) = ticks(&out, "best-loosest");
+        assert_eq!(x, strings(&["3", "5"]));
+        assert!(md.contains("![effects](effects.png)") && md.contains("![grid](grid.png)"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A Table 3-shaped fixture: `sweeps/table3.toml` (3 tasks × H ∈ {5, 10, 40} × m ∈ {7, 20,
+    /// 50} × λ ∈ {1.0, 0.25, 0.05} × 3 seeds = 243 runs) with synthetic results whose best cell
+    /// is m = 50, H = 10, λ = 0.25 on every task.
+    #[test]
+    fn a_table3_shaped_sweep_reports_in_the_papers_forms() {
+        let dir = std::env::temp_dir().join(format!("maple-sweep-t3-{}", std::process::id()));
+        let sweep = synthetic_sweep("table3.toml", &dir.join("runs"), |axes, r| {
+            let (s, seed) = grid_point(axes, r);
+            let base = if task_of(r).starts_with("walker") { 60.0 } else { 30.0 };
+            let off = |i: usize| (i as f64 - 1.0) * (i as f64 - 1.0);
+            base + 5.0 * s[0] as f64 - 4.0 * off(s[1]) - 3.0 * off(s[2]) + seed
+        });
+        let out = dir.join("report");
+        let md = write_report(&sweep, &out).unwrap();
+        let table: Vec<&str> = md
+            .split("## Best setting")
+            .next()
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with("| ") && !l.starts_with("| task"))
+            .collect();
+        assert_eq!(table.len(), 81, "{md}");
+        assert_eq!(table[0], "| halfcheetah-medium-replay | 7 | 5 | 1.0 | 24.0 ± 0.6 | 3 |");
+        let bold: Vec<&str> = table.iter().copied().filter(|l| l.contains("**")).collect();
+        assert_eq!(
+            bold,
+            [
+                "| halfcheetah-medium-replay | 50 | 10 | 0.25 | **41.0 ± 0.6** | 3 |",
+                "| hopper-medium-expert | 50 | 10 | 0.25 | **41.0 ± 0.6** | 3 |",
+                "| walker2d-medium | 50 | 10 | 0.25 | **71.0 ± 0.6** | 3 |",
+            ]
+        );
+        let per_task = ["7", "20", "50", "5", "10", "40", "1.0", "0.25", "0.05"];
+        let (x, _) = ticks(&out, "effects");
+        assert_eq!(x, strings(&[per_task, per_task, per_task].concat()));
+        let (x, y) = ticks(&out, "grid");
+        assert_eq!(x, strings(&[&per_task[6..], &per_task[6..], &per_task[6..]].concat()));
+        assert_eq!(y.len(), 27);
+        assert_eq!((y[0].as_str(), y[8].as_str()), ("m=50 H=40", "m=7 H=5"));
+        let grid = std::fs::read_to_string(out.join("grid.svg")).unwrap();
+        // Per task one best cell and one loosest (H = 40, λ = 0.05) per m.
+        assert_eq!(grid.matches(">\nbest\n<").count(), 3);
+        assert_eq!(grid.matches(">\nloosest\n<").count(), 9);
+        let (x, _) = ticks(&out, "best-loosest");
+        assert_eq!(x, strings(&[&per_task[..3], &per_task[..3], &per_task[..3]].concat()));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// The learning curves keep a continuous epoch axis: integer ticks in the epochs' range,
+    /// at every epoch for a short run and at a round step for a long one.
+    #[test]
+    fn learning_curves_keep_a_continuous_epoch_axis() {
+        let dir = std::env::temp_dir().join(format!("maple-sweep-curves-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (last, want) in [(4, vec![1, 2, 3, 4]), (1000, (1..=10).map(|k| 100 * k).collect())] {
+            let run = cmd_report::RunCurve {
+                dir: dir.clone(),
+                seed: Some(0),
+                epochs: last,
+                scores: (1..=last).map(|e| (e as f64, (e as f64).sqrt())).collect(),
+                eval_score: None,
+                perturbed: BTreeMap::new(),
+                last_row: BTreeMap::new(),
+                holdout_mse: None,
+            };
+            let mut c = cmd_report::Collected::default();
+            c.groups
+                .insert(("hopper".into(), "d.hdf5".into(), "maple [horizon=5]".into()), vec![run]);
+            cmd_report::figure(&c, None).save(&dir.join("curves")).unwrap();
+            let (x, _) = ticks(&dir, "curves");
+            let want: Vec<String> = want.iter().map(|e| e.to_string()).collect();
+            assert_eq!(x, want);
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
