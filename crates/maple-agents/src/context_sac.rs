@@ -84,8 +84,9 @@ use maple_nn::{
 use crate::sac_core::{self, UpdateOrder};
 
 pub mod vae;
+pub use vae::{PolicyInput, VaeGradient, VaeScaling};
+use vae::{ReadInputs, VaeHead, VaeInputs};
 pub use vae::{VaeConfig, VaeLosses};
-use vae::{VaeHead, VaeInputs};
 
 /// What can go wrong building, updating, saving or loading a [`ContextSac`].
 #[derive(Debug, thiserror::Error)]
@@ -216,10 +217,22 @@ impl ContextSacConfig {
         }
     }
 
-    /// The width of the context the actor and the critics read: `embed_dim`, or 0 with
-    /// [`ContextSacConfig::context`] off.
+    /// The width of the context the actor and critics read: `embed_dim` (twice that with
+    /// [`PolicyInput::MeanLogvar`]), or 0 with [`ContextSacConfig::context`] off.
     pub fn context_width(&self) -> usize {
-        if self.context { self.embed_dim } else { 0 }
+        if self.context { self.embed_dim * self.context_factor() } else { 0 }
+    }
+
+    /// Numbers per embedding unit the actor and the critics read ([`VaeConfig::context_factor`];
+    /// 1 without the auxiliary task).
+    fn context_factor(&self) -> usize {
+        self.vae.as_ref().map_or(1, VaeConfig::context_factor)
+    }
+
+    /// Whether the actor and the critics read a context built from the posterior rather than
+    /// the embedding itself ([`VaeConfig::reads_posterior`]).
+    fn reads_posterior(&self) -> bool {
+        self.vae.as_ref().is_some_and(VaeConfig::reads_posterior)
     }
 
     /// Checks every field; the message says what to change.
@@ -416,11 +429,19 @@ struct Scratch {
     /// their inputs `[·, E + S]`.
     extra: Vec<usize>,
     actor_in_x: Vec<f32>,
-    /// `[V, E]` embeddings now / next.
+    /// `[V, E·f]` the contexts the actor and the critics read, now / next: the embeddings
+    /// (MAPLE; [`PolicyInput::Mean`]), or built from the posterior ([`Scratch::post`]).
     zp: Vec<f32>,
     zv: Vec<f32>,
     zpn: Vec<f32>,
     zvn: Vec<f32>,
+    /// Whether the contexts are built from the posterior ([`VaeConfig::reads_posterior`]);
+    /// then the embeddings `μ` now / next, `[V, E]`, are these (else empty).
+    post: bool,
+    mu_p: Vec<f32>,
+    mu_v: Vec<f32>,
+    mun_p: Vec<f32>,
+    mun_v: Vec<f32>,
     actor_in: Vec<f32>,
     critic_in: Vec<f32>,
     mean: Vec<f32>,
@@ -451,9 +472,11 @@ impl Scratch {
     /// What `which` extractor's auxiliary task reads: its GRU outputs and embeddings of the
     /// valid entries, and their data (needs [`ContextSac::forward_extractors`]).
     fn vae_inputs(&self, which: Extractor) -> VaeInputs<'_> {
-        let (h, mu) = match which {
-            Extractor::Policy => (&self.yc_p, &self.zp),
-            Extractor::Value => (&self.yc_v, &self.zv),
+        let (h, mu) = match (which, self.post) {
+            (Extractor::Policy, false) => (&self.yc_p, &self.zp),
+            (Extractor::Value, false) => (&self.yc_v, &self.zv),
+            (Extractor::Policy, true) => (&self.yc_p, &self.mu_p),
+            (Extractor::Value, true) => (&self.yc_v, &self.mu_v),
         };
         VaeInputs {
             h,
@@ -470,6 +493,10 @@ impl Scratch {
         let (b, s, a, hd, e) = (c.batch_rows, c.obs_dim, c.act_dim, c.rnn_hidden, c.embed_dim);
         let n = b * c.horizon;
         let z = |k: usize| vec![0.0f32; k];
+        // The width of the contexts the actor and the critics read (with the contexts on).
+        let ew = e * c.context_factor();
+        let post = c.reads_posterior();
+        let np = if post { n * e } else { 0 };
         Scratch {
             x: z(n * (s + a)),
             x_extra: z(b * (s + a)),
@@ -494,13 +521,18 @@ impl Scratch {
             mean_n: z(n * a),
             log_std_n: z(n * a),
             extra: Vec::with_capacity(n),
-            actor_in_x: z(n * (e + s)),
-            zp: z(n * e),
-            zv: z(n * e),
-            zpn: z(n * e),
-            zvn: z(n * e),
-            actor_in: z(n * (e + s)),
-            critic_in: z(n * (e + s + a)),
+            actor_in_x: z(n * (ew + s)),
+            zp: z(n * ew),
+            zv: z(n * ew),
+            zpn: z(n * ew),
+            zvn: z(n * ew),
+            post,
+            mu_p: z(np),
+            mu_v: z(np),
+            mun_p: z(np),
+            mun_v: z(np),
+            actor_in: z(n * (ew + s)),
+            critic_in: z(n * (ew + s + a)),
             mean: z(n * a),
             log_std: z(n * a),
             eps_next: z(n * a),
@@ -512,13 +544,13 @@ impl Scratch {
             y: z(n),
             q: [z(n), z(n)],
             dq: [z(n), z(n)],
-            dcin: [z(n * (e + s + a)), z(n * (e + s + a))],
-            dz: z(n * e),
+            dcin: [z(n * (ew + s + a)), z(n * (ew + s + a))],
+            dz: z(n * ew),
             dh: z(n * hd),
             dmean: z(n * a),
             dlog_std: z(n * a),
             dout: z(n * 2 * a),
-            dain: z(n * (e + s)),
+            dain: z(n * (ew + s)),
             da: z(n * a),
             dlogp: z(n),
             mask: z(n),
@@ -572,8 +604,12 @@ pub const ACT_BLOCK_ROWS: usize = 256;
 pub struct ContextActScratch {
     capacity: usize,
     eps: Vec<f32>,
+    /// `[capacity, embed_dim]` draws of the sampled contexts ([`PolicyInput::Sample`] with
+    /// sampled actions; empty otherwise).
+    eps_z: Vec<f32>,
     logp: Vec<f32>,
-    /// `[capacity, embed_dim]`: the context `z = φ^π(h_t)` each row acted on.
+    /// `[capacity, embed_dim]`: the context `z = φ^π(h_t)` each row acted on (VariBAD-MAPLE:
+    /// the posterior mean `μ` its input was built from).
     z: Vec<f32>,
     blocks: Vec<ActBlock>,
 }
@@ -585,6 +621,9 @@ struct ActRows<'a> {
     hidden: &'a [f32],
     /// The normal draws (`None`: deterministic actions).
     eps: Option<&'a [f32]>,
+    /// The draws of the sampled contexts `z̃ = μ + σ ε` (`None`: the policy reads `μ` or
+    /// `[μ, log σ²]`).
+    eps_z: Option<&'a [f32]>,
     action: &'a mut [f32],
     new_hidden: &'a mut [f32],
     logp: &'a mut [f32],
@@ -606,6 +645,13 @@ impl<'a> ActRows<'a> {
             }
             None => (None, None),
         };
+        let (ez0, ez1) = match self.eps_z {
+            Some(z) => {
+                let (x, y) = z.split_at(k * e);
+                (Some(x), Some(y))
+            }
+            None => (None, None),
+        };
         let (a0, a1) = self.action.split_at_mut(k * a);
         let (n0, n1) = self.new_hidden.split_at_mut(k * hd);
         let (p0, p1) = self.logp.split_at_mut(k);
@@ -616,6 +662,7 @@ impl<'a> ActRows<'a> {
                 last_action: l0,
                 hidden: h0,
                 eps: e0,
+                eps_z: ez0,
                 action: a0,
                 new_hidden: n0,
                 logp: p0,
@@ -626,6 +673,7 @@ impl<'a> ActRows<'a> {
                 last_action: l1,
                 hidden: h1,
                 eps: e1,
+                eps_z: ez1,
                 action: a1,
                 new_hidden: n1,
                 logp: p1,
@@ -639,6 +687,10 @@ impl<'a> ActRows<'a> {
 struct ActBlock {
     x: Vec<f32>,
     actor_in: Vec<f32>,
+    /// The policy side's `log σ` head and the context built from it (the auxiliary task with
+    /// a context read from the posterior; else unused).
+    ls: Option<MlpCache>,
+    ctx: Vec<f32>,
     mean: Vec<f32>,
     log_std: Vec<f32>,
     gru: GruCache,
@@ -656,7 +708,9 @@ impl ContextActScratch {
 
     /// The contexts `z = φ^π(h_t)` (the policy extractor's embedding of the new hidden state)
     /// the last [`ContextSac::act_into`]'s rows acted on, `[capacity, embed_dim]`: the first
-    /// `n` rows are that call's (the read-out of Appendix F.5).
+    /// `n` rows are that call's (the read-out of Appendix F.5). With the auxiliary task this
+    /// is the posterior mean `μ` under every [`PolicyInput`] (the actor read `μ`, a sample
+    /// `μ + σ ε`, or `[μ, log σ²]` built from it).
     pub fn contexts(&self) -> &[f32] {
         &self.z
     }
@@ -1009,9 +1063,11 @@ impl ContextSac {
         let rows = capacity.clamp(1, ACT_BLOCK_ROWS);
         let tasks =
             maple_nn::parallel::threads().clamp(1, capacity.div_ceil(ACT_BLOCK_ROWS).max(1));
+        let sampled = self.cfg.vae.as_ref().is_some_and(|v| v.policy_input == PolicyInput::Sample);
         ContextActScratch {
             capacity,
             eps: vec![0.0; capacity * a],
+            eps_z: vec![0.0; if sampled { capacity * self.cfg.embed_dim } else { 0 }],
             logp: vec![0.0; capacity],
             z: vec![0.0; capacity * self.cfg.embed_dim],
             blocks: (0..tasks).map(|_| self.act_block(rows)).collect(),
@@ -1020,9 +1076,15 @@ impl ContextSac {
 
     fn act_block(&self, rows: usize) -> ActBlock {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.embed_dim);
+        let ew = e * self.cfg.context_factor();
+        let ls = self.cfg.reads_posterior().then(|| {
+            self.vae.as_ref().expect("the auxiliary task is built").policy.log_std_cache(rows)
+        });
         ActBlock {
             x: vec![0.0; rows * (s + a)],
-            actor_in: vec![0.0; rows * (e + s)],
+            actor_in: vec![0.0; rows * (ew + s)],
+            ctx: vec![0.0; if ls.is_some() { rows * ew } else { 0 }],
+            ls,
             mean: vec![0.0; rows * a],
             log_std: vec![0.0; rows * a],
             gru: self.nets.p_gru.cache(rows, 1),
@@ -1033,7 +1095,8 @@ impl ContextSac {
     }
 
     /// The policy extractor's context `z = φ^π(h)` of `n` hidden states `[n, rnn_hidden]`
-    /// (`[n, embed_dim]`): the embedding the actor reads.
+    /// (`[n, embed_dim]`): the embedding the actor reads (VariBAD-MAPLE: the posterior mean
+    /// `μ`, from which the actor's input is built; [`PolicyInput`]).
     pub fn policy_context(&self, hidden: &[f32], n: usize) -> Vec<f32> {
         let mut cache = self.nets.p_emb.cache(n);
         let z = self.nets.p_emb.forward(
@@ -1054,7 +1117,10 @@ impl ContextSac {
     /// `hidden = h_{t−1}` (`[n, rnn_hidden]`, as stored in the pools), writing `h_t` into
     /// `new_hidden`; the action is `tanh(μ)` (`deterministic`, evaluation) or a sample (model
     /// rollouts; `n·A` normal draws from `rng`), written into `action[n, A]`; returns
-    /// `log π(a|·)` per row in `sc` ([`ContextActScratch::log_probs`]).
+    /// `log π(a|·)` per row in `sc` ([`ContextActScratch::log_probs`]). With the auxiliary
+    /// task's [`PolicyInput::Sample`] a sampled action also reads a sampled context
+    /// `z̃ = μ + σ ε` (`n·E` more draws, after the action's), a deterministic one the mean `μ`;
+    /// [`PolicyInput::MeanLogvar`] reads `[μ, log σ²]` either way.
     #[allow(clippy::too_many_arguments)]
     pub fn act_into(
         &self,
@@ -1076,11 +1142,19 @@ impl ContextSac {
             rng.fill_normal(&mut sc.eps[..n * a]);
             Some(&sc.eps[..n * a])
         };
+        let ez = n * self.cfg.embed_dim;
+        let eps_z = if deterministic || sc.eps_z.is_empty() {
+            None
+        } else {
+            rng.fill_normal(&mut sc.eps_z[..ez]);
+            Some(&sc.eps_z[..ez])
+        };
         let rows = ActRows {
             obs: &obs[..n * s],
             last_action: &last_action[..n * a],
             hidden: &hidden[..n * hd],
             eps,
+            eps_z,
             action: &mut action[..n * a],
             new_hidden: &mut new_hidden[..n * hd],
             logp: &mut sc.logp[..n],
@@ -1123,7 +1197,28 @@ impl ContextSac {
         self.nets.p_gru.step(p, &blk.x[..n * (s + a)], r.hidden, n, r.new_hidden, &mut blk.gru);
         let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
         r.z.copy_from_slice(&z[..n * e]);
-        concat(&[(z, ew), (r.obs, s)], n, &mut blk.actor_in);
+        // The context the actor reads: μ, or (the auxiliary task) z̃ = μ + σ ε with sampled
+        // actions under `Sample`, or [μ, log σ²] under `MeanLogvar`.
+        let input = self.cfg.vae.as_ref().map(|v| v.policy_input);
+        let posterior = match input {
+            Some(PolicyInput::MeanLogvar) => true,
+            Some(PolicyInput::Sample) => r.eps_z.is_some(),
+            _ => false,
+        };
+        let ctx: &[f32] = match (posterior, self.vae.as_ref(), blk.ls.as_mut(), input) {
+            (true, Some(v), Some(cache), Some(input)) => {
+                let ls = v.policy.log_std_forward(r.new_hidden, n, cache);
+                let eps = r.eps_z.unwrap_or(&[]);
+                for i in 0..n {
+                    let eps = eps.get(i * e..(i + 1) * e).unwrap_or(&[]);
+                    let (mu, ls) = (&z[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e]);
+                    vae::read_one(input, mu, ls, eps, &mut blk.ctx, i);
+                }
+                &blk.ctx[..n * ew]
+            }
+            _ => z,
+        };
+        concat(&[(ctx, ew), (r.obs, s)], n, &mut blk.actor_in);
         let out = self.nets.actor.forward(p, &blk.actor_in[..n * (ew + s)], n, &mut blk.actor);
         split_halves(out, a, n, &mut blk.mean, &mut blk.log_std);
         let (mean, log_std) = (&blk.mean[..n * a], &blk.log_std[..n * a]);
@@ -1142,7 +1237,10 @@ impl ContextSac {
     /// `observation [batch, S]`, `prev_action [batch, A]` (zero at an episode's start) and
     /// `hidden [batch, rnn_hidden]` (zero at the start); outputs `action [batch, A]` =
     /// `tanh(clip(μ))`, `next_hidden [batch, rnn_hidden]` (feed it back as `hidden`) and
-    /// `context [batch, embed_dim]`, the embedding `z` the actor read.
+    /// `context [batch, embed_dim]`, the embedding `z` the actor read (VariBAD-MAPLE: the
+    /// posterior mean `μ`, which is what a deterministic step reads under
+    /// [`PolicyInput::Sample`] and [`PolicyInput::Mean`]; under [`PolicyInput::MeanLogvar`] the
+    /// actor reads `[μ, log σ²]`, the graph computing the `log σ` head too).
     pub fn onnx_policy_step(&self) -> OnnxGraph {
         let (s, a, hd, e) =
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
@@ -1154,7 +1252,17 @@ impl ContextSac {
         let x = g.concat(&[&obs, &prev]);
         let h1 = self.nets.p_gru.onnx_step(&mut g, p, &x, &h, "policy_gru");
         let z = self.nets.p_emb.onnx(&mut g, p, &h1, "policy_embed", 0..e);
-        let actor_in = if self.cfg.context_width() > 0 { g.concat(&[&z, &obs]) } else { obs };
+        let actor_in = match (&self.vae, self.cfg.vae.as_ref().map(|v| v.policy_input)) {
+            // VariBAD's input: [μ, log σ²] = [z, 2·log σ(h_t)].
+            (Some(v), Some(PolicyInput::MeanLogvar)) => {
+                let ls = v.policy.onnx_log_std(&mut g, &h1, "vae_policy_log_std");
+                let two = g.constant("two", &[], vec![2.0]);
+                let logvar = g.op("Mul", &[&ls, &two]);
+                g.concat(&[&z, &logvar, &obs])
+            }
+            _ if self.cfg.context_width() > 0 => g.concat(&[&z, &obs]),
+            _ => obs,
+        };
         let mean = self.nets.actor.onnx(&mut g, p, &actor_in, "actor", 0..a);
         let action = self.head.onnx_deterministic(&mut g, &mean);
         g.output(&action, "action", a, "tanh(clip(mean)): the deterministic action a_t");
@@ -1286,6 +1394,13 @@ impl ContextSac {
         gather_rows(&batch.terminals, vidx, 1, &mut sc.term_c);
         gather_rows(&sc.eps_next, vidx, a, &mut sc.eps_next_c);
         gather_rows(&sc.eps_pi, vidx, a, &mut sc.eps_pi_c);
+        // With a context built from the posterior, the embeddings go to `mu_*` first.
+        let post = sc.post;
+        let (zp, zpn, zv, zvn) = if post {
+            (&mut sc.mu_p, &mut sc.mun_p, &mut sc.mu_v, &mut sc.mun_v)
+        } else {
+            (&mut sc.zp, &mut sc.zpn, &mut sc.zv, &mut sc.zvn)
+        };
         let shared = Shared {
             x: &sc.x[..n * inw],
             x_extra: &sc.x_extra,
@@ -1310,8 +1425,8 @@ impl ContextSac {
             h_extra: &mut sc.h_extra,
             yc: &mut sc.yc_p,
             hnc: &mut sc.hnc_p,
-            z: &mut sc.zp,
-            zn: &mut sc.zpn,
+            z: zp,
+            zn: zpn,
         };
         let value = Side {
             gru: self.nets.v_gru,
@@ -1326,8 +1441,8 @@ impl ContextSac {
             h_extra: &mut sc.h_extra_v,
             yc: &mut sc.yc_v,
             hnc: &mut sc.hnc_v,
-            z: &mut sc.zv,
-            zn: &mut sc.zvn,
+            z: zv,
+            zn: zvn,
         };
         let sh = &shared;
         let t = tick(self.profiling);
@@ -1335,6 +1450,37 @@ impl ContextSac {
             maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
         }
         tock(&mut self.profile.gru_forward, t);
+        if post && let Some(v) = self.vae.as_mut() {
+            // The contexts the actor and the critics read, from each side's posterior.
+            let t = tick(self.profiling);
+            v.policy.read_contexts(
+                &ReadInputs {
+                    h: &sc.yc_p,
+                    hn: &sc.hnc_p,
+                    mu: &sc.mu_p,
+                    mun: &sc.mun_p,
+                    vidx: &sc.vidx,
+                    steps: batch.dims.horizon,
+                    lens: &sc.lens,
+                },
+                &mut sc.zp,
+                &mut sc.zpn,
+            );
+            v.value.read_contexts(
+                &ReadInputs {
+                    h: &sc.yc_v,
+                    hn: &sc.hnc_v,
+                    mu: &sc.mu_v,
+                    mun: &sc.mun_v,
+                    vidx: &sc.vidx,
+                    steps: batch.dims.horizon,
+                    lens: &sc.lens,
+                },
+                &mut sc.zv,
+                &mut sc.zvn,
+            );
+            tock(&mut self.profile.vae, t);
+        }
         // The actor on the current inputs: the policy's parameters do not change before step 5,
         // and the target reuses most of its rows.
         let t = tick(self.profiling);
@@ -1520,20 +1666,27 @@ impl ContextSac {
                 sc.dz[i * e + k] = sc.dcin[0][i * w + k] + sc.dcin[1][i * w + k];
             }
         }
-        // VariBAD-MAPLE: the value extractor's reconstruction + KL term joins the critic loss.
+        // VariBAD-MAPLE: the value extractor's reconstruction + KL term joins the critic loss;
+        // the critics' gradient at the context they read goes on through it (unless
+        // `VaeOnly`), and the head's `∂/∂μ` is then the embedding's whole output gradient.
         let t = tick(self.profiling && self.vae.is_some());
         if let Some(v) = self.vae.as_mut() {
-            v.last_value = v.value.loss_and_backward(&sc.vae_inputs(Extractor::Value));
-            add_into(&mut sc.dz[..n * e], &v.value.d_mu);
+            let rl = v.value.shared().then_some(&sc.dz[..n * e]);
+            v.last_value = v.value.loss_and_backward(&sc.vae_inputs(Extractor::Value), rl);
         }
         tock(&mut self.profile.vae, t);
         let t = tick(self.profiling);
         let (p, g) = (&data[..], &mut grad[..]);
+        let e = self.cfg.embed_dim;
+        let dz = match &self.vae {
+            Some(v) => &v.value.d_mu[..n * e],
+            None => &sc.dz[..n * e],
+        };
         self.nets.v_emb.backward(
             p,
             g,
             &sc.yc_v[..n * hd],
-            &sc.dz[..n * e],
+            dz,
             &mut self.caches.v_emb,
             Some(&mut sc.dh_c[..n * hd]),
         );
@@ -1660,18 +1813,14 @@ impl ContextSac {
                 .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
         }
         tock(&mut self.profile.actor_backward, t);
-        // VariBAD-MAPLE: the policy extractor's reconstruction + KL term joins the actor loss
-        // (with the extractor frozen, only its head and decoder learn from it).
-        let t = tick(self.profiling && self.vae.is_some());
-        if let Some(v) = self.vae.as_mut() {
-            v.last_policy = v.policy.loss_and_backward(&sc.vae_inputs(Extractor::Policy));
-        }
-        tock(&mut self.profile.vae, t);
         let t = tick(self.profiling);
         self.policy.zero_grad();
         let (p, g) = self.policy.split();
         let frozen = self.cfg.freeze_policy_extractor || !self.cfg.context;
-        let dain = if frozen { None } else { Some(&mut sc.dain[..n * (e + s)]) };
+        // The actor's gradient at the context it read goes on into the extractor unless the
+        // extractor is frozen or learns from the auxiliary loss alone (`VaeOnly`).
+        let through = !frozen && self.vae.as_ref().is_none_or(|v| v.policy.shared());
+        let dain = if through { Some(&mut sc.dain[..n * (e + s)]) } else { None };
         self.nets.actor.backward(
             p,
             g,
@@ -1682,18 +1831,34 @@ impl ContextSac {
         );
         tock(&mut self.profile.actor_backward, t);
         let t = tick(self.profiling);
-        if !frozen {
+        if through {
             for i in 0..n {
                 sc.dz[i * e..(i + 1) * e].copy_from_slice(&sc.dain[i * (e + s)..i * (e + s) + e]);
             }
-            if let Some(v) = &self.vae {
-                add_into(&mut sc.dz[..n * e], &v.policy.d_mu);
-            }
+        }
+        tock(&mut self.profile.policy_extractor_backward, t);
+        // VariBAD-MAPLE: the policy extractor's reconstruction + KL term joins the actor loss
+        // (with the extractor frozen, only its head and decoder learn from it); the actor's
+        // gradient at its context goes on through it, and the head's `∂/∂μ` is then the
+        // embedding's whole output gradient.
+        let t = tick(self.profiling && self.vae.is_some());
+        if let Some(v) = self.vae.as_mut() {
+            let rl = through.then_some(&sc.dz[..n * e]);
+            v.last_policy = v.policy.loss_and_backward(&sc.vae_inputs(Extractor::Policy), rl);
+        }
+        tock(&mut self.profile.vae, t);
+        let t = tick(self.profiling);
+        if !frozen {
+            let e = self.cfg.embed_dim;
+            let dz = match &self.vae {
+                Some(v) => &v.policy.d_mu[..n * e],
+                None => &sc.dz[..n * e],
+            };
             self.nets.p_emb.backward(
                 p,
                 g,
                 &sc.yc_p[..n * hd],
-                &sc.dz[..n * e],
+                dz,
                 &mut self.caches.p_emb,
                 Some(&mut sc.dh_c[..n * hd]),
             );
@@ -1718,7 +1883,10 @@ impl ContextSac {
     }
 
     /// One update on `batch` (see the module docs). Draws, from `rng`, `rows·H·A` normals for
-    /// the next-state actions, then `rows·H·A` for the current-state actions.
+    /// the next-state actions, then `rows·H·A` for the current-state actions; with the
+    /// auxiliary task then `rows·H·E` for the value extractor's posterior sample and as many
+    /// for the policy extractor's, and with [`PolicyInput::Sample`] then `rows·E` for the value
+    /// side's extra-step samples and as many for the policy side's.
     pub fn update(
         &mut self,
         batch: &SequenceBatch,
@@ -1734,6 +1902,11 @@ impl ContextSac {
             let k = batch.rows * batch.dims.horizon * self.cfg.embed_dim;
             rng.fill_normal(&mut v.value.eps[..k]);
             rng.fill_normal(&mut v.policy.eps[..k]);
+            if self.cfg.vae.as_ref().is_some_and(|c| c.policy_input == PolicyInput::Sample) {
+                let k = batch.rows * self.cfg.embed_dim;
+                rng.fill_normal(&mut v.value.eps_extra[..k]);
+                rng.fill_normal(&mut v.policy.eps_extra[..k]);
+            }
         }
         Ok(self.update_with_noise(batch))
     }

@@ -914,13 +914,46 @@ mod vae_tests {
         ContextSacConfig { vae: Some(v), ..tiny() }
     }
 
-    /// The noise of an update: the SAC draws and both posterior samples.
+    /// [`tiny_vae`] with the three settings chosen.
+    fn tiny_with(
+        scaling: VaeScaling,
+        input: PolicyInput,
+        gradient: VaeGradient,
+    ) -> ContextSacConfig {
+        let mut c = tiny_vae();
+        let v = c.vae.as_mut().unwrap();
+        (v.scaling, v.policy_input, v.gradient) = (scaling, input, gradient);
+        c
+    }
+
+    /// The arrangements the gradient tests go through: the default (official), the one of
+    /// configurations written before the settings, VariBAD's input, and the VAE-only extractor
+    /// with either input.
+    fn arrangements() -> Vec<ContextSacConfig> {
+        use {PolicyInput as P, VaeGradient as G, VaeScaling as S};
+        vec![
+            tiny_vae(),
+            tiny_with(S::VariBad, P::Mean, G::Shared),
+            tiny_with(S::Official, P::MeanLogvar, G::Shared),
+            tiny_with(S::Official, P::Sample, G::VaeOnly),
+            tiny_with(S::VariBad, P::Mean, G::VaeOnly),
+        ]
+    }
+
+    /// The noise of an update, in [`ContextSac::update`]'s order: the SAC draws, both
+    /// posterior samples, and (`Sample`) both sides' extra-step draws.
     fn draw_all_noise(ag: &mut ContextSac, b: &SequenceBatch, rng: &mut Rng) {
         draw_noise(ag, b, rng);
         let k = b.rows * b.dims.horizon * ag.cfg.embed_dim;
+        let sample = ag.cfg.vae.as_ref().unwrap().policy_input == PolicyInput::Sample;
         let v = ag.vae.as_mut().unwrap();
         rng.fill_normal(&mut v.value.eps[..k]);
         rng.fill_normal(&mut v.policy.eps[..k]);
+        if sample {
+            let k = b.rows * ag.cfg.embed_dim;
+            rng.fill_normal(&mut v.value.eps_extra[..k]);
+            rng.fill_normal(&mut v.policy.eps_extra[..k]);
+        }
     }
 
     #[test]
@@ -932,71 +965,485 @@ mod vae_tests {
         assert!((got - want).abs() < 1e-6, "{got} vs {want}");
     }
 
+    /// The default is the official code's arrangement; a `[settings.vae]` / checkpoint
+    /// configuration written before the three settings reads as what it trained with
+    /// (VariBAD's scaling, the mean, shared gradients); the names round-trip.
+    #[test]
+    fn defaults_and_configurations_written_before_the_settings() {
+        let d = VaeConfig::default();
+        assert_eq!(
+            (d.scaling, d.policy_input, d.gradient),
+            (VaeScaling::Official, PolicyInput::Sample, VaeGradient::Shared)
+        );
+        assert_eq!(
+            (d.kl_weight, d.loss_weight, d.state_weight, d.reward_weight),
+            (0.1, 1.0, 1.0, 1.0)
+        );
+        // The table as a config.toml / checkpoint of the previous commit wrote it.
+        let old = r#"{"decoder_hidden":[256,128],"state_weight":1.0,"reward_weight":1.0,"kl_weight":0.1,"loss_weight":1.0}"#;
+        let v: VaeConfig = serde_json::from_str(old).unwrap();
+        assert_eq!(
+            (v.scaling, v.policy_input, v.gradient),
+            (VaeScaling::VariBad, PolicyInput::Mean, VaeGradient::Shared)
+        );
+        assert_eq!(v.decoder_hidden, vec![256, 128]);
+        // A whole agent config of that time builds the agent it trained (the mean's width).
+        let mut c = serde_json::to_value(tiny()).unwrap();
+        c["vae"] = serde_json::from_str(old).unwrap();
+        let c: ContextSacConfig = serde_json::from_value(c).unwrap();
+        assert_eq!(c.vae.as_ref().unwrap().policy_input, PolicyInput::Mean);
+        assert_eq!(c.context_width(), c.embed_dim);
+        let json = serde_json::to_string(&d).unwrap();
+        assert!(
+            json.contains(r#""scaling":"official""#)
+                && json.contains(r#""policy_input":"sample""#)
+                && json.contains(r#""gradient":"shared""#),
+            "{json}"
+        );
+        for (text, want) in
+            [(r#""varibad""#, VaeScaling::VariBad), (r#""official""#, VaeScaling::Official)]
+        {
+            assert_eq!(serde_json::from_str::<VaeScaling>(text).unwrap(), want);
+        }
+        for (text, want) in [
+            (r#""sample""#, PolicyInput::Sample),
+            (r#""mean""#, PolicyInput::Mean),
+            (r#""mean_logvar""#, PolicyInput::MeanLogvar),
+        ] {
+            assert_eq!(serde_json::from_str::<PolicyInput>(text).unwrap(), want);
+        }
+        assert_eq!(
+            serde_json::from_str::<VaeGradient>(r#""vae_only""#).unwrap(),
+            VaeGradient::VaeOnly
+        );
+        // MeanLogvar doubles what the actor and the critics read.
+        let w = tiny_with(VaeScaling::Official, PolicyInput::MeanLogvar, VaeGradient::Shared);
+        assert_eq!(w.context_width(), 2 * w.embed_dim);
+        let ag = ContextSac::new(w.clone(), &mut Rng::new(0)).unwrap();
+        assert_eq!(ag.policy.entry("actor.fc0.weight").unwrap().slot.len, 5 * (2 * 2 + S));
+    }
+
+    /// One head with every parameter 0 except the decoder's output bias `b` and the `log σ`
+    /// bias `l`: its decoder predicts `b` and its `log σ` is `l` whatever the input.
+    fn constant_head(cfg: &VaeConfig, s: usize, b: &[f32], l: f32) -> VaeHead {
+        let mut h = VaeHead::new(cfg, (s, 1, 2, 1), 4, 1e-3, &mut Rng::new(0));
+        h.arena.data.fill(0.0);
+        let last = format!("decoder.fc{}.bias", cfg.decoder_hidden.len());
+        let slot = h.arena.entry(&last).unwrap().slot;
+        h.arena.view_mut(slot).copy_from_slice(b);
+        let slot = h.arena.entry("log_std.fc0.bias").unwrap().slot;
+        h.arena.view_mut(slot).fill(l);
+        h
+    }
+
+    /// The official scaling against a hand computation on two entries, one with a state
+    /// change of 30 (clipped to 20, so its target is 1): targets `clip([Δs, r], ±20)/20`, the
+    /// squared error summed over the S + 1 dimensions, `+ 0.1·KL`, averaged over the entries;
+    /// and its gradient at the decoder's output. VariBAD's scaling on the same entries reads
+    /// the raw targets, averaged over the state dimensions.
+    #[test]
+    fn the_official_scaling_matches_a_hand_computation() {
+        let official = VaeConfig { decoder_hidden: vec![2], ..VaeConfig::default() };
+        let mut h = constant_head(&official, 2, &[0.5, 0.0, 0.1], 0.5f32.ln());
+        let x = VaeInputs {
+            h: &[0.3, -0.2, 0.1, 0.4],
+            mu: &[0.5, -1.0],
+            obs: &[0.0, 1.0, 1.0, -1.0],
+            act: &[0.2, -0.7],
+            next: &[30.0, 1.5, 0.0, -1.0],
+            rew: &[-2.0, 4.0],
+            vidx: &[0, 1],
+        };
+        h.eps[..2].copy_from_slice(&[0.7, -1.3]);
+        let l = h.loss_and_backward(&x, None);
+        // Entry 0: targets (20/20, 0.5/20, −2/20) = (1, 0.025, −0.1); entry 1: (−0.05, 0, 0.2).
+        // State: (0.5 − 1)² + (0 − 0.025)² = 0.250625 and (0.5 + 0.05)² + 0² = 0.3025.
+        let state = (0.250625 + 0.3025) / 2.0;
+        // Reward: (0.1 + 0.1)² = 0.04 and (0.1 − 0.2)² = 0.01.
+        let reward = (0.04 + 0.01) / 2.0;
+        // KL at σ = ½: ½(μ² + ¼ − 1 − 2 ln ½) for μ = ½ and μ = −1.
+        let kl_of = |m: f64| 0.5 * (m * m + 0.25 - 1.0 - 2.0 * 0.5f64.ln());
+        let kl = (kl_of(0.5) + kl_of(-1.0)) / 2.0;
+        let total = state + reward + 0.1 * kl;
+        for (what, got, want) in [
+            ("state", l.state, state),
+            ("reward", l.reward, reward),
+            ("kl", l.kl, kl),
+            ("total", l.total, total),
+        ] {
+            assert!((got as f64 - want).abs() < 1e-6, "{what}: {got} vs {want}");
+        }
+        assert!((total - 0.364_627_218).abs() < 1e-8, "{total}");
+        // ∂L/∂b_d = Σ_i 2·err_{i,d} / 2: (−0.5 + 0.55), (−0.025 + 0), (0.2 − 0.1); the clipped
+        // entry's target is a constant.
+        let slot = h.arena.entry("decoder.fc1.bias").unwrap().slot;
+        let g = h.arena.grad_of(slot);
+        for (got, want) in g.iter().zip([0.05f32, -0.025, 0.1]) {
+            assert!((got - want).abs() < 1e-6, "{g:?}");
+        }
+        // VariBAD's scaling: raw targets, the state error averaged over the 2 dimensions.
+        let varibad = VaeConfig { scaling: VaeScaling::VariBad, ..official };
+        let mut h = constant_head(&varibad, 2, &[0.5, 0.0, 0.1], 0.5f32.ln());
+        let l = h.loss_and_backward(&x, None);
+        let state = ((29.5f64.powi(2) + 0.25) / 2.0 + (1.5f64.powi(2) + 0.0) / 2.0) / 2.0;
+        let reward = (2.1f64.powi(2) + 3.9f64.powi(2)) / 2.0;
+        assert!((l.state as f64 - state).abs() < 1e-3 && (l.reward as f64 - reward).abs() < 1e-4);
+    }
+
+    /// The ratio of the two scalings where no clip acts and the decoder predicts 0 (the same
+    /// error relative to the target): VariBAD's state term `mean_d Δs²` is `400/S` times the
+    /// official `Σ_d (Δs/20)²` (≈ 24 for Walker2d's and HalfCheetah's 17 dimensions, ≈ 36 for
+    /// Hopper's 11), its reward term `r²` 400 times `(r/20)²`.
+    #[test]
+    fn varibads_scaling_is_400_over_s_times_the_official_on_states_and_400_on_rewards() {
+        for s in [11usize, 17] {
+            let mut rng = Rng::new(s as u64);
+            let v = 8;
+            let mut draw =
+                |k: usize, a: f32| (0..k).map(|_| rng.uniform_range(-a, a)).collect::<Vec<f32>>();
+            let (obs, next, rew) = (draw(v * s, 5.0), draw(v * s, 5.0), draw(v, 10.0));
+            let (h, mu, act) = (draw(v * 2, 1.0), draw(v, 1.0), draw(v, 1.0));
+            let vidx: Vec<usize> = (0..v).collect();
+            let x = VaeInputs {
+                h: &h,
+                mu: &mu,
+                obs: &obs,
+                act: &act,
+                next: &next,
+                rew: &rew,
+                vidx: &vidx,
+            };
+            let mut losses = [VaeScaling::Official, VaeScaling::VariBad].map(|scaling| {
+                let cfg = VaeConfig { decoder_hidden: vec![3], scaling, ..VaeConfig::default() };
+                let mut head = VaeHead::new(&cfg, (s, 1, 2, 1), v, 1e-3, &mut Rng::new(0));
+                head.arena.data.fill(0.0);
+                head.loss_and_backward(&x, None)
+            });
+            let [official, varibad] = &mut losses;
+            let state_ratio = varibad.state as f64 / official.state as f64;
+            let reward_ratio = varibad.reward as f64 / official.reward as f64;
+            let want = 400.0 / s as f64;
+            assert!((state_ratio / want - 1.0).abs() < 1e-4, "S = {s}: {state_ratio} vs {want}");
+            assert!((reward_ratio / 400.0 - 1.0).abs() < 1e-4, "{reward_ratio}");
+        }
+    }
+
+    /// `fd_passes` on the indices `idx` of the arena `params` picks against `loss` (all of
+    /// them when `idx` is empty, none when `None`).
+    fn check(
+        ag: &mut ContextSac,
+        params: fn(&mut ContextSac) -> &mut ParamArena,
+        idx: Option<&[usize]>,
+        loss: &dyn Fn(&mut ContextSac) -> f64,
+        at_least: usize,
+        what: &str,
+    ) {
+        let live = fd_passes(ag, params, idx, loss);
+        assert!(live >= at_least, "{what}: {live} clearly non-zero entries");
+    }
+
     /// `½(L1 + L2) + L_vae^v` against finite differences, in the value arena (GRU, embedding,
-    /// critics) and in the value extractor's head and decoder.
+    /// critics) and in the value extractor's head and decoder, for every arrangement: the
+    /// critics' gradient reaches the extractor through the context they read (the sample
+    /// `z̃ = μ + σε`, `μ`, or `[μ, 2 log σ]`, so through the `log σ` head too); with `VaeOnly` the
+    /// extractor's and the head's gradient is `L_vae^v`'s alone.
     #[test]
     fn critic_and_value_vae_gradients_match_finite_differences() {
-        let cfg = tiny_vae();
-        let mut rng = Rng::new(15);
-        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
-        let b = batch(&cfg, &mut rng);
-        draw_all_noise(&mut ag, &b, &mut rng);
-        ag.forward_extractors(&b);
-        ag.compute_target(&b);
-        let loss = |ag: &mut ContextSac| {
+        // One seed for all (its draws put no ReLU unit within the difference step of its kink).
+        for cfg in arrangements() {
+            let mut rng = Rng::new(15);
+            let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+            let b = batch(&cfg, &mut rng);
+            draw_all_noise(&mut ag, &b, &mut rng);
             ag.forward_extractors(&b);
-            let (l1, l2, _) = ag.critic_backward(&b);
-            0.5 * (l1 as f64 + l2 as f64) + ag.vae.as_ref().unwrap().last_value.total as f64
-        };
-        let idx = value_indices(&ag);
-        assert!(fd_passes(&mut ag, value_arena, Some(&idx), &loss) >= idx.len() / 2);
-        assert!(ag.vae.as_ref().unwrap().last_value.total > 0.0);
-        assert!(fd_passes(&mut ag, value_vae, None, &loss) >= 10);
+            ag.compute_target(&b);
+            let loss = |ag: &mut ContextSac| {
+                ag.forward_extractors(&b);
+                let (l1, l2, _) = ag.critic_backward(&b);
+                0.5 * (l1 as f64 + l2 as f64) + ag.vae.as_ref().unwrap().last_value.total as f64
+            };
+            let vae_alone = |ag: &mut ContextSac| {
+                ag.forward_extractors(&b);
+                ag.critic_backward(&b);
+                ag.vae.as_ref().unwrap().last_value.total as f64
+            };
+            let what = format!("{:?}", cfg.vae);
+            let idx = value_indices(&ag);
+            if cfg.vae.as_ref().unwrap().gradient == VaeGradient::Shared {
+                check(&mut ag, value_arena, Some(&idx), &loss, idx.len() / 2, &what);
+                check(&mut ag, value_vae, None, &loss, 10, &what);
+            } else {
+                let c = ag.nets.critic_start;
+                let (ext, crit): (Vec<usize>, Vec<usize>) = idx.iter().partition(|&&i| i < c);
+                let w = |p: &str| format!("{p} {what}");
+                check(&mut ag, value_arena, Some(&ext), &vae_alone, ext.len() / 2, &w("extractor"));
+                check(&mut ag, value_arena, Some(&crit), &loss, crit.len() / 2, &w("critics"));
+                check(&mut ag, value_vae, None, &vae_alone, 10, &w("head"));
+            }
+            assert!(ag.vae.as_ref().unwrap().last_value.total > 0.0);
+        }
     }
 
     /// `L_actor + L_vae^π` against finite differences, in the policy arena and in the policy
-    /// extractor's head and decoder.
+    /// extractor's head and decoder, for every arrangement (as the critic side).
     #[test]
     fn actor_and_policy_vae_gradients_match_finite_differences() {
-        let cfg = tiny_vae();
-        let mut rng = Rng::new(16);
-        let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
-        let b = batch(&cfg, &mut rng);
-        draw_all_noise(&mut ag, &b, &mut rng);
-        let loss = |ag: &mut ContextSac| {
-            ag.forward_extractors(&b);
-            ag.policy_sample(false);
-            let l = ag.actor_backward(&b) as f64;
-            l + ag.vae.as_ref().unwrap().last_policy.total as f64
-        };
-        let idx = policy_indices(&ag);
-        assert!(fd_passes(&mut ag, policy_arena, Some(&idx), &loss) >= idx.len() / 2);
-        assert!(fd_passes(&mut ag, policy_vae, None, &loss) >= 10);
+        for cfg in arrangements() {
+            let mut rng = Rng::new(16);
+            let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+            let b = batch(&cfg, &mut rng);
+            draw_all_noise(&mut ag, &b, &mut rng);
+            let loss = |ag: &mut ContextSac| {
+                ag.forward_extractors(&b);
+                ag.policy_sample(false);
+                let l = ag.actor_backward(&b) as f64;
+                l + ag.vae.as_ref().unwrap().last_policy.total as f64
+            };
+            let vae_alone = |ag: &mut ContextSac| {
+                ag.forward_extractors(&b);
+                ag.policy_sample(false);
+                ag.actor_backward(&b);
+                ag.vae.as_ref().unwrap().last_policy.total as f64
+            };
+            let what = format!("{:?}", cfg.vae);
+            let idx = policy_indices(&ag);
+            if cfg.vae.as_ref().unwrap().gradient == VaeGradient::Shared {
+                check(&mut ag, policy_arena, Some(&idx), &loss, idx.len() / 2, &what);
+                check(&mut ag, policy_vae, None, &loss, 10, &what);
+            } else {
+                let c = ag.nets.actor_start;
+                let (ext, act): (Vec<usize>, Vec<usize>) = idx.iter().partition(|&&i| i < c);
+                let w = |p: &str| format!("{p} {what}");
+                check(
+                    &mut ag,
+                    policy_arena,
+                    Some(&ext),
+                    &vae_alone,
+                    ext.len() / 2,
+                    &w("extractor"),
+                );
+                check(&mut ag, policy_arena, Some(&act), &loss, act.len() / 2, &w("actor"));
+                check(&mut ag, policy_vae, None, &vae_alone, 10, &w("head"));
+            }
+        }
     }
 
-    /// At weight 0 the auxiliary task changes nothing of MAPLE's update (same noise given).
+    /// What the actor and the critics read, in the update's forward pass: the sample
+    /// `μ + σ ⊙ ε` with the entry's draw (the one the decoder decodes), its next-step context
+    /// the next column's sample and, at a row's last valid column, the row's extra draw; or
+    /// `[μ, 2 log σ]`; the embeddings themselves stay `μ`.
+    #[test]
+    fn the_contexts_read_are_built_from_the_posterior() {
+        for input in [PolicyInput::Sample, PolicyInput::MeanLogvar] {
+            let cfg = tiny_with(VaeScaling::Official, input, VaeGradient::Shared);
+            let mut rng = Rng::new(21);
+            let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+            let b = batch(&cfg, &mut rng);
+            draw_all_noise(&mut ag, &b, &mut rng);
+            ag.forward_extractors(&b);
+            let (e, hd, t) = (cfg.embed_dim, cfg.rnn_hidden, cfg.horizon);
+            let sc = &ag.sc;
+            let v = sc.vidx.len();
+            assert_eq!(v, 3); // row 0: both columns; row 1: its first
+            let mu = ag.policy_context(&sc.yc_p[..v * hd], v);
+            let mun = ag.policy_context(&sc.hnc_p[..v * hd], v);
+            assert_eq!(mu, sc.mu_p[..v * e]);
+            let head = &ag.vae.as_ref().unwrap().policy;
+            let mut cache = head.log_std_cache(v);
+            let ls = head.log_std_forward(&sc.yc_p[..v * hd], v, &mut cache).to_vec();
+            let lsn = head.log_std_forward(&sc.hnc_p[..v * hd], v, &mut cache).to_vec();
+            for i in 0..v {
+                let o = sc.vidx[i];
+                let (r, k) = (o / t, o % t);
+                let next_eps = if k + 1 < sc.lens[r] {
+                    &head.eps[(o + 1) * e..(o + 2) * e]
+                } else {
+                    &head.eps_extra[r * e..(r + 1) * e]
+                };
+                for j in 0..e {
+                    let (now, next) = match input {
+                        PolicyInput::Sample => (
+                            vec![mu[i * e + j] + ls[i * e + j].exp() * head.eps[o * e + j]],
+                            vec![mun[i * e + j] + lsn[i * e + j].exp() * next_eps[j]],
+                        ),
+                        _ => (
+                            vec![mu[i * e + j], 2.0 * ls[i * e + j]],
+                            vec![mun[i * e + j], 2.0 * lsn[i * e + j]],
+                        ),
+                    };
+                    let f = now.len();
+                    for (q, (&w, &wn)) in now.iter().zip(&next).enumerate() {
+                        let at = i * f * e + q * e + j;
+                        assert_eq!(sc.zp[at], w, "{input:?} entry {i} unit {j}");
+                        assert_eq!(sc.zpn[at], wn, "{input:?} next entry {i} unit {j}");
+                    }
+                }
+            }
+            // Inside row 0's prefix the next-step context is the next column's.
+            let w = e * cfg.vae.as_ref().unwrap().context_factor();
+            assert_eq!(sc.zpn[..w], sc.zp[w..2 * w]);
+            assert!(sc.zv[..v * w].iter().zip(&sc.mu_v).any(|(a, b)| a != b));
+        }
+    }
+
+    /// At weight 0 the auxiliary task changes nothing of MAPLE's update (same noise given),
+    /// with either scaling, when the policy reads the mean and the gradients are shared.
     #[test]
     fn at_weight_zero_the_update_is_maples() {
-        let off = tiny();
-        let on = ContextSacConfig {
-            vae: Some(VaeConfig { loss_weight: 0.0, ..tiny_vae().vae.unwrap() }),
-            ..tiny()
-        };
-        let mut a = ContextSac::new(off.clone(), &mut Rng::new(3)).unwrap();
-        let mut b = ContextSac::new(on, &mut Rng::new(3)).unwrap();
-        assert_eq!(a.policy.data, b.policy.data);
-        let mut rng = Rng::new(4);
-        for _ in 0..4 {
-            let batch = batch(&off, &mut rng);
-            draw_all_noise(&mut b, &batch, &mut rng.clone());
-            draw_noise(&mut a, &batch, &mut rng);
-            let (ma, mb) = (a.update_with_noise(&batch), b.update_with_noise(&batch));
-            assert_eq!(ma.actor_loss, mb.actor_loss);
-            assert!(mb.vae.is_some_and(|v| v.total == 0.0 && v.state > 0.0));
+        for scaling in [VaeScaling::Official, VaeScaling::VariBad] {
+            let off = tiny();
+            let mut v = tiny_with(scaling, PolicyInput::Mean, VaeGradient::Shared).vae.unwrap();
+            v.loss_weight = 0.0;
+            let on = ContextSacConfig { vae: Some(v), ..tiny() };
+            let mut a = ContextSac::new(off.clone(), &mut Rng::new(3)).unwrap();
+            let mut b = ContextSac::new(on, &mut Rng::new(3)).unwrap();
+            assert_eq!(a.policy.data, b.policy.data);
+            let mut rng = Rng::new(4);
+            for _ in 0..4 {
+                let batch = batch(&off, &mut rng);
+                draw_all_noise(&mut b, &batch, &mut rng.clone());
+                draw_noise(&mut a, &batch, &mut rng);
+                let (ma, mb) = (a.update_with_noise(&batch), b.update_with_noise(&batch));
+                assert_eq!(ma.actor_loss, mb.actor_loss);
+                assert_eq!((ma.qf1_loss, ma.qf2_loss), (mb.qf1_loss, mb.qf2_loss));
+                assert!(mb.vae.is_some_and(|v| v.total == 0.0 && v.state > 0.0));
+            }
+            assert_eq!(a.policy.data, b.policy.data, "{scaling:?}");
+            assert_eq!(a.value.data, b.value.data, "{scaling:?}");
+            assert_eq!(a.target.data, b.target.data, "{scaling:?}");
         }
-        assert_eq!(a.policy.data, b.policy.data);
-        assert_eq!(a.value.data, b.value.data);
-        assert_eq!(a.target.data, b.target.data);
+    }
+
+    /// Acting under each input: deterministic acting reads `μ` (`Sample`, `Mean`: the same
+    /// actions bit for bit) or `[μ, 2 log σ]`; sampled acting under `Sample` reads
+    /// `μ + σ ε` with `n·E` draws after the action's; the contexts read out stay `μ`.
+    #[test]
+    fn acting_reads_the_configured_context() {
+        let n = 5;
+        let build = |input| {
+            let cfg = tiny_with(VaeScaling::Official, input, VaeGradient::Shared);
+            ContextSac::new(cfg, &mut Rng::new(30)).unwrap()
+        };
+        let [sample, mean, logvar] =
+            [PolicyInput::Sample, PolicyInput::Mean, PolicyInput::MeanLogvar].map(build);
+        let (e, hd) = (sample.cfg.embed_dim, sample.cfg.rnn_hidden);
+        let mut rng = Rng::new(31);
+        let mut draw = |k: usize| (0..k).map(|_| rng.normal()).collect::<Vec<f32>>();
+        let (obs, last, hid) = (draw(n * S), draw(n * A), draw(n * hd));
+        let act = |ag: &ContextSac, det: bool, noise: &mut Rng| {
+            let mut sc = ag.act_scratch(n);
+            let (mut a, mut h) = (vec![0.0; n * A], vec![0.0; n * hd]);
+            ag.act_into(&obs, &last, &hid, n, det, noise, &mut sc, &mut a, &mut h);
+            (a, h, sc.contexts()[..n * e].to_vec())
+        };
+        let det = act(&sample, true, &mut Rng::new(1));
+        assert_eq!(det, act(&mean, true, &mut Rng::new(1)));
+        // The actor on a given context, by hand.
+        let by_hand = |ag: &ContextSac, ctx: &[f32], eps: Option<&[f32]>| {
+            let w = ctx.len() / n;
+            let x: Vec<f32> = (0..n)
+                .flat_map(|i| {
+                    ctx[i * w..(i + 1) * w]
+                        .iter()
+                        .chain(&obs[i * S..(i + 1) * S])
+                        .copied()
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            let mut cache = ag.nets.actor.cache(n);
+            let out = ag.nets.actor.forward(&ag.policy.data, &x, n, &mut cache).to_vec();
+            let (mut m, mut l) = (vec![0.0; n * A], vec![0.0; n * A]);
+            split_halves(&out, A, n, &mut m, &mut l);
+            let mut a = vec![0.0; n * A];
+            match eps {
+                None => ag.head.deterministic(&m, &mut a),
+                Some(eps) => {
+                    let (mut lp, mut hc) = (vec![0.0; n], GaussianCache::new(n, A));
+                    ag.head.sample(&m, &l, eps, n, &mut a, &mut lp, &mut hc);
+                }
+            }
+            a
+        };
+        let near = |x: &[f32], y: &[f32]| x.iter().zip(y).all(|(u, v)| (u - v).abs() < 1e-5);
+        let head_ls = |ag: &ContextSac, h: &[f32]| {
+            let head = &ag.vae.as_ref().unwrap().policy;
+            head.log_std_forward(h, n, &mut head.log_std_cache(n)).to_vec()
+        };
+        // Sampled, under `Sample`: the action's draws, then the context's.
+        let mut noise = Rng::new(2);
+        let (a, h, z) = act(&sample, false, &mut noise.clone());
+        let eps_a: Vec<f32> = (0..n * A).map(|_| noise.normal()).collect();
+        let eps_z: Vec<f32> = (0..n * e).map(|_| noise.normal()).collect();
+        let mu = sample.policy_context(&h, n);
+        assert!(near(&z, &mu));
+        let ls = head_ls(&sample, &h);
+        let zt: Vec<f32> = (0..n * e).map(|j| mu[j] + ls[j].exp() * eps_z[j]).collect();
+        assert!(near(&a, &by_hand(&sample, &zt, Some(&eps_a))), "{a:?}");
+        assert!(!near(&a, &by_hand(&sample, &mu, Some(&eps_a))));
+        // `MeanLogvar`, deterministic: [μ, 2 log σ].
+        let (a, h, z) = act(&logvar, true, &mut Rng::new(1));
+        let mu = logvar.policy_context(&h, n);
+        let ls = head_ls(&logvar, &h);
+        let ctx: Vec<f32> = (0..n)
+            .flat_map(|i| {
+                let m = mu[i * e..(i + 1) * e].iter().copied();
+                m.chain(ls[i * e..(i + 1) * e].iter().map(|l| 2.0 * l)).collect::<Vec<_>>()
+            })
+            .collect();
+        assert!(near(&z, &mu));
+        assert!(near(&a, &by_hand(&logvar, &ctx, None)), "{a:?}");
+        // Its exported step carries the `log σ` head: E·Hd + E more parameters than the mean's
+        // and an actor twice as wide on the context.
+        let (gm, gl) = (mean.onnx_policy_step(), logvar.onnx_policy_step());
+        let actor_extra = 5 * e; // the actor's first layer reads E more inputs (5 units)
+        assert_eq!(gl.parameter_count(), gm.parameter_count() + e * hd + e + actor_extra + 1);
+    }
+
+    /// Acting on more rows than a block, under `Sample` (sampled contexts split with the rows)
+    /// and `MeanLogvar`, gives the same actions whatever the thread count.
+    #[test]
+    fn acting_on_posterior_contexts_does_not_depend_on_threads() {
+        for input in [PolicyInput::Sample, PolicyInput::MeanLogvar] {
+            let cfg = tiny_with(VaeScaling::Official, input, VaeGradient::Shared);
+            let mut rng = Rng::new(9);
+            let ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
+            let (n, hd) = (2 * ACT_BLOCK_ROWS + 88, cfg.rnn_hidden);
+            let mut draw = |len: usize| (0..len).map(|_| rng.normal()).collect::<Vec<f32>>();
+            let (obs, last, h) = (draw(n * S), draw(n * A), draw(n * hd));
+            let act_on = |threads: usize, deterministic: bool| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    let mut sc = ag.act_scratch(n);
+                    let (mut a, mut hn) = (vec![0.0; n * A], vec![0.0; n * hd]);
+                    let mut noise = Rng::new(3);
+                    ag.act_into(
+                        &obs,
+                        &last,
+                        &h,
+                        n,
+                        deterministic,
+                        &mut noise,
+                        &mut sc,
+                        &mut a,
+                        &mut hn,
+                    );
+                    (a, hn, sc.log_probs()[..n].to_vec(), noise.normal())
+                })
+            };
+            for deterministic in [false, true] {
+                let one = act_on(1, deterministic);
+                assert_eq!(
+                    one,
+                    act_on(2, deterministic),
+                    "{input:?} deterministic = {deterministic}"
+                );
+                assert_eq!(
+                    one,
+                    act_on(3, deterministic),
+                    "{input:?} deterministic = {deterministic}"
+                );
+            }
+        }
     }
 
     /// The heads, decoders and their optimisers survive save/load and save_state/load_state;
@@ -1065,7 +1512,13 @@ mod vae_tests {
         base.batch_rows = rows;
         base.horizon = t;
         (base.actor_lr, base.critic_lr, base.alpha_lr) = (3e-3, 3e-3, 3e-3);
-        let vae = VaeConfig { decoder_hidden: vec![32, 32], ..VaeConfig::default() };
+        // VariBAD's scaling and the mean (the numbers of docs/ALGORITHM.md were measured so).
+        let vae = VaeConfig {
+            decoder_hidden: vec![32, 32],
+            scaling: VaeScaling::VariBad,
+            policy_input: PolicyInput::Mean,
+            ..VaeConfig::default()
+        };
         let fill = |b: &mut SequenceBatch, rng: &mut Rng, cs: &mut Vec<f32>| {
             cs.clear();
             b.valid.fill(1.0);
@@ -1097,7 +1550,9 @@ mod vae_tests {
             ag.forward_extractors(&b);
             let e = ag.cfg.embed_dim;
             let (mut m, mut n) = ([vec![0.0f64; e], vec![0.0f64; e]], [0.0f64; 2]);
-            let z = |r: usize| &ag.sc.zv[(r * t + t - 1) * e..(r * t + t) * e];
+            // The posterior mean (what the critics read under `Mean`).
+            let mu = if ag.sc.post { &ag.sc.mu_v } else { &ag.sc.zv };
+            let z = |r: usize| &mu[(r * t + t - 1) * e..(r * t + t) * e];
             for r in 0..rows {
                 let j = usize::from(cs[r] > 0.0);
                 n[j] += 1.0;

@@ -1,23 +1,97 @@
 //! VariBAD-MAPLE's auxiliary task (Appendix F.6; docs/ALGORITHM.md "VariBAD-MAPLE"): each
 //! context extractor's embedding becomes the mean of a Gaussian posterior
 //! `q(z_t | h_t) = N(μ_t, diag σ_t²)` with `μ_t = tanh(Linear(h_t))` (the embedding MAPLE
-//! already has, which the actor and critics keep reading) and `log σ_t = Linear(h_t)`; a
-//! reparameterised sample `z̃_t = μ_t + σ_t ⊙ ε` feeds a decoder that predicts the step's
-//! transition `(s_{t+1} − s_t, r_t)` from `(z̃_t, s_t, a_t)`. Per valid entry the loss is
+//! already has) and `log σ_t = Linear(h_t)`; a reparameterised sample `z̃_t = μ_t + σ_t ⊙ ε`
+//! feeds a decoder that predicts the step's transition `(s_{t+1} − s_t, r_t)` from
+//! `(z̃_t, s_t, a_t)`. Per valid entry the loss is
 //!
-//! `L = w_vae · [ w_s · mean_d (Δŝ_d − Δs_d)² + w_r · (r̂ − r)² + β · KL(q(z_t|h_t) ‖ N(0, I)) ]`,
+//! `L = w_vae · [ w_s · E_s + w_r · E_r + β · KL(q(z_t|h_t) ‖ N(0, I)) ]`,
 //!
+//! with ([`VaeScaling`]) `E_s = Σ_d (Δŝ_d − clip(Δs_d, ±20)/20)²`, `E_r = (r̂ − clip(r, ±20)/20)²`
+//! (official MAPLE, the default) or `E_s = mean_d (Δŝ_d − Δs_d)²`, `E_r = (r̂ − r)²` (VariBAD),
 //! averaged over the batch's valid entries and added to the side's own loss (the critic loss
 //! for the value extractor, the actor loss for the policy extractor), so its gradient reaches
-//! the embedding, the GRU, the `log σ` head and the decoder. Each extractor has its own head and
-//! decoder, in their own parameter arena with their own Adam (same learning rate as the side).
+//! the embedding, the GRU, the `log σ` head and the decoder. What the actor and the critics
+//! read ([`PolicyInput`]: `z̃`, `μ` or `[μ, log σ²]`) and whether their losses train the
+//! extractor too ([`VaeGradient`]) are settings. Each extractor has its own head and decoder,
+//! in their own parameter arena with their own Adam (same learning rate as the side).
 
 // Entries and dimensions are indexed together in the flat `[N, dim]` layout.
 #![allow(clippy::needless_range_loop)]
 
 use maple_core::Rng;
+use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::gather_rows;
 use maple_nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, ParamArena};
+
+/// The clip and divisor of [`VaeScaling::Official`]'s targets: `clip(x, ±20) / 20`.
+pub const OFFICIAL_TARGET_SCALE: f32 = 20.0;
+
+/// How the reconstruction error is scaled (`vae.scaling`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum VaeScaling {
+    /// The official MAPLE code's VariBAD variant (commit `66c9ff6`): the targets `[Δs, r]`
+    /// are clipped to `[−20, 20]` and divided by 20, and the squared error is summed over the
+    /// `S + 1` dimensions: `w_s·Σ_d (Δŝ_d − clip(Δs_d)/20)² + w_r·(r̂ − clip(r)/20)²`
+    /// (official: `w_s = w_r = 1`). The default of [`VaeConfig::default`].
+    #[serde(rename = "official")]
+    Official,
+    /// VariBAD's (Zintgraf et al. 2020): raw targets, the state error averaged over the state
+    /// dimensions, `w_s·mean_d (Δŝ_d − Δs_d)² + w_r·(r̂ − r)²` — against `Official` (no clip
+    /// active, the same error relative to the target) `400/S` times the state term and 400
+    /// times the reward term. What a configuration written before the field reads as.
+    #[serde(rename = "varibad")]
+    VariBad,
+}
+
+/// What the actor and the critics read of each extractor's posterior (`vae.policy_input`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyInput {
+    /// The official MAPLE code's: the reparameterised sample `z̃ = μ + σ ⊙ ε` (the one the
+    /// decoder decodes), so the KL shapes the input and training sees its noise; the
+    /// next-state context of the Bellman target is the next column's sample (a fresh draw at
+    /// each row's extra step). Acting with sampled actions (model rollouts) samples `z̃` too;
+    /// deterministic acting (evaluation, ONNX export, deployment traces) reads `μ`. The
+    /// default of [`VaeConfig::default`].
+    Sample,
+    /// The mean `μ` only: acting, evaluation and export as MAPLE's; `σ` is seen by the
+    /// auxiliary loss alone, so the KL does not shape what the policy reads. What a
+    /// configuration written before the field reads as.
+    Mean,
+    /// VariBAD's: mean and log-variance `[μ, 2 log σ]`, deterministic, twice the context width
+    /// the actor and the critics read (the exported policy computes the `log σ` head too; the
+    /// read-out `context` stays `μ`).
+    MeanLogvar,
+}
+
+/// Which losses train the context extractors (`vae.gradient`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VaeGradient {
+    /// The official MAPLE code's: each extractor (GRU, embedding, `log σ` head) learns from its
+    /// side's RL loss plus the auxiliary loss. The default, also for configurations written
+    /// before the field.
+    #[default]
+    Shared,
+    /// VariBAD's (`rlloss_through_encoder = False`): the RL losses' gradient stops at the
+    /// context the actor and critics read, so each extractor learns from the auxiliary loss
+    /// alone (its Adam moments are already its own: Adam is element-wise; the learning rate
+    /// stays the side's).
+    VaeOnly,
+}
+
+/// [`VaeConfig::scaling`] of a configuration written before the field: today's
+/// [`VaeScaling::VariBad`].
+fn scaling_before_the_field() -> VaeScaling {
+    VaeScaling::VariBad
+}
+
+/// [`VaeConfig::policy_input`] of a configuration written before the field:
+/// [`PolicyInput::Mean`].
+fn policy_input_before_the_field() -> PolicyInput {
+    PolicyInput::Mean
+}
 
 /// The auxiliary task's settings (VariBAD, Zintgraf et al. 2020, and the official MAPLE code's
 /// VariBAD variant where the appendix gives no constant; docs/ALGORITHM.md).
@@ -26,17 +100,32 @@ pub struct VaeConfig {
     /// Hidden widths (ReLU) of each decoder. Default `[256, 128]`: VariBAD's state decoder
     /// on its MuJoCo tasks (`state_decoder_layers`).
     pub decoder_hidden: Vec<usize>,
-    /// Weight `w_s` of the state term. Default 1: VariBAD's `state_loss_coeff`.
+    /// Weight `w_s` of the state term. Default 1: VariBAD's `state_loss_coeff`, and the
+    /// official code's (unweighted) sum.
     pub state_weight: f32,
-    /// Weight `w_r` of the reward term. Default 1: VariBAD's `rew_loss_coeff`.
+    /// Weight `w_r` of the reward term. Default 1: VariBAD's `rew_loss_coeff`, and the
+    /// official code's.
     pub reward_weight: f32,
     /// Weight `β` of `KL(q(z|h) ‖ N(0, I))`. Default 0.1: the official MAPLE code's VariBAD
     /// variant, whose KL is, like Appendix F.6's, to the fixed prior (VariBAD's own 1.0 weighs a
     /// KL to the previous posterior, a different term).
     pub kl_weight: f32,
     /// Weight `w_vae` of the whole term against the RL loss. Default 1: VariBAD's
-    /// `vae_loss_coeff`.
+    /// `vae_loss_coeff`, and the official code's.
     pub loss_weight: f32,
+    /// How the reconstruction error is scaled. Default [`VaeScaling::Official`]; a
+    /// configuration written before the field reads [`VaeScaling::VariBad`] (what it trained
+    /// with).
+    #[serde(default = "scaling_before_the_field")]
+    pub scaling: VaeScaling,
+    /// What the actor and the critics read. Default [`PolicyInput::Sample`]; a configuration
+    /// written before the field reads [`PolicyInput::Mean`] (what it trained with).
+    #[serde(default = "policy_input_before_the_field")]
+    pub policy_input: PolicyInput,
+    /// Which losses train the extractors. Default (also before the field)
+    /// [`VaeGradient::Shared`].
+    #[serde(default)]
+    pub gradient: VaeGradient,
 }
 
 impl Default for VaeConfig {
@@ -47,11 +136,28 @@ impl Default for VaeConfig {
             reward_weight: 1.0,
             kl_weight: 0.1,
             loss_weight: 1.0,
+            scaling: VaeScaling::Official,
+            policy_input: PolicyInput::Sample,
+            gradient: VaeGradient::Shared,
         }
     }
 }
 
 impl VaeConfig {
+    /// VariBAD's own arrangement (Zintgraf et al. 2020), for Table 2's VariBAD column: raw
+    /// targets averaged over the state dimensions ([`VaeScaling::VariBad`]), the policy
+    /// reading the belief's mean and log-variance ([`PolicyInput::MeanLogvar`]) and the RL loss
+    /// kept out of the encoder ([`VaeGradient::VaeOnly`]); the other fields as
+    /// [`VaeConfig::default`] (β = 0.1 to the fixed prior: see its doc line).
+    pub fn varibad() -> Self {
+        VaeConfig {
+            scaling: VaeScaling::VariBad,
+            policy_input: PolicyInput::MeanLogvar,
+            gradient: VaeGradient::VaeOnly,
+            ..VaeConfig::default()
+        }
+    }
+
     /// The first field that cannot work, and why.
     pub fn invalid(&self) -> Option<(&'static str, String)> {
         if self.decoder_hidden.is_empty() || self.decoder_hidden.contains(&0) {
@@ -72,6 +178,19 @@ impl VaeConfig {
         }
         None
     }
+
+    /// How many numbers per embedding unit the actor and the critics read: 2 for
+    /// [`PolicyInput::MeanLogvar`], else 1.
+    pub fn context_factor(&self) -> usize {
+        if self.policy_input == PolicyInput::MeanLogvar { 2 } else { 1 }
+    }
+
+    /// Whether the context the actor and the critics read is not the embedding `μ` itself
+    /// (it is built from `μ` and the `log σ` head: [`PolicyInput::Sample`],
+    /// [`PolicyInput::MeanLogvar`]).
+    pub fn reads_posterior(&self) -> bool {
+        self.policy_input != PolicyInput::Mean
+    }
 }
 
 /// `KL(N(μ, diag σ²) ‖ N(0, I)) = ½ Σ_k (μ_k² + σ_k² − 1 − 2 log σ_k)` of one entry.
@@ -89,9 +208,10 @@ pub fn kl_to_standard_normal(mu: &[f32], log_std: &[f32]) -> f64 {
 /// they read on their own scale).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct VaeLosses {
-    /// `mean_d (Δŝ_d − Δs_d)²`.
+    /// The state term `E_s` in the [`VaeScaling`]'s units (official: summed over the state
+    /// dimensions of the `/20` targets; VariBAD: averaged over them, raw).
     pub state: f32,
-    /// `(r̂ − r)²`.
+    /// The reward term `E_r` in the [`VaeScaling`]'s units.
     pub reward: f32,
     /// `KL(q(z|h) ‖ N(0, I))`, in nats.
     pub kl: f32,
@@ -127,6 +247,21 @@ pub(crate) struct VaeInputs<'a> {
     pub vidx: &'a [usize],
 }
 
+/// What [`VaeHead::read_contexts`] reads: the valid entries' GRU outputs and next-step states,
+/// their embeddings, and where each row's valid prefix ends.
+pub(crate) struct ReadInputs<'a> {
+    /// `[V, Hd]` GRU outputs `h_t` and next-step states `h_{t+1}`.
+    pub h: &'a [f32],
+    pub hn: &'a [f32],
+    /// `[V, E]` embeddings `μ(h_t)`, `μ(h_{t+1})`.
+    pub mu: &'a [f32],
+    pub mun: &'a [f32],
+    /// The valid entries' indices `r·T + k`, the batch's columns `T` and valid columns per row.
+    pub vidx: &'a [usize],
+    pub steps: usize,
+    pub lens: &'a [usize],
+}
+
 /// One extractor's `log σ` head and decoder, their parameters, optimiser and buffers.
 pub(crate) struct VaeHead {
     cfg: VaeConfig,
@@ -138,13 +273,18 @@ pub(crate) struct VaeHead {
     dec_cache: MlpCache,
     /// `[B·T, E]` standard-normal draws of the batch (gathered to the valid entries).
     pub eps: Vec<f32>,
+    /// `[B, E]` draws of each row's extra step (the sampled next-state context of a row's
+    /// last valid column; [`PolicyInput::Sample`] only).
+    pub eps_extra: Vec<f32>,
     eps_c: Vec<f32>,
+    /// `[V, E]` `log σ` of the entries [`VaeHead::read_contexts`] is working on.
+    ls_next: Vec<f32>,
     dec_in: Vec<f32>,
     d_out: Vec<f32>,
     d_in: Vec<f32>,
     d_ls: Vec<f32>,
-    /// `[V, E]` `∂L/∂μ` of the last [`VaeHead::loss_and_backward`] (add it to the embedding's
-    /// output gradient).
+    /// `[V, E]` `∂L/∂μ` of the last [`VaeHead::loss_and_backward`], the RL loss's part
+    /// included when it was given: the embedding's output gradient.
     pub d_mu: Vec<f32>,
     /// `[V, Hd]` `∂L/∂h` through the `log σ` head (add it to the GRU output gradient).
     pub d_h: Vec<f32>,
@@ -187,7 +327,9 @@ impl VaeHead {
             decoder,
             arena,
             eps: z(n * e),
+            eps_extra: z(n * e),
             eps_c: z(n * e),
+            ls_next: z(n * e),
             dec_in: z(n * (e + s + a)),
             d_out: z(n * (s + 1)),
             d_in: z(n * (e + s + a)),
@@ -198,10 +340,77 @@ impl VaeHead {
         }
     }
 
+    /// The contexts the actor and the critics read ([`PolicyInput::Sample`] or
+    /// [`PolicyInput::MeanLogvar`]; width `E·`[`VaeConfig::context_factor`]) of the valid
+    /// entries now (`z`) and at the next step (`zn`). A sample's noise is the entry's
+    /// [`VaeHead::eps`] (the draw [`VaeHead::loss_and_backward`] decodes); the next-step sample
+    /// inside a row's valid prefix is the next entry's, at its last valid column the row's
+    /// [`VaeHead::eps_extra`].
+    pub fn read_contexts(&mut self, x: &ReadInputs<'_>, z: &mut [f32], zn: &mut [f32]) {
+        let (_, _, hd, e) = self.dims;
+        let v = x.vidx.len();
+        let p = &self.arena.data;
+        let input = self.cfg.policy_input;
+        let ls = self.log_std.forward(p, &x.h[..v * hd], v, &mut self.ls_cache);
+        self.ls_next[..v * e].copy_from_slice(ls);
+        let ls = &self.ls_next[..v * e];
+        for i in 0..v {
+            let o = x.vidx[i];
+            read_one(
+                input,
+                &x.mu[i * e..(i + 1) * e],
+                &ls[i * e..(i + 1) * e],
+                &self.eps[o * e..(o + 1) * e],
+                z,
+                i,
+            );
+        }
+        let ls = self.log_std.forward(p, &x.hn[..v * hd], v, &mut self.ls_cache);
+        self.ls_next[..v * e].copy_from_slice(ls);
+        let ls = &self.ls_next[..v * e];
+        for i in 0..v {
+            let o = x.vidx[i];
+            let (r, k) = (o / x.steps, o % x.steps);
+            let eps = if k + 1 < x.lens[r] {
+                &self.eps[(o + 1) * e..(o + 2) * e]
+            } else {
+                &self.eps_extra[r * e..(r + 1) * e]
+            };
+            read_one(input, &x.mun[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e], eps, zn, i);
+        }
+    }
+
+    /// Whether the RL losses' gradient reaches the extractor through this head
+    /// ([`VaeGradient::Shared`]).
+    pub fn shared(&self) -> bool {
+        self.cfg.gradient == VaeGradient::Shared
+    }
+
+    /// A cache for [`VaeHead::log_std_forward`] on up to `rows` rows.
+    pub fn log_std_cache(&self, rows: usize) -> MlpCache {
+        self.log_std.cache(rows)
+    }
+
+    /// `log σ(h)` of `n` rows `h[n, Hd]`, `[n, E]`.
+    pub fn log_std_forward<'c>(&self, h: &[f32], n: usize, cache: &'c mut MlpCache) -> &'c [f32] {
+        self.log_std.forward(&self.arena.data, h, n, cache)
+    }
+
+    /// The `log σ` head on `h` in an ONNX graph (initialisers named from `stem`).
+    pub fn onnx_log_std(&self, g: &mut OnnxGraph, h: &str, stem: &str) -> String {
+        let e = self.dims.3;
+        self.log_std.onnx(g, &self.arena.data, h, stem, 0..e)
+    }
+
     /// The loss of the valid entries, its gradient into this head's arena (zeroed first), and
     /// `∂L/∂μ`, `∂L/∂h` into [`VaeHead::d_mu`], [`VaeHead::d_h`]. Reads the noise of the
-    /// entries from [`VaeHead::eps`].
-    pub fn loss_and_backward(&mut self, x: &VaeInputs<'_>) -> VaeLosses {
+    /// entries from [`VaeHead::eps`]. `rl`, when given, is the RL loss's gradient with respect
+    /// to the context the actor or the critics read (`[V, E·`[`VaeConfig::context_factor`]`]`):
+    /// it is passed on through that context (`μ` for [`PolicyInput::Mean`]; `z̃ = μ + σ ε` for
+    /// [`PolicyInput::Sample`]; `[μ, 2 log σ]` for [`PolicyInput::MeanLogvar`]), so that
+    /// [`VaeHead::d_mu`] and [`VaeHead::d_h`] then hold the whole gradient at `μ` and
+    /// through the `log σ` head.
+    pub fn loss_and_backward(&mut self, x: &VaeInputs<'_>, rl: Option<&[f32]>) -> VaeLosses {
         let (s, a, hd, e) = self.dims;
         let v = x.vidx.len();
         let w = e + s + a;
@@ -225,14 +434,28 @@ impl VaeHead {
         }
         let out = self.decoder.forward(p, &self.dec_in[..v * w], v, &mut self.dec_cache);
         let (mut ls_state, mut ls_rew, mut kl) = (0.0f64, 0.0f64, 0.0f64);
-        let (ws, wr) = (c.loss_weight * c.state_weight / s as f32, c.loss_weight * c.reward_weight);
+        let official = c.scaling == VaeScaling::Official;
+        // The per-dimension weight of the state error: summed (official) or averaged.
+        let ws = if official {
+            c.loss_weight * c.state_weight
+        } else {
+            c.loss_weight * c.state_weight / s as f32
+        };
+        let wr = c.loss_weight * c.reward_weight;
+        let target = |t: f32| {
+            if official {
+                t.clamp(-OFFICIAL_TARGET_SCALE, OFFICIAL_TARGET_SCALE) / OFFICIAL_TARGET_SCALE
+            } else {
+                t
+            }
+        };
         for i in 0..v {
             for d in 0..s {
-                let err = out[i * (s + 1) + d] - (x.next[i * s + d] - x.obs[i * s + d]);
+                let err = out[i * (s + 1) + d] - target(x.next[i * s + d] - x.obs[i * s + d]);
                 ls_state += (err as f64) * (err as f64);
                 self.d_out[i * (s + 1) + d] = 2.0 * ws * err * inv;
             }
-            let err = out[i * (s + 1) + s] - x.rew[i];
+            let err = out[i * (s + 1) + s] - target(x.rew[i]);
             ls_rew += (err as f64) * (err as f64);
             self.d_out[i * (s + 1) + s] = 2.0 * wr * err * inv;
             kl += kl_to_standard_normal(&x.mu[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e]);
@@ -245,15 +468,29 @@ impl VaeHead {
             &mut self.dec_cache,
             Some(&mut self.d_in[..v * w]),
         );
-        // Through z̃ = μ + σ ε and β·KL: ∂/∂μ = ∂z̃ + β μ, ∂/∂log σ = ∂z̃ σ ε + β (σ² − 1).
+        // Through z̃ = μ + σ ε and β·KL: ∂/∂μ = ∂z̃ + β μ, ∂/∂log σ = ∂z̃ σ ε + β (σ² − 1);
+        // plus the RL loss's gradient through the context it read.
         let beta = c.loss_weight * c.kl_weight * inv;
+        let input = c.policy_input;
+        let f = c.context_factor();
         for i in 0..v {
             for k in 0..e {
                 let j = i * e + k;
-                let dz = self.d_in[i * w + k];
+                let mut dz = self.d_in[i * w + k];
                 let sigma = ls[j].exp();
+                if let (Some(rl), PolicyInput::Sample) = (rl, input) {
+                    dz += rl[j];
+                }
                 self.d_mu[j] = dz + beta * x.mu[j];
                 self.d_ls[j] = dz * sigma * self.eps_c[j] + beta * (sigma * sigma - 1.0);
+                match (rl, input) {
+                    (Some(rl), PolicyInput::Mean) => self.d_mu[j] += rl[j],
+                    (Some(rl), PolicyInput::MeanLogvar) => {
+                        self.d_mu[j] += rl[i * f * e + k];
+                        self.d_ls[j] += 2.0 * rl[i * f * e + e + k];
+                    }
+                    _ => {}
+                }
             }
         }
         self.log_std.backward(
@@ -265,7 +502,8 @@ impl VaeHead {
             Some(&mut self.d_h[..v * hd]),
         );
         let nv = v as f64;
-        let (state, reward, kl) = (ls_state / (nv * s as f64), ls_rew / nv, kl / nv);
+        let state = ls_state / (nv * if official { 1.0 } else { s as f64 });
+        let (reward, kl) = (ls_rew / nv, kl / nv);
         let total = c.loss_weight as f64
             * (c.state_weight as f64 * state
                 + c.reward_weight as f64 * reward
@@ -278,5 +516,33 @@ impl VaeHead {
     pub fn step(&mut self) {
         let ParamArena { data, grad, .. } = &mut self.arena;
         self.opt.step(data, grad);
+    }
+}
+
+/// Entry `i` of the context the policy reads: `z̃ = μ + σ ε` ([`PolicyInput::Sample`]) or
+/// `[μ, 2 log σ]` ([`PolicyInput::MeanLogvar`]) into `out[i·E·f ..]`.
+pub(crate) fn read_one(
+    input: PolicyInput,
+    mu: &[f32],
+    ls: &[f32],
+    eps: &[f32],
+    out: &mut [f32],
+    i: usize,
+) {
+    let e = mu.len();
+    match input {
+        PolicyInput::Sample => {
+            for k in 0..e {
+                out[i * e + k] = mu[k] + ls[k].exp() * eps[k];
+            }
+        }
+        PolicyInput::MeanLogvar => {
+            let row = &mut out[i * 2 * e..(i + 1) * 2 * e];
+            row[..e].copy_from_slice(mu);
+            for k in 0..e {
+                row[e + k] = 2.0 * ls[k];
+            }
+        }
+        PolicyInput::Mean => out[i * e..(i + 1) * e].copy_from_slice(mu),
     }
 }

@@ -21,6 +21,7 @@
 //! # Ok::<(), maple_train::RunError>(())
 //! ```
 
+use maple_agents::context_sac::VaeConfig;
 use maple_env::Task;
 
 use crate::config::settings::SKIPPED_AT_DEFAULT;
@@ -125,8 +126,11 @@ pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, Run
         }
         Algo::SacOffline => {}
     }
-    if algo.varibad() {
-        cfg.context.vae = Some(maple_agents::context_sac::VaeConfig::default());
+    // VariBAD-MAPLE: the official code's auxiliary task; VariBAD: VariBAD's own.
+    match algo {
+        Algo::VaribadMaple => cfg.context.vae = Some(VaeConfig::default()),
+        Algo::Varibad => cfg.context.vae = Some(VaeConfig::varibad()),
+        _ => {}
     }
     if l.reduced {
         cfg = cfg.reduced();
@@ -256,6 +260,7 @@ pub fn with_settings(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use maple_agents::context_sac::{PolicyInput, VaeGradient, VaeScaling};
 
     /// The VariBAD pair: MAPLE's row plus the auxiliary task (settable by dotted key);
     /// `varibad` without the penalty and with 50-step rollouts, as many model steps per epoch.
@@ -265,7 +270,7 @@ mod tests {
         let maple = resolve_loop(Algo::Maple, Task::Hopper, &l).unwrap();
         assert_eq!(maple.context.vae, None);
         let vm = resolve_loop(Algo::VaribadMaple, Task::Hopper, &l).unwrap();
-        assert_eq!(vm.context.vae, Some(maple_agents::context_sac::VaeConfig::default()));
+        assert_eq!(vm.context.vae, Some(VaeConfig::default()));
         assert_eq!((vm.model.lambda, vm.model.horizon), (maple.model.lambda, maple.model.horizon));
         let vb = resolve_loop(Algo::Varibad, Task::Hopper, &l).unwrap();
         assert_eq!((vb.model.lambda, vb.model.horizon), (0.0, VARIBAD_HORIZON));
@@ -277,6 +282,13 @@ mod tests {
         // VariBAD keeps none of MAPLE's conservatism: its model rewards are not clipped to the
         // data's range; MAPLE's and VariBAD-MAPLE's are.
         assert_eq!(vb.model.reward_clip, crate::rollout::RewardClip::None);
+        // ... and its auxiliary task is VariBAD's own: raw targets, the belief's mean and
+        // log-variance as the policy's input, the RL loss kept out of the encoder.
+        let vae = vb.context.vae.clone().unwrap();
+        assert_eq!(
+            (vae.scaling, vae.policy_input, vae.gradient),
+            (VaeScaling::VariBad, PolicyInput::MeanLogvar, VaeGradient::VaeOnly)
+        );
         assert_ne!(maple.model.reward_clip, crate::rollout::RewardClip::None);
         assert_eq!(vm.model.reward_clip, maple.model.reward_clip);
         let set = Layers {
