@@ -114,7 +114,9 @@ def ctrl_c_once(out, hopper_data, delay=None):
     """Trains a long tiny run in a child Python process and sends it SIGINT: after its second
     epoch (`delay` None), or `delay` seconds after it started (any phase: start-up, import,
     data loading, training). The child must exit within 60 s with KeyboardInterrupt and, if it
-    had started training, leave a stopped run with that epoch's checkpoint. Its stderr is read
+    had started training, leave a stopped run with that epoch's checkpoint — or, signalled
+    before the interpreter had its handler, end by the signal having written nothing (then
+    None is returned, else the seconds from the signal to the exit). Its stderr is read
     all along, so a full pipe never blocks it."""
     script = textwrap.dedent(f"""
         import maple_rs
@@ -149,6 +151,13 @@ def ctrl_c_once(out, hopper_data, delay=None):
     reader.join(timeout=10)
     err = "".join(err_lines)
     assert child.returncode != 0
+    if err == "" and child.returncode == -signal.SIGINT:
+        # Before the interpreter installs its SIGINT handler (the first milliseconds of its
+        # start-up) the signal's default action ends the process silently: nothing of ours has
+        # run yet, so there is no run directory and nothing to lose. (After it, an uncaught
+        # KeyboardInterrupt also ends the process by SIGINT, but with its traceback.)
+        assert not os.path.exists(out), os.listdir(out)
+        return None
     assert "KeyboardInterrupt" in err, err
     if os.path.exists(os.path.join(out, "meta.json")):
         m = meta(out)
@@ -175,11 +184,16 @@ def test_ctrl_c_stress(tmp_path, hopper_data):
     the child's life (seeded), alternately; every round must exit cleanly."""
     rounds = int(os.environ["MAPLE_SIGNAL_STRESS"])
     rng = np.random.default_rng(0)
-    worst = 0.0
+    worst, before_python = 0.0, 0
     for i in range(rounds):
         delay = None if i % 2 == 0 else float(rng.uniform(0.0, 3.0))
-        worst = max(worst, ctrl_c_once(str(tmp_path / f"r{i}"), hopper_data, delay))
-    print(f"\n{rounds} SIGINT rounds passed; slowest exit {worst:.2f} s after the signal")
+        took = ctrl_c_once(str(tmp_path / f"r{i}"), hopper_data, delay)
+        if took is None:
+            before_python += 1
+        else:
+            worst = max(worst, took)
+    print(f"\n{rounds} SIGINT rounds passed ({before_python} ended by the signal's default "
+          f"action before Python's handler existed); slowest exit {worst:.2f} s after the signal")
 
 
 def test_python_and_the_command_line_train_the_same_run(tmp_path, hopper_data):
