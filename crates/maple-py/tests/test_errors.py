@@ -136,7 +136,7 @@ def test_bad_train_arguments_are_value_errors(tmp_path, hopper_data):
         (dict(no_such_setting=3), "no_such_setting"),
         (dict(rnn_hidden="wide"), "rnn_hidden"),
         (dict(eval_max_steps=object()), "eval_max_steps"),
-        (dict(progress=3), "progress must be a callable"),
+        (dict(progress=3), "progress must be True, False or a callable"),
         (dict(set=["nokey"]), "KEY=VALUE"),
     ]
     for kw, match in cases:
