@@ -212,7 +212,7 @@ mod tests {
     }
 
     /// The model's counts at the paper's sizes against the hand counts of
-    /// docs/PERFORMANCE.md ("The bars, in FLOPs"): ensemble member 127,600 MACs, policy GRU
+    /// docs/PERFORMANCE.md ("The MAPLE epoch in FLOPs"): ensemble member 127,600 MACs, policy GRU
     /// step 54,528, actor 73,984.
     #[test]
     fn flop_model_matches_the_hand_counts() {
