@@ -5,8 +5,10 @@
 # the same 7-member ensemble for every model-based one (fitted once, copied), the reduced
 # budget of f5_demo.sh (GRU 64 / [64, 64], 20 epochs x 250 updates, 5,000 rollouts of H steps
 # per epoch), then `maple report`, whose table prints the paper's Table 2 cells beside ours.
-# VariBAD rolls out H = 50 (config::VARIBAD_HORIZON): 1,000 rollouts keep its model steps per
-# epoch equal to the others' 5,000 x 10. Idempotent: finished runs are skipped.
+# VariBAD rolls out whole 1000-step episodes (config::VARIBAD_HORIZON) stored in windows of 50
+# (VARIBAD_BPTT_WINDOW): 50 rollouts keep its model steps per epoch equal to the others'
+# 5,000 x 10, and a pool of 10,000 windows of 50 holds as many steps as their 50,000 of 10.
+# Idempotent: finished runs are skipped.
 #   scripts/table2_reduced.sh [ROOT] [SEEDS...]   (default runs/t2, seed 0; M = binary,
 #   THREADS = engine threads, default 1)
 set -euo pipefail
@@ -30,7 +32,7 @@ for seed in $SEEDS; do
       mkdir -p "$run" && cp -r "$ROOT/maple-s0/dynamics" "$run/dynamics"
     fi
     case $algo in
-      varibad) budget=(--rollout-batch 1000 --set model_pool_rows=10000) ;;
+      varibad) budget=(--rollout-batch 50 --set model_pool_rows=10000) ;;
       # MOPO's per-task row needs a kind; a full replay of a SAC run is closest to "mixed".
       mopo) budget=(--rollout-batch 5000 --set model_pool_rows=50000 --kind medium-replay) ;;
       sac-offline) budget=() ;;

@@ -1163,6 +1163,38 @@ impl ContextSac {
         self.act_rows(rows, &mut sc.blocks);
     }
 
+    /// One step of the value extractor's GRU for `n` rows, without allocating: consumes
+    /// `(s_t, a_{t−1})` from `hidden = h^Q_{t−1}` (`[n, rnn_hidden]`) and writes `h^Q_t` into
+    /// `new_hidden`. A model rollout stored in several windows needs it for the value
+    /// extractor's state at each window's first step; nothing else of the critics runs.
+    pub fn value_step_into(
+        &self,
+        obs: &[f32],
+        last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        sc: &mut ContextActScratch,
+        new_hidden: &mut [f32],
+    ) {
+        let (s, a, hd) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden);
+        let blk = &mut sc.blocks[0];
+        let mut r0 = 0;
+        while r0 < n {
+            let k = ACT_BLOCK_ROWS.min(n - r0);
+            let r1 = r0 + k;
+            concat(&[(&obs[r0 * s..r1 * s], s), (&last_action[r0 * a..r1 * a], a)], k, &mut blk.x);
+            self.nets.v_gru.step(
+                &self.value.data,
+                &blk.x[..k * (s + a)],
+                &hidden[r0 * hd..r1 * hd],
+                k,
+                &mut new_hidden[r0 * hd..r1 * hd],
+                &mut blk.gru,
+            );
+            r0 = r1;
+        }
+    }
+
     /// Acts on `r` with one task per block buffer: the rows are split between the tasks at
     /// block boundaries, and each task goes through its rows one block at a time.
     fn act_rows(&self, r: ActRows<'_>, blocks: &mut [ActBlock]) {

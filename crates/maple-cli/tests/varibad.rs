@@ -24,14 +24,17 @@ fn the_varibad_pair_train_evaluate_export_and_report_like_maple() {
     let data = dataset(&dir);
     for algo in ["varibad-maple", "varibad"] {
         let run = dir.join(algo);
-        let out = train(&data, &run, algo, &["--set", "vae.decoder_hidden=[16]"]);
+        // VariBAD's rollouts are whole 1000-step episodes: 5 of them (20 windows of 50 each).
+        let few: &[&str] = if algo == "varibad" { &["--set", "rollout_batch=5"] } else { &[] };
+        let out = train(&data, &run, algo, &[&["--set", "vae.decoder_hidden=[16]"], few].concat());
         assert!(run.join("checkpoints/agent.safetensors").is_file(), "{out}");
         let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
         assert!(cfg.contains(&format!("algo = \"{algo}\"")), "{cfg}");
         assert!(cfg.contains("[settings.vae]") && cfg.contains("decoder_hidden = [16]"), "{cfg}");
         assert!(cfg.contains("kl_weight = 0.1"), "{cfg}");
         if algo == "varibad" {
-            assert!(cfg.contains("horizon = 50") && cfg.contains("lambda = 0.0"), "{cfg}");
+            assert!(cfg.contains("horizon = 1000") && cfg.contains("bptt_window = 50"), "{cfg}");
+            assert!(cfg.contains("lambda = 0.0"), "{cfg}");
         }
         for c in ["train/vae_state", "train/vae_reward", "train/vae_kl"] {
             let v = column(&run, c);
@@ -82,5 +85,8 @@ fn the_varibad_pair_train_evaluate_export_and_report_like_maple() {
     assert!(bad.contains("vae.kl_weight"), "{bad}");
     let bad = train(&data, &dir.join("bad2"), "maple", &["--set", "vae.kl_weight=1"]);
     assert!(bad.contains("unknown setting \"vae.kl_weight\""), "{bad}");
+    // 50 whole-episode rollouts are 1,000 windows: more than a 500-window pool holds.
+    let bad = train(&data, &dir.join("bad3"), "varibad", &[]);
+    assert!(bad.contains("rollout_batch") && bad.contains("model_pool_rows"), "{bad}");
     std::fs::remove_dir_all(&dir).ok();
 }

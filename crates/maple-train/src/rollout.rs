@@ -142,6 +142,10 @@ pub struct RolloutConfig {
     pub termination: Variant,
     /// Horizon `H` (steps per start). Reference: 10.
     pub horizon: usize,
+    /// The stored window length `W`: a rollout fills `⌈H / W⌉` rows of `W` columns, each with
+    /// both extractors' hidden states at its first step. `None` (the references) = `H`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
     /// Penalty coefficient λ. Reference: 0.25.
     pub lambda: f32,
     /// Clip of the penalty `U` to `[0, clip]` (paper 40, official 20).
@@ -160,6 +164,7 @@ impl RolloutConfig {
             task,
             termination: Variant::MapleOfficial,
             horizon,
+            window: None,
             lambda: 0.25,
             penalty_clip: 20.0,
             model_choice: ModelChoice::PerTrajectory,
@@ -167,11 +172,24 @@ impl RolloutConfig {
         }
     }
 
+    /// The stored window length: [`RolloutConfig::window`], or `H` when unset.
+    pub fn window(&self) -> usize {
+        self.window.unwrap_or(self.horizon)
+    }
+
+    /// Rows one start fills: `⌈H / W⌉`.
+    pub fn windows_per_rollout(&self) -> usize {
+        self.horizon.div_ceil(self.window().max(1))
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), RolloutError> {
         let bad = |field, value: String, why| Err(RolloutError::Config { field, value, why });
         if self.horizon == 0 {
             return bad("horizon", "0".into(), "must be positive");
+        }
+        if self.window.is_some_and(|w| w == 0 || w > self.horizon) {
+            return bad("window", format!("{:?}", self.window), "must lie in 1..=horizon");
         }
         if !(self.lambda.is_finite() && self.lambda >= 0.0) {
             return bad("lambda", self.lambda.to_string(), "must be finite and >= 0");
@@ -260,6 +278,23 @@ pub trait RolloutPolicy {
         action: &mut [f32],
         new_hidden: &mut [f32],
     );
+
+    /// For `n` rows: step the value extractor's recurrent state on `(obs[n, S],
+    /// last_action[n, A])` from `hidden[n, Hd]` into `new_hidden[n, Hd]`. Called only for
+    /// rollouts stored in several windows ([`RolloutConfig::window`]), whose later windows start
+    /// from the state it reaches. The default, for policies without a value extractor, keeps the
+    /// state as it is.
+    fn value_step(
+        &mut self,
+        obs: &[f32],
+        last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        new_hidden: &mut [f32],
+    ) {
+        let _ = (obs, last_action, n);
+        new_hidden.copy_from_slice(hidden);
+    }
 }
 
 /// The rows acted on at once by [`ContextSacPolicy`] (bounds the acting scratch).
@@ -310,6 +345,17 @@ impl RolloutPolicy for ContextSacPolicy<'_> {
             );
             r0 = r1;
         }
+    }
+
+    fn value_step(
+        &mut self,
+        obs: &[f32],
+        last_action: &[f32],
+        hidden: &[f32],
+        n: usize,
+        new_hidden: &mut [f32],
+    ) {
+        self.agent.value_step_into(obs, last_action, hidden, n, &mut self.scratch, new_hidden);
     }
 }
 
@@ -440,6 +486,8 @@ struct Compact {
     hid: Vec<f32>,
     act: Vec<f32>,
     new_hid: Vec<f32>,
+    vhid: Vec<f32>,
+    new_vhid: Vec<f32>,
     members: Vec<usize>,
     rew: Vec<f32>,
     next: Vec<f32>,
@@ -447,14 +495,17 @@ struct Compact {
 }
 
 impl Compact {
-    /// Sizes every buffer for `k` rows (they only shrink after the first resize).
-    fn resize(&mut self, k: usize, s: usize, a: usize, d: usize) {
+    /// Sizes every buffer for `k` rows (they only shrink after the first resize); the value
+    /// states only when they are tracked (`dv = d`, else 0).
+    fn resize(&mut self, k: usize, s: usize, a: usize, d: usize, dv: usize) {
         for (v, w) in [
             (&mut self.obs, s),
             (&mut self.last, a),
             (&mut self.hid, d),
             (&mut self.act, a),
             (&mut self.new_hid, d),
+            (&mut self.vhid, dv),
+            (&mut self.new_vhid, dv),
             (&mut self.rew, 1),
             (&mut self.next, s),
             (&mut self.pen, 1),
@@ -491,9 +542,15 @@ pub struct RolloutStats {
 }
 
 /// Rolls `policy` for `cfg.horizon` steps in `model` from every start in `starts`, writing
-/// rows `0..starts.n` of `out` (`out.rows = starts.n`). `out.dims.horizon` must equal
-/// `cfg.horizon` and its hidden width the starts'. See the module docs for every step and for
-/// the order of random draws.
+/// the windows into `out`. `out.dims.horizon` must equal the window `W = cfg.window()` and its
+/// hidden width the starts'. With `W = H` (the references) start `r` is row `r` and
+/// `out.rows = starts.n`. With `W < H` start `r` fills rows `r·⌈H/W⌉ + k` (step `i` in row
+/// `k = i / W`, column `i mod W`), each row's hidden states being both extractors' states
+/// before its first step (the value extractor stepped alongside the policy:
+/// [`RolloutPolicy::value_step`]); columns past `H` are padding (`valid = 0`) and rows that
+/// begin after their trajectory's termination are dropped, the rest keeping their order, so
+/// `out.rows` counts the windows kept. See the module docs for every step and for the order
+/// of random draws (the value steps draw nothing).
 pub fn rollout(
     policy: &mut impl RolloutPolicy,
     model: &mut impl RolloutModel,
@@ -506,10 +563,13 @@ pub fn rollout(
     cfg.validate()?;
     let dims = out.dims;
     let (n, h, s, a, d) = (starts.n, cfg.horizon, dims.obs_dim, dims.act_dim, dims.hidden);
+    let (w, nw) = (cfg.window(), cfg.windows_per_rollout());
+    // The value extractor's state is needed only where a later window starts.
+    let dv = if nw > 1 { d } else { 0 };
     let shape = |what, expected: usize, found: usize| {
         if expected == found { Ok(()) } else { Err(RolloutError::Shape { what, expected, found }) }
     };
-    shape("out.dims.horizon", h, dims.horizon)?;
+    shape("out.dims.horizon", w, dims.horizon)?;
     shape("starts.observations", n * s, starts.observations.len())?;
     shape("starts.last_actions", n * a, starts.last_actions.len())?;
     shape("starts.policy_hidden", n * d, starts.policy_hidden.len())?;
@@ -519,10 +579,10 @@ pub fn rollout(
     }
     shape("bounds.state_min", s, bounds.state_min.len())?;
     shape("bounds.state_max", s, bounds.state_max.len())?;
-    if out.capacity() < n {
+    if out.capacity() < n * nw {
         return Err(RolloutError::Shape {
             what: "out capacity (rows)",
-            expected: n,
+            expected: n * nw,
             found: out.capacity(),
         });
     }
@@ -534,14 +594,16 @@ pub fn rollout(
             why: "need at least one member",
         });
     }
-    out.rows = n;
-    out.policy_hidden[..n * d].copy_from_slice(&starts.policy_hidden);
-    out.value_hidden[..n * d].copy_from_slice(&starts.value_hidden);
+    out.rows = n * nw;
+    // Start `r`, step `i` → its column in `out`.
+    let column = |r: usize, i: usize| (r * nw + i / w) * w + i % w;
 
     let mut obs = starts.observations.clone();
     let mut last = starts.last_actions.clone();
     let mut hid = starts.policy_hidden.clone();
     let mut new_hid = vec![0.0f32; n * d];
+    let mut vhid = if dv > 0 { starts.value_hidden.clone() } else { Vec::new() };
+    let mut new_vhid = vec![0.0f32; n * dv];
     let mut act = vec![0.0f32; n * a];
     let mut rew = vec![0.0f32; n];
     let mut next = vec![0.0f32; n * s];
@@ -563,10 +625,23 @@ pub fn rollout(
     let mut st = RolloutStats { rows: n, ..RolloutStats::default() };
 
     for i in 0..h {
+        if i % w == 0 {
+            // A window starts: both extractors' states before its first step.
+            let v_from = if dv > 0 { &vhid } else { &starts.value_hidden };
+            for r in 0..n {
+                let row = r * nw + i / w;
+                out.policy_hidden[row * d..(row + 1) * d].copy_from_slice(&hid[r * d..(r + 1) * d]);
+                out.value_hidden[row * d..(row + 1) * d]
+                    .copy_from_slice(&v_from[r * d..(r + 1) * d]);
+            }
+        }
         live.clear();
         live.extend((0..n).filter(|&r| alive[r]));
         if live.len() == n {
             policy.act_batch(&obs, &last, &hid, n, rng, &mut act, &mut new_hid);
+            if dv > 0 {
+                policy.value_step(&obs, &last, &vhid, n, &mut new_vhid);
+            }
             if let (0, Some(given)) = (i, &starts.members) {
                 members.copy_from_slice(given);
             } else if starts.members.is_none()
@@ -579,14 +654,20 @@ pub fn rollout(
             model.step(&obs, &act, &members, rng, &mut rew, &mut next, &mut pen)?;
         } else {
             let k = live.len();
-            c.resize(k, s, a, d);
+            c.resize(k, s, a, d, dv);
             for (j, &r) in live.iter().enumerate() {
                 c.obs[j * s..(j + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
                 c.last[j * a..(j + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
                 c.hid[j * d..(j + 1) * d].copy_from_slice(&hid[r * d..(r + 1) * d]);
+                if dv > 0 {
+                    c.vhid[j * d..(j + 1) * d].copy_from_slice(&vhid[r * d..(r + 1) * d]);
+                }
             }
             if k > 0 {
                 policy.act_batch(&c.obs, &c.last, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
+                if dv > 0 {
+                    policy.value_step(&c.obs, &c.last, &c.vhid, k, &mut c.new_vhid);
+                }
                 for (j, &r) in live.iter().enumerate() {
                     if cfg.model_choice == ModelChoice::PerStep && starts.members.is_none() {
                         members[r] = elites[rng.below(elites.len())];
@@ -601,9 +682,13 @@ pub fn rollout(
             pen.fill(0.0);
             next.copy_from_slice(&obs);
             new_hid.copy_from_slice(&hid);
+            new_vhid.copy_from_slice(&vhid);
             for (j, &r) in live.iter().enumerate() {
                 act[r * a..(r + 1) * a].copy_from_slice(&c.act[j * a..(j + 1) * a]);
                 new_hid[r * d..(r + 1) * d].copy_from_slice(&c.new_hid[j * d..(j + 1) * d]);
+                if dv > 0 {
+                    new_vhid[r * d..(r + 1) * d].copy_from_slice(&c.new_vhid[j * d..(j + 1) * d]);
+                }
                 next[r * s..(r + 1) * s].copy_from_slice(&c.next[j * s..(j + 1) * s]);
                 rew[r] = c.rew[j];
                 pen[r] = c.pen[j];
@@ -634,7 +719,7 @@ pub fn rollout(
                 }
                 *x = c;
             }
-            let col = r * h + i;
+            let col = column(r, i);
             out.observations[col * s..(col + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
             out.actions[col * a..(col + 1) * a].copy_from_slice(&act[r * a..(r + 1) * a]);
             out.last_actions[col * a..(col + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
@@ -661,12 +746,71 @@ pub fn rollout(
         std::mem::swap(&mut obs, &mut next);
         last.copy_from_slice(&act);
         std::mem::swap(&mut hid, &mut new_hid);
+        std::mem::swap(&mut vhid, &mut new_vhid);
+    }
+    if nw > 1 {
+        pad_last_windows(out, n, h, nw, &obs, &last);
+        out.rows = keep_started_windows(out, n * nw);
     }
     let v = st.valid_steps.max(1) as f64;
     st.penalty_mean /= v;
     st.reward_raw_mean /= v;
     st.reward_mean /= v;
     Ok(st)
+}
+
+/// The columns `H..⌈H/W⌉·W` of each start's last window: masked padding, as a terminated row's
+/// columns are (its last state as `s` and `s′`, action 0, reward 0, `valid = 0`).
+fn pad_last_windows(
+    out: &mut SequenceBatch,
+    n: usize,
+    h: usize,
+    nw: usize,
+    obs: &[f32],
+    last: &[f32],
+) {
+    let (w, s, a) = (out.dims.horizon, out.dims.obs_dim, out.dims.act_dim);
+    for r in 0..n {
+        for i in h..nw * w {
+            let col = (r * nw + i / w) * w + i % w;
+            out.observations[col * s..(col + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
+            out.next_observations[col * s..(col + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
+            out.actions[col * a..(col + 1) * a].fill(0.0);
+            out.last_actions[col * a..(col + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
+            out.rewards[col] = 0.0;
+            out.terminals[col] = 0.0;
+            out.valid[col] = 0.0;
+        }
+    }
+}
+
+/// Moves the windows among the first `rows` of `out` whose first column is valid to the front,
+/// in order, and returns their count (a window that begins after its trajectory terminated
+/// holds no step).
+fn keep_started_windows(out: &mut SequenceBatch, rows: usize) -> usize {
+    let (w, s, a, d) = (out.dims.horizon, out.dims.obs_dim, out.dims.act_dim, out.dims.hidden);
+    let mut kept = 0;
+    for row in 0..rows {
+        if out.valid[row * w] == 0.0 {
+            continue;
+        }
+        if kept != row {
+            let mv = |v: &mut Vec<f32>, width: usize| {
+                v.copy_within(row * width..(row + 1) * width, kept * width);
+            };
+            mv(&mut out.observations, w * s);
+            mv(&mut out.actions, w * a);
+            mv(&mut out.last_actions, w * a);
+            mv(&mut out.rewards, w);
+            mv(&mut out.terminals, w);
+            mv(&mut out.valid, w);
+            mv(&mut out.next_observations, w * s);
+            mv(&mut out.policy_hidden, d);
+            mv(&mut out.value_hidden, d);
+        }
+        kept += 1;
+    }
+    kept
 }
 
 #[cfg(test)]
@@ -725,6 +869,84 @@ mod tests {
                 new_hidden[r] = hidden[r] + 1.0;
             }
         }
+        /// The value state counts down.
+        fn value_step(&mut self, _o: &[f32], _l: &[f32], h: &[f32], n: usize, nh: &mut [f32]) {
+            for r in 0..n {
+                nh[r] = h[r] - 1.0;
+            }
+        }
+    }
+
+    /// A rollout of `H = 7` stored in windows of `W = 3`: the same steps as one window of 7, cut
+    /// into rows of 3 (the last padded), each row starting from both extractors' states at its
+    /// first step, and the row that would begin after its trajectory's termination dropped.
+    #[test]
+    fn a_rollout_in_windows_holds_the_same_steps_cut_at_the_window() {
+        // Start 0 (s₀ = 90) reaches 100 at step 3 and terminates there; start 1 never does.
+        let st = starts(&[90.0, 0.0]);
+        let one = |window: Option<usize>, rows: usize| {
+            let c = RolloutConfig { window, ..cfg(7, ModelChoice::PerTrajectory) };
+            let mut out = SequenceBatch::new(dims(c.window()), rows);
+            let mut model = Exact { elites: vec![0], seen: vec![] };
+            let bounds = RolloutBounds::unbounded(2, -1e9, 1e9);
+            let stats =
+                rollout(&mut Counter, &mut model, &st, &c, &bounds, &mut Rng::new(5), &mut out)
+                    .unwrap();
+            (out, stats)
+        };
+        let (whole, whole_stats) = one(None, 2);
+        assert_eq!(whole.rows, 2);
+        // Too small an output for ⌈7/3⌉ = 3 windows per start is refused.
+        let c = RolloutConfig { window: Some(3), ..cfg(7, ModelChoice::PerTrajectory) };
+        let mut small = SequenceBatch::new(dims(3), 5);
+        let e = rollout(
+            &mut Counter,
+            &mut Exact { elites: vec![0], seen: vec![] },
+            &st,
+            &c,
+            &RolloutBounds::unbounded(2, -1e9, 1e9),
+            &mut Rng::new(5),
+            &mut small,
+        );
+        assert!(matches!(e, Err(RolloutError::Shape { expected: 6, .. })), "{e:?}");
+        let (cut, stats) = one(Some(3), 6);
+        assert_eq!(stats, whole_stats);
+        // Start 0 keeps windows 0 and 1 (steps 0-2, 3-5; it ends at step 3), start 1 all three.
+        assert_eq!(cut.rows, 5);
+        let kept = [(0, 0), (0, 1), (1, 0), (1, 1), (1, 2)];
+        for (row, &(r, k)) in kept.iter().enumerate() {
+            // Counter: the policy state counts steps up from 7 + r, the value state down from
+            // −1 − r, and neither moves after a termination.
+            let steps = (3 * k).min(if r == 0 { 4 } else { 7 }) as f32;
+            assert_eq!(cut.policy_hidden[row], 7.0 + r as f32 + steps, "row {row}");
+            assert_eq!(cut.value_hidden[row], -1.0 - r as f32 - steps, "row {row}");
+            for c in 0..3 {
+                let (i, got) = (3 * k + c, row * 3 + c);
+                if i >= 7 {
+                    assert_eq!(cut.valid[got], 0.0, "padding of row {row}");
+                    continue;
+                }
+                let want = r * 7 + i;
+                assert_eq!(cut.valid[got], whole.valid[want], "row {row} step {i}");
+                assert_eq!(cut.rewards[got], whole.rewards[want]);
+                assert_eq!(cut.terminals[got], whole.terminals[want]);
+                assert_eq!(cut.actions[got], whole.actions[want]);
+                assert_eq!(cut.last_actions[got], whole.last_actions[want]);
+                assert_eq!(
+                    cut.observations[got * 2..got * 2 + 2],
+                    whole.observations[want * 2..want * 2 + 2]
+                );
+                assert_eq!(
+                    cut.next_observations[got * 2..got * 2 + 2],
+                    whole.next_observations[want * 2..want * 2 + 2]
+                );
+            }
+        }
+        assert_eq!(whole.terminals[3], 1.0, "start 0 terminates at step 3");
+        assert_eq!(cut.valid_count(), whole.valid_count());
+        // A window longer than the horizon is refused.
+        let bad = RolloutConfig { window: Some(8), ..cfg(7, ModelChoice::PerTrajectory) };
+        assert!(matches!(bad.validate(), Err(RolloutError::Config { field: "window", .. })));
     }
 
     fn dims(h: usize) -> PoolDims {
@@ -736,6 +958,7 @@ mod tests {
             task: Task::HalfCheetah,
             termination: Variant::MapleOfficial,
             horizon: h,
+            window: None,
             lambda: 0.5,
             penalty_clip: 5.0,
             model_choice: choice,
@@ -1034,6 +1257,64 @@ mod tests {
         let (rs, _) = step(ModelSampling::Sample, &mut rng);
         assert_ne!(rng, Rng::new(3));
         assert!(rs.iter().zip(&r).all(|(a, b)| a != b));
+    }
+
+    /// Windows of a real agent's rollout start from the states its extractors reach: window
+    /// 1's policy and value states equal each GRU run from zero over window 0's
+    /// `(s_t, a_{t−1})` ([`ContextSac::encoder`], the env pool's refresh path).
+    #[test]
+    fn later_windows_start_from_both_extractors_states() {
+        use maple_agents::context_sac::ContextSacConfig;
+        use maple_data::{Extractor, SequenceEncoder};
+        let (s, a, hd, w) = (2usize, 1usize, 4usize, 3usize);
+        let (t, ens) = tiny_ensemble();
+        let mut acfg = ContextSacConfig::new(s, a);
+        (acfg.rnn_hidden, acfg.actor_hidden, acfg.critic_hidden) = (hd, vec![8], vec![8]);
+        let agent = ContextSac::new(acfg, &mut Rng::new(1)).unwrap();
+        let dims = PoolDims { hidden: hd, ..PoolDims::new(s, a, w) };
+        let rows = 5;
+        let mut st = RolloutStarts::new(dims, rows);
+        Rng::new(2).fill_normal(&mut st.observations);
+        let cfg = RolloutConfig { window: Some(w), ..RolloutConfig::new(Task::HalfCheetah, 2 * w) };
+        let mut out = SequenceBatch::new(dims, 2 * rows);
+        let mut model = EnsembleModel::new(&ens, Penalty::MaxStdNorm { members: MemberSet::All });
+        let bounds = RolloutBounds::from_transitions(&t);
+        rollout(
+            &mut ContextSacPolicy::new(&agent),
+            &mut model,
+            &st,
+            &cfg,
+            &bounds,
+            &mut Rng::new(9),
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(out.rows, 2 * rows, "no start terminates");
+        let inw = s + a;
+        for r in 0..rows {
+            let first = 2 * r;
+            let mut x = vec![0.0f32; w * inw];
+            for c in 0..w {
+                let col = first * w + c;
+                x[c * inw..c * inw + s].copy_from_slice(&out.observations[col * s..(col + 1) * s]);
+                x[c * inw + s..(c + 1) * inw]
+                    .copy_from_slice(&out.last_actions[col * a..(col + 1) * a]);
+            }
+            for (which, stored) in
+                [(Extractor::Policy, &out.policy_hidden), (Extractor::Value, &out.value_hidden)]
+            {
+                let mut enc = vec![0.0f32; w * hd];
+                agent.encoder(which).encode(&x, &[w], 1, w, &mut enc);
+                let want = &enc[(w - 1) * hd..];
+                let got = &stored[(first + 1) * hd..(first + 2) * hd];
+                assert!(
+                    got.iter().zip(want).all(|(u, v)| (u - v).abs() < 1e-5),
+                    "{which:?} row {r}: {got:?} vs {want:?}"
+                );
+                assert!(got.iter().any(|&v| v != 0.0));
+                assert!(stored[first * hd..(first + 1) * hd].iter().all(|&v| v == 0.0));
+            }
+        }
     }
 
     /// The real path: a tiny fitted ensemble and a context SAC, 4100 rows (two acting chunks).

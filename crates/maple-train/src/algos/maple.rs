@@ -2,7 +2,8 @@
 //! agent's settings ([`agent_config`]), real data in an [`EnvPool`] with per-step hidden
 //! states, and per epoch
 //! 1. `rollout_batch` model rollouts of `H` steps from starts uniform over the real steps
-//!    ([`crate::rollout`]) pushed into the FIFO model pool;
+//!    ([`crate::rollout`]) pushed into the FIFO model pool, one window each (or, with a
+//!    `bptt_window` `W < H`, `⌈H/W⌉` windows each, the env pool's windows being `W` long too);
 //! 2. `updates_per_epoch` context-SAC updates on mixed batches (`int(rows·real_ratio)` real
 //!    rows, the rest model rows);
 //! 3. a deterministic evaluation in the real task ([`crate::eval::evaluate`]: recurrent state and previous
@@ -42,7 +43,7 @@ pub fn agent_config(cfg: &RunConfig, task: Task, bounds: &RolloutBounds) -> Cont
     c.actor_hidden = cfg.sac.mlp_hidden.clone();
     c.critic_hidden = cfg.sac.mlp_hidden.clone();
     c.batch_rows = cfg.sac.batch_rows;
-    c.horizon = cfg.model.horizon;
+    c.horizon = cfg.model.window();
     c.target_entropy = cfg.sac.target_entropy;
     c.freeze_policy_extractor = cfg.context.freeze_policy_extractor;
     c.vae = cfg.context.vae.clone();
@@ -109,8 +110,10 @@ impl<'a> MapleAlgorithm<'a> {
     ) -> Result<Self, RunError> {
         let (s, a) = check_dims(rcfg.task, traj, ensemble)?;
         let agent = ContextSac::new(acfg, rng_init)?;
+        // Both pools hold windows of the BPTT length (`H` unless `bptt_window` is set).
         let dims =
-            PoolDims { hidden: cfg.context.rnn_hidden, ..PoolDims::new(s, a, cfg.model.horizon) };
+            PoolDims { hidden: cfg.context.rnn_hidden, ..PoolDims::new(s, a, cfg.model.window()) };
+        let windows = cfg.model.rollout_batch * cfg.model.windows_per_rollout();
         let mut m = MapleAlgorithm {
             cfg: cfg.clone(),
             rcfg,
@@ -120,7 +123,7 @@ impl<'a> MapleAlgorithm<'a> {
             env_pool: EnvPool::new(traj, dims)?,
             model_pool: SequencePool::new(dims, cfg.model.model_pool_rows)?,
             starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
-            windows: SequenceBatch::new(dims, cfg.model.rollout_batch),
+            windows: SequenceBatch::new(dims, windows),
             batch: SequenceBatch::new(dims, cfg.sac.batch_rows),
         };
         m.refresh()?;

@@ -122,18 +122,19 @@ impl<'a> SacAlgorithm<'a> {
         let model = match model {
             Some((ensemble, rcfg)) => {
                 crate::config::check_dims(rcfg.task, traj, ensemble)?;
-                let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, cfg.model.horizon) };
+                let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, rcfg.window()) };
+                let windows = cfg.model.rollout_batch * rcfg.windows_per_rollout();
                 Some(Model {
                     ensemble,
                     rcfg,
                     env_pool: EnvPool::new(traj, dims)?,
                     starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
-                    windows: SequenceBatch::new(dims, cfg.model.rollout_batch),
+                    windows: SequenceBatch::new(dims, windows),
                 })
             }
             None => None,
         };
-        let cap = if model.is_some() { cfg.model.model_pool_rows * cfg.model.horizon } else { 1 };
+        let cap = if model.is_some() { cfg.model.model_pool_rows * cfg.model.window() } else { 1 };
         Ok(SacAlgorithm {
             cfg: cfg.clone(),
             bounds,
@@ -170,7 +171,7 @@ impl Algorithm for SacAlgorithm<'_> {
             &mut m.windows,
         )?;
         let (s, a, w) = (self.agent.config().obs_dim, self.agent.config().act_dim, &m.windows);
-        for k in 0..stats.rows * self.cfg.model.horizon {
+        for k in 0..w.rows * w.dims.horizon {
             if w.valid[k] > 0.0 {
                 self.imagined.push(
                     &w.observations[k * s..(k + 1) * s],

@@ -21,8 +21,8 @@ pub use algo::Algo;
 pub use dims::{check_data_dims, check_dims};
 pub use kind::DatasetKind;
 pub use resolve::{
-    Layers, LoopFlags, VARIBAD_HORIZON, flatten_settings, resolve_loop, setting_from_assignment,
-    settings_from_toml, with_settings, without_maple_constraints,
+    Layers, LoopFlags, VARIBAD_BPTT_WINDOW, VARIBAD_HORIZON, flatten_settings, resolve_loop,
+    setting_from_assignment, settings_from_toml, with_settings, without_maple_constraints,
 };
 pub use settings::{
     ContextSettings, ModelRollouts, Preset, REDUCED_FIT_EPOCHS, REDUCED_MEMBERS, RunConfig,

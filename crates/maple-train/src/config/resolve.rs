@@ -82,26 +82,35 @@ impl Default for Layers {
     }
 }
 
-/// `varibad`'s horizon in the learned models: 50 steps, VariBAD's own truncated-BPTT length
-/// and ELBO subsampling (`tbptt_stepsize`, `vae_subsample_elbos`) on its MuJoCo tasks.
-pub const VARIBAD_HORIZON: usize = 50;
+/// `varibad`'s rollout horizon in the learned models: whole episodes of the D4RL locomotion
+/// tasks (their time limit, 1000 steps) — VariBAD rolls out complete BAMDP episodes, it has no
+/// truncated horizon.
+pub const VARIBAD_HORIZON: usize = 1000;
+
+/// `varibad`'s window of truncated back-propagation through time: 50 steps, VariBAD's own
+/// `tbptt_stepsize` (and ELBO subsampling `vae_subsample_elbos`) on its MuJoCo tasks. A
+/// [`VARIBAD_HORIZON`]-step rollout is stored as 20 windows, each with both extractors' hidden
+/// states at its first step.
+pub const VARIBAD_BPTT_WINDOW: usize = 50;
 
 /// `varibad` (Table 2's column): the learner of `varibad-maple` without MAPLE's
-/// conservatism — no penalty (λ = 0), rollouts of [`VARIBAD_HORIZON`] steps instead of the task
-/// row's `H`, no clip of the model rewards to the data's range and therefore no clip of the
-/// Bellman targets to `[r_min, r_max]/(1 − γ)` ([`crate::algos`] sets those bounds only for a
-/// clipped reward) — with the rollouts per epoch and the pool's windows scaled by
-/// `H / VARIBAD_HORIZON`, so an epoch makes as many model steps and the pool holds as many
-/// epochs of them as MAPLE's. The state clip and the termination rule stay: they keep imagined
-/// states finite rather than near the data.
+/// conservatism — no penalty (λ = 0), untruncated rollouts of [`VARIBAD_HORIZON`] steps
+/// instead of the task row's `H`, stored and back-propagated in windows of
+/// [`VARIBAD_BPTT_WINDOW`], no clip of the model rewards to the data's range and therefore no
+/// clip of the Bellman targets to `[r_min, r_max]/(1 − γ)` ([`crate::algos`] sets those bounds
+/// only for a clipped reward). The budget stays MAPLE's: rollouts per epoch scaled by
+/// `H / VARIBAD_HORIZON` (as many model steps per epoch) and the pool's windows by
+/// `H / VARIBAD_BPTT_WINDOW` (it holds as many steps, so the same memory). The state clip and
+/// the termination rule stay: they keep imagined states finite rather than near the data.
 pub fn without_maple_constraints(mut cfg: RunConfig) -> RunConfig {
     let h = cfg.model.horizon;
-    let long = VARIBAD_HORIZON.max(h);
+    let (long, window) = (VARIBAD_HORIZON.max(h), VARIBAD_BPTT_WINDOW.min(VARIBAD_HORIZON.max(h)));
     cfg.model.lambda = 0.0;
     cfg.model.reward_clip = crate::rollout::RewardClip::None;
     cfg.model.horizon = long;
+    cfg.model.bptt_window = Some(window);
     cfg.model.rollout_batch = (cfg.model.rollout_batch * h).div_ceil(long);
-    cfg.model.model_pool_rows = (cfg.model.model_pool_rows * h).div_ceil(long);
+    cfg.model.model_pool_rows = (cfg.model.model_pool_rows * h).div_ceil(window);
     cfg
 }
 
@@ -148,7 +157,8 @@ pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, Run
     }
     if let Some(v) = f.rollout_batch {
         cfg.model.rollout_batch = v;
-        cfg.model.model_pool_rows = cfg.model.model_pool_rows.max(v);
+        cfg.model.model_pool_rows =
+            cfg.model.model_pool_rows.max(v * cfg.model.windows_per_rollout());
     }
     if let Some(v) = f.eval_episodes {
         cfg.schedule.eval_episodes = v;
@@ -263,7 +273,8 @@ mod tests {
     use maple_agents::context_sac::{PolicyInput, VaeGradient, VaeScaling};
 
     /// The VariBAD pair: MAPLE's row plus the auxiliary task (settable by dotted key);
-    /// `varibad` without the penalty and with 50-step rollouts, as many model steps per epoch.
+    /// `varibad` without the penalty and with whole-episode rollouts in 50-step windows, as many
+    /// model steps per epoch and pool steps as MAPLE.
     #[test]
     fn the_varibad_pair_resolve_from_maples_row() {
         let l = Layers::default();
@@ -273,12 +284,18 @@ mod tests {
         assert_eq!(vm.context.vae, Some(VaeConfig::default()));
         assert_eq!((vm.model.lambda, vm.model.horizon), (maple.model.lambda, maple.model.horizon));
         let vb = resolve_loop(Algo::Varibad, Task::Hopper, &l).unwrap();
-        assert_eq!((vb.model.lambda, vb.model.horizon), (0.0, VARIBAD_HORIZON));
+        assert_eq!((vb.model.lambda, vb.model.horizon), (0.0, 1000));
+        assert_eq!((vb.model.bptt_window, vb.model.window()), (Some(50), 50));
+        assert_eq!((maple.model.bptt_window, maple.model.window()), (None, maple.model.horizon));
         assert_eq!(
             vb.model.rollout_batch * vb.model.horizon,
             maple.model.rollout_batch * maple.model.horizon
         );
-        assert_eq!(vb.model.model_pool_rows * 5, maple.model.model_pool_rows);
+        assert_eq!(
+            vb.model.model_pool_rows * vb.model.window(),
+            maple.model.model_pool_rows * maple.model.horizon
+        );
+        vb.validate().unwrap();
         // VariBAD keeps none of MAPLE's conservatism: its model rewards are not clipped to the
         // data's range; MAPLE's and VariBAD-MAPLE's are.
         assert_eq!(vb.model.reward_clip, crate::rollout::RewardClip::None);
@@ -300,9 +317,12 @@ mod tests {
             ..Layers::default()
         };
         let c = resolve_loop(Algo::Varibad, Task::Hopper, &set).unwrap();
-        assert_eq!((c.context.vae.unwrap().kl_weight, c.model.horizon), (1.0, 20));
-        // The reduced budget's 1000 rollouts of 10 steps become 200 of 50.
-        assert_eq!(c.model.rollout_batch, 200);
+        assert_eq!((c.context.vae.clone().unwrap().kl_weight, c.model.horizon), (1.0, 20));
+        // The reduced budget's 1000 rollouts of 10 steps become 10 of 1000.
+        assert_eq!(c.model.rollout_batch, 10);
+        // A horizon below VariBAD's BPTT window needs a window of its own.
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("bptt_window") && e.contains("1..=horizon"), "{e}");
         // MAPLE has no auxiliary task to set.
         assert!(resolve_loop(Algo::Maple, Task::Hopper, &set).is_err());
         let text = toml::to_string(&vm).unwrap();

@@ -74,8 +74,14 @@ pub struct Schedule {
 pub struct ModelRollouts {
     /// Model rollouts started per epoch. Reference: 50,000.
     pub rollout_batch: usize,
-    /// Rollout horizon `H` (also the window length of both pools). Reference: 10.
+    /// Rollout horizon `H`: model steps per start. Reference: 10.
     pub horizon: usize,
+    /// The window length of both pools and of the extractors' back-propagation through time
+    /// (truncated BPTT): a rollout of `H` steps is stored as `⌈H / window⌉` windows, each with
+    /// both extractors' hidden states at its first step. Unset (the references, MAPLE) = `H`,
+    /// one window per rollout; `varibad` sets VariBAD's 50.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bptt_window: Option<usize>,
     /// Penalty coefficient λ. Reference: 0.25.
     pub lambda: f32,
     /// Clip of the penalty `U` (paper 40, official 20).
@@ -94,6 +100,18 @@ pub struct ModelRollouts {
     /// Clip imagined states to the widened data range (MAPLE, both codes); MOPO does not.
     #[serde(default = "yes")]
     pub state_clip: bool,
+}
+
+impl ModelRollouts {
+    /// The pools' window length: [`ModelRollouts::bptt_window`], or `H` when unset.
+    pub fn window(&self) -> usize {
+        self.bptt_window.unwrap_or(self.horizon)
+    }
+
+    /// Windows one rollout fills: `⌈H / window⌉`.
+    pub fn windows_per_rollout(&self) -> usize {
+        self.horizon.div_ceil(self.window().max(1))
+    }
 }
 
 /// The SAC agent's settings shared by every algorithm, and its batches.
@@ -195,6 +213,7 @@ impl RunConfig {
             model: ModelRollouts {
                 rollout_batch: 50_000,
                 horizon: 10,
+                bptt_window: None,
                 lambda: 0.25,
                 penalty_clip: 40.0,
                 // Appendix E: 20 models are trained and "the 14 selected models" learn the
@@ -298,11 +317,19 @@ impl RunConfig {
                 "need at least one positive width",
             );
         }
-        if m.rollout_batch > m.model_pool_rows {
+        if m.bptt_window.is_some_and(|w| w == 0 || w > m.horizon) {
+            return bad(
+                "bptt_window",
+                format!("{:?}", m.bptt_window),
+                "must lie in 1..=horizon (unset: one window per rollout)",
+            );
+        }
+        if m.rollout_batch * m.windows_per_rollout() > m.model_pool_rows {
             return bad(
                 "rollout_batch",
                 m.rollout_batch.to_string(),
-                "must not exceed model_pool_rows (one epoch's rollouts would overwrite themselves)",
+                "times the windows per rollout (horizon / bptt_window) must not exceed \
+                 model_pool_rows (one epoch's rollouts would overwrite themselves)",
             );
         }
         if !(a.lr.is_finite() && a.lr > 0.0) {
@@ -331,6 +358,7 @@ impl RunConfig {
             task,
             termination: m.termination,
             horizon: m.horizon,
+            window: m.bptt_window,
             lambda: m.lambda,
             penalty_clip: m.penalty_clip,
             model_choice: m.model_choice,
