@@ -35,6 +35,7 @@ fn main() {
         agent.act_into(
             &obs,
             &last,
+            &vec![0.0; n],
             &hidden,
             n,
             false,

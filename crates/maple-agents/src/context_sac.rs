@@ -62,7 +62,8 @@
 //! batch.valid.fill(1.0);
 //! let m = agent.update(&batch, &mut rng).unwrap();
 //! assert!(m.qf1_loss.is_finite());
-//! let (action, hidden) = agent.act(&[0.1; 3], &[0.0; 2], &[0.0; 8], 1, true, &mut rng);
+//! // s_t, a_{t−1}, r_{t−1} (read only with `reward_input`), h_{t−1}.
+//! let (action, hidden) = agent.act(&[0.1; 3], &[0.0; 2], &[0.0], &[0.0; 8], 1, true, &mut rng);
 //! assert_eq!((action.len(), hidden.len()), (2, 8));
 //! ```
 
@@ -73,7 +74,7 @@ use std::path::Path;
 
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
-use maple_data::{Extractor, SequenceBatch, SequenceEncoder};
+use maple_data::{EXTRACTOR_INPUT_EXTRA, Extractor, SequenceBatch, SequenceEncoder};
 use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::{gather_rows, scatter_rows, split_halves};
 use maple_nn::{
@@ -181,6 +182,13 @@ pub struct ContextSacConfig {
     /// field existed) builds none of it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vae: Option<VaeConfig>,
+    /// Both extractors also read the previous reward: their input is `(s_t, a_{t−1}, r_{t−1})`
+    /// (VariBAD's encoder) instead of MAPLE's `(s_t, a_{t−1})`. `r_{t−1}` is the stored reward of
+    /// the previous step — in model windows the penalised, clipped `r̃`, which equals the
+    /// model's reward for `varibad` (λ = 0, no clip) — and zero at a trajectory's or episode's
+    /// start. Default false (MAPLE; also for configs written before the field existed).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub reward_input: bool,
 }
 
 /// [`ContextSacConfig::context`]'s default: on.
@@ -214,7 +222,13 @@ impl ContextSacConfig {
             update_order: UpdateOrder::context_sac_default(),
             context: true,
             vae: None,
+            reward_input: false,
         }
+    }
+
+    /// The extractors' input width: `S + A`, plus 1 with [`ContextSacConfig::reward_input`].
+    pub fn extractor_in(&self) -> usize {
+        self.obs_dim + self.act_dim + usize::from(self.reward_input)
     }
 
     /// The width of the context the actor and critics read: `embed_dim` (twice that with
@@ -498,8 +512,8 @@ impl Scratch {
         let post = c.reads_posterior();
         let np = if post { n * e } else { 0 };
         Scratch {
-            x: z(n * (s + a)),
-            x_extra: z(b * (s + a)),
+            x: z(n * c.extractor_in()),
+            x_extra: z(b * c.extractor_in()),
             lens: vec![0; b],
             y_p: z(n * hd),
             y_v: z(n * hd),
@@ -618,6 +632,7 @@ pub struct ContextActScratch {
 struct ActRows<'a> {
     obs: &'a [f32],
     last_action: &'a [f32],
+    last_reward: &'a [f32],
     hidden: &'a [f32],
     /// The normal draws (`None`: deterministic actions).
     eps: Option<&'a [f32]>,
@@ -637,6 +652,7 @@ impl<'a> ActRows<'a> {
         let e = self.z.len() / self.logp.len().max(1);
         let (o0, o1) = self.obs.split_at(k * s);
         let (l0, l1) = self.last_action.split_at(k * a);
+        let (r0, r1) = self.last_reward.split_at(k);
         let (h0, h1) = self.hidden.split_at(k * hd);
         let (e0, e1) = match self.eps {
             Some(e) => {
@@ -660,6 +676,7 @@ impl<'a> ActRows<'a> {
             ActRows {
                 obs: o0,
                 last_action: l0,
+                last_reward: r0,
                 hidden: h0,
                 eps: e0,
                 eps_z: ez0,
@@ -671,6 +688,7 @@ impl<'a> ActRows<'a> {
             ActRows {
                 obs: o1,
                 last_action: l1,
+                last_reward: r1,
                 hidden: h1,
                 eps: e1,
                 eps_z: ez1,
@@ -864,17 +882,34 @@ fn run_side(io: Side<'_>, sh: &Shared<'_>) {
 /// Rows per block below which [`encode_rows`] stops splitting.
 const ENCODE_MIN_ROWS: usize = 64;
 
-/// The refresh encoder's work on the rows of `x[B, T, inw]` → `out[B, T, hd]`: halves of at
-/// least [`ENCODE_MIN_ROWS`] rows in parallel, each stepping through the `T` columns.
-fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: usize, hd: usize) {
-    let b = x.len() / (t * inw).max(1);
+/// Which leading columns of input rows `stride` wide the GRU reads (`width ≤ stride`).
+#[derive(Clone, Copy)]
+struct Columns {
+    stride: usize,
+    width: usize,
+}
+
+/// The refresh encoder's work on the rows of `x[B, T, stride]` → `out[B, T, hd]`, the GRU
+/// reading each step's first `width` columns: halves of at least [`ENCODE_MIN_ROWS`] rows in
+/// parallel, each stepping through the `T` columns.
+fn encode_rows(
+    gru: Gru,
+    p: &[f32],
+    x: &[f32],
+    out: &mut [f32],
+    t: usize,
+    cols: Columns,
+    hd: usize,
+) {
+    let Columns { stride, width: inw } = cols;
+    let b = x.len() / (t * stride).max(1);
     if b >= 2 * ENCODE_MIN_ROWS {
         let half = b / 2;
-        let (xa, xb) = x.split_at(half * t * inw);
+        let (xa, xb) = x.split_at(half * t * stride);
         let (oa, ob) = out.split_at_mut(half * t * hd);
         maple_nn::parallel::join(
-            || encode_rows(gru, p, xa, oa, t, inw, hd),
-            || encode_rows(gru, p, xb, ob, t, inw, hd),
+            || encode_rows(gru, p, xa, oa, t, cols, hd),
+            || encode_rows(gru, p, xb, ob, t, cols, hd),
         );
         return;
     }
@@ -884,7 +919,7 @@ fn encode_rows(gru: Gru, p: &[f32], x: &[f32], out: &mut [f32], t: usize, inw: u
     let mut hn = vec![0.0f32; b * hd];
     for k in 0..t {
         for r in 0..b {
-            let o = (r * t + k) * inw;
+            let o = (r * t + k) * stride;
             xt[r * inw..(r + 1) * inw].copy_from_slice(&x[o..o + inw]);
         }
         gru.step(p, &xt, &h, b, &mut hn, &mut cache);
@@ -917,7 +952,7 @@ impl ContextSac {
         let (b, t) = (cfg.batch_rows, cfg.horizon);
         let n = b * t;
         let mut policy = ParamArena::new();
-        let p_gru = Gru::new(&mut policy, "policy_gru", s + a, hd);
+        let p_gru = Gru::new(&mut policy, "policy_gru", cfg.extractor_in(), hd);
         let p_emb =
             Mlp::new(&mut policy, "policy_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
         let actor_start = policy.len();
@@ -928,7 +963,7 @@ impl ContextSac {
         let actor =
             Mlp::new(&mut policy, "actor", ew + s, &sizes, Activation::Relu, Activation::Identity);
         let mut value = ParamArena::new();
-        let v_gru = Gru::new(&mut value, "value_gru", s + a, hd);
+        let v_gru = Gru::new(&mut value, "value_gru", cfg.extractor_in(), hd);
         let v_emb =
             Mlp::new(&mut value, "value_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
         let critic_start = value.len();
@@ -1081,7 +1116,7 @@ impl ContextSac {
             self.vae.as_ref().expect("the auxiliary task is built").policy.log_std_cache(rows)
         });
         ActBlock {
-            x: vec![0.0; rows * (s + a)],
+            x: vec![0.0; rows * self.cfg.extractor_in()],
             actor_in: vec![0.0; rows * (ew + s)],
             ctx: vec![0.0; if ls.is_some() { rows * ew } else { 0 }],
             ls,
@@ -1113,8 +1148,9 @@ impl ContextSac {
         vec![0.0; n * self.cfg.rnn_hidden]
     }
 
-    /// One policy step for `n` rows without allocating: the GRU consumes `(s_t, a_{t−1})` from
-    /// `hidden = h_{t−1}` (`[n, rnn_hidden]`, as stored in the pools), writing `h_t` into
+    /// One policy step for `n` rows without allocating: the GRU consumes `(s_t, a_{t−1})` (and
+    /// `r_{t−1}`, `last_reward[n]`, with [`ContextSacConfig::reward_input`]; unread otherwise)
+    /// from `hidden = h_{t−1}` (`[n, rnn_hidden]`, as stored in the pools), writing `h_t` into
     /// `new_hidden`; the action is `tanh(μ)` (`deterministic`, evaluation) or a sample (model
     /// rollouts; `n·A` normal draws from `rng`), written into `action[n, A]`; returns
     /// `log π(a|·)` per row in `sc` ([`ContextActScratch::log_probs`]). With the auxiliary
@@ -1126,6 +1162,7 @@ impl ContextSac {
         &self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         deterministic: bool,
@@ -1152,6 +1189,7 @@ impl ContextSac {
         let rows = ActRows {
             obs: &obs[..n * s],
             last_action: &last_action[..n * a],
+            last_reward: &last_reward[..n],
             hidden: &hidden[..n * hd],
             eps,
             eps_z,
@@ -1163,14 +1201,27 @@ impl ContextSac {
         self.act_rows(rows, &mut sc.blocks);
     }
 
+    /// The extractors' input rows `x[n, extractor_in]`: `concat(s_t, a_{t−1})`, then `r_{t−1}`
+    /// with [`ContextSacConfig::reward_input`].
+    fn extractor_input(&self, obs: &[f32], last: &[f32], last_r: &[f32], n: usize, x: &mut [f32]) {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        if self.cfg.reward_input {
+            concat(&[(obs, s), (last, a), (last_r, 1)], n, x);
+        } else {
+            concat(&[(obs, s), (last, a)], n, x);
+        }
+    }
+
     /// One step of the value extractor's GRU for `n` rows, without allocating: consumes
-    /// `(s_t, a_{t−1})` from `hidden = h^Q_{t−1}` (`[n, rnn_hidden]`) and writes `h^Q_t` into
+    /// `(s_t, a_{t−1})` (and `r_{t−1}` with [`ContextSacConfig::reward_input`]) from
+    /// `hidden = h^Q_{t−1}` (`[n, rnn_hidden]`) and writes `h^Q_t` into
     /// `new_hidden`. A model rollout stored in several windows needs it for the value
     /// extractor's state at each window's first step; nothing else of the critics runs.
     pub fn value_step_into(
         &self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         sc: &mut ContextActScratch,
@@ -1182,10 +1233,16 @@ impl ContextSac {
         while r0 < n {
             let k = ACT_BLOCK_ROWS.min(n - r0);
             let r1 = r0 + k;
-            concat(&[(&obs[r0 * s..r1 * s], s), (&last_action[r0 * a..r1 * a], a)], k, &mut blk.x);
+            self.extractor_input(
+                &obs[r0 * s..r1 * s],
+                &last_action[r0 * a..r1 * a],
+                &last_reward[r0..r1],
+                k,
+                &mut blk.x,
+            );
             self.nets.v_gru.step(
                 &self.value.data,
-                &blk.x[..k * (s + a)],
+                &blk.x[..k * self.cfg.extractor_in()],
                 &hidden[r0 * hd..r1 * hd],
                 k,
                 &mut new_hidden[r0 * hd..r1 * hd],
@@ -1225,8 +1282,9 @@ impl ContextSac {
         let ew = self.cfg.context_width();
         let n = r.logp.len();
         let p = &self.policy.data;
-        concat(&[(r.obs, s), (r.last_action, a)], n, &mut blk.x);
-        self.nets.p_gru.step(p, &blk.x[..n * (s + a)], r.hidden, n, r.new_hidden, &mut blk.gru);
+        self.extractor_input(r.obs, r.last_action, r.last_reward, n, &mut blk.x);
+        let inw = self.cfg.extractor_in();
+        self.nets.p_gru.step(p, &blk.x[..n * inw], r.hidden, n, r.new_hidden, &mut blk.gru);
         let z = self.nets.p_emb.forward(p, r.new_hidden, n, &mut blk.emb);
         r.z.copy_from_slice(&z[..n * e]);
         // The context the actor reads: μ, or (the auxiliary task) z̃ = μ + σ ε with sampled
@@ -1281,7 +1339,12 @@ impl ContextSac {
         let obs = g.input("observation", s, "s_t");
         let prev = g.input("prev_action", a, "a_{t-1}; zeros at the start of an episode");
         let h = g.input("hidden", hd, "policy GRU state h_{t-1}; zeros at the start of an episode");
-        let x = g.concat(&[&obs, &prev]);
+        let x = if self.cfg.reward_input {
+            let r = g.input("prev_reward", 1, "r_{t-1}; zero at the start of an episode");
+            g.concat(&[&obs, &prev, &r])
+        } else {
+            g.concat(&[&obs, &prev])
+        };
         let h1 = self.nets.p_gru.onnx_step(&mut g, p, &x, &h, "policy_gru");
         let z = self.nets.p_emb.onnx(&mut g, p, &h1, "policy_embed", 0..e);
         let actor_in = match (&self.vae, self.cfg.vae.as_ref().map(|v| v.policy_input)) {
@@ -1308,6 +1371,7 @@ impl ContextSac {
         &self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         deterministic: bool,
@@ -1319,6 +1383,7 @@ impl ContextSac {
         self.act_into(
             obs,
             last_action,
+            last_reward,
             hidden,
             n,
             deterministic,
@@ -1339,9 +1404,13 @@ impl ContextSac {
             Extractor::Policy => (self.nets.p_gru, &self.policy.data),
             Extractor::Value => (self.nets.v_gru, &self.value.data),
         };
-        let (inw, hd) = (self.cfg.obs_dim + self.cfg.act_dim, self.cfg.rnn_hidden);
+        // The pool's rows are `(s, a_{t−1}, r_{t−1})`; without the reward input the GRU reads
+        // the first `S + A` columns.
+        let stride = self.cfg.obs_dim + self.cfg.act_dim + EXTRACTOR_INPUT_EXTRA;
+        let (inw, hd) = (self.cfg.extractor_in(), self.cfg.rnn_hidden);
         move |x: &[f32], _lengths: &[usize], b: usize, t: usize, out: &mut [f32]| {
-            encode_rows(gru, p, &x[..b * t * inw], &mut out[..b * t * hd], t, inw, hd);
+            let cols = Columns { stride, width: inw };
+            encode_rows(gru, p, &x[..b * t * stride], &mut out[..b * t * hd], t, cols, hd);
         }
     }
 
@@ -1397,10 +1466,17 @@ impl ContextSac {
             (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
         let (b, t) = (batch.rows, batch.dims.horizon);
         let n = b * t;
-        let inw = s + a;
+        let inw = self.cfg.extractor_in();
+        let reward_input = self.cfg.reward_input;
+        if reward_input {
+            let parts =
+                [(&batch.observations[..], s), (&batch.last_actions, a), (&batch.last_rewards, 1)];
+            concat(&parts, n, &mut self.sc.x);
+        } else {
+            concat(&[(&batch.observations, s), (&batch.last_actions, a)], n, &mut self.sc.x);
+        }
         let sc = &mut self.sc;
         let ca = &mut self.caches;
-        concat(&[(&batch.observations, s), (&batch.last_actions, a)], n, &mut sc.x);
         sc.n_valid = 0;
         sc.vidx.clear();
         for r in 0..b {
@@ -1412,8 +1488,12 @@ impl ContextSac {
             let o = r * t + c;
             sc.x_extra[r * inw..r * inw + s]
                 .copy_from_slice(&batch.next_observations[o * s..(o + 1) * s]);
-            sc.x_extra[r * inw + s..(r + 1) * inw]
+            sc.x_extra[r * inw + s..r * inw + s + a]
                 .copy_from_slice(&batch.actions[o * a..(o + 1) * a]);
+            if reward_input {
+                // The extra step reads this column's reward as its previous reward.
+                sc.x_extra[r * inw + s + a] = batch.rewards[o];
+            }
         }
         for (m, &v) in sc.mask[..n].iter_mut().zip(&batch.valid[..n]) {
             *m = if v > 0.0 { 1.0 } else { 0.0 };
@@ -1730,7 +1810,7 @@ impl ContextSac {
         self.nets.v_gru.backward(
             p,
             g,
-            &sc.x[..nt * (s + a)],
+            &sc.x[..nt * self.cfg.extractor_in()],
             &sc.dh[..nt * hd],
             None,
             &mut self.caches.v_gru,
@@ -1902,7 +1982,7 @@ impl ContextSac {
             self.nets.p_gru.backward(
                 p,
                 g,
-                &sc.x[..nt * (s + a)],
+                &sc.x[..nt * self.cfg.extractor_in()],
                 &sc.dh[..nt * hd],
                 None,
                 &mut self.caches.p_gru,

@@ -56,7 +56,13 @@ fn the_varibad_pair_train_evaluate_export_and_report_like_maple() {
             .arg(dir.join(format!("{algo}.onnx")))
             .output()
             .unwrap());
-        assert!(out.contains("inputs: observation,prev_action,hidden"), "{out}");
+        // VariBAD's encoder also reads the previous reward.
+        let inputs = if algo == "varibad" {
+            "inputs: observation,prev_action,hidden,prev_reward\n"
+        } else {
+            "inputs: observation,prev_action,hidden\n"
+        };
+        assert!(out.contains(inputs), "{out}");
     }
     // MAPLE beside them: no auxiliary columns.
     let run = dir.join("maple");

@@ -72,8 +72,8 @@ pub use minari::read_minari;
 pub use normalize::{MIN_STD, Normalizer, NormalizerError};
 pub use npz::{NpzKeys, read_npz};
 pub use pools::{
-    ENV_POOL_HIDDEN_KIND, EnvPool, Extractor, PoolDims, PoolError, RolloutStarts,
-    SEQUENCE_POOL_KIND, SequenceBatch, SequenceEncoder, SequencePool, sample_mixed,
+    ENV_POOL_HIDDEN_KIND, EXTRACTOR_INPUT_EXTRA, EnvPool, Extractor, PoolDims, PoolError,
+    RolloutStarts, SEQUENCE_POOL_KIND, SequenceBatch, SequenceEncoder, SequencePool, sample_mixed,
 };
 pub use scores::{Task, normalized_score};
 pub use segment::{SegmentOptions, TerminalNextObs, Trajectories, segment};

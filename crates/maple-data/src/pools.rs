@@ -125,6 +125,10 @@ pub struct SequenceBatch {
     pub last_actions: Vec<f32>,
     /// `[rows, H]`: `r_t` (model rows: penalised and clipped).
     pub rewards: Vec<f32>,
+    /// `[rows, H]`: `r_{t−1}`, the reward the previous step produced as an environment would
+    /// report it (model rows: the model's reward, unpenalised; zero at a trajectory start) — the
+    /// extractors' third input where they read one.
+    pub last_rewards: Vec<f32>,
     /// `[rows, H]`: 1 where `s_{t+1}` is terminal (no bootstrap).
     pub terminals: Vec<f32>,
     /// `[rows, H]`: 1 on real steps, 0 on padding; a prefix mask.
@@ -149,6 +153,7 @@ impl SequenceBatch {
             actions: vec![0.0; n * h * a],
             last_actions: vec![0.0; n * h * a],
             rewards: vec![0.0; n * h],
+            last_rewards: vec![0.0; n * h],
             terminals: vec![0.0; n * h],
             valid: vec![0.0; n * h],
             next_observations: vec![0.0; n * h * s],
@@ -177,6 +182,7 @@ impl SequenceBatch {
             ("actions", self.actions.len(), h * a),
             ("last_actions", self.last_actions.len(), h * a),
             ("rewards", self.rewards.len(), h),
+            ("last_rewards", self.last_rewards.len(), h),
             ("terminals", self.terminals.len(), h),
             ("next_observations", self.next_observations.len(), h * s),
             ("policy_hidden", self.policy_hidden.len(), d),
@@ -208,6 +214,7 @@ fn copy_row(dst: &mut SequenceBatch, i: usize, src: &SequenceBatch, j: usize) {
     cp(&mut dst.actions, &src.actions, h * a);
     cp(&mut dst.last_actions, &src.last_actions, h * a);
     cp(&mut dst.rewards, &src.rewards, h);
+    cp(&mut dst.last_rewards, &src.last_rewards, h);
     cp(&mut dst.terminals, &src.terminals, h);
     cp(&mut dst.valid, &src.valid, h);
     cp(&mut dst.next_observations, &src.next_observations, h * s);
@@ -365,6 +372,8 @@ pub struct RolloutStarts {
     pub observations: Vec<f32>,
     /// `[n, A]`: `a_{t−1}`.
     pub last_actions: Vec<f32>,
+    /// `[n]`: `r_{t−1}` (zero at a trajectory start).
+    pub last_rewards: Vec<f32>,
     /// `[n, hidden]`: the policy extractor's state before step t.
     pub policy_hidden: Vec<f32>,
     /// `[n, hidden]`: the value extractor's state before step t.
@@ -384,6 +393,7 @@ impl RolloutStarts {
             n,
             observations: vec![0.0; n * dims.obs_dim],
             last_actions: vec![0.0; n * dims.act_dim],
+            last_rewards: vec![0.0; n],
             policy_hidden: vec![0.0; n * dims.hidden],
             value_hidden: vec![0.0; n * dims.hidden],
             steps: vec![0; n],
@@ -400,6 +410,8 @@ pub struct EnvPool {
     obs: Vec<f32>,
     /// `[M, A]` previous actions of every real step.
     last_actions: Vec<f32>,
+    /// `[M]` previous rewards of every real step.
+    last_rewards: Vec<f32>,
     /// Trajectory row ranges `(start, len)` into the step arrays.
     trajs: Vec<(usize, usize)>,
     /// `[rows]`: first step index of each chunk.
@@ -410,8 +422,12 @@ pub struct EnvPool {
     value_hidden: Vec<f32>,
 }
 
-/// A recurrent encoder for [`EnvPool::refresh_hidden`]: given `inputs[B, T, S + A]` (rows
-/// `concat(s_t, a_{t−1})`, zero-padded past each row's length), `lengths[B]`, `B` and `T`, write
+/// Width of the extractors' input beyond `S + A`: the previous reward `r_{t−1}`, always in the
+/// encoder's rows (an extractor that does not read it skips that column).
+pub const EXTRACTOR_INPUT_EXTRA: usize = 1;
+
+/// A recurrent encoder for [`EnvPool::refresh_hidden`]: given `inputs[B, T, S + A + 1]` (rows
+/// `concat(s_t, a_{t−1}, r_{t−1})`, zero-padded past each row's length), `lengths[B]`, `B` and `T`, write
 /// `out[B, T, hidden]` = the hidden state *after* each step, starting from zeros. Values past a
 /// row's length are ignored.
 pub trait SequenceEncoder {
@@ -484,6 +500,7 @@ impl EnvPool {
                     batch.next_observations[o * s..(o + 1) * s]
                         .copy_from_slice(t.next_observation(i));
                     batch.rewards[o] = t.rewards[i];
+                    batch.last_rewards[o] = traj.last_rewards[i];
                     batch.terminals[o] = if t.terminals[i] { 1.0 } else { 0.0 };
                     batch.valid[o] = 1.0;
                 }
@@ -497,6 +514,7 @@ impl EnvPool {
             pool,
             obs: t.observations.clone(),
             last_actions: traj.last_actions.clone(),
+            last_rewards: traj.last_rewards.clone(),
             trajs,
             chunk_start,
             policy_hidden: vec![0.0; m * dims.hidden],
@@ -567,7 +585,7 @@ impl EnvPool {
             });
         }
         let PoolDims { obs_dim: s, act_dim: a, hidden: d, .. } = self.dims();
-        let inw = s + a;
+        let inw = EXTRACTOR_INPUT_EXTRA + s + a;
         let store = match which {
             Extractor::Policy => &mut self.policy_hidden,
             Extractor::Value => &mut self.value_hidden,
@@ -583,7 +601,8 @@ impl EnvPool {
                     let i = start + k;
                     let o = (row * t_max + k) * inw;
                     x[o..o + s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
-                    x[o + s..o + inw].copy_from_slice(&self.last_actions[i * a..(i + 1) * a]);
+                    x[o + s..o + s + a].copy_from_slice(&self.last_actions[i * a..(i + 1) * a]);
+                    x[o + s + a] = self.last_rewards[i];
                 }
             }
             encoder.encode(&x, &lengths, b, t_max, &mut out);
@@ -627,6 +646,7 @@ impl EnvPool {
             out.observations[r * s..(r + 1) * s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
             out.last_actions[r * a..(r + 1) * a]
                 .copy_from_slice(&self.last_actions[i * a..(i + 1) * a]);
+            out.last_rewards[r] = self.last_rewards[i];
             out.policy_hidden[r * d..(r + 1) * d]
                 .copy_from_slice(&self.policy_hidden[i * d..(i + 1) * d]);
             out.value_hidden[r * d..(r + 1) * d]
@@ -731,6 +751,9 @@ mod tests {
         assert_eq!(&st.last_actions[0..3], &[0.0, 0.0, 0.1]);
         assert_eq!(&st.last_actions[3..6], &[0.2, 0.3, 0.0]);
         assert_eq!(&st.last_actions[6..9], &[0.0, 0.5, 0.0]);
+        // r_{t−1} (step i's reward is i): zero at a trajectory start (steps 0 and 5), the
+        // previous step's reward inside one, also across a chunk boundary (step 3).
+        assert_eq!(&st.last_rewards[0..9], &[0.0, 0.0, 1.0, 2.0, 3.0, 0.0, 0.0, 5.0, 0.0]);
         // Row 2 (trajectory 1, steps 5, 6) ends with a discontinuity, not a terminal.
         assert_eq!(&st.terminals[6..9], &[0.0, 0.0, 0.0]);
         assert_eq!(&st.next_observations[12..16], &[6.0, 60.0, 1006.0, 0.0]);
@@ -802,11 +825,11 @@ mod tests {
         ));
     }
 
-    /// A toy encoder: h_t = 0.5 h_{t−1} + x_t[0] + 0.1 x_t[2] in every hidden unit, unit j scaled
-    /// by (j + 1).
+    /// A toy encoder over rows `(s0, s1, a_{t−1}, r_{t−1})`: h_t = 0.5 h_{t−1} + x_t[0] +
+    /// 0.1 x_t[2] + 0.01 x_t[3] in every hidden unit, unit j scaled by (j + 1).
     fn toy_step(h: &mut [f32], x: &[f32]) {
         for (j, v) in h.iter_mut().enumerate() {
-            *v = 0.5 * *v + (x[0] + 0.1 * x[2]) * (j as f32 + 1.0);
+            *v = 0.5 * *v + (x[0] + 0.1 * x[2] + 0.01 * x[3]) * (j as f32 + 1.0);
         }
     }
 
@@ -814,7 +837,7 @@ mod tests {
         for r in 0..b {
             let mut h = [0.0f32; 4];
             for k in 0..lengths[r] {
-                toy_step(&mut h, &x[(r * t + k) * 3..(r * t + k + 1) * 3]);
+                toy_step(&mut h, &x[(r * t + k) * 4..(r * t + k + 1) * 4]);
                 out[(r * t + k) * 4..(r * t + k + 1) * 4].copy_from_slice(&h);
             }
         }
@@ -842,6 +865,7 @@ mod tests {
                     tr.transitions.observation(i)[0],
                     tr.transitions.observation(i)[1],
                     tr.last_actions[i],
+                    tr.last_rewards[i],
                 ];
                 toy_step(&mut h, &x);
             }
@@ -871,6 +895,7 @@ mod tests {
             counts[i] += 1;
             assert_eq!(&starts.observations[r * 2..r * 2 + 2], tr.transitions.observation(i));
             assert_eq!(starts.last_actions[r], tr.last_actions[i]);
+            assert_eq!(starts.last_rewards[r], tr.last_rewards[i]);
             assert_eq!(&starts.policy_hidden[r * 4..r * 4 + 4], env.hidden(Extractor::Policy, i));
         }
         // 2000 expected per step (uniform over steps, not over chunks: the chunk of 2 steps

@@ -42,6 +42,8 @@ pub struct Trajectories {
     pub transitions: Transitions,
     /// `[M, A]`: the previous action within the trajectory; zeros at a trajectory start.
     pub last_actions: Vec<f32>,
+    /// `[M]`: the previous reward within the trajectory; zero at a trajectory start.
+    pub last_rewards: Vec<f32>,
     /// `[M]`: true at the first step of a trajectory.
     pub first_step: Vec<bool>,
     /// `[M]`: true at the last step of a trajectory (including the very last transition).
@@ -79,6 +81,7 @@ pub fn segment(mut t: Transitions, opts: SegmentOptions) -> Trajectories {
     let mut first_step = vec![false; m];
     let mut end_step = vec![false; m];
     let mut last_actions = vec![0.0f32; m * a];
+    let mut last_rewards = vec![0.0f32; m];
     for i in 0..m {
         let boundary = i == 0
             || t.terminals[i - 1]
@@ -92,6 +95,7 @@ pub fn segment(mut t: Transitions, opts: SegmentOptions) -> Trajectories {
             }
         } else {
             last_actions[i * a..(i + 1) * a].copy_from_slice(&t.actions[(i - 1) * a..i * a]);
+            last_rewards[i] = t.rewards[i - 1];
         }
     }
     if m > 0 {
@@ -105,5 +109,5 @@ pub fn segment(mut t: Transitions, opts: SegmentOptions) -> Trajectories {
             }
         }
     }
-    Trajectories { transitions: t, last_actions, first_step, end_step, starts }
+    Trajectories { transitions: t, last_actions, last_rewards, first_step, end_step, starts }
 }

@@ -80,6 +80,16 @@ impl OnnxGraph {
         self.nodes.len()
     }
 
+    /// The graph inputs' names, in declaration order.
+    pub fn input_names(&self) -> Vec<&str> {
+        self.inputs.iter().map(|p| p.name.as_str()).collect()
+    }
+
+    /// The graph outputs' names, in declaration order.
+    pub fn output_names(&self) -> Vec<&str> {
+        self.outputs.iter().map(|p| p.name.as_str()).collect()
+    }
+
     /// Number of stored parameters (floats) so far.
     pub fn parameter_count(&self) -> usize {
         self.inits.iter().map(|i| i.data.len()).sum()

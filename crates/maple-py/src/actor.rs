@@ -1,7 +1,8 @@
 //! The acting state of a loaded agent over `n` environments, exactly as
 //! `maple_train::eval::evaluate` acts: for MAPLE's recurrent policy, a GRU state `h` and the
-//! previous action `a_{t−1}` per environment, both zero at an episode start and carried from
-//! step to step ([`ContextSac::act_into`]); for plain SAC, nothing ([`Sac::act`]). The raw
+//! previous action `a_{t−1}` per environment (and the previous reward `r_{t−1}`, given by the
+//! caller, for extractors that read it: `varibad`), all zero at an episode start and carried
+//! from step to step ([`ContextSac::act_into`]); for plain SAC, nothing ([`Sac::act`]). The raw
 //! observations go in (the evaluation normalises nothing). Sampled actions draw their normal
 //! noise from one [`Rng`], seeded explicitly.
 
@@ -27,6 +28,21 @@ pub enum ActError {
         /// Environments.
         want: usize,
     },
+    /// A reward-reading policy stepped on without the rewards of its previous actions.
+    #[error(
+        "this policy's context extractors read the previous reward (it was trained as \
+         varibad): pass reward=[the reward each environment's last step returned], one per \
+         environment (not needed right after reset)"
+    )]
+    NeedsReward,
+    /// Rewards of another count than the environments.
+    #[error("reward has {got} values but the policy keeps {want} environments")]
+    Rewards {
+        /// Values given.
+        got: usize,
+        /// Environments.
+        want: usize,
+    },
     /// An environment index out of range.
     #[error("environment index {index} is out of range for {n} environments")]
     Index {
@@ -43,6 +59,11 @@ struct Recurrent {
     hidden: Vec<f32>,
     /// `[n, A]`: the previous action.
     last: Vec<f32>,
+    /// `[n]`: the previous reward (read only by a reward-reading extractor).
+    last_reward: Vec<f32>,
+    /// `[n]`: whether the environment has stepped since its reset (then a reward-reading
+    /// policy needs its reward).
+    stepped: Vec<bool>,
     /// `[n, embed_dim]`: the context `z` the last step acted on.
     context: Vec<f32>,
     scratch: Box<ContextActScratch>,
@@ -143,6 +164,8 @@ impl Actor {
             for &i in indices {
                 st.hidden[i * h..(i + 1) * h].fill(0.0);
                 st.last[i * a..(i + 1) * a].fill(0.0);
+                st.last_reward[i] = 0.0;
+                st.stepped[i] = false;
                 st.context[i * e..(i + 1) * e].fill(0.0);
             }
         }
@@ -158,11 +181,15 @@ impl Actor {
     /// `tanh(μ)` when `deterministic`, else a sample. MAPLE advances every environment's
     /// state, so `rows` must be the environment count; plain SAC takes any number of rows
     /// (and then counts them as its environments).
+    /// `reward[rows]`, when given, is what each environment's previous step returned: a
+    /// policy whose extractors read it needs it after an environment's first step; the others
+    /// ignore it.
     pub fn act(
         &mut self,
         obs: &[f32],
         rows: usize,
         deterministic: bool,
+        reward: Option<&[f32]>,
     ) -> Result<Vec<f32>, ActError> {
         if rows == 0 {
             return Err(ActError::NoEnvs);
@@ -171,6 +198,16 @@ impl Actor {
             Kind::Context(p, st) => {
                 if rows != self.n {
                     return Err(ActError::Rows { got: rows, want: self.n });
+                }
+                match reward {
+                    Some(r) if r.len() != rows => {
+                        return Err(ActError::Rewards { got: r.len(), want: rows });
+                    }
+                    Some(r) => st.last_reward.copy_from_slice(r),
+                    None if p.config().reward_input && st.stepped.iter().any(|&s| s) => {
+                        return Err(ActError::NeedsReward);
+                    }
+                    None => {}
                 }
                 Ok(context_step(p, st, obs, rows, deterministic, &mut self.rng))
             }
@@ -203,6 +240,14 @@ impl Actor {
     pub fn last_action(&self) -> &[f32] {
         self.recurrent().map_or(&[], |s| &s.last)
     }
+
+    /// Whether the policy's extractors read the previous reward (`act` then needs `reward`).
+    pub fn reads_reward(&self) -> bool {
+        match &self.kind {
+            Kind::Context(p, _) => p.config().reward_input,
+            Kind::Plain(_) => false,
+        }
+    }
 }
 
 /// Zero state for `n` environments of `p`.
@@ -211,6 +256,8 @@ fn fresh(p: &ContextSac, n: usize) -> Recurrent {
     Recurrent {
         hidden: p.initial_hidden(n),
         last: vec![0.0; n * c.act_dim],
+        last_reward: vec![0.0; n],
+        stepped: vec![false; n],
         context: vec![0.0; n * c.embed_dim],
         scratch: Box::new(p.act_scratch(n)),
     }
@@ -231,6 +278,7 @@ fn context_step(
     p.act_into(
         obs,
         &st.last,
+        &st.last_reward,
         &st.hidden,
         n,
         deterministic,
@@ -241,6 +289,7 @@ fn context_step(
     );
     st.hidden = new_hidden;
     st.last.copy_from_slice(&action);
+    st.stepped.fill(true);
     st.context.copy_from_slice(&st.scratch.contexts()[..n * c.embed_dim]);
     action
 }

@@ -92,22 +92,29 @@ impl Policy {
     /// environment. `deterministic=True` gives `tanh(mean)` (the evaluation's action), else a
     /// sample; `seed` restarts the sampling stream first. A MAPLE policy advances every
     /// environment's recurrent state, so `n` must be the number of environments of the last
-    /// `reset` (default 1).
-    #[pyo3(signature = (obs, deterministic=true, seed=None))]
+    /// `reset` (default 1). `reward` (`n` floats) is what each environment's previous step
+    /// returned: a policy whose extractors read the previous reward (`reads_reward`, the
+    /// `varibad` baseline) needs it on every step after the first of an episode; the others
+    /// ignore it.
+    #[pyo3(signature = (obs, deterministic=true, seed=None, reward=None))]
     fn act<'py>(
         &mut self,
         py: Python<'py>,
         obs: &Bound<'py, PyAny>,
         deterministic: bool,
         seed: Option<u64>,
+        reward: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let (s, a) = self.actor.dims();
         let (data, rows) = rows_f32(obs, "obs", s)?;
         if let Some(seed) = seed {
             self.actor.reseed(seed);
         }
+        let reward: Option<Vec<f32>> = reward.map(|r| r.into_iter().map(|x| x as f32).collect());
         let actor = &mut self.actor;
-        let actions = py.detach(|| actor.act(&data, rows, deterministic)).map_err(act_error)?;
+        let actions = py
+            .detach(|| actor.act(&data, rows, deterministic, reward.as_deref()))
+            .map_err(act_error)?;
         array2(py, actions, rows, a)
     }
 
@@ -133,6 +140,13 @@ impl Policy {
     #[getter]
     fn context_dim(&self) -> usize {
         self.actor.context_dim()
+    }
+
+    /// Whether the context extractors read the previous reward (the `varibad` baseline):
+    /// `act` then needs `reward=` after an episode's first step.
+    #[getter]
+    fn reads_reward(&self) -> bool {
+        self.actor.reads_reward()
     }
 
     /// Number of environments the state is kept for.

@@ -233,3 +233,40 @@ def test_varibad_maple_trains_and_acts_like_maple(tmp_path, hopper_data):
     a1 = policy.act(obs)
     assert a1.shape == (2, 3) and np.all(np.abs(a1) <= 1)
     assert policy.hidden_state.shape == (2, 8) and np.any(policy.hidden_state != 0)
+
+
+def test_varibad_policy_reads_the_previous_reward(tmp_path, hopper_data):
+    """Table 2's VariBAD from Python: its extractors read r_{t-1}, so after an episode's first
+    step `act` needs each environment's last reward, and the reward moves the state."""
+    out = str(tmp_path / "varibad")
+    # Whole 1000-step rollouts: 5 of them fill 100 of the 500 pool windows.
+    maple_rs.train("varibad", hopper_data, "hopper", out, epochs=1, seed=1,
+                   **{**TINY, "rollout_batch": 5})
+    cfg = read(os.path.join(out, "config.toml"))
+    assert "reward_input = true" in cfg and "bptt_window = 50" in cfg
+    policy = maple_rs.load_policy(out, n=2)
+    assert policy.reads_reward
+    obs = np.full((2, 11), 0.1, np.float32)
+    policy.act(obs)  # the first step of an episode needs no reward
+    with pytest.raises(ValueError, match="reward="):
+        policy.act(obs)
+    with pytest.raises(ValueError, match="reward has 1 values"):
+        policy.act(obs, reward=[1.0])
+    h = policy.hidden_state
+    policy.act(obs, reward=[1.0, 1.0])
+    h_one = policy.hidden_state
+    policy.reset(2)
+    policy.act(obs)
+    assert np.array_equal(policy.hidden_state, h)
+    policy.act(obs, reward=[-3.0, -3.0])
+    assert not np.array_equal(policy.hidden_state, h_one)
+    policy.reset_at([0])
+    policy.act(obs, reward=[0.0, 0.5])  # environment 0 restarted: its reward is unread
+    # MAPLE's policy reads no reward and ignores one.
+    maple = str(tmp_path / "maple")
+    maple_rs.train("maple", hopper_data, "hopper", maple, epochs=1, seed=1, **TINY)
+    p = maple_rs.load_policy(maple, n=2)
+    assert not p.reads_reward
+    a = p.act(obs)
+    p.reset(2)
+    assert np.array_equal(p.act(obs, reward=[5.0, 5.0]), a)

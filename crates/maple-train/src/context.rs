@@ -327,6 +327,7 @@ impl RolloutPolicy for Recorder<'_> {
         &mut self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         rng: &mut Rng,
@@ -334,7 +335,8 @@ impl RolloutPolicy for Recorder<'_> {
         new_hidden: &mut [f32],
     ) {
         let (sc, det) = (&mut self.scratch, self.deterministic);
-        self.agent.act_into(obs, last_action, hidden, n, det, rng, sc, action, new_hidden);
+        let (l, lr) = (last_action, last_reward);
+        self.agent.act_into(obs, l, lr, hidden, n, det, rng, sc, action, new_hidden);
         let e = self.agent.config().embed_dim;
         self.steps.push(sc.contexts()[..n * e].to_vec());
     }
@@ -435,6 +437,7 @@ pub fn dataset_starts(
         out.observations[r * s..(r + 1) * s].copy_from_slice(traj.transitions.observation(i));
         out.last_actions[r * a..(r + 1) * a]
             .copy_from_slice(&traj.last_actions[i * a..(i + 1) * a]);
+        out.last_rewards[r] = traj.last_rewards[i];
         out.policy_hidden[r * d..(r + 1) * d].copy_from_slice(pool.hidden(Extractor::Policy, i));
         out.steps[r] = i;
     }
@@ -666,6 +669,7 @@ pub fn deployment_trace(
     let mut sc = agent.act_scratch(1);
     let mut obs = env.reset(0, &mut rng.fork(0));
     let (mut last, mut h) = (vec![0.0f32; a], vec![0.0f32; hd]);
+    let mut last_r = [0.0f32];
     let (mut act, mut h_next) = (vec![0.0f32; a], vec![0.0f32; hd]);
     let mut scale = HiddenScale::default();
     let mut trace = Trace {
@@ -682,10 +686,12 @@ pub fn deployment_trace(
             replace_hidden(disturb.kind, &mut h, &scale, &mut noise);
             if disturb.zero_last_action {
                 last.fill(0.0);
+                last_r[0] = 0.0;
             }
             trace.disturbed_at.push(t);
         }
-        agent.act_into(&obs, &last, &h, 1, true, &mut unused, &mut sc, &mut act, &mut h_next);
+        let lr = &last_r;
+        agent.act_into(&obs, &last, lr, &h, 1, true, &mut unused, &mut sc, &mut act, &mut h_next);
         let z = &sc.contexts()[..e];
         trace.y.push(statistic.of(z));
         trace.z.extend_from_slice(z);
@@ -694,6 +700,7 @@ pub fn deployment_trace(
         scale.add(&h_next);
         std::mem::swap(&mut h, &mut h_next);
         last.copy_from_slice(&act);
+        last_r[0] = r.reward as f32;
         let done = r.done();
         trace.terminated = r.terminated;
         obs = r.obs;
@@ -885,7 +892,13 @@ mod tests {
 
     /// An untrained context agent for S = 2, A = 1 (GRU 4, H = 3).
     fn agent() -> ContextSac {
+        agent_reading_reward(false)
+    }
+
+    /// [`agent`], its extractors reading the previous reward or not.
+    fn agent_reading_reward(reward_input: bool) -> ContextSac {
         let mut c = ContextSacConfig::new(2, 1);
+        c.reward_input = reward_input;
         c.rnn_hidden = 4;
         c.actor_hidden = vec![8];
         c.critic_hidden = vec![8];
@@ -966,31 +979,42 @@ mod tests {
 
     #[test]
     fn dataset_starts_carry_the_gru_state_run_along_the_trajectory_from_zeros() {
+        // MAPLE's extractor input (s, a_{t−1}), then VariBAD's (s, a_{t−1}, r_{t−1}).
+        for reward_input in [false, true] {
+            starts_by_hand(reward_input);
+        }
+    }
+
+    fn starts_by_hand(reward_input: bool) {
         let t = transitions(30);
         let traj = segment(t.clone(), SegmentOptions::reference());
         assert_eq!(traj.count(), 5, "trajectories of 7 steps, longer than the agent's H = 3");
-        let agent = agent();
+        let agent = agent_reading_reward(reward_input);
         let steps: Vec<usize> = (0..30).rev().collect();
         let st = dataset_starts(&agent, &traj, &steps).unwrap();
         let d = 4;
         let mut sc = agent.act_scratch(1);
         let (mut act, mut h_next) = ([0.0f32; 1], vec![0.0f32; d]);
         for range in traj.ranges() {
-            // By hand: the GRU from zeros on the data's (s_k, a_{k−1}), deterministic acting.
-            let (mut h, mut last) = (vec![0.0f32; d], [0.0f32; 1]);
+            // By hand: the GRU from zeros on the data's (s_k, a_{k−1}[, r_{k−1}]), deterministic
+            // acting.
+            let (mut h, mut last, mut last_r) = (vec![0.0f32; d], [0.0f32; 1], [0.0f32]);
             for i in range {
                 let r = 29 - i;
                 assert_eq!(st.steps[r], i);
                 assert_eq!(st.observations[2 * r..2 * r + 2], *t.observation(i));
                 assert_eq!(st.last_actions[r..r + 1], last, "step {i}");
+                assert_eq!(st.last_rewards[r], last_r[0], "step {i}");
                 let got = &st.policy_hidden[r * d..(r + 1) * d];
                 let close = got.iter().zip(&h).all(|(x, y)| (x - y).abs() <= 1e-5);
                 assert!(close, "step {i}: stored {got:?}, by hand {h:?}");
                 let mut unused = Rng::new(0);
                 let o = t.observation(i);
-                agent.act_into(o, &last, &h, 1, true, &mut unused, &mut sc, &mut act, &mut h_next);
+                let (l, lr) = (&last, &last_r);
+                agent.act_into(o, l, lr, &h, 1, true, &mut unused, &mut sc, &mut act, &mut h_next);
                 h.copy_from_slice(&h_next);
                 last.copy_from_slice(t.action(i));
+                last_r[0] = t.rewards[i];
             }
         }
         // Past a trajectory's first step the state is not zero, so the comparison bites.

@@ -237,7 +237,7 @@ pub fn evaluate(
     let mut noise = Rng::new(0); // deterministic acting draws nothing
     let mut returns = vec![0.0; episodes];
     let mut lengths = vec![0usize; episodes];
-    let (mut xo, mut xl, mut xh) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut xo, mut xl, mut xh, mut xr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut act = vec![0.0f32; k_max * a];
     let mut nh = vec![0.0f32; k_max * d];
     let mut next = 0;
@@ -247,8 +247,9 @@ pub fn evaluate(
         for i in 0..k {
             obs.push(venv.reset(i, &mut rng.fork((next + i) as u64)));
         }
-        // Per-episode state: previous action and hidden state start at zero.
+        // Per-episode state: previous action, previous reward and hidden state start at zero.
         let mut last = vec![0.0f32; k * a];
+        let mut last_r = vec![0.0f32; k];
         let mut hid = vec![0.0f32; k * d];
         let mut live: Vec<usize> = (0..k).collect();
         while !live.is_empty() {
@@ -261,13 +262,16 @@ pub fn evaluate(
                 Actor::Context(p, sc) => {
                     xl.clear();
                     xh.clear();
+                    xr.clear();
                     for &i in &live {
                         xl.extend_from_slice(&last[i * a..(i + 1) * a]);
                         xh.extend_from_slice(&hid[i * d..(i + 1) * d]);
+                        xr.push(last_r[i]);
                     }
                     p.act_into(
                         &xo,
                         &xl,
+                        &xr,
                         &xh,
                         m,
                         true,
@@ -288,6 +292,7 @@ pub fn evaluate(
                 returns[next + i] += r.reward;
                 lengths[next + i] += 1;
                 last[i * a..(i + 1) * a].copy_from_slice(&act[j * a..(j + 1) * a]);
+                last_r[i] = r.reward as f32;
                 hid[i * d..(i + 1) * d].copy_from_slice(&nh[j * d..(j + 1) * d]);
                 if !r.done() && lengths[next + i] < max_steps {
                     still.push(i);
@@ -744,8 +749,8 @@ mod tests {
         let obs = vec![0.1f32; 11];
         let last = vec![0.0f32; 3];
         let mut noise = Rng::new(0);
-        let (a0, h1) = c.act(&obs, &last, &c.initial_hidden(1), 1, true, &mut noise);
-        let (a1, _) = c.act(&obs, &last, &h1, 1, true, &mut noise);
+        let (a0, h1) = c.act(&obs, &last, &[0.0], &c.initial_hidden(1), 1, true, &mut noise);
+        let (a1, _) = c.act(&obs, &last, &[0.0], &h1, 1, true, &mut noise);
         assert_ne!(a0, a1);
         // Four episodes one after another in one environment (each must restart from zero
         // state) equal the same four side by side, and episode 0 alone equals its batch copy.

@@ -2,9 +2,11 @@
 //! outside this project (onnxruntime from Python or C++, or any ONNX runtime).
 //!
 //! MAPLE's policy is **stateful**: the model is one step, inputs `observation [batch, S]`,
-//! `prev_action [batch, A]`, `hidden [batch, H]` and outputs `action`, `next_hidden` and
-//! `context`; the caller keeps `hidden` and `prev_action` per environment, zeros at each
-//! episode's start (exactly what `maple eval` does). The SAC baselines' model is `observation →
+//! `prev_action [batch, A]`, `hidden [batch, H]` (and `prev_reward [batch, 1]` for extractors
+//! that read the previous reward: `varibad`) and outputs `action`, `next_hidden` and
+//! `context`; the caller keeps `hidden`, `prev_action` (and `prev_reward`) per environment,
+//! zeros at each episode's start (exactly what `maple eval` does). The metadata's `inputs`
+//! lists the graph's inputs. The SAC baselines' model is `observation →
 //! action`. The batch dimension is symbolic (`batch`). Operator set: the default domain at
 //! [`maple_nn::onnx::OPSET`]. The model's `metadata_props` name the task, the algorithm, the
 //! dimensions, the opset, the recurrent state's width and a hash of the run's `config.toml`
@@ -40,16 +42,16 @@ pub fn policy_onnx(info: &RunInfo, agent: &Agent) -> Result<OnnxExport, EvalErro
         Agent::Plain(a) => (a.onnx_policy(), 0),
     };
     let (s, a) = agent.policy().dims();
-    let inputs = if hidden > 0 { "observation,prev_action,hidden" } else { "observation" };
-    let outputs = if hidden > 0 { "action,next_hidden,context" } else { "action" };
+    let inputs = graph.input_names().join(",");
+    let outputs = graph.output_names().join(",");
     let metadata: Vec<(String, String)> = [
         ("task", info.task.name().to_string()),
         ("algo", info.algo.name().to_string()),
         ("obs_dim", s.to_string()),
         ("act_dim", a.to_string()),
         ("hidden_dim", hidden.to_string()),
-        ("inputs", inputs.to_string()),
-        ("outputs", outputs.to_string()),
+        ("inputs", inputs),
+        ("outputs", outputs),
         ("opset", maple_nn::onnx::OPSET.to_string()),
         ("config_hash", config_hash(&text)),
         ("updates", agent.updates().to_string()),

@@ -46,8 +46,8 @@
 //! /// Always acts 0.01 on every dim.
 //! struct Constant;
 //! impl RolloutPolicy for Constant {
-//!     fn act_batch(&mut self, _o: &[f32], _l: &[f32], h: &[f32], _n: usize, _rng: &mut Rng,
-//!                  a: &mut [f32], nh: &mut [f32]) {
+//!     fn act_batch(&mut self, _o: &[f32], _l: &[f32], _r: &[f32], h: &[f32], _n: usize,
+//!                  _rng: &mut Rng, a: &mut [f32], nh: &mut [f32]) {
 //!         a.fill(0.01); nh.copy_from_slice(h);
 //!     }
 //! }
@@ -264,14 +264,15 @@ impl RolloutBounds {
 
 /// A batched stochastic policy with a recurrent state (the rollout engine's view of an agent).
 pub trait RolloutPolicy {
-    /// For `n` rows: consume `(obs[n, S], last_action[n, A])` from `hidden[n, Hd]`, write a
-    /// sampled action into `action[n, A]` and the new state into `new_hidden[n, Hd]`. All
-    /// randomness from `rng`.
+    /// For `n` rows: consume `(obs[n, S], last_action[n, A], last_reward[n])` from
+    /// `hidden[n, Hd]`, write a sampled action into `action[n, A]` and the new state into
+    /// `new_hidden[n, Hd]`. All randomness from `rng`.
     #[allow(clippy::too_many_arguments)]
     fn act_batch(
         &mut self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         rng: &mut Rng,
@@ -280,7 +281,7 @@ pub trait RolloutPolicy {
     );
 
     /// For `n` rows: step the value extractor's recurrent state on `(obs[n, S],
-    /// last_action[n, A])` from `hidden[n, Hd]` into `new_hidden[n, Hd]`. Called only for
+    /// last_action[n, A], last_reward[n])` from `hidden[n, Hd]` into `new_hidden[n, Hd]`. Called only for
     /// rollouts stored in several windows ([`RolloutConfig::window`]), whose later windows start
     /// from the state it reaches. The default, for policies without a value extractor, keeps the
     /// state as it is.
@@ -288,11 +289,12 @@ pub trait RolloutPolicy {
         &mut self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         new_hidden: &mut [f32],
     ) {
-        let _ = (obs, last_action, n);
+        let _ = (obs, last_action, last_reward, n);
         new_hidden.copy_from_slice(hidden);
     }
 }
@@ -320,6 +322,7 @@ impl RolloutPolicy for ContextSacPolicy<'_> {
         &mut self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         rng: &mut Rng,
@@ -335,6 +338,7 @@ impl RolloutPolicy for ContextSacPolicy<'_> {
             self.agent.act_into(
                 &obs[r0 * s..r1 * s],
                 &last_action[r0 * a..r1 * a],
+                &last_reward[r0..r1],
                 &hidden[r0 * d..r1 * d],
                 k,
                 false,
@@ -351,11 +355,13 @@ impl RolloutPolicy for ContextSacPolicy<'_> {
         &mut self,
         obs: &[f32],
         last_action: &[f32],
+        last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         new_hidden: &mut [f32],
     ) {
-        self.agent.value_step_into(obs, last_action, hidden, n, &mut self.scratch, new_hidden);
+        let sc = &mut self.scratch;
+        self.agent.value_step_into(obs, last_action, last_reward, hidden, n, sc, new_hidden);
     }
 }
 
@@ -483,6 +489,7 @@ impl RolloutModel for EnsembleModel<'_> {
 struct Compact {
     obs: Vec<f32>,
     last: Vec<f32>,
+    last_r: Vec<f32>,
     hid: Vec<f32>,
     act: Vec<f32>,
     new_hid: Vec<f32>,
@@ -501,6 +508,7 @@ impl Compact {
         for (v, w) in [
             (&mut self.obs, s),
             (&mut self.last, a),
+            (&mut self.last_r, 1),
             (&mut self.hid, d),
             (&mut self.act, a),
             (&mut self.new_hid, d),
@@ -572,6 +580,7 @@ pub fn rollout(
     shape("out.dims.horizon", w, dims.horizon)?;
     shape("starts.observations", n * s, starts.observations.len())?;
     shape("starts.last_actions", n * a, starts.last_actions.len())?;
+    shape("starts.last_rewards", n, starts.last_rewards.len())?;
     shape("starts.policy_hidden", n * d, starts.policy_hidden.len())?;
     shape("starts.value_hidden", n * d, starts.value_hidden.len())?;
     if let Some(m) = &starts.members {
@@ -600,6 +609,8 @@ pub fn rollout(
 
     let mut obs = starts.observations.clone();
     let mut last = starts.last_actions.clone();
+    // The previous step's stored reward, `r_{t−1}` of the extractors that read it.
+    let mut last_r = starts.last_rewards.clone();
     let mut hid = starts.policy_hidden.clone();
     let mut new_hid = vec![0.0f32; n * d];
     let mut vhid = if dv > 0 { starts.value_hidden.clone() } else { Vec::new() };
@@ -638,9 +649,9 @@ pub fn rollout(
         live.clear();
         live.extend((0..n).filter(|&r| alive[r]));
         if live.len() == n {
-            policy.act_batch(&obs, &last, &hid, n, rng, &mut act, &mut new_hid);
+            policy.act_batch(&obs, &last, &last_r, &hid, n, rng, &mut act, &mut new_hid);
             if dv > 0 {
-                policy.value_step(&obs, &last, &vhid, n, &mut new_vhid);
+                policy.value_step(&obs, &last, &last_r, &vhid, n, &mut new_vhid);
             }
             if let (0, Some(given)) = (i, &starts.members) {
                 members.copy_from_slice(given);
@@ -658,15 +669,17 @@ pub fn rollout(
             for (j, &r) in live.iter().enumerate() {
                 c.obs[j * s..(j + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
                 c.last[j * a..(j + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
+                c.last_r[j] = last_r[r];
                 c.hid[j * d..(j + 1) * d].copy_from_slice(&hid[r * d..(r + 1) * d]);
                 if dv > 0 {
                     c.vhid[j * d..(j + 1) * d].copy_from_slice(&vhid[r * d..(r + 1) * d]);
                 }
             }
             if k > 0 {
-                policy.act_batch(&c.obs, &c.last, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
+                let (o, l, lr) = (&c.obs, &c.last, &c.last_r);
+                policy.act_batch(o, l, lr, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
                 if dv > 0 {
-                    policy.value_step(&c.obs, &c.last, &c.vhid, k, &mut c.new_vhid);
+                    policy.value_step(o, l, lr, &c.vhid, k, &mut c.new_vhid);
                 }
                 for (j, &r) in live.iter().enumerate() {
                     if cfg.model_choice == ModelChoice::PerStep && starts.members.is_none() {
@@ -726,6 +739,10 @@ pub fn rollout(
             out.next_observations[col * s..(col + 1) * s]
                 .copy_from_slice(&next[r * s..(r + 1) * s]);
             out.rewards[col] = penalised;
+            out.last_rewards[col] = last_r[r];
+            if valid {
+                last_r[r] = penalised;
+            }
             out.terminals[col] = if valid && done { 1.0 } else { 0.0 };
             out.valid[col] = if valid { 1.0 } else { 0.0 };
             if valid {
@@ -749,7 +766,7 @@ pub fn rollout(
         std::mem::swap(&mut vhid, &mut new_vhid);
     }
     if nw > 1 {
-        pad_last_windows(out, n, h, nw, &obs, &last);
+        pad_last_windows(out, n, h, nw, &obs, &last, &last_r);
         out.rows = keep_started_windows(out, n * nw);
     }
     let v = st.valid_steps.max(1) as f64;
@@ -768,6 +785,7 @@ fn pad_last_windows(
     nw: usize,
     obs: &[f32],
     last: &[f32],
+    last_r: &[f32],
 ) {
     let (w, s, a) = (out.dims.horizon, out.dims.obs_dim, out.dims.act_dim);
     for r in 0..n {
@@ -778,6 +796,7 @@ fn pad_last_windows(
             out.actions[col * a..(col + 1) * a].fill(0.0);
             out.last_actions[col * a..(col + 1) * a].copy_from_slice(&last[r * a..(r + 1) * a]);
             out.rewards[col] = 0.0;
+            out.last_rewards[col] = last_r[r];
             out.terminals[col] = 0.0;
             out.valid[col] = 0.0;
         }
@@ -802,6 +821,7 @@ fn keep_started_windows(out: &mut SequenceBatch, rows: usize) -> usize {
             mv(&mut out.actions, w * a);
             mv(&mut out.last_actions, w * a);
             mv(&mut out.rewards, w);
+            mv(&mut out.last_rewards, w);
             mv(&mut out.terminals, w);
             mv(&mut out.valid, w);
             mv(&mut out.next_observations, w * s);
@@ -858,6 +878,7 @@ mod tests {
             &mut self,
             _obs: &[f32],
             last: &[f32],
+            _last_r: &[f32],
             hidden: &[f32],
             n: usize,
             _rng: &mut Rng,
@@ -870,7 +891,15 @@ mod tests {
             }
         }
         /// The value state counts down.
-        fn value_step(&mut self, _o: &[f32], _l: &[f32], h: &[f32], n: usize, nh: &mut [f32]) {
+        fn value_step(
+            &mut self,
+            _o: &[f32],
+            _l: &[f32],
+            _r: &[f32],
+            h: &[f32],
+            n: usize,
+            nh: &mut [f32],
+        ) {
             for r in 0..n {
                 nh[r] = h[r] - 1.0;
             }
@@ -1261,7 +1290,9 @@ mod tests {
 
     /// Windows of a real agent's rollout start from the states its extractors reach: window
     /// 1's policy and value states equal each GRU run from zero over window 0's
-    /// `(s_t, a_{t−1})` ([`ContextSac::encoder`], the env pool's refresh path).
+    /// `(s_t, a_{t−1}, r_{t−1})` ([`ContextSac::encoder`], the env pool's refresh path), for an
+    /// agent reading the previous reward (`varibad`), whose `r_{t−1}` is the previous column's
+    /// stored reward, across the window boundary too.
     #[test]
     fn later_windows_start_from_both_extractors_states() {
         use maple_agents::context_sac::ContextSacConfig;
@@ -1270,11 +1301,13 @@ mod tests {
         let (t, ens) = tiny_ensemble();
         let mut acfg = ContextSacConfig::new(s, a);
         (acfg.rnn_hidden, acfg.actor_hidden, acfg.critic_hidden) = (hd, vec![8], vec![8]);
+        acfg.reward_input = true;
         let agent = ContextSac::new(acfg, &mut Rng::new(1)).unwrap();
         let dims = PoolDims { hidden: hd, ..PoolDims::new(s, a, w) };
         let rows = 5;
         let mut st = RolloutStarts::new(dims, rows);
         Rng::new(2).fill_normal(&mut st.observations);
+        st.last_rewards.fill(0.75);
         let cfg = RolloutConfig { window: Some(w), ..RolloutConfig::new(Task::HalfCheetah, 2 * w) };
         let mut out = SequenceBatch::new(dims, 2 * rows);
         let mut model = EnsembleModel::new(&ens, Penalty::MaxStdNorm { members: MemberSet::All });
@@ -1290,15 +1323,21 @@ mod tests {
         )
         .unwrap();
         assert_eq!(out.rows, 2 * rows, "no start terminates");
-        let inw = s + a;
+        let inw = s + a + 1;
         for r in 0..rows {
             let first = 2 * r;
+            // r_{t−1}: the start's, then each previous column's stored reward.
+            assert_eq!(out.last_rewards[first * w], 0.75);
+            for i in 1..2 * w {
+                assert_eq!(out.last_rewards[first * w + i], out.rewards[first * w + i - 1]);
+            }
             let mut x = vec![0.0f32; w * inw];
             for c in 0..w {
                 let col = first * w + c;
                 x[c * inw..c * inw + s].copy_from_slice(&out.observations[col * s..(col + 1) * s]);
-                x[c * inw + s..(c + 1) * inw]
+                x[c * inw + s..c * inw + s + a]
                     .copy_from_slice(&out.last_actions[col * a..(col + 1) * a]);
+                x[c * inw + s + a] = out.last_rewards[col];
             }
             for (which, stored) in
                 [(Extractor::Policy, &out.policy_hidden), (Extractor::Value, &out.value_hidden)]

@@ -186,7 +186,7 @@ fn actions(algo: Algo, path: &Path, state: bool, obs: &[f32], n: usize) -> Vec<f
         let a = if state { ContextSac::load_state(path) } else { ContextSac::load(path) }.unwrap();
         let last = vec![0.0; n * A];
         let hid = a.initial_hidden(n);
-        a.act(obs, &last, &hid, n, true, &mut noise).0
+        a.act(obs, &last, &vec![0.0; n], &hid, n, true, &mut noise).0
     } else {
         let a = if state { Sac::load_state(path) } else { Sac::load(path) }.unwrap();
         a.act(obs, n, true, &mut noise).0

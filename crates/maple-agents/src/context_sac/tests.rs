@@ -452,7 +452,8 @@ fn same_seed_same_updates_and_actions() {
             let b = batch(&cfg, &mut rng);
             ms.push(ag.update(&b, &mut rng).unwrap());
         }
-        let (a, h) = ag.act(&[0.3, -0.2, 0.1, 0.0], &[0.5, -0.5], &[0.0; 6], 2, false, &mut rng);
+        let (a, h) =
+            ag.act(&[0.3, -0.2, 0.1, 0.0], &[0.5, -0.5], &[0.0; 2], &[0.0; 6], 2, false, &mut rng);
         (ms, ag.policy.data.clone(), ag.value.data.clone(), ag.target.data.clone(), a, h)
     };
     assert_eq!(run(), run());
@@ -481,8 +482,8 @@ fn save_load_round_trip() {
     let obs = [0.1, 0.2];
     let h = [0.1, -0.1, 0.2];
     assert_eq!(
-        back.act(&obs, &[0.3], &h, 1, true, &mut Rng::new(0)),
-        ag.act(&obs, &[0.3], &h, 1, true, &mut Rng::new(0))
+        back.act(&obs, &[0.3], &[0.0; 1], &h, 1, true, &mut Rng::new(0)),
+        ag.act(&obs, &[0.3], &[0.0; 1], &h, 1, true, &mut Rng::new(0))
     );
     std::fs::remove_dir_all(&dir).ok();
     assert!(ContextSac::load(&dir.join("missing.safetensors")).is_err());
@@ -526,19 +527,40 @@ fn bad_configs_and_batches_are_refused() {
 
 #[test]
 fn acting_matches_the_training_forward_and_the_encoder() {
+    // MAPLE's extractor input (s, a_{t−1}), then VariBAD's (s, a_{t−1}, r_{t−1}).
+    for reward_input in [false, true] {
+        acting_matches_training_and_encoder(reward_input);
+    }
+}
+
+fn acting_matches_training_and_encoder(reward_input: bool) {
     // One row, two steps from a stored state: act() twice must reproduce the update's
     // sequence states, and the refresh encoder the same states from zero.
-    let cfg = tiny();
+    let cfg = ContextSacConfig { reward_input, ..tiny() };
     let mut rng = Rng::new(4);
     let mut ag = ContextSac::new(cfg.clone(), &mut rng).unwrap();
     let mut b = batch(&cfg, &mut rng);
     b.valid.fill(1.0);
     b.policy_hidden.fill(0.0);
+    rng.fill_normal(&mut b.last_rewards);
     ag.forward_extractors(&b);
     let hd = cfg.rnn_hidden;
-    let (_, h1) = ag.act(&b.observations[..S], &b.last_actions[..A], &[0.0; 3], 1, true, &mut rng);
-    let (_, h2) =
-        ag.act(&b.observations[S..2 * S], &b.last_actions[A..2 * A], &h1, 1, true, &mut rng);
+    let r = &b.last_rewards;
+    let (_, h1) =
+        ag.act(&b.observations[..S], &b.last_actions[..A], &r[..1], &[0.0; 3], 1, true, &mut rng);
+    let (_, h2) = ag.act(
+        &b.observations[S..2 * S],
+        &b.last_actions[A..2 * A],
+        &r[1..2],
+        &h1,
+        1,
+        true,
+        &mut rng,
+    );
+    // The previous reward moves the state exactly when the extractors read it.
+    let (_, h1_other) =
+        ag.act(&b.observations[..S], &b.last_actions[..A], &[9.0], &[0.0; 3], 1, true, &mut rng);
+    assert_eq!(h1_other != h1, reward_input);
     let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
     assert!(near(&h1, &ag.sc.y_p[..hd]), "{h1:?} vs {:?}", &ag.sc.y_p[..hd]);
     assert!(near(&h2, &ag.sc.y_p[hd..2 * hd]));
@@ -547,6 +569,7 @@ fn acting_matches_the_training_forward_and_the_encoder() {
             b.observations[t * S..(t + 1) * S]
                 .iter()
                 .chain(&b.last_actions[t * A..(t + 1) * A])
+                .chain(&b.last_rewards[t..t + 1])
                 .copied()
                 .collect::<Vec<_>>()
         })
@@ -572,7 +595,18 @@ fn acting_in_blocks_matches_rows_alone_and_does_not_depend_on_threads() {
             let mut sc = ag.act_scratch(n);
             let (mut a, mut hn) = (vec![0.0; n * A], vec![0.0; n * hd]);
             let mut noise = Rng::new(3);
-            ag.act_into(&obs, &last, &h, n, deterministic, &mut noise, &mut sc, &mut a, &mut hn);
+            ag.act_into(
+                &obs,
+                &last,
+                &vec![0.0; n],
+                &h,
+                n,
+                deterministic,
+                &mut noise,
+                &mut sc,
+                &mut a,
+                &mut hn,
+            );
             (a, hn, sc.log_probs()[..n].to_vec())
         })
     };
@@ -587,6 +621,7 @@ fn acting_in_blocks_matches_rows_alone_and_does_not_depend_on_threads() {
         let (a, hn) = ag.act(
             &obs[r * S..(r + 1) * S],
             &last[r * A..(r + 1) * A],
+            &[0.0; 1],
             &h[r * hd..(r + 1) * hd],
             1,
             true,
@@ -621,8 +656,8 @@ fn learns_a_context_only_visible_through_history() {
         let mut worst = f32::INFINITY;
         for c in [-1.0f32, 1.0] {
             let mut r = Rng::new(0);
-            let (a0, h1) = ag.act(&[c], &[0.0], &[0.0; 8], 1, true, &mut r);
-            let (a1, _) = ag.act(&[0.0], &a0, &h1, 1, true, &mut r);
+            let (a0, h1) = ag.act(&[c], &[0.0], &[0.0; 1], &[0.0; 8], 1, true, &mut r);
+            let (a1, _) = ag.act(&[0.0], &a0, &[0.0; 1], &h1, 1, true, &mut r);
             worst = worst.min(c * a1[0]);
         }
         worst
@@ -657,7 +692,7 @@ fn encoder_blocks_of_rows_match_rows_encoded_alone() {
     // must equal that row encoded alone.
     let cfg = tiny();
     let ag = ContextSac::new(cfg.clone(), &mut Rng::new(3)).unwrap();
-    let (b, t, inw, hd) = (131, 4, S + A, cfg.rnn_hidden);
+    let (b, t, inw, hd) = (131, 4, S + A + 1, cfg.rnn_hidden);
     let mut rng = Rng::new(9);
     let x: Vec<f32> = (0..b * t * inw).map(|_| rng.normal()).collect();
     let mut all = vec![0.0; b * t * hd];
@@ -755,7 +790,18 @@ fn acting_reads_out_the_contexts() {
     for det in [true, false] {
         let mut sc = ag.act_scratch(n);
         let (mut act, mut h) = (vec![0.0; n * A], vec![0.0; n * hd]);
-        ag.act_into(&obs, &last, &hid, n, det, &mut Rng::new(1), &mut sc, &mut act, &mut h);
+        ag.act_into(
+            &obs,
+            &last,
+            &vec![0.0; n],
+            &hid,
+            n,
+            det,
+            &mut Rng::new(1),
+            &mut sc,
+            &mut act,
+            &mut h,
+        );
         let z = ag.policy_context(&h, n);
         let read = &sc.contexts()[..n * e];
         for (x, y) in read.iter().zip(&z) {
@@ -764,7 +810,18 @@ fn acting_reads_out_the_contexts() {
         assert!(z.iter().any(|&v| v != 0.0));
         let mut one = ag.act_scratch(3);
         let (mut a3, mut h3) = (vec![0.0; 3 * A], vec![0.0; 3 * hd]);
-        ag.act_into(&obs, &last, &hid, 3, det, &mut Rng::new(1), &mut one, &mut a3, &mut h3);
+        ag.act_into(
+            &obs,
+            &last,
+            &[0.0; 3],
+            &hid,
+            3,
+            det,
+            &mut Rng::new(1),
+            &mut one,
+            &mut a3,
+            &mut h3,
+        );
         for (x, y) in one.contexts()[..3 * e].iter().zip(&read[..3 * e]) {
             assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "3 rows alone: {x} vs {y}");
         }
@@ -1333,7 +1390,7 @@ mod vae_tests {
         let act = |ag: &ContextSac, det: bool, noise: &mut Rng| {
             let mut sc = ag.act_scratch(n);
             let (mut a, mut h) = (vec![0.0; n * A], vec![0.0; n * hd]);
-            ag.act_into(&obs, &last, &hid, n, det, noise, &mut sc, &mut a, &mut h);
+            ag.act_into(&obs, &last, &vec![0.0; n], &hid, n, det, noise, &mut sc, &mut a, &mut h);
             (a, h, sc.contexts()[..n * e].to_vec())
         };
         let det = act(&sample, true, &mut Rng::new(1));
@@ -1419,6 +1476,7 @@ mod vae_tests {
                     ag.act_into(
                         &obs,
                         &last,
+                        &vec![0.0; n],
                         &h,
                         n,
                         deterministic,

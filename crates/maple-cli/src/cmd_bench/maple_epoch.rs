@@ -293,6 +293,7 @@ impl Bench {
         policy.act_batch(
             &self.starts.observations,
             &self.starts.last_actions,
+            &self.starts.last_rewards,
             &self.starts.policy_hidden,
             n,
             &mut rng,

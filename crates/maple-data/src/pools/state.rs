@@ -17,13 +17,14 @@ pub const ENV_POOL_HIDDEN_KIND: &str = "env_pool_hidden";
 
 impl SequenceBatch {
     /// Every buffer with its name and per-row shape, in a fixed order.
-    fn fields(&self) -> [(&'static str, &[f32], Vec<usize>); 9] {
+    fn fields(&self) -> [(&'static str, &[f32], Vec<usize>); 10] {
         let PoolDims { obs_dim: s, act_dim: a, horizon: h, hidden: d } = self.dims;
         [
             ("observations", &self.observations, vec![h, s]),
             ("actions", &self.actions, vec![h, a]),
             ("last_actions", &self.last_actions, vec![h, a]),
             ("rewards", &self.rewards, vec![h]),
+            ("last_rewards", &self.last_rewards, vec![h]),
             ("terminals", &self.terminals, vec![h]),
             ("valid", &self.valid, vec![h]),
             ("next_observations", &self.next_observations, vec![h, s]),
@@ -33,13 +34,14 @@ impl SequenceBatch {
     }
 
     /// [`SequenceBatch::fields`], mutably.
-    fn fields_mut(&mut self) -> [(&'static str, &mut [f32], Vec<usize>); 9] {
+    fn fields_mut(&mut self) -> [(&'static str, &mut [f32], Vec<usize>); 10] {
         let PoolDims { obs_dim: s, act_dim: a, horizon: h, hidden: d } = self.dims;
         [
             ("observations", &mut self.observations, vec![h, s]),
             ("actions", &mut self.actions, vec![h, a]),
             ("last_actions", &mut self.last_actions, vec![h, a]),
             ("rewards", &mut self.rewards, vec![h]),
+            ("last_rewards", &mut self.last_rewards, vec![h]),
             ("terminals", &mut self.terminals, vec![h]),
             ("valid", &mut self.valid, vec![h]),
             ("next_observations", &mut self.next_observations, vec![h, s]),
@@ -48,6 +50,9 @@ impl SequenceBatch {
         ]
     }
 }
+
+/// The one field a pool file may lack (files written before it existed).
+const OPTIONAL_FIELD: &str = "last_rewards";
 
 /// `[rows] ++ row_shape`.
 fn with_rows(rows: usize, row_shape: &[usize]) -> Vec<usize> {
@@ -103,12 +108,21 @@ impl SequencePool {
                 .into());
         }
         let mut pool = SequencePool::new(dims, capacity)?;
+        // Files written before the pools stored the previous reward have no `last_rewards`:
+        // their windows keep zeros there (only an extractor reading the reward looks at it, and
+        // no such run predates the field).
+        let present = |name: &str| name != OPTIONAL_FIELD || f.shape(name).is_some();
         for (name, _, row) in pool.store.fields() {
-            f.check(name, &with_rows(len, &row))?;
+            if present(name) {
+                f.check(name, &with_rows(len, &row))?;
+            }
         }
-        for (name, values, row) in pool.store.fields_mut() {
-            let per: usize = row.iter().product();
-            f.read_into(name, &with_rows(len, &row), &mut values[..len * per])?;
+        let wanted: Vec<bool> = pool.store.fields().iter().map(|(n, _, _)| present(n)).collect();
+        for ((name, values, row), want) in pool.store.fields_mut().into_iter().zip(wanted) {
+            if want {
+                let per: usize = row.iter().product();
+                f.read_into(name, &with_rows(len, &row), &mut values[..len * per])?;
+            }
         }
         pool.len = len;
         pool.head = head;
@@ -258,6 +272,51 @@ mod tests {
         empty.save(&dir.join("empty")).unwrap();
         let back = SequencePool::load(&dir.join("empty")).unwrap();
         assert!(back.is_empty() && back.capacity() == 3);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A pool file written before the pools stored `r_{t−1}` (no `last_rewards` tensor) loads,
+    /// every other field intact and the previous rewards zero; a file of the current layout
+    /// with a `last_rewards` of the wrong shape is refused.
+    #[test]
+    fn a_pool_file_without_previous_rewards_loads_with_zeros() {
+        let dir = tmp("seq-old");
+        let mut rng = Rng::new(5);
+        let mut pool = SequencePool::new(dims(), 6).unwrap();
+        let mut rows = random_rows(4, &mut rng);
+        rng.fill_normal(&mut rows.last_rewards);
+        pool.push(&rows).unwrap();
+        let write = |skip: &str, bad_rewards: bool, path: &Path| {
+            let mut w = TensorFileWriter::new(SEQUENCE_POOL_KIND);
+            for (name, values, row) in pool.store.fields() {
+                if name == skip {
+                    continue;
+                }
+                let per: usize = row.iter().product();
+                if bad_rewards && name == "last_rewards" {
+                    w.tensor(name, &[4, 2], &values[..8]);
+                } else {
+                    w.tensor(name, &with_rows(4, &row), &values[..4 * per]);
+                }
+            }
+            for (k, v) in [("obs_dim", 2), ("act_dim", 1), ("horizon", 3), ("hidden", 4)] {
+                w.meta(k, v.to_string());
+            }
+            w.meta("capacity", "6").meta("len", "4").meta("head", "4");
+            w.write(path).unwrap();
+        };
+        write("last_rewards", false, &dir.join("old"));
+        let old = SequencePool::load(&dir.join("old")).unwrap();
+        let (o, p) = (old.storage(), pool.storage());
+        assert!(o.last_rewards.iter().all(|&r| r == 0.0));
+        assert!(p.last_rewards[..4 * 3].iter().any(|&r| r != 0.0));
+        assert_eq!(
+            (&o.observations, &o.rewards, &o.value_hidden),
+            (&p.observations, &p.rewards, &p.value_hidden)
+        );
+        write("", true, &dir.join("bad"));
+        let e = SequencePool::load(&dir.join("bad")).unwrap_err();
+        assert!(e.to_string().contains("last_rewards"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 

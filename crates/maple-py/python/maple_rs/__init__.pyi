@@ -1,7 +1,7 @@
 """Type stubs of maple_rs (the compiled maple_rs._native, re-exported)."""
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -36,8 +36,11 @@ class Policy:
         obs: npt.NDArray[Union[np.float32, np.float64]],
         deterministic: bool = True,
         seed: Optional[int] = None,
+        reward: Optional[Sequence[float]] = None,
     ) -> npt.NDArray[np.float32]:
-        """Actions ``[n, A]`` float32 for observations ``[n, S]`` (float32 or float64)."""
+        """Actions ``[n, A]`` float32 for observations ``[n, S]`` (float32 or float64);
+        ``reward``: each environment's last reward, needed after an episode's first step when
+        ``reads_reward`` (``varibad``)."""
     @property
     def obs_dim(self) -> int: ...
     @property
@@ -46,6 +49,9 @@ class Policy:
     def hidden_dim(self) -> int: ...
     @property
     def context_dim(self) -> int: ...
+    @property
+    def reads_reward(self) -> bool:
+        """Whether the context extractors read the previous reward (``varibad``)."""
     @property
     def n_envs(self) -> int: ...
     @property

@@ -46,6 +46,7 @@ pub fn agent_config(cfg: &RunConfig, task: Task, bounds: &RolloutBounds) -> Cont
     c.horizon = cfg.model.window();
     c.target_entropy = cfg.sac.target_entropy;
     c.freeze_policy_extractor = cfg.context.freeze_policy_extractor;
+    c.reward_input = cfg.context.reward_input;
     c.vae = cfg.context.vae.clone();
     (c.actor_lr, c.critic_lr, c.alpha_lr) = (cfg.sac.lr, cfg.sac.lr, cfg.sac.lr);
     // The Bellman targets are bounded by `[r_min, r_max]/(1 − γ)` only because the model

@@ -41,6 +41,7 @@ impl RolloutPolicy for SacPolicy<'_> {
         &mut self,
         obs: &[f32],
         _last_action: &[f32],
+        _last_reward: &[f32],
         hidden: &[f32],
         n: usize,
         rng: &mut Rng,

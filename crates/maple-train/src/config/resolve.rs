@@ -98,7 +98,8 @@ pub const VARIBAD_BPTT_WINDOW: usize = 50;
 /// instead of the task row's `H`, stored and back-propagated in windows of
 /// [`VARIBAD_BPTT_WINDOW`], no clip of the model rewards to the data's range and therefore no
 /// clip of the Bellman targets to `[r_min, r_max]/(1 − γ)` ([`crate::algos`] sets those bounds
-/// only for a clipped reward). The budget stays MAPLE's: rollouts per epoch scaled by
+/// only for a clipped reward) — and VariBAD's encoder input, `(s_t, a_{t−1}, r_{t−1})`
+/// (`reward_input`). The budget stays MAPLE's: rollouts per epoch scaled by
 /// `H / VARIBAD_HORIZON` (as many model steps per epoch) and the pool's windows by
 /// `H / VARIBAD_BPTT_WINDOW` (it holds as many steps, so the same memory). The state clip and
 /// the termination rule stay: they keep imagined states finite rather than near the data.
@@ -109,6 +110,7 @@ pub fn without_maple_constraints(mut cfg: RunConfig) -> RunConfig {
     cfg.model.reward_clip = crate::rollout::RewardClip::None;
     cfg.model.horizon = long;
     cfg.model.bptt_window = Some(window);
+    cfg.context.reward_input = true;
     cfg.model.rollout_batch = (cfg.model.rollout_batch * h).div_ceil(long);
     cfg.model.model_pool_rows = (cfg.model.model_pool_rows * h).div_ceil(window);
     cfg
@@ -286,6 +288,9 @@ mod tests {
         let vb = resolve_loop(Algo::Varibad, Task::Hopper, &l).unwrap();
         assert_eq!((vb.model.lambda, vb.model.horizon), (0.0, 1000));
         assert_eq!((vb.model.bptt_window, vb.model.window()), (Some(50), 50));
+        // VariBAD's encoder reads the previous reward; MAPLE's and VariBAD-MAPLE's do not.
+        assert!(vb.context.reward_input && !maple.context.reward_input);
+        assert!(!vm.context.reward_input);
         assert_eq!((maple.model.bptt_window, maple.model.window()), (None, maple.model.horizon));
         assert_eq!(
             vb.model.rollout_batch * vb.model.horizon,

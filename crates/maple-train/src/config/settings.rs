@@ -144,6 +144,11 @@ pub struct ContextSettings {
     pub refresh_every: usize,
     /// Keep the policy extractor at its initialisation (reproduces the official code's bug).
     pub freeze_policy_extractor: bool,
+    /// Both extractors also read the previous reward, `(s_t, a_{t−1}, r_{t−1})` — VariBAD's
+    /// encoder input; `varibad` sets it. Default false: MAPLE's `(s_t, a_{t−1})` (written to
+    /// `config.toml` only when set, so earlier run ids stay).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub reward_input: bool,
     /// VariBAD's auxiliary task (`varibad-maple`, `varibad`; `[settings.vae]` in
     /// `config.toml`, `--set vae.kl_weight=…`): absent for every other algorithm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -238,6 +243,7 @@ impl RunConfig {
                 embed_dim: default_embed_dim(),
                 refresh_every: 4,
                 freeze_policy_extractor: false,
+                reward_input: false,
                 vae: None,
             },
         }
