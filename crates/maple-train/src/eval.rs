@@ -771,6 +771,37 @@ mod tests {
         assert_eq!(run(p, 2, 4, 11), batch);
     }
 
+    /// An agent whose extractors read the previous reward (`varibad`) is evaluated on the
+    /// rewards the environment returned: the evaluation equals a hand loop feeding them, and
+    /// differs from one feeding zeros.
+    #[test]
+    fn eval_feeds_the_environments_rewards_to_a_reward_reading_agent() {
+        let mut cfg = context_agent(3).config().clone();
+        cfg.reward_input = true;
+        let c = ContextSac::new(cfg, &mut Rng::new(3)).unwrap();
+        let by_hand = |feed_rewards: bool| {
+            let mut venv = hopper().build(1).unwrap();
+            let mut obs = venv.reset(0, &mut Rng::new(11).fork(0));
+            let (mut last, mut last_r, mut h) = (vec![0.0f32; 3], [0.0f32], c.initial_hidden(1));
+            let (mut ret, mut noise) = (0.0f64, Rng::new(0));
+            for _ in 0..300 {
+                let (a, h1) = c.act(&obs, &last, &last_r, &h, 1, true, &mut noise);
+                let r = venv.step_some(&[0], &a).unwrap().remove(0);
+                ret += r.reward;
+                (last, h) = (a, h1);
+                last_r[0] = if feed_rewards { r.reward as f32 } else { 0.0 };
+                obs = r.obs.clone();
+                if r.done() {
+                    break;
+                }
+            }
+            ret
+        };
+        let eval = run(Policy::from(&c), 1, 1, 11);
+        assert_eq!(eval.returns[0], by_hand(true));
+        assert_ne!(eval.returns[0], by_hand(false), "the reward input changes nothing here");
+    }
+
     #[cfg(feature = "mujoco")]
     #[test]
     fn eval_perturbed_dynamics_change_the_returns() {
