@@ -166,12 +166,7 @@ impl RunCurve {
 /// `(task, dataset label, algo)`.
 pub type GroupKey = (String, String, String);
 
-/// Mean and population std (NaN for none).
-pub fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (m, (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt())
-}
+pub use maple_core::stats::mean_std;
 
 /// Reads `metrics.csv`: `(rows, [(epoch, score)])`, or why it has no scores.
 pub fn read_scores(path: &Path) -> Result<(usize, Vec<(f64, f64)>), String> {

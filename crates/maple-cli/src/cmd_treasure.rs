@@ -106,15 +106,7 @@ pub fn run(args: &TreasureArgs) -> Result<()> {
     Ok(())
 }
 
-fn mean_se(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, 0.0);
-    }
-    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
-    (m, (var / n).sqrt())
-}
+use maple_core::stats::mean_se;
 
 fn band_series(
     name: &str,

@@ -382,14 +382,12 @@ pub struct EvalReport {
 impl EvalReport {
     /// Mean return (NaN when empty).
     pub fn mean(&self) -> f64 {
-        self.returns.iter().sum::<f64>() / self.returns.len() as f64
+        maple_core::stats::mean(&self.returns)
     }
 
     /// Population standard deviation of the returns.
     pub fn std(&self) -> f64 {
-        let m = self.mean();
-        (self.returns.iter().map(|r| (r - m) * (r - m)).sum::<f64>() / self.returns.len() as f64)
-            .sqrt()
+        maple_core::stats::mean_std(&self.returns).1
     }
 }
 

@@ -41,6 +41,7 @@
 
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_core::Rng;
+use maple_core::stats::mean_std;
 use maple_data::pools::REFRESH_BATCH_TRAJECTORIES;
 use maple_data::{
     EnvPool, Extractor, PoolDims, PoolError, RolloutStarts, SequenceBatch, Trajectories,
@@ -215,16 +216,6 @@ pub fn separability(groups: &[&[f32]], w: usize) -> f64 {
         return if between == 0.0 { 0.0 } else { f64::INFINITY };
     }
     between / within
-}
-
-/// Mean and population std of `v` (NaN, NaN when empty).
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt())
 }
 
 /// The context statistic of one member over the steps of the model experiment.

@@ -18,6 +18,7 @@
 //! demand) and [`RunInfo::load_agent`] loads `checkpoints/agent.safetensors` as the agent kind
 //! its `algo` trains.
 
+use maple_core::stats::mean_std;
 use std::path::{Path, PathBuf};
 
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
@@ -189,13 +190,6 @@ pub struct Episodes {
     pub lengths: Vec<usize>,
 }
 
-fn mean_std(v: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
-    let n = v.clone().count() as f64;
-    let m = v.clone().sum::<f64>() / n;
-    let var = v.map(|x| (x - m) * (x - m)).sum::<f64>() / n;
-    (m, var.sqrt())
-}
-
 /// A policy with its acting buffers.
 enum Actor<'a> {
     Context(&'a ContextSac, Box<ContextActScratch>),
@@ -364,8 +358,9 @@ impl EvalSummary {
     /// Summarises `episodes` of `task` evaluated with `settings`.
     pub fn new(task: Task, settings: EvalSettings, episodes: Episodes) -> Self {
         let (lo, hi) = task.d4rl_ref_scores();
-        let (return_mean, return_std) = mean_std(episodes.returns.iter().copied());
-        let (length_mean, _) = mean_std(episodes.lengths.iter().map(|&l| l as f64));
+        let (return_mean, return_std) = mean_std(&episodes.returns);
+        let lengths: Vec<f64> = episodes.lengths.iter().map(|&l| l as f64).collect();
+        let length_mean = maple_core::stats::mean(&lengths);
         EvalSummary {
             task,
             settings,

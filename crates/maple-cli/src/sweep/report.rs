@@ -112,13 +112,7 @@ impl Cell {
     /// The standard error of the mean over the seeds: sample standard deviation / √n; `None`
     /// for a single seed.
     fn standard_error(&self) -> Option<f64> {
-        let n = self.scores.len();
-        if n < 2 {
-            return None;
-        }
-        let m = self.mean();
-        let var = self.scores.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64;
-        Some((var / n as f64).sqrt())
+        maple_core::stats::standard_error(&self.scores)
     }
 
     /// `12.3 ± 0.4`; `12.3 ± –` for a single seed.

@@ -463,16 +463,10 @@ pub struct TreasureResults {
     pub summary: Summary,
 }
 
+/// The mean and its standard error ([`maple_core::stats::mean_se`]).
 fn mean(xs: impl Iterator<Item = f64>) -> (f64, f64) {
     let v: Vec<f64> = xs.collect();
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (m, (var / n).sqrt())
+    maple_core::stats::mean_se(&v)
 }
 
 /// Trains both policies for every seed in `seeds` (in parallel on rayon's pool), evaluates
