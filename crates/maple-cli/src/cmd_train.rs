@@ -40,7 +40,8 @@ pub enum Algo {
     /// Gaussian posterior sample and its KL to N(0, I).
     VaribadMaple,
     /// VariBAD in the learned models: VariBAD-MAPLE's learner without MAPLE's penalty (λ = 0)
-    /// and truncation (H = 50).
+    /// and truncation (whole 1000-step rollouts, back-propagated in windows of 50), its
+    /// encoder reading (s, a, r).
     Varibad,
 }
 

@@ -101,7 +101,7 @@ fn tiny(algo: Algo, epochs: usize) -> RunConfig {
     }
     match algo {
         Algo::Mopo => mopo_config(&base, Task::Hopper, DatasetKind::Medium),
-        // H = 50 over 40·4/50 = 4 rollouts per epoch.
+        // H = 1000 over ⌈40·4/1000⌉ = 1 rollout per epoch, 20 windows of 50 in a 32-window pool.
         Algo::Varibad => without_maple_constraints(base),
         _ => base,
     }

@@ -19,7 +19,8 @@ pub enum Algo {
     /// ([`maple_agents::context_sac::vae`]).
     VaribadMaple,
     /// VariBAD in the learned models (Table 2's column): VariBAD-MAPLE's learner without
-    /// MAPLE's penalty (λ = 0) and truncated horizon (`H` = [`crate::config::VARIBAD_HORIZON`]).
+    /// MAPLE's penalty (λ = 0) and truncated horizon (`H` = [`crate::config::VARIBAD_HORIZON`],
+    /// back-propagated in windows of [`crate::config::VARIBAD_BPTT_WINDOW`]).
     Varibad,
 }
 
