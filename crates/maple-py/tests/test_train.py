@@ -110,6 +110,19 @@ def test_an_exception_in_progress_stops_with_a_checkpoint_and_the_run_resumes(
     assert (meta(staged)["status"], meta(staged)["epochs_done"]) == ("stopped", 2)
 
 
+def _sigint_default():
+    """In the child between fork and exec: SIGINT's default action."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+# A shell starts a background job (`scripts/test.sh &`, nohup) with SIGINT ignored, children
+# inherit that, and a Python started with SIGINT ignored never installs its KeyboardInterrupt
+# handler (it does so only over the default action): the child would then ignore the signal
+# these tests send. Started with the default action, it behaves as under a terminal.
+CHILD_SIGINT = ({"preexec_fn": _sigint_default}
+                if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else {})
+
+
 def ctrl_c_once(out, hopper_data, delay=None):
     """Trains a long tiny run in a child Python process and sends it SIGINT: after its second
     epoch (`delay` None), or `delay` seconds after it started (any phase: start-up, import,
@@ -125,7 +138,8 @@ def ctrl_c_once(out, hopper_data, delay=None):
         maple_rs.train("sac-offline", {str(hopper_data)!r}, "hopper", {out!r},
                        epochs=100000, seed=4, checkpoint_every=0, **tiny)
     """)
-    child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True)
+    child = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE, text=True,
+                             **CHILD_SIGINT)
     err_lines = []
     reader = threading.Thread(target=lambda: err_lines.extend(child.stderr), daemon=True)
     reader.start()

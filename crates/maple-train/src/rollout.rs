@@ -1,12 +1,14 @@
 //! The model-rollout engine (docs/REFERENCES.md R2.6): from start
-//! points drawn out of the env pool (`s_t`, `a_{t−1}`, both stored hidden states), roll the
+//! points drawn out of the env pool (`s_t`, `a_{t−1}`, `r_{t−1}`, both stored hidden states), roll the
 //! policy `H` steps inside the dynamics ensemble for every start at once and write the
 //! windows, with their valid masks and start hidden states, as [`SequenceBatch`] rows ready
 //! for the model pool.
 //!
 //! Per step `i` (always `H` steps; a row that has terminated is masked from then on and no
 //! longer computed: the policy and the model see only the live rows, gathered):
-//! 1. the policy acts **stochastically** on `(s, a_{i−1}, h)` ([`RolloutPolicy`]);
+//! 1. the policy acts **stochastically** on `(s, a_{i−1}, r_{i−1}, h)` ([`RolloutPolicy`]; `r_{i−1}`
+//!    is read only by extractors with the reward input); with windows shorter than `H` the
+//!    value extractor steps on the same input ([`RolloutPolicy::value_step`]);
 //! 2. the model ([`RolloutModel`]) samples `(r, s′)` from the member chosen for each row
 //!    ([`ModelChoice`]: one uniformly random elite per trajectory drawn at step 0, or a fresh
 //!    one per step; or takes that member's mean, [`ModelSampling::Mean`]) and reports the
@@ -15,8 +17,10 @@
 //! 4. `U ← min(U, clip)`, the reward is penalised and clipped per [`RewardClip`];
 //! 5. `s′` is clipped to [`RolloutBounds`] (data range widened by 5 %, then to at least
 //!    `±100`); NaN entries become 0 (see below); the clipped state is stored and fed back;
-//! 6. column `i` stores `s, a, a_{i−1}, r̃, d, s′, valid` with `valid_i = 1` iff no termination
-//!    at any step `< i` (the terminal step itself is valid).
+//! 6. column `i` stores `s, a, a_{i−1}, r̃, r̃_{i−1}, d, s′, valid` with `valid_i = 1` iff no
+//!    termination at any step `< i` (the terminal step itself is valid); with a window
+//!    `W < H` ([`RolloutConfig::window`]) step `i` goes to row `⌊i/W⌋` of its start, column
+//!    `i mod W` (see [`rollout`]).
 //!
 //! Random draws, in this order, all from the caller's `rng`: per step, the policy's action
 //! noise, then (step 0 only for [`ModelChoice::PerTrajectory`], every step for
