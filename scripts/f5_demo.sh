@@ -27,3 +27,6 @@ fi
 "$M" --threads "$T" context "$run" --members 7 --disturb 60,100,140 --out "$run/context-early"
 "$M" --threads "$T" context "$run" --members 7 --disturb 60,100,140 --disturb-kind random \
     --out "$run/context-early-random"
+# The official code's `vis` reading (docs/ALGORITHM.md F.5): deterministic acting, each member's
+# mean, the dataset's stored hidden states, every unit set to -4, 20 episodes per curve.
+"$M" --threads "$T" context "$run" --members 7 --reference --out "$run/context-reference"
