@@ -182,8 +182,8 @@ impl Actor {
     /// state, so `rows` must be the environment count; plain SAC takes any number of rows
     /// (and then counts them as its environments).
     /// `reward[rows]`, when given, is what each environment's previous step returned: a
-    /// policy whose extractors read it needs it after an environment's first step; the others
-    /// ignore it.
+    /// policy whose extractors read it needs it after an environment's first step (at the
+    /// first step it reads 0 whatever is given); the others ignore it.
     pub fn act(
         &mut self,
         obs: &[f32],
@@ -203,7 +203,15 @@ impl Actor {
                     Some(r) if r.len() != rows => {
                         return Err(ActError::Rewards { got: r.len(), want: rows });
                     }
-                    Some(r) => st.last_reward.copy_from_slice(r),
+                    // An environment at its episode's first step reads no previous reward,
+                    // whatever the caller passes for it (the last step of the episode before).
+                    Some(r) => {
+                        for ((last, &x), &stepped) in
+                            st.last_reward.iter_mut().zip(r).zip(&st.stepped)
+                        {
+                            *last = if stepped { x } else { 0.0 };
+                        }
+                    }
                     None if p.config().reward_input && st.stepped.iter().any(|&s| s) => {
                         return Err(ActError::NeedsReward);
                     }

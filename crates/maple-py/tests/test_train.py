@@ -275,7 +275,9 @@ def test_varibad_policy_reads_the_previous_reward(tmp_path, hopper_data):
     policy.act(obs, reward=[-3.0, -3.0])
     assert not np.array_equal(policy.hidden_state, h_one)
     policy.reset_at([0])
-    policy.act(obs, reward=[0.0, 0.5])  # environment 0 restarted: its reward is unread
+    # Environment 0 restarted: the reward given for it (its last episode's) is not read.
+    policy.act(obs, reward=[9.0, 0.5])
+    assert np.array_equal(policy.hidden_state[0], h[0])
     # MAPLE's policy reads no reward and ignores one.
     maple = str(tmp_path / "maple")
     maple_rs.train("maple", hopper_data, "hopper", maple, epochs=1, seed=1, **TINY)
