@@ -49,6 +49,13 @@ mopo_models=${MOPO_MODELS:-7}      # MOPO (its 7 / 5)
 # arguments, and the matching `maple dynamics fit` ones (e.g. --dynamics-max-epochs 2 / --max-epochs 2).
 read -r -a extra <<< "${EXTRA:-}"
 read -r -a fit_extra <<< "${FIT_EXTRA:-}"
+# The official stopping rule (stop after 5 epochs in which no member's holdout MSE improved at
+# all) need not end with 20 members: walker2d-medium-replay's 20-member fit still had members
+# improving at epoch 300, while its 14 elites' mean holdout MSE moved by 0.17 % over epochs
+# 300-309 (0.2534 -> 0.2530). The campaign caps every fit at this many epochs (the members'
+# best snapshots are kept, as at an early stop; the cap is not part of the fit's identity, so
+# a fit in progress continues under it).
+fit_max_epochs=${FIT_MAX_EPOCHS:-310}
 mkdir -p "$root/locks" "$root/logs" "$root/ens" "$root/runs"
 bin="$root/bin/campaign/maple"
 if [[ ! -x "$bin" ]]; then
@@ -82,7 +89,7 @@ ensure_ensemble() {
   # to cells of other ensembles instead of waiting; a later stage call trains them).
   flock -n -E 75 "$root/locks/ens-$ds-m$k.lock" \
     "$bin" --threads "$threads" dynamics fit --dataset "$root/data/$ds.hdf5" --models "$k" \
-    --seed 0 --out "$dir" --quiet "${fit_extra[@]}"
+    --seed 0 --out "$dir" --quiet --max-epochs "$fit_max_epochs" "${fit_extra[@]}"
 }
 
 # cell DATASET ALGO SEED: one run up to the stage, unless another copy holds it.
