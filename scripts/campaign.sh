@@ -95,7 +95,7 @@ ensure_ensemble() {
 # cell DATASET ALGO SEED: one run up to the stage, unless another copy holds it.
 cell() {
   local ds=$1 algo=$2 seed=$3
-  local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=$maple_models
+  local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=$maple_models fit_args=()
   [[ $algo == mopo ]] && k=$mopo_models
   if [[ $algo != sac-offline ]]; then
     local fit=0
@@ -113,6 +113,13 @@ cell() {
       mkdir -p "$out/dynamics"
       cp "$root/ens/$ds-m$k/dynamics/"* "$out/dynamics/"
     fi
+    # The run asks for the settings the shared ensemble was fitted with (a capped fit records
+    # its cap; asking without it would not match, and the run would fit its own).
+    local cap
+    cap=$(sed -n 's/^ *"max_epochs": *\([0-9][0-9]*\),*$/\1/p' "$root/ens/$ds-m$k/dynamics/config.json")
+    if [[ -n $cap ]]; then
+      fit_args=(--dynamics-max-epochs "$cap")
+    fi
   fi
   mkdir -p "$out"
   echo "campaign: $ds $algo seed $seed -> epoch $stage ($(date -u +%H:%M:%S))"
@@ -120,7 +127,7 @@ cell() {
   flock -n -E 75 "$root/locks/run-$ds-$algo-s$seed.lock" \
     "$bin" --threads "$threads" train --algo "$algo" --env "$env" \
     --dataset "$root/data/$ds.hdf5" --seed "$seed" --dynamics-seed 0 --checkpoint-every 5 \
-    --models "$k" \
+    --models "$k" "${fit_args[@]}" \
     --out "$out" --until-epoch "$stage" "${extra[@]}" \
     || rc=$?
   case $rc in
