@@ -4,7 +4,8 @@
 #
 #   scripts/numerics_guard.sh OLD_BIN NEW_BIN [WORK_DIR]
 #
-# For each of maple, mopo, mopo-loose and sac-offline on the quickstart's hopper dataset
+# For each of the six offline algorithms (maple, mopo, mopo-loose, sac-offline, varibad-maple,
+# varibad) on the quickstart's hopper dataset
 # (runs/quickstart/hopper-quickstart.hdf5; `scripts/maple quickstart` makes it), reduced budget,
 # 3 epochs, a 3-member ensemble fitted for at most 3 epochs, one thread:
 #   1. OLD_BIN trains it straight to 3 epochs, NEW_BIN trains it straight to 3 epochs:
@@ -51,7 +52,7 @@ same() { # A B WHAT
   fi
 }
 
-for algo in maple mopo mopo-loose sac-offline; do
+for algo in maple mopo mopo-loose sac-offline varibad-maple varibad; do
   train "$old" "$algo" "$work/$algo-old"
   train "$new" "$algo" "$work/$algo-new"
   same "$work/$algo-old/metrics.csv" "$work/$algo-new/metrics.csv" "$algo: straight runs"

@@ -3,9 +3,18 @@
 
 /// `out[n, da + db]` = `[a[n, da] | b[n, db]]`, row by row.
 pub fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize, n: usize, out: &mut [f32]) {
-    for (r, o) in out.chunks_exact_mut(da + db).take(n).enumerate() {
-        o[..da].copy_from_slice(&a[r * da..(r + 1) * da]);
-        o[da..].copy_from_slice(&b[r * db..(r + 1) * db]);
+    concat_parts(&[(a, da), (b, db)], n, out);
+}
+
+/// `out[n, Σ widths]` = the row-wise concatenation of `parts` (`(buffer[n, width], width)`).
+pub fn concat_parts(parts: &[(&[f32], usize)], n: usize, out: &mut [f32]) {
+    let w: usize = parts.iter().map(|p| p.1).sum();
+    for r in 0..n {
+        let mut o = r * w;
+        for &(buf, d) in parts {
+            out[o..o + d].copy_from_slice(&buf[r * d..(r + 1) * d]);
+            o += d;
+        }
     }
 }
 

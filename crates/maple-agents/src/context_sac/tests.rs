@@ -1,9 +1,14 @@
 //! Known-answer, gradient, masking, freeze, determinism, checkpoint and learning tests of the
 //! context-aware SAC.
 
+use std::path::Path;
+
+use super::vae::VaeInputs;
 use super::*;
-use maple_data::PoolDims;
-use maple_nn::check_gradient;
+use crate::sac_core::UpdateOrder;
+use maple_data::{Extractor, PoolDims, SequenceBatch, SequenceEncoder};
+use maple_nn::rows::{concat_parts, split_halves};
+use maple_nn::{GaussianHeadConfig, check_gradient};
 
 const S: usize = 2;
 const A: usize = 1;
@@ -338,10 +343,10 @@ fn critic_gradient_matches_finite_differences() {
     let b = batch(&cfg, &mut rng);
     draw_noise(&mut ag, &b, &mut rng);
     ag.forward_extractors(&b);
-    ag.compute_target(&b);
+    ag.compute_target();
     let loss = |ag: &mut ContextSac| {
         ag.forward_extractors(&b);
-        let (l1, l2, _) = ag.critic_backward(&b);
+        let (l1, l2, _) = ag.critic_backward();
         0.5 * (l1 as f64 + l2 as f64)
     };
     let idx = value_indices(&ag);
@@ -358,7 +363,7 @@ fn actor_gradient_matches_finite_differences() {
     let loss = |ag: &mut ContextSac| {
         ag.forward_extractors(&b);
         ag.policy_sample(false);
-        ag.actor_backward(&b) as f64
+        ag.actor_backward() as f64
     };
     let idx = policy_indices(&ag);
     assert!(fd_passes(&mut ag, policy_arena, Some(&idx), &loss) >= idx.len() / 2);
@@ -396,11 +401,11 @@ fn padding_contributes_exactly_zero_gradient() {
         let mut ag = ContextSac::new(cfg.clone(), &mut Rng::new(1)).unwrap();
         draw_noise(&mut ag, b, &mut Rng::new(2));
         ag.forward_extractors(b);
-        let (y, _, _) = ag.compute_target(b);
-        let (l1, l2, q) = ag.critic_backward(b);
+        let (y, _, _) = ag.compute_target();
+        let (l1, l2, q) = ag.critic_backward();
         let vg = ag.value.grad.clone();
         ag.policy_sample(false);
-        let la = ag.actor_backward(b);
+        let la = ag.actor_backward();
         (vg, ag.policy.grad.clone(), [y, l1, l2, q, la])
     };
     let (v1, p1, m1) = grads(&b);
@@ -738,7 +743,7 @@ fn next_state_actor_outputs_reuse_the_next_columns_and_match_a_direct_forward() 
     let n = ag.sc.vidx.len();
     let (e, a) = (cfg.embed_dim, A);
     let mut inp = vec![0.0; n * (e + S)];
-    concat(&[(&ag.sc.zpn, e), (&ag.sc.next_c, S)], n, &mut inp);
+    concat_parts(&[(&ag.sc.zpn, e), (&ag.sc.next_c, S)], n, &mut inp);
     let mut cache = ag.nets.actor.cache(n);
     let out = ag.nets.actor.forward(&ag.policy.data, &inp, n, &mut cache).to_vec();
     for i in 0..n {
@@ -1213,15 +1218,15 @@ mod vae_tests {
             let b = batch(&cfg, &mut rng);
             draw_all_noise(&mut ag, &b, &mut rng);
             ag.forward_extractors(&b);
-            ag.compute_target(&b);
+            ag.compute_target();
             let loss = |ag: &mut ContextSac| {
                 ag.forward_extractors(&b);
-                let (l1, l2, _) = ag.critic_backward(&b);
+                let (l1, l2, _) = ag.critic_backward();
                 0.5 * (l1 as f64 + l2 as f64) + ag.vae.as_ref().unwrap().last_value.total as f64
             };
             let vae_alone = |ag: &mut ContextSac| {
                 ag.forward_extractors(&b);
-                ag.critic_backward(&b);
+                ag.critic_backward();
                 ag.vae.as_ref().unwrap().last_value.total as f64
             };
             let what = format!("{:?}", cfg.vae);
@@ -1253,13 +1258,13 @@ mod vae_tests {
             let loss = |ag: &mut ContextSac| {
                 ag.forward_extractors(&b);
                 ag.policy_sample(false);
-                let l = ag.actor_backward(&b) as f64;
+                let l = ag.actor_backward() as f64;
                 l + ag.vae.as_ref().unwrap().last_policy.total as f64
             };
             let vae_alone = |ag: &mut ContextSac| {
                 ag.forward_extractors(&b);
                 ag.policy_sample(false);
-                ag.actor_backward(&b);
+                ag.actor_backward();
                 ag.vae.as_ref().unwrap().last_policy.total as f64
             };
             let what = format!("{:?}", cfg.vae);
