@@ -12,7 +12,7 @@
 //!
 //! The training runs are resolved by the library ([`plan`]: `maple_train::config::resolve_loop`
 //! with the budget as flags) and trained by `maple train`'s own code ([`cmd_train::execute`] →
-//! `maple_train::offline::train_offline`). The `maple train` command line printed before
+//! `maple_train::offline::train_into`). The `maple train` command line printed before
 //! each run resolves to the same settings (a test checks it), so it reproduces the run.
 
 use std::path::{Path, PathBuf};
@@ -93,7 +93,7 @@ pub fn plan(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Result<Plan> {
     let cfg = resolve_loop(algo, Task::Hopper, &layers)?;
     let dynamics = cmd_train::dynamics_config(b.models, Some(b.dynamics_max_epochs), 0);
     let r = cmd_train::request(algo, Task::Hopper, data, cfg, Some(dynamics), kind);
-    Plan::new(r, out.into())
+    Ok(Plan::new(r, out.into()))
 }
 
 /// The `maple train` arguments that reproduce one quickstart run (printed before it).

@@ -15,54 +15,21 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use maple_dynamics::DynamicsConfig;
 use maple_env::Task;
-use maple_train::config::{self, LoopFlags};
-use maple_train::config::{DatasetKind, Preset, RunConfig, Scale};
+use maple_train::config::{self, Algo, LoopFlags};
+use maple_train::config::{DatasetKind, Preset, Scale};
 use maple_train::offline::spec::TrainSpec;
 // The library's request builders, also used by `maple quickstart` through this module.
 pub use maple_train::offline::spec::{dynamics_config, run_request as request};
-use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
-use maple_train::run::identity::{self as run_id, Existing, RunRequest};
+use maple_train::offline::{OfflineObserver, Outcome, train_into};
+use maple_train::run::identity::{self as run_id, RunRequest};
 use maple_train::run::{Control, EpochMetrics, Observer, ResolvedConfig, Status};
 
-/// The training algorithm.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Algo {
-    /// MAPLE: context-aware SAC on penalised model rollouts.
-    Maple,
-    /// MOPO: plain SAC on penalised rollouts with MOPO's own per-task H and λ, no clips, 7
-    /// members.
-    Mopo,
-    /// MOPO with MAPLE's constraints (H = 10, λ = 0.25, the penalty clip, 20 members).
-    MopoLoose,
-    /// Plain SAC on the real data only (no model, no rollouts).
-    SacOffline,
-    /// VariBAD-MAPLE (App. F.6): MAPLE plus the reconstruction of (Δs, r) from each context's
-    /// Gaussian posterior sample and its KL to N(0, I).
-    VaribadMaple,
-    /// VariBAD in the learned models: VariBAD-MAPLE's learner without MAPLE's penalty (λ = 0)
-    /// and truncation (whole 1000-step rollouts, back-propagated in windows of 50), its
-    /// encoder reading (s, a, r).
-    Varibad,
-}
-
-impl Algo {
-    /// The driver's algorithm.
-    pub fn to_run(self) -> config::Algo {
-        match self {
-            Algo::Maple => config::Algo::Maple,
-            Algo::Mopo => config::Algo::Mopo,
-            Algo::MopoLoose => config::Algo::MopoLoose,
-            Algo::SacOffline => config::Algo::SacOffline,
-            Algo::VaribadMaple => config::Algo::VaribadMaple,
-            Algo::Varibad => config::Algo::Varibad,
-        }
-    }
-
-    /// The name in `config.toml`.
-    #[cfg(test)]
-    fn name(self) -> &'static str {
-        self.to_run().name()
-    }
+/// `--algo`'s parser: the library's algorithm names ([`Algo::ALL`]), each with its summary
+/// in `--help`.
+fn algo_parser() -> impl clap::builder::TypedValueParser<Value = Algo> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    let values = Algo::ALL.map(|a| PossibleValue::new(a.name()).help(a.summary()));
+    PossibleValuesParser::new(values).map(|name| Algo::from_name(&name).expect("a listed name"))
 }
 
 /// The constants' source.
@@ -78,7 +45,7 @@ pub enum PresetArg {
 #[derive(clap::Args, Clone, Debug)]
 pub struct TrainArgs {
     /// The algorithm.
-    #[arg(long, value_enum, default_value = "maple", conflicts_with = "resume")]
+    #[arg(long, value_parser = algo_parser(), default_value = "maple", conflicts_with = "resume")]
     pub algo: Algo,
     /// A D4RL HDF5 file, a Minari dataset folder or an `.npz` archive with D4RL key names.
     #[arg(long, required_unless_present = "resume", conflicts_with = "resume")]
@@ -197,8 +164,8 @@ impl TrainArgs {
 /// `--quiet`.
 struct Progress {
     quiet: bool,
-    /// `--until-epoch`: ask the driver to stop after this many epochs.
-    until: Option<usize>,
+    /// The run directory (named when the run resumes).
+    out: PathBuf,
     bar: Option<ProgressBar>,
     t0: Instant,
     start: usize,
@@ -208,15 +175,22 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(quiet: bool, until: Option<usize>, data_score: Option<f64>) -> Self {
+    fn new(quiet: bool, out: &Path, data_score: Option<f64>) -> Self {
         Progress {
             quiet,
-            until,
+            out: out.to_path_buf(),
             bar: None,
             t0: Instant::now(),
             start: 0,
             last_updates: None,
             data_score,
+        }
+    }
+
+    /// Clears the bar, if any (the run ended or stopped).
+    fn finish(&mut self) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
         }
     }
 
@@ -296,10 +270,9 @@ impl Observer for Progress {
     }
 
     fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
-        let control = match self.until {
-            Some(u) if m.epoch + 1 >= u => Control::Stop,
-            _ if crate::signals::requested().is_some() => Control::Stop,
-            _ => Control::Continue,
+        let control = match crate::signals::requested() {
+            Some(_) => Control::Stop,
+            None => Control::Continue,
         };
         if self.quiet {
             return control;
@@ -315,16 +288,18 @@ impl Observer for Progress {
             }
             None => eprintln!("{line}"),
         }
-        if control == Control::Stop
-            && let Some(bar) = &self.bar
-        {
-            bar.finish_and_clear();
-        }
         control
     }
 }
 
 impl OfflineObserver for Progress {
+    fn on_resume(&mut self, epochs_done: usize, epochs: usize) {
+        eprintln!(
+            "{} holds this run ({epochs_done} of {epochs} epochs done): resuming it",
+            self.out.display()
+        );
+    }
+
     fn on_dynamics_start(&mut self, cfg: &DynamicsConfig, dir: &Path) {
         if !self.quiet {
             eprintln!(
@@ -410,7 +385,7 @@ pub fn spec(a: &TrainArgs, task: Task) -> Result<TrainSpec> {
         .collect::<Result<Vec<_>, _>>()
         .context("--set")?;
     Ok(TrainSpec {
-        algo: a.algo.to_run(),
+        algo: a.algo,
         task,
         dataset: a.dataset.clone().unwrap_or_default(),
         preset,
@@ -438,63 +413,27 @@ pub fn spec(a: &TrainArgs, task: Task) -> Result<TrainSpec> {
 /// ([`config::resolve_loop`]: preset → task row → `--reduced` → `--config` → flags →
 /// `--seed` → `--set`).
 #[cfg(test)]
-fn config(a: &TrainArgs, task: Task) -> Result<RunConfig> {
+fn config(a: &TrainArgs, task: Task) -> Result<maple_train::config::RunConfig> {
     Ok(spec(a, task)?.resolve()?)
 }
 
-/// Everything one invocation trains with, from the flags or from `--resume`'s `config.toml`.
+/// What one invocation trains: the run's identity (from the flags, or from `--resume`'s
+/// `config.toml`) and its directory.
 pub struct Plan {
-    algo: config::Algo,
-    task: Task,
-    dataset: PathBuf,
-    cfg: RunConfig,
-    dynamics: Option<DynamicsConfig>,
-    mopo_kind: Option<DatasetKind>,
+    request: RunRequest,
     out: PathBuf,
-    resume: bool,
-    /// The run directory already holds this run with all its epochs done (their count).
-    finished: Option<usize>,
-    /// Epochs the run directory records as done (0 for a new run).
-    epochs_done: usize,
 }
 
 impl Plan {
-    /// The plan of `request` into `out`, which is inspected first: a fresh directory starts,
-    /// the same unfinished run resumes, the same finished run trains nothing, another run is
-    /// refused. Prints nothing.
-    pub fn new(request: RunRequest, out: PathBuf) -> Result<Plan> {
-        let (resume, finished, epochs_done) = match run_id::inspect(&out, &request)? {
-            Existing::Fresh => (false, None, 0),
-            Existing::Resume { epochs_done } => (true, None, epochs_done),
-            Existing::Finished { epochs_done } => (false, Some(epochs_done), epochs_done),
-        };
-        Ok(Plan {
-            algo: request.algo,
-            task: request.task,
-            dataset: PathBuf::from(request.dataset),
-            cfg: request.settings,
-            dynamics: request.dynamics,
-            mopo_kind: request.mopo_kind,
-            out,
-            resume,
-            finished,
-            epochs_done,
-        })
+    /// The plan of `request` into `out` (inspected when it trains: [`train_into`]).
+    pub fn new(request: RunRequest, out: PathBuf) -> Plan {
+        Plan { request, out }
     }
-}
 
-impl Plan {
     /// The run's identity ([`RunRequest`]) this plan trains.
     #[cfg_attr(not(test), allow(dead_code))]
-    pub fn request(&self) -> RunRequest {
-        RunRequest {
-            algo: self.algo,
-            task: self.task,
-            dataset: self.dataset.to_string_lossy().to_string(),
-            mopo_kind: self.mopo_kind,
-            dynamics: self.dynamics.clone(),
-            settings: self.cfg.clone(),
-        }
+    pub fn request(&self) -> &RunRequest {
+        &self.request
     }
 }
 
@@ -506,22 +445,11 @@ pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
         if r.algo.uses_model() && r.dynamics.is_none() {
             bail!("--resume: {} records no [dynamics] settings", path.display());
         }
-        return Ok(Plan {
-            algo: r.algo,
-            task: r.task,
-            dataset: PathBuf::from(&r.dataset),
-            cfg: r.settings,
-            dynamics: r.dynamics,
-            mopo_kind: r.mopo_kind,
-            epochs_done: run_id::epochs_done(dir),
-            out: dir.clone(),
-            resume: true,
-            finished: None,
-        });
+        return Ok(Plan::new(r.request(), dir.clone()));
     }
     let r = request_of(a)?;
     let out = a.out.clone().unwrap_or_else(|| default_out(&r));
-    Plan::new(r, out)
+    Ok(Plan::new(r, out))
 }
 
 /// The run identity `maple train`'s flags (without `--resume`) ask for ([`TrainSpec::request`]).
@@ -556,74 +484,47 @@ pub fn run(a: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Trains `p` through the library ([`train_offline`]), with a progress bar unless `quiet`,
+/// Trains `p` through the library ([`train_into`]), with a progress bar unless `quiet`,
 /// stopping after `until_epoch` epochs if given.
 pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> {
-    if let Some(n) = p.finished {
-        println!(
-            "{} already holds this run, finished ({n} epochs); nothing to train (`maple eval {}` \
-             evaluates it; another --out trains it again)",
-            p.out.display(),
-            p.out.display()
-        );
-        return Ok(());
-    }
-    if let Some(u) = until_epoch
-        && p.epochs_done >= u
-    {
-        println!(
-            "{} holds this run with {} of {} epochs done (--until-epoch {u}); nothing to train",
-            p.out.display(),
-            p.epochs_done,
-            p.cfg.schedule.epochs
-        );
-        return Ok(());
-    }
-    if p.resume && until_epoch.is_none_or(|u| p.epochs_done < u) {
-        eprintln!(
-            "{} holds this run ({} of {} epochs done): resuming it",
-            p.out.display(),
-            p.epochs_done,
-            p.cfg.schedule.epochs
-        );
-    }
-    let req = OfflineRequest {
-        algo: p.algo,
-        task: p.task,
-        dataset: p.dataset.clone(),
-        cfg: p.cfg.clone(),
-        dynamics: p.dynamics.clone(),
-        mopo_kind: p.mopo_kind,
-        env: None,
-        out: p.out.clone(),
-        resume: p.resume,
-    };
+    let out = p.out.display();
+    let epochs = p.request.settings.schedule.epochs;
     // The data's own level for the progress line (read only when it is shown).
     let data_score = (!quiet)
-        .then(|| maple_data::inspect(&p.dataset).ok()?.normalized_score.map(|n| n.score.mean))
+        .then(|| {
+            let report = maple_data::inspect(&p.request.dataset).ok()?;
+            report.normalized_score.map(|n| n.score.mean)
+        })
         .flatten();
-    let mut progress = Progress::new(quiet, until_epoch, data_score);
-    let o = train_offline(&req, &mut progress)?;
+    let mut progress = Progress::new(quiet, &p.out, data_score);
+    let outcome = train_into(&p.request, &p.out, until_epoch, &mut progress);
+    progress.finish();
+    let o = match outcome? {
+        Outcome::AlreadyFinished { epochs_done } => {
+            println!(
+                "{out} already holds this run, finished ({epochs_done} epochs); nothing to train \
+                 (`maple eval {out}` evaluates it; another --out trains it again)"
+            );
+            return Ok(());
+        }
+        Outcome::AlreadyAt { epochs_done } => {
+            let u = until_epoch.unwrap_or(epochs_done);
+            println!(
+                "{out} holds this run with {epochs_done} of {epochs} epochs done \
+                 (--until-epoch {u}); nothing to train"
+            );
+            return Ok(());
+        }
+        Outcome::Trained(o) => o,
+    };
     let verb = if o.status == Status::Finished { "trained" } else { "stopped after" };
     match o.epochs.last() {
         Some(m) => println!(
-            "{verb} {} of {} epochs ({} updates): last eval return {:.1}, normalised score {:.1} \
-             -> {}",
-            o.epochs_done,
-            p.cfg.schedule.epochs,
-            m.updates,
-            m.eval_return_mean,
-            m.eval_normalized_score,
-            p.out.display()
+            "{verb} {} of {epochs} epochs ({} updates): last eval return {:.1}, normalised \
+             score {:.1} -> {out}",
+            o.epochs_done, m.updates, m.eval_return_mean, m.eval_normalized_score,
         ),
-        None => {
-            println!(
-                "{verb} {} of {} epochs -> {}",
-                o.epochs_done,
-                p.cfg.schedule.epochs,
-                p.out.display()
-            )
-        }
+        None => println!("{verb} {} of {epochs} epochs -> {out}", o.epochs_done),
     }
     Ok(())
 }
@@ -666,11 +567,11 @@ mod tests {
             eval_normalized_score: score,
             refreshed: false,
         };
-        let line = Progress::new(true, None, Some(9.9)).line(&m(4.9), 10);
+        let line = Progress::new(true, Path::new("runs/r"), Some(9.9)).line(&m(4.9), 10);
         assert!(line.contains("score 4.9 (below the data's 9.9: more epochs or updates"), "{line}");
-        let line = Progress::new(true, None, Some(9.9)).line(&m(12.0), 10);
+        let line = Progress::new(true, Path::new("runs/r"), Some(9.9)).line(&m(12.0), 10);
         assert!(line.contains("score 12.0 (data 9.9);"), "{line}");
-        let line = Progress::new(true, None, None).line(&m(12.0), 10);
+        let line = Progress::new(true, Path::new("runs/r"), None).line(&m(12.0), 10);
         assert!(line.contains("score 12.0;"), "{line}");
     }
 
@@ -853,6 +754,10 @@ mod tests {
         let straight = dir.join("straight");
         reuse(&straight);
         run(&TrainArgs { out: Some(straight.clone()), ..three.clone() }).unwrap();
+        // --resume of a finished run trains nothing.
+        let finished = std::fs::read_to_string(straight.join("meta.json")).unwrap();
+        run(&TrainArgs::resume(straight.clone(), true)).unwrap();
+        assert_eq!(std::fs::read_to_string(straight.join("meta.json")).unwrap(), finished);
         let killed = dir.join("killed");
         reuse(&killed);
         run(&TrainArgs { out: Some(killed.clone()), ..three.clone() }).unwrap();
@@ -860,6 +765,12 @@ mod tests {
         std::fs::remove_dir_all(ck.join("epoch-0003")).unwrap();
         std::fs::remove_file(ck.join("agent.safetensors")).unwrap();
         std::fs::write(killed.join("metrics.csv"), "truncated").unwrap();
+        // meta.json as a kill during epoch 3 leaves it: running, 2 epochs done.
+        let meta = std::fs::read_to_string(killed.join("meta.json")).unwrap();
+        let meta = meta.replace("\"status\": \"finished\"", "\"status\": \"running\"");
+        let meta = meta.replace("\"epochs_done\": 3", "\"epochs_done\": 2");
+        assert!(meta.contains("\"running\"") && meta.contains("\"epochs_done\": 2"), "{meta}");
+        std::fs::write(killed.join("meta.json"), meta).unwrap();
         // A kill during the next checkpoint's write leaves a partial folder: removed on resume.
         std::fs::create_dir_all(ck.join(".epoch-0003.tmp")).unwrap();
         run(&TrainArgs::resume(killed.clone(), true)).unwrap();

@@ -1,7 +1,7 @@
 //! `maple_rs.train`: an offline run through the library entry point `maple train` uses — the
-//! spec's [`RunRequest`](maple_train::run::identity::RunRequest), the run directory inspected
-//! as `maple train` inspects it (fresh, resumed, finished, or another run: refused), then
-//! [`train_offline`] with the GIL released. After every epoch the observer takes the GIL
+//! spec's [`RunRequest`](maple_train::run::identity::RunRequest) trained by [`train_into`]
+//! (the run directory inspected: fresh, resumed, finished, or another run: refused) with the
+//! GIL released. After every epoch the observer takes the GIL
 //! briefly: it writes a progress line to `sys.stderr` (the default; one per fit epoch too), or
 //! calls the `progress(epoch, metrics)` callback, and calls `Python::check_signals`; a Ctrl-C (or an exception from the callback) asks the driver to
 //! stop with a checkpoint ([`Control::Stop`], as `maple train` does on a signal), and the
@@ -11,8 +11,8 @@
 use std::path::{Path, PathBuf};
 
 use maple_dynamics::{EpochLog, FitOutcome};
-use maple_train::offline::{OfflineObserver, OfflineRequest, train_offline};
-use maple_train::run::identity::{Existing, inspect};
+use maple_train::offline::{OfflineObserver, train_into};
+use maple_train::run::identity::RunRequest;
 use maple_train::run::{Control, EpochMetrics, METRIC_COLUMNS, Observer};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -23,7 +23,6 @@ use crate::settings::{Progress, train_call};
 /// The driver's observer: the progress lines or callback, and the Ctrl-C check.
 struct PyObserver {
     progress: Progress,
-    until: Option<usize>,
     /// The exception that stopped the run (KeyboardInterrupt, or the callback's), raised after
     /// the driver returns.
     error: Option<PyErr>,
@@ -70,11 +69,7 @@ impl Observer for PyObserver {
         if self.error.is_none() {
             self.error = Python::attach(|py| self.on_epoch_py(py, m, epochs).err());
         }
-        match self.until {
-            _ if self.error.is_some() => Control::Stop,
-            Some(u) if m.epoch + 1 >= u => Control::Stop,
-            _ => Control::Continue,
-        }
+        if self.error.is_some() { Control::Stop } else { Control::Continue }
     }
 }
 
@@ -149,27 +144,8 @@ pub fn train(
 ) -> PyResult<String> {
     let call = train_call(algo, dataset, env, settings)?;
     let request = call.spec.request().map_err(|e| value_error(e.to_string()))?;
-    let (resume, done) = match inspect(&out, &request).map_err(|e| maple_error(&e))? {
-        Existing::Fresh => (false, 0),
-        Existing::Resume { epochs_done } => (true, epochs_done),
-        Existing::Finished { .. } => return Ok(shown(&out)),
-    };
-    if call.until_epoch.is_some_and(|u| done >= u) {
-        return Ok(shown(&out));
-    }
-    let req = OfflineRequest {
-        algo: request.algo,
-        task: request.task,
-        dataset: PathBuf::from(&request.dataset),
-        cfg: request.settings,
-        dynamics: request.dynamics,
-        mopo_kind: request.mopo_kind,
-        env: None,
-        out: out.clone(),
-        resume,
-    };
-    let mut observer = PyObserver { progress: call.progress, until: call.until_epoch, error: None };
-    let result = py.detach(|| run(&req, &mut observer));
+    let mut observer = PyObserver { progress: call.progress, error: None };
+    let result = py.detach(|| run(&request, &out, call.until_epoch, &mut observer));
     if let Some(e) = observer.error {
         return Err(e);
     }
@@ -181,7 +157,12 @@ fn shown(p: &std::path::Path) -> String {
     p.to_string_lossy().into_owned()
 }
 
-/// [`train_offline`] with its error as a [`crate::errors::MapleError`].
-fn run(req: &OfflineRequest, observer: &mut PyObserver) -> PyResult<()> {
-    train_offline(req, observer).map(|_| ()).map_err(|e| maple_error(&e))
+/// [`train_into`] with its error as a [`crate::errors::MapleError`].
+fn run(
+    request: &RunRequest,
+    out: &Path,
+    until_epoch: Option<usize>,
+    observer: &mut PyObserver,
+) -> PyResult<()> {
+    train_into(request, out, until_epoch, observer).map(|_| ()).map_err(|e| maple_error(&e))
 }

@@ -2,8 +2,9 @@
 //! `maple-agents` update rules.
 //!
 //! The crate reads in the order of an offline run: [`config`] resolves the settings,
-//! [`offline::train_offline`] reads the data and fits (or reuses) the ensemble, [`algos`]
-//! builds the algorithm, and [`run`] drives its epochs. The layers import only downwards:
+//! [`offline::train_into`] inspects the run directory and [`offline::train_offline`] reads the
+//! data and fits (or reuses) the ensemble, [`algos`] builds the algorithm, and [`run`] drives
+//! its epochs. The layers import only downwards:
 //! `offline` → `algos` → `run` → `config`, all of them over [`rollout`], [`eval`] and [`env`](mod@env)
 //! (which take only [`config::Algo`] and the error type from above). The feature `mujoco` (on by
 //! default) adds the MuJoCo simulation; without it everything here builds and runs on the

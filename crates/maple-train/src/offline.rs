@@ -1,10 +1,11 @@
 //! The library entry point of an offline run, in the order of Algorithm 1's setup: read the
 //! dataset → the Q-learning transitions → MAPLE's trajectory segmentation → the dynamics
 //! ensemble (fitted, or reused from `<out>/dynamics/` when data and settings match) → the
-//! algorithm resolved, built and run ([`crate::algos::train`]). `maple train` and `maple quickstart`
-//! go through [`train_offline`], which holds the run directory's [`RunLock`] throughout; a Rust caller resolves its settings with
-//! [`crate::config::resolve_loop`] and calls the same function. [`spec`] turns a front end's
-//! choices (`maple train`'s flags, `maple_rs.train`'s keywords) into the run's identity.
+//! algorithm resolved, built and run ([`crate::algos::train`]). Every front end (`maple train`,
+//! `maple quickstart`, `maple_rs.train`) builds a [`RunRequest`] ([`spec`] turns its flags or
+//! keywords into one) and calls [`train_into`]: the run directory inspected (fresh, the same
+//! run to resume, the same run finished, or another run: refused), then [`train_offline`],
+//! which holds the directory's [`RunLock`] throughout, up to an optional epoch.
 
 pub mod spec;
 
@@ -22,7 +23,8 @@ use crate::algos::{self, RunInputs};
 use crate::config::{Algo, DatasetKind, RunConfig};
 use crate::env::EnvConfig;
 use crate::error::RunError;
-use crate::run::{self, Observer, RunLock, RunOptions, RunOutcome};
+use crate::run::identity::{Existing, RunRequest, inspect};
+use crate::run::{self, Control, EpochMetrics, Observer, RunLock, RunOptions, RunOutcome};
 
 /// One offline run: what to train, on which data, into which directory.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,6 +49,24 @@ pub struct OfflineRequest {
     pub out: PathBuf,
     /// Continue from the newest checkpoint in `out`.
     pub resume: bool,
+}
+
+impl OfflineRequest {
+    /// The request that trains `request` into `out` (resuming its newest checkpoint when
+    /// `resume`), evaluated in the task's MuJoCo simulation.
+    pub fn of(request: &RunRequest, out: &Path, resume: bool) -> Self {
+        OfflineRequest {
+            algo: request.algo,
+            task: request.task,
+            dataset: PathBuf::from(&request.dataset),
+            cfg: request.settings.clone(),
+            dynamics: request.dynamics.clone(),
+            mopo_kind: request.mopo_kind,
+            env: None,
+            out: out.to_path_buf(),
+            resume,
+        }
+    }
 }
 
 /// Why an offline run could not start or finish.
@@ -110,6 +130,9 @@ pub trait OfflineObserver: Observer {
     /// The run directory's lock file names a process that no longer holds it (`previous`: it
     /// was killed, or ended without removing the file); the run continues.
     fn on_stale_lock(&mut self, _previous: &str) {}
+    /// [`train_into`] found the same run unfinished, `epochs_done` of `epochs` epochs done,
+    /// and resumes it.
+    fn on_resume(&mut self, _epochs_done: usize, _epochs: usize) {}
 }
 
 impl OfflineObserver for run::Quiet {}
@@ -185,4 +208,92 @@ pub fn train_offline(
     };
     let opts = RunOptions { resume: req.resume, ..RunOptions::default() };
     algos::train(req.algo, &req.cfg, &inputs, &req.out, observer, &opts).map_err(run_err)
+}
+
+/// What [`train_into`] did with its run directory.
+#[derive(Debug)]
+pub enum Outcome {
+    /// It trained (a fresh run, or the same run resumed): the driver's outcome, finished or
+    /// stopped (by the observer or at the epoch asked for).
+    Trained(Box<RunOutcome>),
+    /// The directory already holds this run, finished: nothing trained.
+    AlreadyFinished {
+        /// Epochs done.
+        epochs_done: usize,
+    },
+    /// The directory holds this run with at least the epochs asked for done: nothing trained.
+    AlreadyAt {
+        /// Epochs done.
+        epochs_done: usize,
+    },
+}
+
+/// Trains `request` into the run directory `out`, for every front end: `out` is inspected
+/// first ([`inspect`]: a fresh directory starts, the same unfinished run resumes from its
+/// newest checkpoint, the same finished run trains nothing, another run or a diverged one is
+/// an error), then [`train_offline`] runs, stopping after `until_epoch` epochs in all when
+/// given (a directory already that far trains nothing).
+pub fn train_into(
+    request: &RunRequest,
+    out: &Path,
+    until_epoch: Option<usize>,
+    observer: &mut dyn OfflineObserver,
+) -> Result<Outcome, OfflineError> {
+    let existing = inspect(out, request).map_err(|source| OfflineError::Run {
+        algo: request.algo.name(),
+        out: out.to_path_buf(),
+        source: Box::new(source),
+    })?;
+    let (resume, epochs_done) = match existing {
+        Existing::Fresh => (false, 0),
+        Existing::Resume { epochs_done } => (true, epochs_done),
+        Existing::Finished { epochs_done } => return Ok(Outcome::AlreadyFinished { epochs_done }),
+    };
+    if until_epoch.is_some_and(|u| epochs_done >= u) {
+        return Ok(Outcome::AlreadyAt { epochs_done });
+    }
+    if resume {
+        observer.on_resume(epochs_done, request.settings.schedule.epochs);
+    }
+    let mut until = Until { inner: observer, until: until_epoch };
+    let outcome = train_offline(&OfflineRequest::of(request, out, resume), &mut until)?;
+    Ok(Outcome::Trained(Box::new(outcome)))
+}
+
+/// The caller's observer, with the driver asked to stop once `until` epochs are done.
+struct Until<'a> {
+    inner: &'a mut dyn OfflineObserver,
+    until: Option<usize>,
+}
+
+impl Observer for Until<'_> {
+    fn on_start(&mut self, start_epoch: usize, epochs: usize) {
+        self.inner.on_start(start_epoch, epochs);
+    }
+
+    fn on_epoch(&mut self, m: &EpochMetrics, epochs: usize) -> Control {
+        let control = self.inner.on_epoch(m, epochs);
+        match self.until {
+            Some(u) if m.epoch + 1 >= u => Control::Stop,
+            _ => control,
+        }
+    }
+}
+
+impl OfflineObserver for Until<'_> {
+    fn on_dynamics_start(&mut self, cfg: &DynamicsConfig, dir: &Path) {
+        self.inner.on_dynamics_start(cfg, dir);
+    }
+
+    fn on_dynamics_epoch(&mut self, log: &EpochLog) {
+        self.inner.on_dynamics_epoch(log);
+    }
+
+    fn on_dynamics_done(&mut self, outcome: &FitOutcome) {
+        self.inner.on_dynamics_done(outcome);
+    }
+
+    fn on_stale_lock(&mut self, previous: &str) {
+        self.inner.on_stale_lock(previous);
+    }
 }

@@ -53,6 +53,30 @@ impl Algo {
         }
     }
 
+    /// One line on what it trains (`maple train --help`).
+    pub fn summary(self) -> &'static str {
+        match self {
+            Algo::Maple => "MAPLE: context-aware SAC on penalised model rollouts",
+            Algo::Mopo => {
+                "MOPO: plain SAC on penalised rollouts with MOPO's own per-task H and λ, no \
+                 clips, 7 members"
+            }
+            Algo::MopoLoose => {
+                "MOPO with MAPLE's constraints (H = 10, λ = 0.25, the penalty clip, 20 members)"
+            }
+            Algo::SacOffline => "plain SAC on the real data only (no model, no rollouts)",
+            Algo::VaribadMaple => {
+                "VariBAD-MAPLE (App. F.6): MAPLE plus the reconstruction of (Δs, r) from each \
+                 context's Gaussian posterior sample and its KL to N(0, I)"
+            }
+            Algo::Varibad => {
+                "VariBAD in the learned models: VariBAD-MAPLE's learner without MAPLE's penalty \
+                 (λ = 0) and truncation (whole 1000-step rollouts, back-propagated in windows \
+                 of 50), its encoder reading (s, a, r)"
+            }
+        }
+    }
+
     /// The algorithm of a name (`maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple`,
     /// `varibad`).
     pub fn from_name(name: &str) -> Option<Algo> {
