@@ -8,10 +8,12 @@ use maple_data::{Normalizer, Transitions};
 use maple_nn::{Checkpoint, Slot};
 
 use crate::config::DynamicsConfig;
+use crate::data::TrainingData;
 use crate::ensemble::Ensemble;
 use crate::error::{DynamicsError, Result};
-use crate::fit::{FitObserver, FitReport, TrainingData, fit_resumable};
+use crate::fit::{FitObserver, fit_resumable};
 use crate::net::{Layout, Net};
+use crate::report::FitReport;
 
 /// Metadata key of this crate's checkpoint format version.
 pub const DYNAMICS_FORMAT_KEY: &str = "maple_dynamics_format";

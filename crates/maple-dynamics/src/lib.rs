@@ -71,25 +71,29 @@
 #![deny(missing_docs)]
 
 mod config;
+mod data;
 mod ensemble;
 mod error;
 mod fit;
 mod io;
 mod net;
+mod report;
 mod resume;
+mod state;
+mod trainer;
 
 pub use config::{DynamicsConfig, default_elites};
+pub use data::{Index, TrainingData};
 pub use ensemble::{Ensemble, MemberSet, Penalty, Prediction, penalty_of};
 pub use error::{DynamicsError, Result};
-pub use fit::{
-    EnsembleTrainer, EpochLog, FitObserver, FitReport, FitStart, Index, Silent, StopReason,
-    TrainingData, fit, fit_resumable,
-};
+pub use fit::{EpochLog, FitObserver, FitStart, Silent, fit, fit_resumable};
 pub use io::{
     CONFIG_FILE, DEFAULT_CHECKPOINT_EVERY, DYNAMICS_FORMAT_KEY, DYNAMICS_FORMAT_VERSION,
     ENSEMBLE_FILE, FIT_STATE_DIR, FitOutcome, REPORT_FILE, fingerprint, fit_or_load,
     fit_or_load_with,
 };
+pub use report::{FitReport, StopReason};
+pub use trainer::EnsembleTrainer;
 
 /// Internals exposed for this crate's integration tests and benchmarks only (the training
 /// forward of one member, to check the inference path against). Not a stable API.

@@ -10,8 +10,9 @@ use maple_core::tensor_file::{Digest, TensorFile, TensorFileWriter};
 use serde::{Deserialize, Serialize};
 
 use crate::config::DynamicsConfig;
+use crate::data::TrainingData;
 use crate::error::{DynamicsError, Result};
-use crate::fit::{EnsembleTrainer, FitReport, Index, TrainingData};
+use crate::state::LoopState;
 
 /// Kind of the state's tensor file.
 const KIND: &str = "dynamics_fit_state";
@@ -100,21 +101,6 @@ struct Scalars {
     wall_secs: f64,
 }
 
-/// The fit's loop state, borrowed for saving or filled by loading.
-pub(crate) struct LoopState<'a> {
-    pub trainer: &'a mut EnsembleTrainer,
-    pub rngs: &'a mut Vec<Rng>,
-    pub idx: &'a mut Vec<Vec<Index>>,
-    pub best: &'a mut Vec<f32>,
-    pub best_epoch: &'a mut Vec<usize>,
-    pub snapshot: &'a mut Vec<f32>,
-    pub epochs_since_update: &'a mut usize,
-    pub epoch: &'a mut usize,
-    pub report: &'a mut FitReport,
-    /// Wall time before this process (loaded) / up to now (saved).
-    pub wall_secs: &'a mut f64,
-}
-
 fn io_err(path: &Path, e: std::io::Error) -> DynamicsError {
     DynamicsError::Read { path: path.to_path_buf(), source: e }
 }
@@ -137,15 +123,15 @@ pub(crate) fn newest(dir: &Path) -> Option<(usize, PathBuf)> {
         .max_by_key(|(epoch, _)| *epoch)
 }
 
-/// Writes the state after `*s.epoch` complete epochs into `dir/epoch-EEEEEE` (temporary folder,
+/// Writes the state after `s.epoch` complete epochs into `dir/epoch-EEEEEE` (temporary folder,
 /// every file fsynced, rename, then older states and stale temporary folders removed).
-pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState<'_>) -> Result<PathBuf> {
-    let epoch = *s.epoch;
+pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState) -> Result<PathBuf> {
+    let epoch = s.epoch;
     let fin = dir.join(format!("{PREFIX}{epoch:06}"));
     let tmp = dir.join(format!("{TMP_PREFIX}{epoch:06}"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
-    let t = &*s.trainer;
+    let t = &s.trainer;
     let (k, ml, o) = (t.net.members, t.layout.member_len, t.layout.out_dim);
     let n_train = s.idx.first().map_or(0, Vec::len);
     let e_done = s.report.train_loss.len();
@@ -154,8 +140,8 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState<'_>) -> Result<PathB
     w.tensor("params", &[k, ml], &t.net.params)
         .tensor("max_logvar", &[o], &t.net.max_logvar)
         .tensor("min_logvar", &[o], &t.net.min_logvar)
-        .tensor("snapshot", &[k, ml], s.snapshot)
-        .tensor("best", &[k], s.best)
+        .tensor("snapshot", &[k, ml], &s.snapshot)
+        .tensor("best", &[k], &s.best)
         .tensor("adam_max.m", &[o], &t.adam_max.m)
         .tensor("adam_max.v", &[o], &t.adam_max.v)
         .tensor("adam_min.m", &[o], &t.adam_min.m)
@@ -178,7 +164,7 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState<'_>) -> Result<PathB
         identity: id.clone(),
         epoch,
         steps: s.report.steps,
-        epochs_since_update: *s.epochs_since_update,
+        epochs_since_update: s.epochs_since_update,
         best_epoch: s.best_epoch.clone(),
         rngs: s.rngs.iter().map(Rng::state).collect(),
         adam_t: t.adams.iter().map(|a| a.t).collect(),
@@ -186,7 +172,7 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState<'_>) -> Result<PathB
         adam_min_t: t.adam_min.t,
         train_rows: n_train,
         epoch_secs: s.report.epoch_secs.clone(),
-        wall_secs: *s.wall_secs,
+        wall_secs: s.wall_secs,
     };
     let text =
         serde_json::to_string_pretty(&scalars).map_err(|e| state_err(&tmp, e.to_string()))?;
@@ -216,7 +202,7 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState<'_>) -> Result<PathB
 
 /// Reads the state in `path` (a complete `epoch-EEEEEE` folder) into `s`, after checking that
 /// it was saved for `id` and that it fits the fit's shapes. Returns the epochs completed.
-pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState<'_>) -> Result<usize> {
+pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState) -> Result<usize> {
     let sc_path = path.join(SCALARS);
     let text = std::fs::read(&sc_path).map_err(|e| io_err(&sc_path, e))?;
     let sc: Scalars = serde_json::from_slice(&text)
@@ -230,7 +216,7 @@ pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState<'_>) -> Result<
     if let Some(differs) = id.differs(&sc.identity) {
         return Err(DynamicsError::StateMismatch { path: path.to_path_buf(), differs });
     }
-    let t = &mut *s.trainer;
+    let t = &mut s.trainer;
     let (k, ml, o) = (t.net.members, t.layout.member_len, t.layout.out_dim);
     let n_train = s.idx.first().map_or(0, Vec::len);
     let e_done = sc.epoch;
@@ -252,8 +238,8 @@ pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState<'_>) -> Result<
     f.read_into("params", &[k, ml], &mut t.net.params).map_err(terr)?;
     f.read_into("max_logvar", &[o], &mut t.net.max_logvar).map_err(terr)?;
     f.read_into("min_logvar", &[o], &mut t.net.min_logvar).map_err(terr)?;
-    f.read_into("snapshot", &[k, ml], s.snapshot).map_err(terr)?;
-    f.read_into("best", &[k], s.best).map_err(terr)?;
+    f.read_into("snapshot", &[k, ml], &mut s.snapshot).map_err(terr)?;
+    f.read_into("best", &[k], &mut s.best).map_err(terr)?;
     f.read_into("adam_max.m", &[o], &mut t.adam_max.m).map_err(terr)?;
     f.read_into("adam_max.v", &[o], &mut t.adam_max.v).map_err(terr)?;
     f.read_into("adam_min.m", &[o], &mut t.adam_min.m).map_err(terr)?;
@@ -285,10 +271,10 @@ pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState<'_>) -> Result<
     s.report.epoch_secs = sc.epoch_secs;
     s.report.epochs = e_done;
     s.report.steps = sc.steps;
-    *s.rngs = sc.rngs.into_iter().map(Rng::from_state).collect();
-    *s.best_epoch = sc.best_epoch;
-    *s.epochs_since_update = sc.epochs_since_update;
-    *s.epoch = e_done;
-    *s.wall_secs = sc.wall_secs;
+    s.rngs = sc.rngs.into_iter().map(Rng::from_state).collect();
+    s.best_epoch = sc.best_epoch;
+    s.epochs_since_update = sc.epochs_since_update;
+    s.epoch = e_done;
+    s.wall_secs = sc.wall_secs;
     Ok(e_done)
 }
