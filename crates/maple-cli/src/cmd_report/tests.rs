@@ -1,0 +1,340 @@
+use super::*;
+
+fn fake_run(dir: &Path, algo: &str, seed: u64, scores: &[&str]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let cfg = format!(
+        "algo = \"{algo}\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
+             [maple]\nseed = {seed}\n"
+    );
+    std::fs::write(dir.join("config.toml"), cfg).unwrap();
+    let mut csv = String::from("epoch,updates,eval/return_mean,eval/normalized_score\n");
+    for (e, s) in scores.iter().enumerate() {
+        csv.push_str(&format!("{e},{},1.0,{s}\n", 10 * (e + 1)));
+    }
+    std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+}
+
+fn fake_eval(dir: &Path, file: &str, score: f64) {
+    use maple_train::eval::{EvalSettings, EvalSummary};
+    let summary = EvalSummary {
+        task: maple_env::Task::Hopper,
+        settings: EvalSettings::default(),
+        returns: vec![],
+        lengths: vec![],
+        return_mean: 0.0,
+        return_std: 0.0,
+        length_mean: 0.0,
+        normalized_score: score,
+        normalized_score_std: 0.0,
+        ref_scores: (0.0, 1.0),
+    };
+    let ev = RunEvaluation {
+        run: dir.into(),
+        algo: maple_train::config::Algo::Maple,
+        dataset: "d".into(),
+        updates: 1,
+        secs: 0.0,
+        summary,
+    };
+    std::fs::write(dir.join(file), serde_json::to_string(&ev).unwrap()).unwrap();
+}
+
+#[test]
+fn report_tabulates_perturbed_evaluations() {
+    let root = std::env::temp_dir().join(format!("maple-report-pert-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    for (d, algo, seed) in [("a", "maple", 0), ("b", "maple", 1), ("c", "mopo", 0)] {
+        fake_run(&root.join(d), algo, seed, &["1", "2"]);
+    }
+    fake_eval(&root.join("a"), "eval.json", 40.0);
+    fake_eval(&root.join("b"), "eval.json", 60.0);
+    fake_eval(&root.join("a"), "eval-mass1.2.json", 30.0);
+    fake_eval(&root.join("b"), "eval-mass1.2.json", 10.0);
+    fake_eval(&root.join("c"), "eval-gravity0.5.json", 7.0);
+    std::fs::write(root.join("c/eval-friction2.json"), "{ not json").unwrap();
+    let mut dirs = Vec::new();
+    discover(&root, &root.join("out"), &mut dirs).unwrap();
+    let c = collect(&dirs);
+    let t = robustness_table(&c).unwrap();
+    assert!(t.starts_with("| task | dataset | algo | seeds | nominal | gravity0.5 | mass1.2 |"));
+    assert!(t.contains("| hopper | hopper-medium | maple | 2 | 50.0 ± 10.0 | – | 20.0 ± 10.0 |"));
+    assert!(t.contains("| hopper | hopper-medium | mopo | 1 | – | 7.0 ± 0.0 | – |"), "{t}");
+    assert!(markdown(&c, &root.join("curves.png")).contains("## Perturbed dynamics"));
+    // Without perturbed files there is no such table.
+    std::fs::remove_file(root.join("c/eval-gravity0.5.json")).unwrap();
+    std::fs::remove_file(root.join("a/eval-mass1.2.json")).unwrap();
+    std::fs::remove_file(root.join("b/eval-mass1.2.json")).unwrap();
+    assert!(robustness_table(&collect(&dirs)).is_none());
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn report_groups_seeds_handles_lengths_and_missing_scores() {
+    let root = std::env::temp_dir().join(format!("maple-report-unit-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    // MAPLE: two seeds of different lengths; MOPO: one seed with a NaN epoch.
+    fake_run(&root.join("a"), "maple", 0, &["10", "20", "30"]);
+    fake_run(
+        &root.join("b"),
+        "maple",
+        1,
+        &["20", "40", "50", "60", "70", "80", "90", "100", "110", "120", "130"],
+    );
+    fake_run(&root.join("c"), "mopo", 0, &["5", "NaN", "15"]);
+    fake_run(&root.join("noeval"), "mopo", 1, &["NaN", "NaN"]);
+    std::fs::create_dir_all(root.join("nocol")).unwrap();
+    std::fs::write(root.join("nocol/config.toml"), "algo = \"maple\"\ntask = \"hopper\"\n")
+        .unwrap();
+    std::fs::write(root.join("nocol/metrics.csv"), "epoch,updates\n0,1\n").unwrap();
+    std::fs::create_dir_all(root.join("bad")).unwrap();
+    std::fs::write(root.join("bad/config.toml"), "algo = [").unwrap();
+    let mut dirs = Vec::new();
+    discover(&root, &root.join("out"), &mut dirs).unwrap();
+    assert_eq!(dirs.len(), 6, "{dirs:?}");
+    let c = collect(&dirs);
+    assert_eq!(c.groups.len(), 2);
+    let key = |a: &str| ("hopper".to_string(), "/d/hopper-medium.hdf5".to_string(), a.into());
+    let maple = &c.groups[&key("maple")];
+    assert_eq!(maple.len(), 2);
+    // Last epoch: 30 and 130; last tenth: 1 of 3 → 30, 2 of 11 → 125.
+    assert_eq!((maple[0].last(), maple[1].last()), (30.0, 130.0));
+    assert_eq!((maple[0].last_tenth(), maple[1].last_tenth()), (30.0, 125.0));
+    let cv = curve(maple);
+    assert_eq!(cv.len(), 11);
+    assert_eq!(cv[0], (0.0, 15.0, 5.0, 2));
+    assert_eq!(cv[10], (10.0, 130.0, 0.0, 1));
+    let mopo = &c.groups[&key("mopo")];
+    assert_eq!(mopo[0].scores, vec![(0.0, 5.0), (2.0, 15.0)]);
+    let why: Vec<&str> = c.skipped.iter().map(|s| s.1.as_str()).collect();
+    assert_eq!(why.len(), 3, "{why:?}");
+    assert!(why.iter().any(|w| w.contains("no finite") && w.contains("--eval-episodes 0")));
+    assert!(why.iter().any(|w| w.contains("no `eval/normalized_score` column")));
+    assert!(why.iter().any(|w| w.contains("not valid TOML")));
+    let t = table(&c);
+    assert!(
+        t.contains("| hopper | hopper-medium | maple | 2 | 3–11 | 80.0 ± 50.0 | 77.5 ± 47.5 | – |"),
+        "{t}"
+    );
+    assert!(
+        t.contains("| hopper | hopper-medium | mopo | 1 | 3 | 15.0 ± 0.0 | 15.0 ± 0.0 | – |"),
+        "{t}"
+    );
+    // The whole command: files written, the out folder not mistaken for a run.
+    let out = root.join("out");
+    run(&ReportArgs::new(vec![root.clone()], out.clone())).unwrap();
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Left out") && md.contains("noeval"), "{md}");
+    assert!(std::fs::read_to_string(out.join("curves.svg")).unwrap().contains("maple (2 seeds)"));
+    assert_eq!(&std::fs::read(out.join("curves.png")).unwrap()[1..4], b"PNG");
+    // Nothing to report is an error that says why.
+    let e = run(&ReportArgs::new(vec![root.join("noeval")], out.clone())).unwrap_err().to_string();
+    assert!(e.contains("no evaluation scores"), "{e}");
+    let e = run(&ReportArgs::new(vec![root.join("missing")], out)).unwrap_err();
+    assert!(e.to_string().contains("no such directory"), "{e}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// The behaviour data's score (from the dataset file, as `maple inspect` computes it), the
+/// paper's Table 2 cell, and the diagnostics table from the last metrics row and the
+/// ensemble's fit report.
+#[test]
+fn report_shows_the_data_level_the_paper_and_diagnostics() {
+    let root = std::env::temp_dir().join(format!("maple-report-extra-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let data = root.join("hopper-medium.hdf5");
+    crate::cmd_eval::tests::tiny_dataset(&data);
+    let want = maple_data::inspect(&data).unwrap().normalized_score.unwrap().score.mean;
+    let run = |dir: &Path, task: &str, dataset: &Path, algo: &str| {
+        std::fs::create_dir_all(dir).unwrap();
+        let cfg = format!(
+            "algo = \"{algo}\"\ntask = \"{task}\"\ndataset = \"{}\"\n[maple]\nseed = 0\n",
+            dataset.display()
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        std::fs::write(
+            dir.join("metrics.csv"),
+            "epoch,rollout/mean_length,train/alpha,train/target_clipped_low,\
+                 eval/normalized_score\n0,9.0,0.5,0.25,10\n1,8.0,0.25,NaN,20\n",
+        )
+        .unwrap();
+    };
+    run(&root.join("h"), "hopper", &data, "maple");
+    run(&root.join("w"), "walker2d", &root.join("walker2d-medium-replay.hdf5"), "maple");
+    std::fs::create_dir_all(root.join("w/dynamics")).unwrap();
+    let json = r#"{"members": 3, "elites": [0, 2], "final_holdout_mse": [1.0, 100.0, 3.0]}"#;
+    std::fs::write(root.join("w/dynamics/fit_report.json"), json).unwrap();
+    let c = collect(&[root.join("h"), root.join("w")]);
+    let t = table(&c);
+    let hopper_row = t.lines().find(|l| l.contains("| hopper |")).unwrap();
+    assert!(hopper_row.ends_with(&format!("| {want:.1} | – |")), "{hopper_row}");
+    let walker_row = t.lines().find(|l| l.contains("| walker2d |")).unwrap();
+    assert!(walker_row.ends_with("| – | 76.7 ± 3.8 |"), "{walker_row}");
+    let d = diagnostics_table(&c);
+    let w = d.lines().find(|l| l.contains("| walker2d |")).unwrap();
+    // Last row: length 8, α 0.25, clipped-low NaN → "–", no VAE columns (MAPLE) → "–";
+    // holdout over elites (1 + 3) / 2.
+    assert!(w.contains("| 8.000 | – |") && w.contains("| – | 0.250 | – | – | 2.000 |"), "{w}");
+    let md = markdown(&c, &root.join("curves.png"));
+    assert!(md.contains("## Diagnostics (last epoch)"), "{md}");
+    let f = figure(&c, None);
+    let lines: usize = f
+        .panels
+        .iter()
+        .map(|p| match p {
+            Panel::Line(l) => l.ref_lines.len(),
+            _ => 0,
+        })
+        .sum();
+    assert_eq!(lines, 1, "one dashed data line: hopper's file exists, walker2d's does not");
+    std::fs::remove_dir_all(&root).ok();
+}
+
+/// Runs that differ in a setting are separate groups labelled by it; runs that differ only
+/// in the seed or the checkpoint cadence are one group.
+#[test]
+fn runs_of_different_settings_are_never_averaged() {
+    let root = std::env::temp_dir().join(format!("maple-report-set-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let run = |name: &str, seed: u64, extra: &str, score: &str| {
+        let dir = root.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = format!(
+            "algo = \"maple\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
+                 [maple]\nseed = {seed}\nlambda = 0.25\n{extra}\n[dynamics]\nmembers = 20\nseed = {seed}\n"
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        let csv = format!("epoch,eval/normalized_score\n0,{score}\n");
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+        dir
+    };
+    let dirs = [
+        run("a", 0, "horizon = 10\ncheckpoint_every = 10", "10"),
+        run("b", 1, "horizon = 10\ncheckpoint_every = 5", "20"),
+        run("c", 0, "horizon = 5\ncheckpoint_every = 10", "70"),
+    ];
+    let c = collect(&dirs);
+    let labels: Vec<&str> = c.groups.keys().map(|k| k.2.as_str()).collect();
+    assert_eq!(labels, ["maple [horizon=10]", "maple [horizon=5]"], "{:?}", c.groups.keys());
+    let ten =
+        &c.groups[&("hopper".into(), "/d/hopper-medium.hdf5".into(), "maple [horizon=10]".into())];
+    assert_eq!(ten.len(), 2, "seeds 0 and 1 of horizon 10 (checkpoint cadence ignored)");
+    assert_eq!(ten.iter().map(RunCurve::last).sum::<f64>(), 30.0);
+    // Without the horizon-5 run, the two seeds form one plain `maple` group.
+    let c = collect(&dirs[..2]);
+    assert_eq!(c.groups.keys().map(|k| k.2.as_str()).collect::<Vec<_>>(), ["maple"]);
+    std::fs::remove_dir_all(&root).ok();
+}
+
+/// The committed-files path of the campaign: run folders holding only their small files
+/// (the dataset file absent, its score in the folder's `dataset.json`), ensembles beside
+/// them, an anchor curve, and the report written into a results document's section —
+/// twice, the second time replacing the first.
+#[test]
+fn committed_small_files_regenerate_a_results_section() {
+    let root = std::env::temp_dir().join(format!("maple-report-camp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let ds = root.join("campaign/walker2d-medium-replay");
+    let fake = |name: &str, algo: &str, seed: u64, scores: &[f64]| {
+        let dir = ds.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = format!(
+            "algo = \"{algo}\"\ntask = \"walker2d\"\n\
+                 dataset = \"/gone/walker2d-medium-replay.hdf5\"\n[settings]\nseed = {seed}\n"
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        let mut csv = String::from("epoch,updates,rollout/penalty_mean,eval/normalized_score\n");
+        for (e, s) in scores.iter().enumerate() {
+            csv.push_str(&format!("{e},{},0.5,{s}\n", 1000 * (e + 1)));
+        }
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    };
+    fake("maple-s0", "maple", 0, &[5.0, 20.0, 30.0]);
+    fake("maple-s1", "maple", 1, &[5.0, 10.0, 20.0]);
+    fake("mopo-s0", "mopo", 0, &[1.0, 2.0, 3.0, 4.0]);
+    std::fs::write(
+        ds.join("dataset.json"),
+        r#"{"normalized_score": {"score": {"mean": 7.07, "std": 7.2}}}"#,
+    )
+    .unwrap();
+    std::fs::create_dir_all(ds.join("ensembles/m20")).unwrap();
+    std::fs::write(
+        ds.join("ensembles/m20/fit_state.json"),
+        r#"{"epoch": 120, "wall_secs": 7200.0, "best_epoch": [119, 100]}"#,
+    )
+    .unwrap();
+    std::fs::create_dir_all(ds.join("ensembles/m7")).unwrap();
+    std::fs::write(
+        ds.join("ensembles/m7/fit_report.json"),
+        r#"{"epochs": 90, "stop": "EarlyStopped", "wall_secs": 3600.0,
+               "elites": [0, 1], "final_holdout_mse": [0.25, 0.75, 9.0]}"#,
+    )
+    .unwrap();
+    let anchor = root.join("official.csv");
+    std::fs::write(&anchor, "epoch,seed8,mean\n0,5,6\n1,7,8\n2,9,10\n50,60,61\n").unwrap();
+    let results = root.join("docs/RESULTS.md");
+    std::fs::create_dir_all(results.parent().unwrap()).unwrap();
+    std::fs::write(&results, "# Results\n\n## Campaign\n").unwrap();
+    let out = root.join("docs/img/campaign-walker2d-medium-replay");
+    let args = ReportArgs {
+        runs: vec![ds.clone()],
+        out: out.clone(),
+        anchor: Some(anchor),
+        anchor_label: Some("official MAPLE-200 (walker2d-medium-expert)".into()),
+        section: Some(results.clone()),
+    };
+    run(&args).unwrap();
+    let first = std::fs::read_to_string(&results).unwrap();
+    assert!(first.starts_with("# Results\n\n## Campaign\n"), "{first}");
+    assert!(first.contains("<!-- BEGIN maple report campaign-walker2d-medium-replay -->"));
+    // The data's score from dataset.json; MAPLE's last-10 % means 30 and 20 → 25 ± 5.
+    let row = first.lines().find(|l| l.contains("| maple |")).unwrap();
+    assert!(
+        row.contains("| 2 | 3 | 25.0 ± 5.0 | 25.0 ± 5.0 |") && row.contains("| 7.1 |"),
+        "{row}"
+    );
+    assert!(first.contains("(behaviour data 7.1)"), "{first}");
+    let maple_line = first.lines().find(|l| l.contains("  - **maple**")).unwrap();
+    assert!(maple_line.contains("above the data, above mopo (at 4 epochs)"), "{maple_line}");
+    let mopo_line = first.lines().find(|l| l.contains("  - **mopo**")).unwrap();
+    assert!(
+        mopo_line.contains("below the data") && mopo_line.contains("after 4000 updates"),
+        "{mopo_line}"
+    );
+    assert!(first.contains("not reported yet: MOPO-loose, offline SAC."), "{first}");
+    assert!(
+        first.contains(
+            "| `ensembles/m20` | fitting (unfinished; 1 of 2 members improved in its last \
+                 epoch) | 120 | 2.00 | – |"
+        ),
+        "{first}"
+    );
+    assert!(first.contains("\n#### Reading\n"), "headings sit under the document's ###");
+    assert!(
+        first.contains("| `ensembles/m7` | fitted (EarlyStopped) | 90 | 1.00 | 0.500 |"),
+        "{first}"
+    );
+    assert!(first.contains("![learning curves](img/campaign-walker2d-medium-replay/curves.png)"));
+    // The anchor is drawn up to the runs' last epoch (3 points of 4), dashed, labelled.
+    let svg = std::fs::read_to_string(out.join("curves.svg")).unwrap();
+    assert!(
+        svg.contains("official MAPLE-200 (walker2d-medium-expert)"),
+        "anchor not in the figure"
+    );
+    let c = collect(&[ds.join("maple-s0")]);
+    let a = Anchor::read(&root.join("official.csv"), None).unwrap();
+    assert_eq!(a.label, "official");
+    let Panel::Line(p) = &figure(&c, Some(&a)).panels[0] else { panic!("a line panel") };
+    assert_eq!(p.series.last().unwrap().points, vec![(0.0, 6.0), (1.0, 8.0), (2.0, 10.0)]);
+    // Again with a longer run: the section is replaced, not repeated.
+    fake("maple-s1", "maple", 1, &[5.0, 10.0, 20.0, 40.0]);
+    run(&args).unwrap();
+    let second = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(second.matches("BEGIN maple report").count(), 1, "{second}");
+    assert!(second.contains("| 2 | 3–4 |"), "{second}");
+    // A malformed anchor is an error that names the file.
+    std::fs::write(root.join("bad.csv"), "x,y\n1,2\n").unwrap();
+    let e = Anchor::read(&root.join("bad.csv"), None).unwrap_err().to_string();
+    assert!(e.contains("bad.csv") && e.contains("`epoch` and `mean`"), "{e}");
+    std::fs::remove_dir_all(&root).ok();
+}
