@@ -34,13 +34,18 @@ pub fn gather_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
     }
 }
 
+/// `out[idx[i]] = src[i]` for rows of width `w`; the other rows of `out` are left as they are.
+pub fn put_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
+    for (i, &o) in idx.iter().enumerate() {
+        out[o * w..(o + 1) * w].copy_from_slice(&src[i * w..(i + 1) * w]);
+    }
+}
+
 /// `out` all zeros except `out[idx[i]] = src[i]`, rows of width `w` (the inverse of
 /// [`gather_rows`] on the gathered rows).
 pub fn scatter_rows(src: &[f32], idx: &[usize], w: usize, out: &mut [f32]) {
     out.fill(0.0);
-    for (i, &o) in idx.iter().enumerate() {
-        out[o * w..(o + 1) * w].copy_from_slice(&src[i * w..(i + 1) * w]);
-    }
+    put_rows(src, idx, w, out);
 }
 
 #[cfg(test)]

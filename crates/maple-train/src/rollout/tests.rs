@@ -1,5 +1,7 @@
 use super::*;
+use maple_agents::context_sac::ContextSac;
 use maple_data::PoolDims;
+use maple_dynamics::{Ensemble, MemberSet, Penalty};
 
 /// Exact model, S = 2 (hopper-like termination is not used: walker2d needs S ≥ 2 too, we
 /// use HalfCheetah with the official rule: terminates iff some |dim| ≥ 100).
