@@ -1,5 +1,5 @@
 //! `maple_rs.train`: an offline run through the library entry point `maple train` uses — the
-//! spec's [`RunRequest`](maple_train::run::identity::RunRequest) trained by [`train_into`]
+//! spec's [`RunRequest`] trained by [`train_into`]
 //! (the run directory inspected: fresh, resumed, finished, or another run: refused) with the
 //! GIL released. After every epoch the observer takes the GIL
 //! briefly: it writes a progress line to `sys.stderr` (the default; one per fit epoch too), or
