@@ -141,7 +141,7 @@ impl Split {
         let (i_dim, o_dim) = (data.obs_dim + data.act_dim, 1 + data.obs_dim);
         let n = data.len();
         let h = cfg.holdout_size(n);
-        if h == 0 || h >= n || n - h < 1 {
+        if h == 0 || h >= n {
             return Err(DynamicsError::TooSmall { rows: n, holdout: h.max(1), min_train: 1 });
         }
         if n > Index::MAX as usize {

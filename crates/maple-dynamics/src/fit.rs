@@ -104,7 +104,7 @@ pub fn fit_resumable(
     let start = Instant::now();
     let root = Rng::new(cfg.seed);
     let split = Split::new(data, cfg, &root)?;
-    let mut st = LoopState::fresh(data, cfg, &split, &root);
+    let mut st = LoopState::fresh(data, cfg, &split, &root)?;
     let identity = state_dir.map(|_| Identity::new(cfg, data));
     let resumed = match (state_dir, &identity) {
         (Some(dir), Some(id)) => resume_newest(dir, id, cfg, &mut st)?,

@@ -6,7 +6,7 @@ use maple_core::Rng;
 
 use crate::config::DynamicsConfig;
 use crate::data::{Index, Split, TrainingData, bootstrap};
-use crate::net::{Layout, Net};
+use crate::error::Result;
 use crate::report::{FitReport, StopReason};
 use crate::trainer::EnsembleTrainer;
 
@@ -35,16 +35,18 @@ impl LoopState {
     /// A fit's state before its first epoch. Seed split: stream 0 of `root` is the holdout
     /// permutation ([`Split::new`]), 1 the initial weights (member e: `1.fork(e)`), `2 + e`
     /// member e's bootstrap draw and per-epoch shuffles.
-    pub fn fresh(data: &TrainingData, cfg: &DynamicsConfig, split: &Split, root: &Rng) -> Self {
-        let (s, a) = (data.obs_dim, data.act_dim);
-        let layout = Layout::new(s + a, 1 + s, cfg.hidden_units, cfg.hidden_layers);
-        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
-        net.init(cfg.init, &root.fork(1));
+    /// `root` is `Rng::new(cfg.seed)`, the generator [`EnsembleTrainer::new`] forks too.
+    pub fn fresh(
+        data: &TrainingData,
+        cfg: &DynamicsConfig,
+        split: &Split,
+        root: &Rng,
+    ) -> Result<Self> {
         let k = cfg.members;
         let batch = cfg.batch_size.min(split.n_train);
+        let trainer = EnsembleTrainer::new(cfg, data.obs_dim, data.act_dim, batch)?;
         let mut rngs: Vec<Rng> = (0..k).map(|e| root.fork(2 + e as u64)).collect();
         let idx = bootstrap(&mut rngs, split.n_train);
-        let trainer = EnsembleTrainer::from_net(net, cfg, batch);
         let snapshot = trainer.net.params.clone();
         let report = FitReport {
             members: k,
@@ -64,7 +66,7 @@ impl LoopState {
             dropped_nonfinite: data.dropped_nonfinite,
             fingerprint: None,
         };
-        LoopState {
+        Ok(LoopState {
             trainer,
             rngs,
             idx,
@@ -75,7 +77,7 @@ impl LoopState {
             epoch: 0,
             report,
             wall_secs: 0.0,
-        }
+        })
     }
 
     /// Keeps the members whose holdout MSE `mse` improved on their best by more than

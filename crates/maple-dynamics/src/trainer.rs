@@ -52,7 +52,7 @@ impl EnsembleTrainer {
         Ok(Self::from_net(net, cfg, batch))
     }
 
-    pub(crate) fn from_net(net: Net, cfg: &DynamicsConfig, batch: usize) -> Self {
+    fn from_net(net: Net, cfg: &DynamicsConfig, batch: usize) -> Self {
         let layout = net.layout.clone();
         let (k, ml, o_dim) = (net.members, layout.member_len, layout.out_dim);
         EnsembleTrainer {
