@@ -57,4 +57,8 @@ for seed in $SEEDS; do
         --out "$run"
   done
 done
-"$M" --threads "$T" report "$ROOT"/*-s[0-9]* --out "$ROOT/report"
+runs=()
+for seed in $SEEDS; do
+  for algo in maple varibad-maple varibad mopo sac-offline; do runs+=("$ROOT/$algo-s$seed"); done
+done
+"$M" --threads "$T" report "${runs[@]}" --out "$ROOT/report"
