@@ -35,10 +35,10 @@ use maple_train::context::{
     dataset_starts, deployment_episodes, fresh_starts, mean_trace, model_experiment,
     recovery_steps,
 };
-use maple_train::eval::{
-    Agent, RunInfo, parse_perturbation, perturbation_label, reference_perturbations,
-};
+use maple_train::eval::{Agent, parse_perturbation, perturbation_label, reference_perturbations};
 use maple_train::rollout::{ModelSampling, RolloutBounds};
+use maple_train::run::RunInfo;
+use maple_train::run::dir::DYNAMICS_DIR;
 use serde::Serialize;
 
 use crate::plot::{Figure, GREY, LegendPos, LinePlot, Panel, RefLine, Series, Style, TAB10};
@@ -200,7 +200,7 @@ fn load_ensemble(a: &ContextArgs) -> Result<Ensemble> {
     let path = a
         .ensemble
         .clone()
-        .unwrap_or_else(|| a.run.join("dynamics").join(maple_dynamics::ENSEMBLE_FILE));
+        .unwrap_or_else(|| a.run.join(DYNAMICS_DIR).join(maple_dynamics::ENSEMBLE_FILE));
     let (ensemble, _) = Ensemble::load(&path)
         .with_context(|| format!("loading the ensemble {} (give --ensemble)", path.display()))?;
     Ok(ensemble)

@@ -7,9 +7,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use maple_train::eval::{
-    EvalSettings, RunEvaluation, RunInfo, evaluate_run, parse_perturbation, reference_perturbations,
-};
+use maple_train::eval::{EvalSettings, parse_perturbation, reference_perturbations};
+use maple_train::run::{RunEvaluation, RunInfo, evaluate_run};
 
 /// Arguments of `maple eval`.
 #[derive(clap::Args, Clone, Debug)]

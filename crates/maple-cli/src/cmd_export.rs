@@ -6,8 +6,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use maple_train::eval::RunInfo;
 use maple_train::export::policy_onnx;
+use maple_train::run::RunInfo;
 
 /// Arguments of `maple export`.
 #[derive(clap::Args, Clone, Debug)]

@@ -21,7 +21,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use maple_env::Task;
 use maple_train::config::{Algo, DatasetKind, Layers, LoopFlags, resolve_loop};
-use maple_train::eval::{EvalSettings, RunEvaluation, evaluate_run};
+use maple_train::eval::EvalSettings;
+use maple_train::run::{RunEvaluation, evaluate_run};
 
 use crate::cmd_train::{self, Plan};
 use crate::{cmd_collect, cmd_report};

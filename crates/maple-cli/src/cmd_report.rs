@@ -47,7 +47,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use maple_train::eval::{RunEvaluation, RunInfo};
+use maple_dynamics::FitReport;
+use maple_train::run::{Metrics, RunRecord};
 
 use crate::plot::{Figure, LegendPos, LinePlot, PALETTE, Panel, RefLine, Series};
 
@@ -168,45 +169,23 @@ pub type GroupKey = (String, String, String);
 
 pub use maple_core::stats::mean_std;
 
-/// Reads `metrics.csv`: `(rows, [(epoch, score)])`, or why it has no scores.
-pub fn read_scores(path: &Path) -> Result<(usize, Vec<(f64, f64)>), String> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("cannot read metrics.csv: {e}"))?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header: Vec<&str> = lines.next().ok_or("metrics.csv is empty")?.split(',').collect();
-    let col = |name: &str| header.iter().position(|h| h.trim() == name);
-    let ep = col("epoch").ok_or("metrics.csv has no `epoch` column")?;
-    let Some(sc) = col(SCORE_COLUMN) else {
+/// The evaluated epochs of a run's metrics: `(rows, [(epoch, score)])` with the finite scores
+/// of [`SCORE_COLUMN`], or why it has none.
+pub fn scores(m: &Metrics) -> Result<(usize, Vec<(f64, f64)>), String> {
+    if m.position("epoch").is_none() {
+        return Err("metrics.csv has no `epoch` column".into());
+    }
+    let Some(out) = m.series("epoch", SCORE_COLUMN) else {
         return Err(format!("metrics.csv has no `{SCORE_COLUMN}` column (no evaluation columns)"));
     };
-    let mut rows = 0;
-    let mut out = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != header.len() {
-            return Err(format!(
-                "metrics.csv row {} has {} fields, the header {}",
-                i + 1,
-                f.len(),
-                header.len()
-            ));
-        }
-        rows += 1;
-        let num = |j: usize| f[j].trim().parse::<f64>().ok();
-        let (Some(e), Some(s)) = (num(ep), num(sc)) else {
-            return Err(format!("metrics.csv row {}: not a number in epoch or score", i + 1));
-        };
-        if s.is_finite() {
-            out.push((e, s));
-        }
-    }
     if out.is_empty() {
         return Err(format!(
-            "metrics.csv has {rows} rows but no finite `{SCORE_COLUMN}` (trained with \
-             --eval-episodes 0?)"
+            "metrics.csv has {} rows but no finite `{SCORE_COLUMN}` (trained with \
+             --eval-episodes 0?)",
+            m.rows.len()
         ));
     }
-    Ok((rows, out))
+    Ok((m.rows.len(), out))
 }
 
 /// Finds run directories under `p` (itself, or up to three levels down).
@@ -264,30 +243,36 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
     let mut c = Collected::default();
     let mut read: Vec<(GroupKey, BTreeMap<String, String>, RunCurve)> = Vec::new();
     for dir in dirs {
-        let info = match RunInfo::read(dir) {
-            Ok(i) => i,
+        let record = match RunRecord::open(dir) {
+            Ok(r) => r,
             Err(e) => {
                 c.skipped.push((dir.clone(), e.to_string()));
                 continue;
             }
         };
-        let (epochs, scores) = match read_scores(&dir.join("metrics.csv")) {
+        let (info, metrics) = match (record.info(), record.metrics()) {
+            (Ok(i), Ok(m)) => (i, m),
+            (Err(e), _) => {
+                c.skipped.push((dir.clone(), e.to_string()));
+                continue;
+            }
+            (_, Err(e)) => {
+                c.skipped.push((dir.clone(), e.to_string()));
+                continue;
+            }
+        };
+        let (epochs, scores) = match scores(&metrics) {
             Ok(x) => x,
             Err(why) => {
                 c.skipped.push((dir.clone(), why));
                 continue;
             }
         };
-        let eval_score = read_eval_score(&dir.join("eval.json"));
-        let perturbed = std::fs::read_dir(dir)
+        let eval_score = record.evaluation().map(|e| e.summary.normalized_score);
+        let perturbed = record
+            .perturbed_evaluations()
             .into_iter()
-            .flatten()
-            .flatten()
-            .filter_map(|e| {
-                let name = e.file_name().to_string_lossy().into_owned();
-                let label = name.strip_prefix("eval-")?.strip_suffix(".json")?.to_string();
-                Some((label, read_eval_score(&e.path())?))
-            })
+            .map(|(label, e)| (label, e.summary.normalized_score))
             .collect();
         let key =
             (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
@@ -301,8 +286,8 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             scores,
             eval_score,
             perturbed,
-            last_row: read_last_row(&dir.join("metrics.csv")),
-            holdout_mse: read_holdout_mse(&dir.join("dynamics/fit_report.json")),
+            last_row: metrics.last_row(),
+            holdout_mse: record.fit_report().as_ref().and_then(elite_holdout_mse),
         };
         read.push((key, settings(&info.config), run));
     }
@@ -377,42 +362,14 @@ fn data_score(path: &str, run: &Path) -> Option<f64> {
     })
 }
 
-/// The last row of a `metrics.csv`, by column name (empty if unreadable).
-fn read_last_row(path: &Path) -> BTreeMap<String, f64> {
-    let Ok(text) = std::fs::read_to_string(path) else { return BTreeMap::new() };
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let (Some(header), Some(last)) = (lines.next(), lines.next_back()) else {
-        return BTreeMap::new();
-    };
-    header
-        .split(',')
-        .zip(last.split(','))
-        .filter_map(|(h, v)| Some((h.trim().to_string(), v.trim().parse::<f64>().ok()?)))
-        .collect()
-}
-
-/// Mean final holdout MSE over the elites of a `fit_report.json`.
-fn read_holdout_mse(path: &Path) -> Option<f64> {
-    /// The two fields of `maple_dynamics::FitReport` read here.
-    #[derive(serde::Deserialize)]
-    struct Holdout {
-        elites: Vec<usize>,
-        final_holdout_mse: Vec<f32>,
-    }
-    let t = std::fs::read_to_string(path).ok()?;
-    let r: Holdout = serde_json::from_str(&t).ok()?;
+/// Mean final holdout MSE over the elites of a fit report.
+pub fn elite_holdout_mse(r: &FitReport) -> Option<f64> {
     let v: Vec<f64> = r
         .elites
         .iter()
         .filter_map(|&k| r.final_holdout_mse.get(k).map(|&x| f64::from(x)))
         .collect();
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-}
-
-/// The normalised score of a `maple eval` file (`None` if missing or unreadable).
-fn read_eval_score(path: &Path) -> Option<f64> {
-    let t = std::fs::read_to_string(path).ok()?;
-    Some(serde_json::from_str::<RunEvaluation>(&t).ok()?.summary.normalized_score)
 }
 
 /// Mean ± std over the group's runs at every epoch some run evaluated: `(epoch, mean, std, n)`.

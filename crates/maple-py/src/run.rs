@@ -4,7 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use maple_train::eval::{Agent, CHECKPOINT, EvalError, RunInfo};
+use maple_train::eval::{Agent, EvalError};
+use maple_train::run::RunInfo;
+use maple_train::run::dir::AGENT_CHECKPOINT;
 
 /// A run's description and its loaded agent.
 pub struct LoadedRun {
@@ -17,12 +19,12 @@ pub struct LoadedRun {
 }
 
 /// Loads the run in `dir` with its agent from `checkpoint`: `None` is the run's final
-/// [`CHECKPOINT`]; a path is used as given when it names a file, else relative to `dir`.
+/// [`AGENT_CHECKPOINT`]; a path is used as given when it names a file, else relative to `dir`.
 pub fn load_run(dir: &Path, checkpoint: Option<&Path>) -> Result<LoadedRun, EvalError> {
     let info = RunInfo::read(dir)?;
     let Some(given) = checkpoint else {
         let agent = info.load_agent()?;
-        return Ok(LoadedRun { info, agent, checkpoint: dir.join(CHECKPOINT) });
+        return Ok(LoadedRun { info, agent, checkpoint: dir.join(AGENT_CHECKPOINT) });
     };
     let path = if given.is_file() { given.to_path_buf() } else { dir.join(given) };
     let agent = Agent::load(info.algo, &path)?;

@@ -12,11 +12,8 @@
 //! task's reference scores). [`EvalSettings::perturbation`] scales gravity, friction and body
 //! masses of the simulated model ([`Perturbation`]) for robustness checks.
 //!
-//! [`RunInfo::read`] reads a run directory written by `maple train` leniently (`config.toml` as
-//! a [`toml::Value`]: only `algo`, the task, `dataset`, `env` and a seed are looked up, anything
-//! else is ignored; [`RunInfo::termination`] looks up the model rollouts' termination rule on
-//! demand) and [`RunInfo::load_agent`] loads `checkpoints/agent.safetensors` as the agent kind
-//! its `algo` trains.
+//! A run directory's agent is read by [`crate::run::RunInfo`] and evaluated by
+//! [`crate::run::evaluate_run`].
 
 use maple_core::stats::mean_std;
 use std::path::{Path, PathBuf};
@@ -25,7 +22,6 @@ use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_data::normalized_score;
-use maple_env::termination::Variant;
 use maple_env::{EnvError, Perturbation, Task};
 use serde::{Deserialize, Serialize};
 
@@ -430,7 +426,7 @@ pub fn reference_perturbations(task: Task) -> Vec<Perturbation> {
 }
 
 /// The scales of `p` that differ from 1, by name, in the order gravity, friction, mass.
-fn changed_scales(p: &Perturbation) -> impl Iterator<Item = (&'static str, f64)> {
+pub(crate) fn changed_scales(p: &Perturbation) -> impl Iterator<Item = (&'static str, f64)> {
     [("gravity", p.gravity), ("friction", p.friction), ("mass", p.mass)]
         .into_iter()
         .filter(|(_, v)| *v != 1.0)
@@ -461,226 +457,6 @@ pub fn parse_perturbation(s: &str) -> Result<Perturbation, EvalError> {
         }
     }
     Ok(p)
-}
-
-/// The result file of an evaluation in a run directory: `eval.json` for the unperturbed task,
-/// `eval-gravity1.5-friction0.8.json` (the scales that differ from 1) for a perturbed one, so a
-/// robustness check never overwrites the nominal result.
-pub fn eval_file_name(p: &Perturbation) -> String {
-    let mut name = String::from("eval");
-    for (k, v) in changed_scales(p) {
-        name.push_str(&format!("-{k}{v}"));
-    }
-    name.push_str(".json");
-    name
-}
-
-/// What [`RunInfo::read`] finds in a run directory.
-#[derive(Clone, Debug)]
-pub struct RunInfo {
-    /// The directory.
-    pub dir: PathBuf,
-    /// `algo`.
-    pub algo: Algo,
-    /// The task (top-level `task`, else `env.task`).
-    pub task: Task,
-    /// `dataset` as recorded (empty when absent).
-    pub dataset: String,
-    /// The evaluation environment (`env`, else the task's MuJoCo default).
-    pub env: EnvConfig,
-    /// The run's seed (top-level `seed`, else `settings.seed` or `maple.seed`, else another
-    /// table's `seed` but not `dynamics.seed`), if recorded.
-    pub seed: Option<u64>,
-    /// The whole `config.toml`.
-    pub config: toml::Value,
-}
-
-/// The checkpoint of a run directory, relative to it.
-pub const CHECKPOINT: &str = "checkpoints/agent.safetensors";
-
-impl RunInfo {
-    /// Reads `dir/config.toml` leniently (see the module docs).
-    pub fn read(dir: &Path) -> Result<RunInfo, EvalError> {
-        if !dir.is_dir() {
-            return Err(EvalError::NotARun {
-                path: dir.to_path_buf(),
-                why: "no such directory".into(),
-            });
-        }
-        let path = dir.join("config.toml");
-        let text = std::fs::read_to_string(&path).map_err(|e| EvalError::NotARun {
-            path: dir.to_path_buf(),
-            why: format!("cannot read config.toml ({e}); `maple train --out DIR` writes it"),
-        })?;
-        let bad = |why: String| EvalError::Config { path: path.clone(), why };
-        let config: toml::Value =
-            toml::from_str(&text).map_err(|e| bad(format!("not valid TOML: {e}")))?;
-        let name = config
-            .get("algo")
-            .and_then(|v| v.as_str())
-            .ok_or_else(|| bad("no `algo` string".into()))?;
-        let algo = Algo::from_name(name).ok_or_else(|| {
-            let all: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
-            bad(format!("unknown algo {name:?}; expected one of {all:?}"))
-        })?;
-        let env_v = config.get("env");
-        let task_name = config
-            .get("task")
-            .and_then(|v| v.as_str())
-            .or_else(|| env_v.and_then(|e| e.get("task")).and_then(|v| v.as_str()))
-            .ok_or_else(|| bad("no `task` (nor `env.task`)".into()))?;
-        let task = Task::parse(task_name).ok_or_else(|| {
-            bad(format!("unknown task {task_name:?}; expected hopper, halfcheetah or walker2d"))
-        })?;
-        let env = match env_v {
-            Some(v) => {
-                let e: EnvConfig = v.clone().try_into().map_err(|_| {
-                    bad("bad `env` table: neither a MuJoCo task (task, version, perturbation, \
-                         max_episode_steps) nor a drift probe (obs_dim, act_dim, \
-                         max_episode_steps)"
-                        .into())
-                })?;
-                match e.task() {
-                    Some(t) if t != task => {
-                        return Err(bad(format!(
-                            "`task` is {} but `env.task` is {}",
-                            task.name(),
-                            t.name()
-                        )));
-                    }
-                    _ => {}
-                }
-                if e.dims() != (task.obs_dim(), task.act_dim()) {
-                    return Err(bad(format!(
-                        "`env` {} has S = {}, A = {}; {} needs {} and {}",
-                        e.label(),
-                        e.dims().0,
-                        e.dims().1,
-                        task.name(),
-                        task.obs_dim(),
-                        task.act_dim()
-                    )));
-                }
-                e
-            }
-            None => EnvConfig::mujoco(task),
-        };
-        let dataset =
-            config.get("dataset").and_then(|v| v.as_str()).unwrap_or_default().to_string();
-        let seed = find_seed(&config);
-        Ok(RunInfo { dir: dir.to_path_buf(), algo, task, dataset, env, seed, config })
-    }
-
-    /// Loads [`CHECKPOINT`] as the agent of `algo`, checking its dims against the task.
-    pub fn load_agent(&self) -> Result<Agent, EvalError> {
-        let path = self.dir.join(CHECKPOINT);
-        let agent = Agent::load(self.algo, &path)?;
-        let (s, a) = agent.policy().dims();
-        if (s, a) != (self.task.obs_dim(), self.task.act_dim()) {
-            return Err(EvalError::Checkpoint {
-                path,
-                why: format!(
-                    "the agent has S = {s}, A = {a}; {} needs {} and {}",
-                    self.task.name(),
-                    self.task.obs_dim(),
-                    self.task.act_dim()
-                ),
-            });
-        }
-        Ok(agent)
-    }
-}
-
-impl RunInfo {
-    /// The termination rule the run's model rollouts used: `[rollout] termination`, else
-    /// `[settings.model] termination` (`[maple.model]` in older files). An error when neither
-    /// is recorded (a run without model rollouts) or the name is not a [`Variant`].
-    pub fn termination(&self) -> Result<Variant, EvalError> {
-        let at = |table: &str, sub: Option<&str>| {
-            let t = self.config.get(table)?;
-            let t = match sub {
-                Some(s) => t.get(s)?,
-                None => t,
-            };
-            t.get("termination").cloned()
-        };
-        let value = at("rollout", None)
-            .or_else(|| at("settings", Some("model")))
-            .or_else(|| at("maple", Some("model")));
-        let path = self.dir.join("config.toml");
-        let value = value.ok_or_else(|| EvalError::Config {
-            path: path.clone(),
-            why: "records no termination rule ([rollout] or [settings.model] termination)".into(),
-        })?;
-        value.clone().try_into().map_err(|_| {
-            let names: Vec<String> = Variant::ALL
-                .iter()
-                .filter_map(|v| toml::Value::try_from(v).ok().map(|t| t.to_string()))
-                .collect();
-            EvalError::Config {
-                path,
-                why: format!("termination {value} is none of {}", names.join(", ")),
-            }
-        })
-    }
-}
-
-fn find_seed(v: &toml::Value) -> Option<u64> {
-    let as_u64 = |x: &toml::Value| x.as_integer().and_then(|i| u64::try_from(i).ok());
-    let t = v.as_table()?;
-    let in_table = |name: &str| t.get(name).and_then(|x| x.get("seed")).and_then(as_u64);
-    // The run's seed: top level, else the run's `[settings]` (`[maple]` before the config was
-    // split into parts), else another table's — never the `[dynamics]` fit seed, which several
-    // runs may share.
-    let settings = || in_table("settings").or_else(|| in_table("maple"));
-    t.get("seed").and_then(as_u64).or_else(settings).or_else(|| {
-        t.iter()
-            .filter(|(k, _)| k.as_str() != "dynamics")
-            .find_map(|(_, x)| x.get("seed").and_then(as_u64))
-    })
-}
-
-/// A finished evaluation of a run directory (what `eval.json` holds).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RunEvaluation {
-    /// The run directory.
-    pub run: PathBuf,
-    /// Its algorithm.
-    pub algo: Algo,
-    /// Its dataset label.
-    pub dataset: String,
-    /// Updates the evaluated agent was trained for.
-    pub updates: u64,
-    /// Wall seconds of the evaluation.
-    pub secs: f64,
-    /// The episodes and their summary.
-    #[serde(flatten)]
-    pub summary: EvalSummary,
-}
-
-/// Loads the agent of the run in `dir`, evaluates it with `settings` and writes the result
-/// atomically to `dir/`[`eval_file_name`]; returns it with the path written.
-pub fn evaluate_run(
-    dir: &Path,
-    settings: &EvalSettings,
-) -> Result<(RunEvaluation, PathBuf), EvalError> {
-    let info = RunInfo::read(dir)?;
-    let agent = info.load_agent()?;
-    let t0 = std::time::Instant::now();
-    let summary = evaluate_task(agent.policy(), info.task, &info.env, settings)?;
-    let ev = RunEvaluation {
-        run: dir.to_path_buf(),
-        algo: info.algo,
-        dataset: info.dataset,
-        updates: agent.updates(),
-        secs: t0.elapsed().as_secs_f64(),
-        summary,
-    };
-    let path = dir.join(eval_file_name(&settings.perturbation));
-    let io = |e: String| EvalError::Io { path: path.clone(), reason: e };
-    let text = serde_json::to_string_pretty(&ev).map_err(|e| io(e.to_string()))?;
-    maple_core::atomic_write(&path, text.as_bytes()).map_err(|e| io(e.to_string()))?;
-    Ok((ev, path))
 }
 
 #[cfg(test)]

@@ -14,7 +14,8 @@
 
 use maple_core::tensor_file::Digest;
 
-use crate::eval::{Agent, EvalError, RunInfo};
+use crate::eval::{Agent, EvalError};
+use crate::run::RunInfo;
 
 /// An exported policy: the `ModelProto` bytes and the metadata written into them.
 #[derive(Clone, Debug)]
@@ -34,7 +35,7 @@ pub fn config_hash(config_text: &str) -> String {
 
 /// The ONNX model of the run in `info.dir` (its inference checkpoint, loaded as `agent`).
 pub fn policy_onnx(info: &RunInfo, agent: &Agent) -> Result<OnnxExport, EvalError> {
-    let path = info.dir.join("config.toml");
+    let path = info.dir.join(crate::run::dir::CONFIG_FILE);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| EvalError::Config { path: path.clone(), why: e.to_string() })?;
     let (graph, hidden) = match agent {

@@ -186,7 +186,7 @@ pub fn train_offline(
     let fitted = match &req.dynamics {
         None => None,
         Some(dcfg) => {
-            let dir = req.out.join("dynamics");
+            let dir = req.out.join(crate::run::dir::DYNAMICS_DIR);
             observer.on_dynamics_start(dcfg, &dir);
             let mut fit_observer = FitEpochs(&mut *observer);
             let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut fit_observer).map_err(

@@ -165,12 +165,20 @@ pub fn ensembles(c: &Collected, given: &[PathBuf]) -> Option<String> {
             };
             let name =
                 d.strip_prefix(root.parent().unwrap_or(&root)).unwrap_or(&d).display().to_string();
-            let row = if let Some(v) = json("fit_report.json") {
-                let epochs = v["epochs"].as_u64().unwrap_or(0);
-                let stop = v["stop"].as_str().map_or_else(|| v["stop"].to_string(), str::to_string);
-                let secs = v["wall_secs"].as_f64().unwrap_or(f64::NAN);
-                let mse = elite_mse(&v).map_or("–".into(), |m| format!("{m:.3}"));
-                format!("| `{name}` | fitted ({stop}) | {epochs} | {:.2} | {mse} |", secs / 3600.0)
+            let report = std::fs::read_to_string(d.join(maple_dynamics::REPORT_FILE))
+                .ok()
+                .and_then(|t| serde_json::from_str::<maple_dynamics::FitReport>(&t).ok());
+            let row = if let Some(r) = report {
+                let stop = serde_json::to_value(r.stop)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default();
+                let mse = super::elite_holdout_mse(&r).map_or("–".into(), |m| format!("{m:.3}"));
+                format!(
+                    "| `{name}` | fitted ({stop}) | {} | {:.2} | {mse} |",
+                    r.epochs,
+                    r.wall_secs / 3600.0
+                )
             } else if let Some(v) = json("fit_state.json") {
                 let epoch = v["epoch"].as_u64().unwrap_or(0);
                 let secs = v["wall_secs"].as_f64().unwrap_or(f64::NAN);
@@ -195,17 +203,6 @@ pub fn ensembles(c: &Collected, given: &[PathBuf]) -> Option<String> {
         }
     }
     any.then_some(t)
-}
-
-/// Mean final holdout MSE over the elites of a `fit_report.json`.
-fn elite_mse(v: &serde_json::Value) -> Option<f64> {
-    let mse = v["final_holdout_mse"].as_array()?;
-    let e: Vec<f64> = v["elites"]
-        .as_array()?
-        .iter()
-        .filter_map(|k| mse.get(usize::try_from(k.as_u64()?).ok()?)?.as_f64())
-        .collect();
-    (!e.is_empty()).then(|| e.iter().sum::<f64>() / e.len() as f64)
 }
 
 /// `target` as a path relative to the folder holding `file` (both relative to the current

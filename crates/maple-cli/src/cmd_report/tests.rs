@@ -1,4 +1,36 @@
 use super::*;
+use maple_dynamics::StopReason;
+
+/// A `fit_report.json` as maple-dynamics writes it, with these elites, final holdout MSEs,
+/// epochs, stop reason and wall time (the rest small and consistent).
+fn fit_report_json(
+    elites: Vec<usize>,
+    final_holdout_mse: Vec<f32>,
+    epochs: usize,
+    stop: StopReason,
+    wall_secs: f64,
+) -> String {
+    let k = final_holdout_mse.len();
+    let r = FitReport {
+        members: k,
+        elites,
+        epochs,
+        steps: epochs,
+        train_loss: vec![vec![1.0; k]; epochs],
+        holdout_mse: vec![final_holdout_mse.clone(); epochs],
+        best_epoch: vec![epochs - 1; k],
+        final_holdout_mse,
+        stop,
+        wall_secs,
+        epoch_secs: vec![wall_secs / epochs as f64; epochs],
+        train_rows: 10,
+        holdout_rows: 2,
+        holdout_indices: vec![0, 1],
+        dropped_nonfinite: 0,
+        fingerprint: None,
+    };
+    serde_json::to_string(&r).unwrap()
+}
 
 fn fake_run(dir: &Path, algo: &str, seed: u64, scores: &[&str]) {
     std::fs::create_dir_all(dir).unwrap();
@@ -16,6 +48,7 @@ fn fake_run(dir: &Path, algo: &str, seed: u64, scores: &[&str]) {
 
 fn fake_eval(dir: &Path, file: &str, score: f64) {
     use maple_train::eval::{EvalSettings, EvalSummary};
+    use maple_train::run::RunEvaluation;
     let summary = EvalSummary {
         task: maple_env::Task::Hopper,
         settings: EvalSettings::default(),
@@ -162,7 +195,7 @@ fn report_shows_the_data_level_the_paper_and_diagnostics() {
     run(&root.join("h"), "hopper", &data, "maple");
     run(&root.join("w"), "walker2d", &root.join("walker2d-medium-replay.hdf5"), "maple");
     std::fs::create_dir_all(root.join("w/dynamics")).unwrap();
-    let json = r#"{"members": 3, "elites": [0, 2], "final_holdout_mse": [1.0, 100.0, 3.0]}"#;
+    let json = fit_report_json(vec![0, 2], vec![1.0, 100.0, 3.0], 5, StopReason::MaxEpochs, 1.0);
     std::fs::write(root.join("w/dynamics/fit_report.json"), json).unwrap();
     let c = collect(&[root.join("h"), root.join("w")]);
     let t = table(&c);
@@ -266,8 +299,7 @@ fn committed_small_files_regenerate_a_results_section() {
     std::fs::create_dir_all(ds.join("ensembles/m7")).unwrap();
     std::fs::write(
         ds.join("ensembles/m7/fit_report.json"),
-        r#"{"epochs": 90, "stop": "EarlyStopped", "wall_secs": 3600.0,
-               "elites": [0, 1], "final_holdout_mse": [0.25, 0.75, 9.0]}"#,
+        fit_report_json(vec![0, 1], vec![0.25, 0.75, 9.0], 90, StopReason::EarlyStopped, 3600.0),
     )
     .unwrap();
     let anchor = root.join("official.csv");
@@ -311,7 +343,7 @@ fn committed_small_files_regenerate_a_results_section() {
     );
     assert!(first.contains("\n#### Reading\n"), "headings sit under the document's ###");
     assert!(
-        first.contains("| `ensembles/m7` | fitted (EarlyStopped) | 90 | 1.00 | 0.500 |"),
+        first.contains("| `ensembles/m7` | fitted (early_stopped) | 90 | 1.00 | 0.500 |"),
         "{first}"
     );
     assert!(first.contains("![learning curves](img/campaign-walker2d-medium-replay/curves.png)"));

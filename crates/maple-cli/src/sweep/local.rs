@@ -16,6 +16,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use maple_train::run::Status;
 
 use super::plan::{PlannedRun, State, SweepPlan, failure_note, hours, state_dir};
 use crate::signals;
@@ -85,10 +86,7 @@ fn ended(status: std::process::ExitStatus, run: &PlannedRun, dir: &Path) -> Ende
 }
 
 fn run_finished(run_dir: &Path) -> bool {
-    std::fs::read_to_string(run_dir.join("meta.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|m| m["status"] == "finished")
+    maple_train::run::read_meta(run_dir).is_some_and(|m| m.status == Status::Finished)
 }
 
 fn hms(secs: f64) -> String {

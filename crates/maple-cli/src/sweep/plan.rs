@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use maple_train::RunError;
-use maple_train::run::RunLock;
 use maple_train::run::identity::{self as run_id, Existing};
+use maple_train::run::{RunLock, read_metrics};
 
 use super::file::{Point, SweepFile};
 use crate::cmd_train;
@@ -119,11 +119,7 @@ pub fn failure_note(dir: &Path, id: &str) -> PathBuf {
 
 /// Mean of a run directory's `time/epoch_secs` column.
 fn mean_epoch_secs(run_dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(run_dir.join("metrics.csv")).ok()?;
-    let mut lines = text.lines();
-    let col = lines.next()?.split(',').position(|c| c == "time/epoch_secs")?;
-    let v: Vec<f64> = lines.filter_map(|l| l.split(',').nth(col)?.parse::<f64>().ok()).collect();
-    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    read_metrics(run_dir).ok()?.mean("time/epoch_secs")
 }
 
 /// Resolves every point of `file` to its run and reads its state.
@@ -206,7 +202,7 @@ impl SweepPlan {
         }
         for dir in found {
             let (Ok(info), Some(secs)) =
-                (maple_train::eval::RunInfo::read(&dir), mean_epoch_secs(&dir))
+                (maple_train::run::RunInfo::read(&dir), mean_epoch_secs(&dir))
             else {
                 continue;
             };

@@ -32,6 +32,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use maple_train::run::read_metrics;
 use toml::Value;
 
 use super::file::{self, SweepFile};
@@ -196,8 +197,11 @@ fn score_runs(runs: &[PlannedRun], axes: &[Axis]) -> (Vec<Scored>, Vec<String>) 
     let mut scored = Vec::new();
     let mut left_out = Vec::new();
     for r in runs {
-        let scores =
-            cmd_report::read_scores(&r.dir.join("metrics.csv")).map(|x| x.1).unwrap_or_default();
+        let scores = read_metrics(&r.dir)
+            .ok()
+            .and_then(|m| cmd_report::scores(&m).ok())
+            .map(|x| x.1)
+            .unwrap_or_default();
         let setting: Option<Vec<usize>> =
             axes.iter().map(|a| a.position(r.point.values.get(&a.key)?)).collect();
         match (scores.last(), setting) {

@@ -140,11 +140,11 @@ fn eval_perturbed_dynamics_change_the_returns() {
 fn eval_perturbation_parsing_and_file_names() {
     let p = parse_perturbation("gravity=1.5, friction=0.8,mass=1.2").unwrap();
     assert_eq!((p.gravity, p.friction, p.mass), (1.5, 0.8, 1.2));
-    assert_eq!(eval_file_name(&p), "eval-gravity1.5-friction0.8-mass1.2.json");
+    assert_eq!(crate::run::eval_file_name(&p), "eval-gravity1.5-friction0.8-mass1.2.json");
     let g = parse_perturbation("gravity=0.5").unwrap();
     assert_eq!((g.friction, g.mass), (1.0, 1.0));
-    assert_eq!(eval_file_name(&g), "eval-gravity0.5.json");
-    assert_eq!(eval_file_name(&Perturbation::default()), "eval.json");
+    assert_eq!(crate::run::eval_file_name(&g), "eval-gravity0.5.json");
+    assert_eq!(crate::run::eval_file_name(&Perturbation::default()), "eval.json");
     for bad in ["gravity", "gravity=x", "gravity=-1", "wind=2", "mass=inf"] {
         let e = parse_perturbation(bad).unwrap_err().to_string();
         assert!(e.contains("perturb"), "{bad}: {e}");
@@ -169,98 +169,4 @@ fn eval_bad_settings_are_refused() {
     let probe = EnvConfig::drift_like(Task::Hopper);
     let e = evaluate_task(Policy::from(&s), Task::Hopper, &probe, &heavy).unwrap_err();
     assert!(e.to_string().contains("needs a MuJoCo environment"), "{e}");
-}
-
-/// [`RunInfo::termination`] on `base` (a config without any rule) with tables appended:
-/// none, the settings' rule (and the older `[maple.model]`), the rollout's rule ahead of
-/// the settings', and a name that is no rule.
-fn termination_is_read_from_the_config(dir: &Path, base: &toml::Table) {
-    let cfg = dir.join("config.toml");
-    let base = toml::to_string(base).unwrap();
-    let read = |extra: &str| {
-        std::fs::write(&cfg, format!("{base}\n{extra}")).unwrap();
-        RunInfo::read(dir).unwrap().termination()
-    };
-    let e = read("").unwrap_err().to_string();
-    assert!(e.contains("records no termination rule"), "{e}");
-    let settings = "[settings.model]\ntermination = \"polixir\"\n";
-    assert_eq!(read(settings).unwrap(), Variant::Polixir);
-    assert_eq!(read("[maple.model]\ntermination = \"mopo\"\n").unwrap(), Variant::Mopo);
-    let rollout = "[rollout]\ntermination = \"paper\"\n";
-    assert_eq!(read(&format!("{settings}{rollout}")).unwrap(), Variant::Paper);
-    let e = read("[rollout]\ntermination = \"mujoco\"\n").unwrap_err().to_string();
-    assert!(e.contains("\"mujoco\" is none of") && e.contains("\"maple-official\""), "{e}");
-    std::fs::write(&cfg, base).unwrap();
-}
-
-#[test]
-fn eval_run_directory_reading_and_eval_json() {
-    let dir = std::env::temp_dir().join(format!("maple-train-eval-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    // Not a directory / no config.
-    let e = RunInfo::read(&dir).unwrap_err().to_string();
-    assert!(e.contains("not a run directory") && e.contains("no such directory"), "{e}");
-    std::fs::create_dir_all(dir.join("checkpoints")).unwrap();
-    let e = RunInfo::read(&dir).unwrap_err().to_string();
-    assert!(e.contains("config.toml"), "{e}");
-    // Corrupt TOML, unknown algo, unknown task.
-    let cfg = dir.join("config.toml");
-    for (text, want) in [
-        ("algo = ", "not valid TOML"),
-        ("task = \"hopper\"", "no `algo`"),
-        ("algo = \"ppo\"\ntask = \"hopper\"", "unknown algo"),
-        ("algo = \"mopo\"\ntask = \"ant\"", "unknown task"),
-        ("algo = \"mopo\"", "no `task`"),
-    ] {
-        std::fs::write(&cfg, text).unwrap();
-        let e = RunInfo::read(&dir).unwrap_err().to_string();
-        assert!(e.contains(want), "{text:?}: {e}");
-    }
-    // A MOPO-like config with extra fields and the task only inside `env`.
-    let mut env = toml::Table::try_from(hopper()).unwrap();
-    env.insert("future_field".into(), toml::Value::Integer(3));
-    let mut t = toml::Table::new();
-    t.insert("algo".into(), "mopo".into());
-    t.insert("dataset".into(), "/data/x.hdf5".into());
-    t.insert("something_new".into(), toml::Value::Boolean(true));
-    if hopper().task().is_none() {
-        // The probe's `[env]` names no task: the top-level `task` does.
-        t.insert("task".into(), "hopper".into());
-    }
-    let mut maple = toml::Table::new();
-    maple.insert("seed".into(), toml::Value::Integer(5));
-    t.insert("maple".into(), maple.into());
-    let mut dynamics = toml::Table::new();
-    dynamics.insert("seed".into(), toml::Value::Integer(99));
-    t.insert("dynamics".into(), dynamics.into());
-    t.insert("env".into(), env.into());
-    std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
-    let info = RunInfo::read(&dir).unwrap();
-    assert_eq!((info.algo, info.task, info.seed), (Algo::Mopo, Task::Hopper, Some(5)));
-    termination_is_read_from_the_config(&dir, &t);
-    assert_eq!(info.dataset, "/data/x.hdf5");
-    // No checkpoint yet, then a corrupt one, then a real one.
-    let e = info.load_agent().unwrap_err().to_string();
-    assert!(e.contains("agent.safetensors") && e.contains("not found"), "{e}");
-    std::fs::write(dir.join(CHECKPOINT), b"garbage").unwrap();
-    let e = info.load_agent().unwrap_err().to_string();
-    assert!(e.contains("agent.safetensors"), "{e}");
-    let s = sac_agent(9);
-    s.save(&dir.join(CHECKPOINT)).unwrap();
-    let settings = EvalSettings { episodes: 2, max_steps: 50, ..Default::default() };
-    let (ev, path) = evaluate_run(&dir, &settings).unwrap();
-    assert_eq!(path, dir.join("eval.json"));
-    let back: RunEvaluation =
-        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    assert_eq!(back.summary.returns, ev.summary.returns);
-    assert_eq!(back.summary.settings.episodes, 2);
-    assert!(back.summary.lengths.iter().all(|&l| (1..=50).contains(&l)));
-    let direct = evaluate_task(Policy::from(&s), Task::Hopper, &hopper(), &settings).unwrap();
-    assert_eq!(direct.returns, ev.summary.returns);
-    // A MAPLE run with a plain SAC checkpoint is refused.
-    t.insert("algo".into(), "maple".into());
-    std::fs::write(&cfg, toml::to_string(&t).unwrap()).unwrap();
-    let e = evaluate_run(&dir, &settings).unwrap_err().to_string();
-    assert!(e.contains("agent.safetensors"), "{e}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -5,11 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use maple_env::Task;
+use maple_env::{Perturbation, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Algo;
 use crate::error::RunError;
+use crate::eval::changed_scales;
 use crate::run::guard::non_finite_tensor;
 use crate::run::metrics::EpochMetrics;
 use crate::run::resolved::ResolvedConfig;
@@ -78,6 +79,47 @@ pub struct Meta {
     pub finished_at: Option<u64>,
 }
 
+/// The resolved config ([`ResolvedConfig`]), written first.
+pub const CONFIG_FILE: &str = "config.toml";
+/// [`Meta`].
+pub const META_FILE: &str = "meta.json";
+/// One row per epoch ([`crate::run::METRIC_COLUMNS`]).
+pub const METRICS_FILE: &str = "metrics.csv";
+/// The resume checkpoints and the inference checkpoint.
+pub const CHECKPOINTS_DIR: &str = "checkpoints";
+/// A resume checkpoint's progress (epochs, updates, RNG states).
+pub const PROGRESS_FILE: &str = "progress.json";
+/// The agent's weights in a checkpoint folder.
+pub const AGENT_FILE: &str = "agent.safetensors";
+/// The inference checkpoint, relative to the run directory.
+pub const AGENT_CHECKPOINT: &str = "checkpoints/agent.safetensors";
+/// The fitted (or copied-in) ensemble of a model-based run.
+pub const DYNAMICS_DIR: &str = "dynamics";
+/// The unperturbed `maple eval` result ([`eval_file_name`] of no perturbation).
+pub const EVAL_FILE: &str = "eval.json";
+
+/// The result file of an evaluation in a run directory: `eval.json` for the unperturbed task,
+/// `eval-gravity1.5-friction0.8.json` (the scales that differ from 1) for a perturbed one, so a
+/// robustness check never overwrites the nominal result.
+pub fn eval_file_name(p: &Perturbation) -> String {
+    let mut name = String::from("eval");
+    for (k, v) in changed_scales(p) {
+        name.push_str(&format!("-{k}{v}"));
+    }
+    name.push_str(".json");
+    name
+}
+
+/// A resume checkpoint's progress and the `metrics.csv` rows it was written with (read back
+/// by resume: the checkpoint format is this module's).
+pub(crate) fn read_checkpoint_progress(path: &Path) -> Result<(Progress, String), RunError> {
+    let p: Progress = std::fs::read_to_string(path.join(PROGRESS_FILE))
+        .map_err(|e| io_err(path, e))
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| io_err(path, e)))?;
+    let csv = std::fs::read_to_string(path.join(METRICS_FILE)).map_err(|e| io_err(path, e))?;
+    Ok((p, csv))
+}
+
 /// Resume checkpoints kept (the newest; older ones are deleted after a new one is complete).
 pub const CHECKPOINTS_KEPT: usize = 2;
 
@@ -106,7 +148,7 @@ pub(crate) struct RunDir {
 
 impl RunDir {
     pub(crate) fn checkpoints(&self) -> PathBuf {
-        self.root.join("checkpoints")
+        self.root.join(CHECKPOINTS_DIR)
     }
 
     /// Removes checkpoint folders a killed invocation left half-written (`.epoch-NNNN.tmp`);
@@ -125,7 +167,7 @@ impl RunDir {
     pub(crate) fn write_meta(&self, meta: &mut Meta) -> Result<(), RunError> {
         meta.updated_at = now();
         let text = serde_json::to_string_pretty(meta).map_err(|e| io_err(&self.root, e))?;
-        write_atomic(&self.root.join("meta.json"), text.as_bytes())
+        write_atomic(&self.root.join(META_FILE), text.as_bytes())
     }
 
     /// The newest complete checkpoint folder and its epoch count.
@@ -142,7 +184,7 @@ impl RunDir {
             .filter_map(|e| {
                 let name = e.file_name().to_string_lossy().to_string();
                 let n = name.strip_prefix("epoch-")?.parse().ok()?;
-                e.path().join("progress.json").is_file().then(|| (n, e.path()))
+                e.path().join(PROGRESS_FILE).is_file().then(|| (n, e.path()))
             })
             .collect();
         v.sort();
@@ -180,10 +222,10 @@ pub(crate) fn save_checkpoint(
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
     algo.save_state(&tmp)?;
-    write_atomic(&tmp.join("metrics.csv"), csv.as_bytes())?;
+    write_atomic(&tmp.join(METRICS_FILE), csv.as_bytes())?;
     let p = Progress { epochs_done, updates: algo.updates_done(), rngs: rngs.states() };
     let text = serde_json::to_string_pretty(&p).map_err(|e| io_err(&tmp, e))?;
-    write_atomic(&tmp.join("progress.json"), text.as_bytes())?;
+    write_atomic(&tmp.join(PROGRESS_FILE), text.as_bytes())?;
     if fin.exists() {
         std::fs::remove_dir_all(&fin).map_err(|e| io_err(&fin, e))?;
     }
@@ -195,7 +237,7 @@ pub(crate) fn save_checkpoint(
     for (_, old) in all.iter().take(all.len().saturating_sub(CHECKPOINTS_KEPT)) {
         let _ = std::fs::remove_dir_all(old);
     }
-    Ok(format!("checkpoints/{name}"))
+    Ok(format!("{CHECKPOINTS_DIR}/{name}"))
 }
 
 /// The inference checkpoint `checkpoints/agent.safetensors` and its sidecar `agent.json`.
@@ -213,7 +255,7 @@ pub(crate) fn save_final(
             why: "not finite (nothing saved)".into(),
         });
     }
-    algo.save_agent(&dir.checkpoints().join("agent.safetensors"))?;
+    algo.save_agent(&dir.checkpoints().join(AGENT_FILE))?;
     let sidecar = serde_json::json!({
         "algo": resolved.algo.name(),
         "epochs": resolved.settings.schedule.epochs,

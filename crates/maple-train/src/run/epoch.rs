@@ -22,7 +22,7 @@ use maple_data::normalized_score;
 
 use crate::env::EvalEnvs;
 use crate::error::RunError;
-use crate::run::dir::write_atomic;
+use crate::run::dir::{self, write_atomic};
 use crate::run::dir::{Meta, RunDir, Status, checkpoint_name, save_checkpoint, save_final};
 use crate::run::guard::check_updates;
 use crate::run::metrics::EpochMetrics;
@@ -99,7 +99,7 @@ pub(crate) fn epochs(
         }
     }
     // (A resume of a finished run keeps its inference checkpoint and sidecar.)
-    let already = out.is_empty() && l.dir.checkpoints().join("agent.safetensors").is_file();
+    let already = out.is_empty() && l.dir.checkpoints().join(dir::AGENT_FILE).is_file();
     if status == Status::Finished && !already {
         save_final(l.resolved, algo, l.dir, out.last())?;
     }
@@ -118,7 +118,7 @@ pub(crate) fn epochs(
 fn record(l: &mut Loop<'_>, m: &EpochMetrics) -> Result<(), RunError> {
     l.csv.push_str(&m.csv_row());
     l.csv.push('\n');
-    write_atomic(&l.dir.root.join("metrics.csv"), l.csv.as_bytes())?;
+    write_atomic(&l.dir.root.join(dir::METRICS_FILE), l.csv.as_bytes())?;
     write_atomic(&l.dir.root.join(EVENTS_FILE), &events_from_csv(l.csv))?;
     l.meta.epochs_done = m.epoch + 1;
     l.meta.updates = m.updates;
@@ -128,7 +128,7 @@ fn record(l: &mut Loop<'_>, m: &EpochMetrics) -> Result<(), RunError> {
 /// A stop asked for by the observer after `done` epochs: a checkpoint of them unless the
 /// schedule just wrote it.
 fn stop(l: &mut Loop<'_>, algo: &dyn Algorithm, done: usize) -> Result<(), RunError> {
-    let name = format!("checkpoints/{}", checkpoint_name(done));
+    let name = format!("{}/{}", dir::CHECKPOINTS_DIR, checkpoint_name(done));
     if l.meta.last_checkpoint.as_deref() != Some(name.as_str()) {
         l.meta.last_checkpoint = Some(save_checkpoint(l.dir, algo, done, l.rngs, l.csv)?);
     }

@@ -18,7 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{Algo, DatasetKind, RunConfig};
 use crate::error::RunError;
-use crate::run::{Meta, ResolvedConfig, Status};
+use crate::run::dir::CONFIG_FILE;
+use crate::run::record::read_meta;
+use crate::run::{ResolvedConfig, Status};
 
 /// The commit the binary was built from (`git rev-parse --short=12 HEAD` at build time;
 /// "unknown" outside a git checkout). Uncommitted changes are not recorded.
@@ -128,7 +130,7 @@ pub enum Existing {
 /// a different request there (naming the differing keys), or a run that diverged (resuming
 /// would repeat the divergence from its last good checkpoint).
 pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, RunError> {
-    if !run_dir.join("config.toml").exists() {
+    if !run_dir.join(CONFIG_FILE).exists() {
         return Ok(Existing::Fresh);
     }
     let there = ResolvedConfig::read(run_dir)?.request();
@@ -136,9 +138,7 @@ pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, RunErro
     if !diff.is_empty() {
         return Err(RunError::DifferentRun { dir: run_dir.to_path_buf(), keys: diff });
     }
-    let meta = std::fs::read_to_string(run_dir.join("meta.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<Meta>(&t).ok());
+    let meta = read_meta(run_dir);
     let epochs_done = meta.as_ref().map_or(0, |m| m.epochs_done);
     match meta.map(|m| m.status) {
         Some(Status::Finished) => Ok(Existing::Finished { epochs_done }),
@@ -152,10 +152,7 @@ pub fn inspect(run_dir: &Path, request: &RunRequest) -> Result<Existing, RunErro
 /// Epochs a run directory's `meta.json` records as done (0 when it has none or cannot be
 /// read).
 pub fn epochs_done(run_dir: &Path) -> usize {
-    std::fs::read_to_string(run_dir.join("meta.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<Meta>(&t).ok())
-        .map_or(0, |m| m.epochs_done)
+    read_meta(run_dir).map_or(0, |m| m.epochs_done)
 }
 
 /// The machine, in words: CPU model, hardware threads, OS and architecture.

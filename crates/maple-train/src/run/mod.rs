@@ -9,8 +9,10 @@
 //! | [`epoch`] | the epoch loop, on one screen in the paper's order |
 //! | [`metrics`] | [`UpdateMeans`], [`EpochMetrics`] and the `metrics.csv` columns ([`METRIC_COLUMNS`]) |
 //! | [`guard`] | the divergence guard ([`check_updates`], [`non_finite_tensor`]) |
-//! | [`dir`] | the run directory: [`Meta`] (`meta.json`), the resume checkpoints, the inference checkpoint |
+//! | [`dir`] | the only writer of a run directory: its file names, [`Meta`] (`meta.json`), the resume checkpoints, the inference checkpoint |
 //! | [`resolved`] | [`ResolvedConfig`] (`config.toml`) |
+//! | [`record`] | the only reader of a run directory: [`RunRecord`], [`RunInfo`] (older layouts read here), [`Metrics`] by column name, [`RunEvaluation`] |
+//! | [`evaluate`] | [`evaluate_run`]: `maple eval` of a run directory |
 //! | [`identity`] | the run id and what an existing run directory holds |
 //! | [`tensorboard`] | the TensorBoard events file, derived from `metrics.csv` after every epoch |
 //! | [`lock`] | [`RunLock`]: one process trains a run directory at a time (stale locks of killed processes are free) |
@@ -37,17 +39,21 @@ use crate::rollout::RolloutStats;
 
 pub mod dir;
 pub mod epoch;
+pub mod evaluate;
 pub mod guard;
 pub mod identity;
 pub mod lock;
 pub mod metrics;
+pub mod record;
 pub mod resolved;
 pub mod tensorboard;
 
-pub use dir::{CHECKPOINTS_KEPT, Meta, Status, checkpoint_name};
+pub use dir::{CHECKPOINTS_KEPT, Meta, Status, checkpoint_name, eval_file_name};
+pub use evaluate::evaluate_run;
 pub use guard::{check_updates, non_finite_tensor};
 pub use lock::RunLock;
 pub use metrics::{EpochMetrics, METRIC_COLUMNS, UpdateMeans};
+pub use record::{Metrics, RunEvaluation, RunInfo, RunRecord, read_meta, read_metrics};
 pub use resolved::{AgentConfig, ResolvedConfig};
 
 /// The random streams an epoch consumes (saved in every checkpoint).
@@ -178,16 +184,14 @@ pub fn drive(
     let dir = RunDir { root: run_dir.to_path_buf() };
     std::fs::create_dir_all(dir.checkpoints()).map_err(|e| io_err(run_dir, e))?;
     dir.remove_partial_checkpoints()?;
-    let cfg_path = run_dir.join("config.toml");
+    let cfg_path = run_dir.join(dir::CONFIG_FILE);
     let text = toml::to_string(resolved).map_err(|e| io_err(&cfg_path, e))?;
     let mut resumes = 0;
     if opts.resume {
         if ResolvedConfig::read(run_dir)? != *resolved {
             return Err(RunError::ResumeMismatch { path: cfg_path });
         }
-        if let Ok(t) = std::fs::read_to_string(run_dir.join("meta.json"))
-            && let Ok(m) = serde_json::from_str::<Meta>(&t)
-        {
+        if let Some(m) = record::read_meta(run_dir) {
             resumes = m.resumes + 1;
         }
     } else {
@@ -203,17 +207,15 @@ pub fn drive(
         && let Some((n, path)) = dir.latest_checkpoint()
     {
         algorithm.load_state(&path)?;
-        let p: dir::Progress = std::fs::read_to_string(path.join("progress.json"))
-            .map_err(|e| io_err(&path, e))
-            .and_then(|t| serde_json::from_str(&t).map_err(|e| io_err(&path, e)))?;
+        let (p, checkpoint_csv) = dir::read_checkpoint_progress(&path)?;
         rngs = RunRngs::from_states(p.rngs);
-        csv = std::fs::read_to_string(path.join("metrics.csv")).map_err(|e| io_err(&path, e))?;
+        csv = checkpoint_csv;
         // A checkpoint written before a column was added keeps its rows, in today's columns.
         csv = metrics::with_current_columns(&csv);
-        write_atomic(&run_dir.join("metrics.csv"), csv.as_bytes())?;
+        write_atomic(&run_dir.join(dir::METRICS_FILE), csv.as_bytes())?;
         write_atomic(&run_dir.join(tensorboard::EVENTS_FILE), &tensorboard::events_from_csv(&csv))?;
         start = n;
-        last_checkpoint = Some(format!("checkpoints/{}", checkpoint_name(n)));
+        last_checkpoint = Some(format!("{}/{}", dir::CHECKPOINTS_DIR, checkpoint_name(n)));
     }
     let mut meta = Meta {
         version: env!("CARGO_PKG_VERSION").into(),

@@ -1,16 +1,12 @@
 //! The resolved configuration a run directory records (`config.toml`).
 
-use std::path::Path;
-
 use maple_dynamics::DynamicsConfig;
 use maple_env::Task;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Algo, DatasetKind, RunConfig};
 use crate::env::EnvConfig;
-use crate::error::RunError;
 use crate::rollout::{RolloutBounds, RolloutConfig};
-use crate::run::dir::io_err;
 
 /// The agent's settings as resolved for the run (the context-aware SAC for `maple`, plain SAC
 /// for the others).
@@ -53,15 +49,6 @@ pub struct ResolvedConfig {
     /// reloads the same ensemble (`None`: not recorded / no model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dynamics: Option<DynamicsConfig>,
-}
-
-impl ResolvedConfig {
-    /// Reads a run directory's `config.toml`.
-    pub fn read(run_dir: &Path) -> Result<ResolvedConfig, RunError> {
-        let path = run_dir.join("config.toml");
-        let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
-        toml::from_str(&text).map_err(|e| io_err(&path, format!("not a run config: {e}")))
-    }
 }
 
 #[cfg(test)]
