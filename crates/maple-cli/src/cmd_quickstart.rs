@@ -177,7 +177,8 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
         }
         eprintln!("quickstart: maple train {}", train_argv(algo, &data, dir, b).join(" "));
         let p = plan(algo, &data, dir, b)?;
-        cmd_train::execute(&p, false, None).with_context(|| format!("training {algo}"))?;
+        cmd_train::execute(&p, false, &Default::default())
+            .with_context(|| format!("training {algo}"))?;
         secs[1 + i] = t.elapsed().as_secs_f64();
     }
     let t = Instant::now();

@@ -20,9 +20,10 @@ use maple_train::config::{DatasetKind, Preset, Scale};
 use maple_train::offline::spec::TrainSpec;
 // The library's request builders, also used by `maple quickstart` through this module.
 pub use maple_train::offline::spec::{dynamics_config, run_request as request};
-use maple_train::offline::{OfflineObserver, Outcome, train_into};
+use maple_train::offline::{OfflineObserver, Outcome, TrainOptions, train_into};
 use maple_train::run::identity::{self as run_id, RunRequest};
 use maple_train::run::{Control, EpochMetrics, Observer, ResolvedConfig, Status};
+use maple_train::store::EnsembleStore;
 
 /// `--algo`'s parser: the library's algorithm names ([`Algo::ALL`]), each with its summary
 /// in `--help`.
@@ -123,6 +124,12 @@ pub struct TrainArgs {
     /// without it, continues the run. For budget stages of long campaigns.
     #[arg(long)]
     pub until_epoch: Option<usize>,
+    /// Share fitted ensembles through this folder: a run whose data and `[dynamics]` settings
+    /// match an ensemble there uses it (linked into its `dynamics/`) instead of fitting its own;
+    /// another process fitting the same one is waited for. Not a setting of the run. `maple
+    /// sweep` gives every run of a sweep `<sweep dir>/.sweep/ensembles`.
+    #[arg(long, value_name = "DIR")]
+    pub ensemble_store: Option<PathBuf>,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -155,6 +162,7 @@ impl TrainArgs {
             set: Vec::new(),
             resume: Some(dir),
             until_epoch: None,
+            ensemble_store: None,
             quiet,
         }
     }
@@ -322,6 +330,12 @@ impl OfflineObserver for Progress {
             eprintln!("dynamics: {verb} {}", f.path.display());
         }
     }
+
+    fn on_store_wait(&mut self, entry: &Path, holder: &str) {
+        if !self.quiet {
+            eprintln!("dynamics: {} is being fitted by {holder}; waiting for it", entry.display());
+        }
+    }
 }
 
 /// The dataset kind for MOPO's table: `--kind`, else the file name.
@@ -471,7 +485,11 @@ pub fn default_out(request: &RunRequest) -> PathBuf {
 /// checkpoint ([`crate::signals`]).
 pub fn run(a: &TrainArgs) -> Result<()> {
     let p = plan_of(a)?;
-    execute(&p, a.quiet, a.until_epoch)?;
+    let opts = TrainOptions {
+        until_epoch: a.until_epoch,
+        ensemble_store: a.ensemble_store.clone().map(EnsembleStore::new),
+    };
+    execute(&p, a.quiet, &opts)?;
     if let Some(sig) = crate::signals::requested() {
         eprintln!(
             "stopped by {} with a checkpoint; the same command (or `maple train --resume {}`) \
@@ -484,9 +502,10 @@ pub fn run(a: &TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// Trains `p` through the library ([`train_into`]), with a progress bar unless `quiet`,
-/// stopping after `until_epoch` epochs if given.
-pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> {
+/// Trains `p` through the library ([`train_into`]) with `opts`, with a progress bar unless
+/// `quiet`.
+pub fn execute(p: &Plan, quiet: bool, opts: &TrainOptions) -> Result<()> {
+    let until_epoch = opts.until_epoch;
     let out = p.out.display();
     let epochs = p.request.settings.schedule.epochs;
     // The data's own level for the progress line (read only when it is shown).
@@ -497,7 +516,7 @@ pub fn execute(p: &Plan, quiet: bool, until_epoch: Option<usize>) -> Result<()> 
         })
         .flatten();
     let mut progress = Progress::new(quiet, &p.out, data_score);
-    let outcome = train_into(&p.request, &p.out, until_epoch, &mut progress);
+    let outcome = train_into(&p.request, &p.out, opts, &mut progress);
     progress.finish();
     let o = match outcome? {
         Outcome::AlreadyFinished { epochs_done } => {
@@ -668,6 +687,7 @@ mod tests {
             set: Vec::new(),
             resume: None,
             until_epoch: None,
+            ensemble_store: None,
             quiet: true,
         };
         run(&args).unwrap();
@@ -814,6 +834,7 @@ mod tests {
         let stage = |u: Option<usize>| TrainArgs {
             out: Some(staged.clone()),
             until_epoch: u,
+            ensemble_store: None,
             ..three.clone()
         };
         run(&stage(Some(2))).unwrap();
@@ -898,6 +919,7 @@ mod sanity {
             set: Vec::new(),
             resume: None,
             until_epoch: None,
+            ensemble_store: None,
             quiet: false,
         };
         let t0 = std::time::Instant::now();

@@ -89,6 +89,50 @@ fn a_sweep_plans_runs_skips_finished_reports_failures_and_leaves_locked_runs() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+#[test]
+fn the_runs_of_a_sweep_share_one_ensemble_per_data_and_fit_settings() {
+    let dir = tmp("store");
+    let data = dataset(&dir);
+    let sweep = dir.join("s.toml");
+    // Two seeds (the model's seed follows the run's) and two penalty weights: four runs, two
+    // models, each shared by the two runs of its seed.
+    let text = format!(
+        "dir = {:?}\n[base]\nenv = \"hopper\"\nalgo = \"maple\"\nepochs = 1\ndataset = {:?}\n\
+         {TINY}\n[axes]\nseed = [0, 1]\n\"set.lambda\" = [0.25, 1.0]\n",
+        dir.join("runs"),
+        data
+    );
+    std::fs::write(&sweep, text).unwrap();
+    let plan = ok(&maple().args(["sweep", "plan"]).arg(&sweep).output().unwrap());
+    assert!(plan.contains("ensembles: 2 distinct for the 4 run(s) with a model"), "{plan}");
+    let o = maple()
+        .args(["sweep", "run", "--jobs", "2", "--threads-per-job", "1"])
+        .arg(&sweep)
+        .output()
+        .unwrap();
+    let out = both(&o);
+    assert!(o.status.success() && out.contains("4 run(s) trained to the end"), "{out}");
+    let store = dir.join("runs/.sweep/ensembles");
+    let entries: Vec<PathBuf> =
+        std::fs::read_dir(&store).unwrap().flatten().map(|e| e.path()).collect();
+    assert_eq!(entries.len(), 2, "one fit per model seed: {entries:?}");
+    let fitted: Vec<Vec<u8>> =
+        entries.iter().map(|e| std::fs::read(e.join("ensemble.safetensors")).unwrap()).collect();
+    assert_ne!(fitted[0], fitted[1]);
+    let mut per_entry = [0; 2];
+    for e in std::fs::read_dir(dir.join("runs")).unwrap().flatten() {
+        let r = e.path();
+        if !r.join("config.toml").is_file() {
+            continue;
+        }
+        let own = std::fs::read(r.join("dynamics/ensemble.safetensors")).unwrap();
+        let k = fitted.iter().position(|f| *f == own).expect("a run's ensemble is a stored one");
+        per_entry[k] += 1;
+    }
+    assert_eq!(per_entry, [2, 2], "each stored ensemble serves the two runs of its seed");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn metrics_without_time(run: &Path) -> Vec<String> {
     let text = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
     let mut lines = text.lines();

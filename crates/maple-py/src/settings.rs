@@ -22,6 +22,8 @@ pub struct TrainCall {
     pub spec: TrainSpec,
     /// Stop (with a checkpoint) once this many epochs are done.
     pub until_epoch: Option<usize>,
+    /// `ensemble_store=`: share fitted ensembles through this folder.
+    pub ensemble_store: Option<std::path::PathBuf>,
     /// What to say while training.
     pub progress: Progress,
 }
@@ -60,7 +62,8 @@ pub fn train_call(
     kwargs: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<TrainCall> {
     let spec = TrainSpec::new(algo(algo_name)?, task(env)?, dataset);
-    let mut call = TrainCall { spec, until_epoch: None, progress: Progress::Print };
+    let mut call =
+        TrainCall { spec, until_epoch: None, ensemble_store: None, progress: Progress::Print };
     let mut extra = Vec::new();
     if let Some(kw) = kwargs {
         for (k, v) in kw.iter() {
@@ -70,6 +73,7 @@ pub fn train_call(
             }
             match key.as_str() {
                 "until_epoch" => call.until_epoch = Some(count(&key, &v)?),
+                "ensemble_store" => call.ensemble_store = Some(v.extract()?),
                 "progress" => {
                     call.progress = if v.is_instance_of::<PyBool>() {
                         if v.extract::<bool>()? { Progress::Print } else { Progress::Off }

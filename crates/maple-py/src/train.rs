@@ -11,9 +11,10 @@
 use std::path::{Path, PathBuf};
 
 use maple_dynamics::{EpochLog, FitOutcome};
-use maple_train::offline::{OfflineObserver, train_into};
+use maple_train::offline::{OfflineObserver, TrainOptions, train_into};
 use maple_train::run::identity::RunRequest;
 use maple_train::run::{Control, EpochMetrics, METRIC_COLUMNS, Observer};
+use maple_train::store::EnsembleStore;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -123,7 +124,8 @@ fn metrics_dict<'py>(py: Python<'py>, m: &EpochMetrics) -> PyResult<Bound<'py, P
 ///
 /// Keywords: `maple train`'s flags (`epochs`, `updates`, `rollout_batch`, `eval_episodes`,
 /// `eval_every`, `checkpoint_every`, `models`, `maple_200`, `kind`, `dynamics_max_epochs`,
-/// `seed`, `dynamics_seed`, `preset`, `reduced`, `config`, `set`, `until_epoch`); any other
+/// `seed`, `dynamics_seed`, `preset`, `reduced`, `config`, `set`, `until_epoch`,
+/// `ensemble_store`); any other
 /// keyword is a `[settings]` key of the run config (`eval_max_steps=20`, `mlp_hidden=[16]`);
 /// `progress`: `True` (default) writes a line per fit epoch and per training epoch to
 /// `sys.stderr`, `False` nothing, and a callback `progress(epoch, metrics)` is called after
@@ -145,7 +147,11 @@ pub fn train(
     let call = train_call(algo, dataset, env, settings)?;
     let request = call.spec.request().map_err(|e| value_error(e.to_string()))?;
     let mut observer = PyObserver { progress: call.progress, error: None };
-    let result = py.detach(|| run(&request, &out, call.until_epoch, &mut observer));
+    let opts = TrainOptions {
+        until_epoch: call.until_epoch,
+        ensemble_store: call.ensemble_store.map(EnsembleStore::new),
+    };
+    let result = py.detach(|| run(&request, &out, &opts, &mut observer));
     if let Some(e) = observer.error {
         return Err(e);
     }
@@ -161,8 +167,8 @@ fn shown(p: &std::path::Path) -> String {
 fn run(
     request: &RunRequest,
     out: &Path,
-    until_epoch: Option<usize>,
+    opts: &TrainOptions,
     observer: &mut PyObserver,
 ) -> PyResult<()> {
-    train_into(request, out, until_epoch, observer).map(|_| ()).map_err(|e| maple_error(&e))
+    train_into(request, out, opts, observer).map(|_| ()).map_err(|e| maple_error(&e))
 }

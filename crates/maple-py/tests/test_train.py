@@ -286,3 +286,23 @@ def test_varibad_policy_reads_the_previous_reward(tmp_path, hopper_data):
     a = p.act(obs)
     p.reset(2)
     assert np.array_equal(p.act(obs, reward=[5.0, 5.0]), a)
+
+
+def test_runs_share_a_fitted_ensemble_through_a_store(tmp_path, hopper_data):
+    store = tmp_path / "ensembles"
+    runs = [str(tmp_path / name) for name in ("a", "b")]
+    # Two runs of one model seed that differ in λ: one fit, linked into both.
+    for run, lam in zip(runs, (0.25, 1.0)):
+        maple_rs.train("maple", str(hopper_data), "hopper", run, epochs=1, seed=2,
+                       ensemble_store=str(store), progress=False, **{"lambda": lam}, **TINY)
+    entries = os.listdir(store)
+    assert len(entries) == 1, entries
+    fitted = read_bytes(os.path.join(store, entries[0], "ensemble.safetensors"))
+    for run in runs:
+        assert read_bytes(os.path.join(run, "dynamics", "ensemble.safetensors")) == fitted
+        assert meta(run)["status"] == "finished"
+
+
+def read_bytes(path):
+    with open(path, "rb") as f:
+        return f.read()

@@ -130,6 +130,7 @@ pub mod offline;
 pub mod online_sac;
 pub mod rollout;
 pub mod run;
+pub mod store;
 pub mod treasure;
 
 pub use error::{RunError, TrainError};

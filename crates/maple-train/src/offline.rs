@@ -15,7 +15,7 @@ use maple_data::{
     DataError, NextObsView, ReadOptions, SegmentOptions, Trajectories, read_dataset, segment,
 };
 use maple_dynamics::{
-    DynamicsConfig, DynamicsError, EpochLog, FitObserver, FitOutcome, fit_or_load,
+    DynamicsConfig, DynamicsError, EpochLog, FitObserver, FitOutcome, fingerprint, fit_or_load,
 };
 use maple_env::Task;
 
@@ -25,6 +25,7 @@ use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::run::identity::{Existing, RunRequest, inspect};
 use crate::run::{self, Control, EpochMetrics, Observer, RunLock, RunOptions, RunOutcome};
+use crate::store::{EnsembleStore, StoreError, StoreObserver};
 
 /// One offline run: what to train, on which data, into which directory.
 #[derive(Clone, Debug, PartialEq)]
@@ -49,11 +50,14 @@ pub struct OfflineRequest {
     pub out: PathBuf,
     /// Continue from the newest checkpoint in `out`.
     pub resume: bool,
+    /// Where fitted ensembles are shared between runs ([`EnsembleStore`]); `None`: the run
+    /// fits its own in `<out>/dynamics/`.
+    pub ensemble_store: Option<EnsembleStore>,
 }
 
 impl OfflineRequest {
     /// The request that trains `request` into `out` (resuming its newest checkpoint when
-    /// `resume`), evaluated in the task's MuJoCo simulation.
+    /// `resume`), evaluated in the task's MuJoCo simulation, fitting its own ensemble.
     pub fn of(request: &RunRequest, out: &Path, resume: bool) -> Self {
         OfflineRequest {
             algo: request.algo,
@@ -65,6 +69,7 @@ impl OfflineRequest {
             env: None,
             out: out.to_path_buf(),
             resume,
+            ensemble_store: None,
         }
     }
 }
@@ -99,6 +104,9 @@ pub enum OfflineError {
         /// The task's action width.
         need_act: usize,
     },
+    /// The shared ensemble could not be provided.
+    #[error(transparent)]
+    Store(#[from] StoreError),
     /// The ensemble could not be fitted or loaded.
     #[error("fitting the dynamics ensemble into {dir}: {source}")]
     Dynamics {
@@ -121,12 +129,16 @@ pub enum OfflineError {
 
 /// Progress of [`train_offline`]: the run driver's hooks plus the ensemble's.
 pub trait OfflineObserver: Observer {
-    /// Before the ensemble is fitted or loaded into `dir`.
+    /// Before the ensemble is fitted or loaded into `dir` (the store's entry, when the run
+    /// has an [`EnsembleStore`]).
     fn on_dynamics_start(&mut self, _cfg: &DynamicsConfig, _dir: &Path) {}
     /// After every epoch of the ensemble's fit (not called when it is loaded).
     fn on_dynamics_epoch(&mut self, _log: &EpochLog) {}
     /// After it was fitted or loaded.
     fn on_dynamics_done(&mut self, _outcome: &FitOutcome) {}
+    /// The run's ensemble comes from the store's `entry`, which another process (`holder`) is
+    /// fitting: the run waits for it.
+    fn on_store_wait(&mut self, _entry: &Path, _holder: &str) {}
     /// The run directory's lock file names a process that no longer holds it (`previous`: it
     /// was killed, or ended without removing the file); the run continues.
     fn on_stale_lock(&mut self, _previous: &str) {}
@@ -143,6 +155,12 @@ struct FitEpochs<'a, O: OfflineObserver + ?Sized>(&'a mut O);
 impl<O: OfflineObserver + ?Sized> FitObserver for FitEpochs<'_, O> {
     fn on_epoch(&mut self, log: &EpochLog) {
         self.0.on_dynamics_epoch(log);
+    }
+}
+
+impl<O: OfflineObserver + ?Sized> StoreObserver for FitEpochs<'_, O> {
+    fn on_wait(&mut self, entry: &Path, holder: &str) {
+        self.0.on_store_wait(entry, holder);
     }
 }
 
@@ -187,8 +205,14 @@ pub fn train_offline(
         None => None,
         Some(dcfg) => {
             let dir = req.out.join(crate::run::dir::DYNAMICS_DIR);
-            observer.on_dynamics_start(dcfg, &dir);
+            let store = req.ensemble_store.as_ref();
+            let fits_in = store
+                .map_or(dir.clone(), |s| s.entry(&fingerprint(&traj.transitions, &label), dcfg));
+            observer.on_dynamics_start(dcfg, &fits_in);
             let mut fit_observer = FitEpochs(&mut *observer);
+            if let Some(store) = store {
+                store.provide(&dir, &traj.transitions, &label, dcfg, &mut fit_observer)?;
+            }
             let f = fit_or_load(&dir, &traj.transitions, &label, dcfg, &mut fit_observer).map_err(
                 |source| OfflineError::Dynamics { dir: dir.clone(), source: Box::new(source) },
             )?;
@@ -228,17 +252,29 @@ pub enum Outcome {
     },
 }
 
+/// How [`train_into`] runs, beside the request: nothing here changes a result.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct TrainOptions {
+    /// Stop once this many epochs are done in all (a directory already that far trains
+    /// nothing); `None`: train all the request's epochs.
+    pub until_epoch: Option<usize>,
+    /// Share fitted ensembles with other runs through this store; `None`: fit into
+    /// `<out>/dynamics/`.
+    pub ensemble_store: Option<EnsembleStore>,
+}
+
 /// Trains `request` into the run directory `out`, for every front end: `out` is inspected
 /// first ([`inspect`]: a fresh directory starts, the same unfinished run resumes from its
 /// newest checkpoint, the same finished run trains nothing, another run or a diverged one is
-/// an error), then [`train_offline`] runs, stopping after `until_epoch` epochs in all when
-/// given (a directory already that far trains nothing).
+/// an error), then [`train_offline`] runs, stopping after [`TrainOptions::until_epoch`] epochs
+/// in all when given.
 pub fn train_into(
     request: &RunRequest,
     out: &Path,
-    until_epoch: Option<usize>,
+    opts: &TrainOptions,
     observer: &mut dyn OfflineObserver,
 ) -> Result<Outcome, OfflineError> {
+    let until_epoch = opts.until_epoch;
     let existing = inspect(out, request).map_err(|source| OfflineError::Run {
         algo: request.algo.name(),
         out: out.to_path_buf(),
@@ -256,7 +292,11 @@ pub fn train_into(
         observer.on_resume(epochs_done, request.settings.schedule.epochs);
     }
     let mut until = Until { inner: observer, until: until_epoch };
-    let outcome = train_offline(&OfflineRequest::of(request, out, resume), &mut until)?;
+    let req = OfflineRequest {
+        ensemble_store: opts.ensemble_store.clone(),
+        ..OfflineRequest::of(request, out, resume)
+    };
+    let outcome = train_offline(&req, &mut until)?;
     Ok(Outcome::Trained(Box::new(outcome)))
 }
 
@@ -295,5 +335,9 @@ impl OfflineObserver for Until<'_> {
 
     fn on_stale_lock(&mut self, previous: &str) {
         self.inner.on_stale_lock(previous);
+    }
+
+    fn on_store_wait(&mut self, entry: &Path, holder: &str) {
+        self.inner.on_store_wait(entry, holder);
     }
 }

@@ -108,6 +108,9 @@ fn exec(file: &std::path::Path, id: &str, quiet: bool) -> Result<()> {
         return Ok(());
     }
     let mut argv = r.argv.clone();
+    // One ensemble per (data, fit settings) for the whole sweep.
+    let store = plan::state_dir(&sweep.dir).join("ensembles");
+    argv.extend(["--ensemble-store".into(), store.to_string_lossy().into_owned()]);
     if quiet {
         argv.push("--quiet".into());
     }

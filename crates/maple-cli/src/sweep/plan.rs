@@ -102,6 +102,9 @@ pub struct SweepPlan {
     pub duplicates: usize,
     /// Datasets the runs name that do not exist (yet).
     pub missing_data: Vec<String>,
+    /// `(runs with a model, distinct ensembles among them)`: runs of one dataset and one
+    /// `[dynamics]` table share one fit (`<dir>/.sweep/ensembles`, [`maple_train::store`]).
+    pub ensembles: (usize, usize),
     /// `(algo, seconds per epoch)` of run directories outside the sweep
     /// ([`SweepPlan::borrow_rates`]), used where the sweep has no measured run of an algorithm.
     pub borrowed: Vec<(&'static str, f64)>,
@@ -127,6 +130,8 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
     let mut runs: Vec<PlannedRun> = Vec::new();
     let mut duplicates = 0;
     let mut missing_data = Vec::new();
+    let mut models: Vec<(String, String)> = Vec::new();
+    let mut model_runs = 0;
     for (i, point) in file.points().into_iter().enumerate() {
         let what = || format!("run {i} ({})", point.label());
         let argv = point.argv().with_context(what)?;
@@ -136,6 +141,13 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
         if runs.iter().any(|r| r.id == id) {
             duplicates += 1;
             continue;
+        }
+        if let Some(d) = &request.dynamics {
+            model_runs += 1;
+            let key = (request.dataset.clone(), serde_json::to_string(d).unwrap_or_default());
+            if !models.contains(&key) {
+                models.push(key);
+            }
         }
         if !Path::new(&request.dataset).exists() && !missing_data.contains(&request.dataset) {
             missing_data.push(request.dataset.clone());
@@ -175,7 +187,14 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
             state,
         });
     }
-    Ok(SweepPlan { file: file.clone(), runs, duplicates, missing_data, borrowed: Vec::new() })
+    Ok(SweepPlan {
+        file: file.clone(),
+        runs,
+        duplicates,
+        missing_data,
+        ensembles: (model_runs, models.len()),
+        borrowed: Vec::new(),
+    })
 }
 
 /// What finishing a sweep would cost at the rates measured so far.
@@ -289,6 +308,14 @@ impl SweepPlan {
         }
         for d in &self.missing_data {
             s.push_str(&format!("warning: dataset {d} does not exist (yet)\n"));
+        }
+        let (model_runs, distinct) = self.ensembles;
+        if model_runs > 0 {
+            s.push_str(&format!(
+                "ensembles: {distinct} distinct for the {model_runs} run(s) with a model, each \
+                 fitted once into {}\n",
+                state_dir(&self.file.dir).join("ensembles").display()
+            ));
         }
         let c = self.cost();
         let todo = self.runs.iter().filter(|r| r.state.wants_training()).count();
