@@ -490,16 +490,22 @@ pub fn run(a: &TrainArgs) -> Result<()> {
         ensemble_store: a.ensemble_store.clone().map(EnsembleStore::new),
     };
     execute(&p, a.quiet, &opts)?;
+    exit_if_signalled(&p.out);
+    Ok(())
+}
+
+/// After a run stopped by a signal (with its checkpoint): says how to continue and exits with
+/// status `128 + signal`; returns otherwise.
+pub fn exit_if_signalled(out: &Path) {
     if let Some(sig) = crate::signals::requested() {
         eprintln!(
             "stopped by {} with a checkpoint; the same command (or `maple train --resume {}`) \
              continues the run",
             crate::signals::name(sig),
-            p.out.display()
+            out.display()
         );
         std::process::exit(128 + sig);
     }
-    Ok(())
 }
 
 /// Trains `p` through the library ([`train_into`]) with `opts`, with a progress bar unless
@@ -549,7 +555,8 @@ pub fn execute(p: &Plan, quiet: bool, opts: &TrainOptions) -> Result<()> {
 }
 
 /// `maple train`'s arguments parsed from `argv` (what follows `maple train`), exactly as the
-/// command line would give them.
+/// command line would give them (for tests that build a run as a user would).
+#[cfg(test)]
 pub(crate) fn parse_train_args(argv: &[String]) -> Result<TrainArgs> {
     use clap::Parser;
     #[derive(Parser)]

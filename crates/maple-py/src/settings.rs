@@ -1,15 +1,16 @@
 //! `maple_rs.train`'s keyword arguments turned into the library's [`TrainSpec`]: the names of
 //! `maple train`'s flags (`epochs`, `updates`, `rollout_batch`, `eval_episodes`, `eval_every`,
 //! `checkpoint_every`, `models`, `maple_200`, `kind`, `dynamics_max_epochs`, `seed`,
-//! `dynamics_seed`, `preset`, `reduced`, `config`, `set`) mean what the flags mean; any other
-//! keyword is a key of the run config's `[settings]` table (`eval_max_steps=20`,
-//! `mlp_hidden=[16]`, `**{"penalty.members": "all"}`), applied last like `--set`. Unknown names
-//! and wrong types are `ValueError`s naming the key.
+//! `dynamics_seed`, `preset`, `reduced`, `config`, `set`) go through [`TrainSpec::set`] — the
+//! setter of a sweep file's keys too — and mean what the flags mean; any other keyword is a
+//! key of the run config's `[settings]` table (`eval_max_steps=20`, `mlp_hidden=[16]`,
+//! `**{"penalty.members": "all"}`), applied last like `--set`. Unknown names and wrong types
+//! are `ValueError`s naming the key.
 
 use std::path::PathBuf;
 
 use maple_env::Task;
-use maple_train::config::{self, Algo, DatasetKind, Preset, Scale};
+use maple_train::config::{self, Algo};
 use maple_train::offline::spec::TrainSpec;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -95,59 +96,26 @@ pub fn train_call(
     Ok(call)
 }
 
-/// One keyword: a flag of `maple train` or a `[settings]` key (into `extra`).
+/// One keyword: a choice of [`TrainSpec::set`] (`maple train`'s flags, the same setter as a
+/// sweep file's keys) or a `[settings]` key (into `extra`).
 fn apply(
     spec: &mut TrainSpec,
     extra: &mut Vec<(String, toml::Value)>,
     key: &str,
     v: &Bound<'_, PyAny>,
 ) -> PyResult<()> {
-    let f = &mut spec.flags;
-    match key {
-        "epochs" => f.epochs = Some(count(key, v)?),
-        "updates" => f.updates = Some(count(key, v)?),
-        "rollout_batch" => f.rollout_batch = Some(count(key, v)?),
-        "eval_episodes" => f.eval_episodes = Some(count(key, v)?),
-        "eval_every" => f.eval_every = Some(count(key, v)?),
-        "checkpoint_every" => f.checkpoint_every = Some(count(key, v)?),
-        "models" => spec.models = Some(count(key, v)?),
-        "dynamics_max_epochs" => spec.dynamics_max_epochs = Some(count(key, v)?),
-        "seed" => spec.seed = seed(key, v)?,
-        "dynamics_seed" => spec.dynamics_seed = Some(seed(key, v)?),
-        "reduced" => spec.reduced = flag(key, v)?,
-        "maple_200" => {
-            spec.scale = if flag(key, v)? { Scale::Maple200 } else { Scale::Maple20 };
-        }
-        "preset" => {
-            spec.preset = match string(key, v)?.as_str() {
-                "paper" => Preset::Paper,
-                "official" => Preset::Official,
-                other => {
-                    return Err(value_error(format!(
-                        "unknown preset {other:?}: expected \"paper\" or \"official\""
-                    )));
-                }
-            };
-        }
-        "kind" => {
-            let k = string(key, v)?;
-            spec.kind = Some(DatasetKind::parse(&k).ok_or_else(|| {
-                value_error(format!(
-                    "unknown kind {k:?}: expected random, medium, medium-replay or medium-expert"
-                ))
-            })?);
-        }
-        "config" => {
-            let path: PathBuf = v.extract().map_err(|_| wrong(key, "a path", v))?;
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| value_error(format!("config: reading {}: {e}", path.display())))?;
-            spec.file = config::settings_from_toml(&text)
-                .map_err(|e| value_error(format!("config: parsing {}: {e}", path.display())))?;
-        }
-        "set" => spec.overrides.extend(assignments(v)?),
-        _ => extra.extend(setting(key, v)?),
+    if !TrainSpec::is_key(key) {
+        extra.extend(setting(key, v)?);
+        return Ok(());
     }
-    Ok(())
+    let value = if key == "config" {
+        // A `str` or an `os.PathLike`.
+        let path: PathBuf = v.extract().map_err(|_| wrong(key, "a path", v))?;
+        toml::Value::String(path.to_string_lossy().into_owned())
+    } else {
+        toml_value(key, v)?
+    };
+    spec.set(key, &value).map_err(|e| value_error(e.to_string()))
 }
 
 /// A `[settings]` key's `(dotted key, value)` pairs: a dict value stands for its nested keys
@@ -162,48 +130,12 @@ fn setting(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Vec<(String, toml::Value
     })
 }
 
-/// `set`: a dict `{key: value}` or a list of `"key=value"` strings (TOML values, as `--set`).
-fn assignments(v: &Bound<'_, PyAny>) -> PyResult<Vec<(String, toml::Value)>> {
-    if let Ok(d) = v.cast::<PyDict>() {
-        let mut out = Vec::new();
-        for (k, x) in d.iter() {
-            let key: String = k.extract().map_err(|_| wrong("set", "a dict with str keys", v))?;
-            out.extend(setting(&key, &x)?);
-        }
-        return Ok(out);
-    }
-    let items: Vec<String> =
-        v.extract().map_err(|_| wrong("set", "a dict or a list of \"key=value\" strings", v))?;
-    items
-        .iter()
-        .map(|kv| config::setting_from_assignment(kv).map_err(|e| value_error(format!("set: {e}"))))
-        .collect()
-}
-
 /// A non-negative integer.
 fn count(key: &str, v: &Bound<'_, PyAny>) -> PyResult<usize> {
     if v.is_instance_of::<PyBool>() {
         return Err(wrong(key, "a non-negative int", v));
     }
     v.extract::<usize>().map_err(|_| wrong(key, "a non-negative int", v))
-}
-
-/// A seed: a non-negative integer below 2**64.
-fn seed(key: &str, v: &Bound<'_, PyAny>) -> PyResult<u64> {
-    if v.is_instance_of::<PyBool>() {
-        return Err(wrong(key, "a non-negative int", v));
-    }
-    v.extract::<u64>().map_err(|_| wrong(key, "a non-negative int below 2**64", v))
-}
-
-/// A bool.
-fn flag(key: &str, v: &Bound<'_, PyAny>) -> PyResult<bool> {
-    v.cast::<PyBool>().map(|b| b.is_true()).map_err(|_| wrong(key, "a bool", v))
-}
-
-/// A str.
-fn string(key: &str, v: &Bound<'_, PyAny>) -> PyResult<String> {
-    v.extract::<String>().map_err(|_| wrong(key, "a str", v))
 }
 
 /// A Python value as the TOML value of a `[settings]` key: bool, int, float, str, and lists

@@ -7,6 +7,7 @@
 //! run to resume, the same run finished, or another run: refused), then [`train_offline`],
 //! which holds the directory's [`RunLock`] throughout, up to an optional epoch.
 
+mod keys;
 pub mod spec;
 
 use std::path::{Path, PathBuf};

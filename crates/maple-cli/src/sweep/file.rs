@@ -33,6 +33,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use maple_env::Task;
+use maple_train::config::Algo;
+use maple_train::offline::spec::TrainSpec;
 use toml::Value;
 
 /// Flags the sweep sets itself.
@@ -283,40 +286,20 @@ impl SweepFile {
 }
 
 impl Point {
-    /// The `maple train` arguments of this run (without `--out`).
-    pub fn argv(&self) -> Result<Vec<String>> {
-        let mut argv = Vec::new();
-        for (k, v) in &self.values {
-            if let Some(setting) = k.strip_prefix("set.") {
-                argv.push("--set".into());
-                argv.push(format!("{setting}={v}"));
-                continue;
-            }
-            if k == "set" {
-                let items = match v {
-                    Value::Array(a) => a.clone(),
-                    other => vec![other.clone()],
-                };
-                for item in items {
-                    let s = item
-                        .as_str()
-                        .with_context(|| format!("`set` holds `KEY=VALUE` strings, not {item}"))?;
-                    argv.push("--set".into());
-                    argv.push(s.into());
-                }
-                continue;
-            }
-            match v {
-                Value::Boolean(true) => argv.push(format!("--{k}")),
-                Value::Boolean(false) => {}
-                Value::String(s) => argv.extend([format!("--{k}"), s.clone()]),
-                Value::Integer(_) | Value::Float(_) => {
-                    argv.extend([format!("--{k}"), v.to_string()])
-                }
-                other => bail!("`{k}` = {other}: a flag takes a string, number or true/false"),
+    /// The run's choices: every key through [`TrainSpec::set`] (the one setter of
+    /// `maple_rs.train`'s keywords too); `env` and `dataset` are required, `algo` defaults to
+    /// `maple` as for `maple train`.
+    pub fn spec(&self) -> Result<TrainSpec> {
+        for k in ["env", "dataset"] {
+            if !self.values.contains_key(k) {
+                bail!("`{k}` is required (in [base], an axis or a zip)");
             }
         }
-        Ok(argv)
+        let mut spec = TrainSpec::new(Algo::Maple, Task::Hopper, "");
+        for (k, v) in &self.values {
+            spec.set(k, v)?;
+        }
+        Ok(spec)
     }
 
     /// `key=value` of the varied keys (`horizon=5 lambda=1 seed=0`), for listings.
@@ -377,24 +360,25 @@ seed = [0, 1]
         assert_eq!(labels[1], "seed=0 horizon=10 lambda=1.0");
         assert_eq!(labels[2], "seed=0 horizon=10 lambda=0.25");
         assert!(labels.iter().all(|l| !l.contains("horizon=5 lambda=0.25")));
-        let argv = pts[1].argv().unwrap();
-        let joined = argv.join(" ");
-        for want in [
-            "--algo maple",
-            "--dataset d.hdf5",
-            "--env hopper",
-            "--reduced",
-            "--rollout-batch 100",
-            "--seed 0",
-            "--set horizon=10",
-            "--set lambda=1.0",
-            "--set eval_max_steps=50",
-        ] {
-            assert!(joined.contains(want), "{want} not in {joined}");
+        let s = pts[1].spec().unwrap();
+        assert_eq!(
+            (s.algo, s.task, s.dataset.to_str()),
+            (Algo::Maple, Task::Hopper, Some("d.hdf5"))
+        );
+        assert_eq!((s.seed, s.reduced, s.flags.rollout_batch), (0, true, Some(100)));
+        let o: Vec<String> = s.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        for want in ["horizon=10", "lambda=1.0", "eval_max_steps=50"] {
+            assert!(o.contains(&want.to_string()), "{want} not in {o:?}");
         }
-        // The arguments parse as `maple train`'s.
+        // The same request as `maple train` with the same flags.
+        let argv: Vec<String> = "--algo maple --dataset d.hdf5 --env hopper --reduced \
+             --rollout-batch 100 --seed 0 --set eval_max_steps=50 --set horizon=10 \
+             --set lambda=1.0"
+            .split_whitespace()
+            .map(str::to_string)
+            .collect();
         let a = crate::cmd_train::parse_train_args(&argv).unwrap();
-        assert_eq!((a.seed, a.reduced, a.rollout_batch), (0, true, Some(100)));
+        assert_eq!(s.request().unwrap(), crate::cmd_train::request_of(&a).unwrap());
     }
 
     /// The labels of reports are the values as written: `1.0` is not shortened to `1`, `5e-2`
@@ -454,8 +438,15 @@ env = "walker2d"
             let e = format!("{:#}", parse(text).unwrap_err());
             assert!(e.contains(want), "{text:?}: {e}");
         }
-        let f = parse("[base]\nset = [3]").unwrap();
-        assert!(f.points()[0].argv().unwrap_err().to_string().contains("KEY=VALUE"));
+        for (text, want) in [
+            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nset = [3]", "KEY=VALUE"),
+            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nthreads = 2", "unknown key `threads`"),
+            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nepochs = \"two\"", "epochs must be"),
+            ("[base]\nenv = \"hopper\"", "`dataset` is required"),
+        ] {
+            let e = parse(text).unwrap().points()[0].spec().unwrap_err().to_string();
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
     }
 
     /// Every sweep file shipped in `sweeps/` parses and plans (every point a valid `maple
@@ -479,14 +470,16 @@ env = "walker2d"
                 // F.3: Walker2d-medium at λ 0.25, Hopper-medium-expert at λ 1.0, nothing else.
                 assert_eq!(plan.runs.len(), 72);
                 for p in f.points() {
-                    let argv = p.argv().unwrap().join(" ");
-                    let want = if argv.contains("hopper-medium-expert") {
-                        "lambda=1"
+                    let s = p.spec().unwrap();
+                    let lambda = s.overrides.iter().rev().find(|(k, _)| k == "lambda");
+                    let lambda = lambda.and_then(|(_, v)| v.as_float()).unwrap();
+                    let data = s.dataset.to_string_lossy().to_string();
+                    if data.contains("hopper-medium-expert") {
+                        assert_eq!(lambda, 1.0, "{data}");
                     } else {
-                        assert!(argv.contains("walker2d-medium.hdf5"), "{argv}");
-                        "lambda=0.25"
-                    };
-                    assert!(argv.contains(want), "{argv}");
+                        assert!(data.contains("walker2d-medium.hdf5"), "{data}");
+                        assert_eq!(lambda, 0.25, "{data}");
+                    }
                 }
             }
             seen += 1;

@@ -6,6 +6,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use maple_train::offline::TrainOptions;
+use maple_train::store::EnsembleStore;
 
 pub mod file;
 pub mod local;
@@ -107,16 +109,16 @@ fn exec(file: &std::path::Path, id: &str, quiet: bool) -> Result<()> {
         println!("{id} is finished; nothing to train");
         return Ok(());
     }
-    let mut argv = r.argv.clone();
     // One ensemble per (data, fit settings) for the whole sweep.
-    let store = plan::state_dir(&sweep.dir).join("ensembles");
-    argv.extend(["--ensemble-store".into(), store.to_string_lossy().into_owned()]);
-    if quiet {
-        argv.push("--quiet".into());
-    }
+    let opts = TrainOptions {
+        until_epoch: None,
+        ensemble_store: Some(EnsembleStore::new(plan::state_dir(&sweep.dir).join("ensembles"))),
+    };
     let note = failure_note(&sweep.dir, id);
-    let result =
-        crate::cmd_train::parse_train_args(&argv).and_then(|args| crate::cmd_train::run(&args));
+    let p = crate::cmd_train::Plan::new(r.request.clone(), r.dir.clone());
+    let result = crate::cmd_train::execute(&p, quiet, &opts).map(|()| {
+        crate::cmd_train::exit_if_signalled(&r.dir);
+    });
     match result {
         Ok(()) => {
             let _ = std::fs::remove_file(&note);

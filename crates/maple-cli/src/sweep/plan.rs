@@ -12,11 +12,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use maple_train::RunError;
-use maple_train::run::identity::{self as run_id, Existing};
+use maple_train::run::identity::{self as run_id, Existing, RunRequest};
 use maple_train::run::{RunLock, read_metrics};
 
 use super::file::{Point, SweepFile};
-use crate::cmd_train;
 
 /// Where a run of a sweep stands.
 #[derive(Clone, Debug, PartialEq)]
@@ -73,8 +72,9 @@ impl State {
 pub struct PlannedRun {
     /// The run's point.
     pub point: Point,
-    /// Its `maple train` flags, `--out` included.
-    pub argv: Vec<String>,
+    /// Its identity (the point's [`TrainSpec`](maple_train::offline::spec::TrainSpec),
+    /// resolved).
+    pub request: RunRequest,
     /// Its run id (the directory's name).
     pub id: String,
     /// Its run directory.
@@ -134,9 +134,7 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
     let mut model_runs = 0;
     for (i, point) in file.points().into_iter().enumerate() {
         let what = || format!("run {i} ({})", point.label());
-        let argv = point.argv().with_context(what)?;
-        let args = cmd_train::parse_train_args(&argv).with_context(what)?;
-        let request = cmd_train::request_of(&args).with_context(what)?;
+        let request = point.spec().and_then(|s| Ok(s.request()?)).with_context(what)?;
         let id = run_id::run_id(&request);
         if runs.iter().any(|r| r.id == id) {
             duplicates += 1;
@@ -173,14 +171,12 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
         {
             state = State::Running { holder };
         }
-        let mut argv = argv;
-        argv.extend(["--out".to_string(), dir.to_string_lossy().to_string()]);
         runs.push(PlannedRun {
             algo: request.algo.name(),
             epochs: request.settings.schedule.epochs,
             epoch_secs: mean_epoch_secs(&dir),
             point,
-            argv,
+            request,
             id,
             dir,
             epochs_done,
