@@ -460,4 +460,4 @@ pub fn parse_perturbation(s: &str) -> Result<Perturbation, EvalError> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

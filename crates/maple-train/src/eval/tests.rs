@@ -12,7 +12,7 @@ fn context_agent(seed: u64) -> ContextSac {
     ContextSac::new(c, &mut Rng::new(seed)).unwrap()
 }
 
-fn sac_agent(seed: u64) -> Sac {
+pub(crate) fn sac_agent(seed: u64) -> Sac {
     let mut c = SacConfig::new(11, 3);
     c.hidden = vec![32, 32];
     c.batch_size = 8;
@@ -21,7 +21,7 @@ fn sac_agent(seed: u64) -> Sac {
 
 /// MuJoCo's Hopper where the build has it, else the Hopper-shaped drift probe: the tests
 /// that do not need physics run on both.
-fn hopper() -> EnvConfig {
+pub(crate) fn hopper() -> EnvConfig {
     if cfg!(feature = "mujoco") {
         EnvConfig::mujoco(Task::Hopper)
     } else {

@@ -1,23 +1,6 @@
 use super::*;
+use crate::eval::tests::{hopper, sac_agent};
 use crate::eval::{EvalSettings, Policy, evaluate_task};
-use maple_agents::sac::{Sac, SacConfig};
-use maple_core::Rng;
-
-fn sac_agent(seed: u64) -> Sac {
-    let mut c = SacConfig::new(11, 3);
-    c.hidden = vec![32, 32];
-    c.batch_size = 8;
-    Sac::new(c, &mut Rng::new(seed)).unwrap()
-}
-
-/// MuJoCo's Hopper where the build has it, else the Hopper-shaped drift probe.
-fn hopper() -> EnvConfig {
-    if cfg!(feature = "mujoco") {
-        EnvConfig::mujoco(Task::Hopper)
-    } else {
-        EnvConfig::drift_like(Task::Hopper)
-    }
-}
 
 /// [`RunInfo::termination`] on `base` (a config without any rule) with tables appended:
 /// none, the settings' rule (and the older `[maple.model]`), the rollout's rule ahead of
