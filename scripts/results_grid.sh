@@ -1,4 +1,4 @@
-# Reduced-budget comparison (issue 7): MAPLE vs MOPO vs offline SAC, 3 seeds, own datasets.
+# Reduced-budget comparison: MAPLE vs MOPO vs offline SAC, 3 seeds, own datasets.
 # Usage: bash scripts/results_grid.sh DATASET...   (e.g. hopper-medium hopper-medium-replay)
 # One 7-member ensemble per dataset (fitted once, dynamics seed 0, 20 epochs) shared by every
 # run on that dataset; GRU 64 / [64, 64] networks (--reduced), 20 epochs x 250 updates, 5,000

@@ -1,4 +1,4 @@
-//! Each reader on fixtures covering the variants of the issue: D4RL v2 (float32, bool flags,
+//! Each reader on fixtures covering the variants the readers support: D4RL v2 (float32, bool flags,
 //! infos, metadata), v0 (float64, [N,1], no timeouts, no next_observations), gzip-chunked
 //! `libver="latest"`, Minari (id order, int64/uint64 seeds, T+1 observations), NPZ (D4RL keys,
 //! mapped keys).
