@@ -289,7 +289,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             last_row: metrics.last_row(),
             holdout_mse: record.fit_report().as_ref().and_then(elite_holdout_mse),
         };
-        read.push((key, settings(&info.config), run));
+        read.push((key, info.result_settings(), run));
     }
     // Runs of one (task, dataset, algo) that differ in a setting other than the seed are never
     // averaged together: each distinct setting gets its own group, labelled by the values of
@@ -325,28 +325,6 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
         c.groups.entry((key.0, key.1, label)).or_default().push(run);
     }
     c
-}
-
-/// The settings of a run that decide its results, flattened to `table.key = value`: the
-/// `[settings]` (`[maple]` in run directories written before the config was split into
-/// parts; both read as `settings.`), `[dynamics]` and `mopo_kind`, without the seeds and the
-/// checkpoint cadence (which change no number).
-pub fn settings(config: &toml::Value) -> BTreeMap<String, String> {
-    let mut out = BTreeMap::new();
-    for (table, prefix) in
-        [("maple", "settings"), ("settings", "settings"), ("dynamics", "dynamics")]
-    {
-        if let Some(v) = config.get(table) {
-            for (k, leaf) in maple_train::config::flatten_settings(v) {
-                out.insert(format!("{prefix}.{k}"), leaf.to_string());
-            }
-        }
-    }
-    if let Some(v) = config.get("mopo_kind") {
-        out.insert("mopo_kind".into(), v.to_string());
-    }
-    out.retain(|k, _| !k.ends_with(".seed") && k != "settings.checkpoint_every");
-    out
 }
 
 /// The mean normalised episode score of the dataset at `path` (`maple inspect`'s), or, where

@@ -338,6 +338,29 @@ impl RunInfo {
 }
 
 impl RunInfo {
+    /// The settings of the run that decide its results, flattened to `table.key = value`: the
+    /// `[settings]` (`[maple]` in run directories written before the config was split into
+    /// parts; both read as `settings.`), `[dynamics]` and `mopo_kind`, without the seeds and
+    /// the checkpoint cadence (which change no number). Runs whose maps are equal differ only
+    /// in their seeds.
+    pub fn result_settings(&self) -> BTreeMap<String, String> {
+        let mut out = BTreeMap::new();
+        for (table, prefix) in
+            [("maple", "settings"), ("settings", "settings"), ("dynamics", "dynamics")]
+        {
+            if let Some(v) = self.config.get(table) {
+                for (k, leaf) in crate::config::flatten_settings(v) {
+                    out.insert(format!("{prefix}.{k}"), leaf.to_string());
+                }
+            }
+        }
+        if let Some(v) = self.config.get("mopo_kind") {
+            out.insert("mopo_kind".into(), v.to_string());
+        }
+        out.retain(|k, _| !k.ends_with(".seed") && k != "settings.checkpoint_every");
+        out
+    }
+
     /// The termination rule the run's model rollouts used: `[rollout] termination`, else
     /// `[settings.model] termination` (`[maple.model]` in older files). An error when neither
     /// is recorded (a run without model rollouts) or the name is not a [`Variant`].

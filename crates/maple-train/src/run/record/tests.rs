@@ -207,3 +207,33 @@ fn record_reads_meta_evaluations_and_fit_report_and_tolerates_their_absence() {
     let e = RunRecord::open(&dir).unwrap_err().to_string();
     assert!(e.contains("not a run directory") && e.contains("no such directory"), "{e}");
 }
+
+/// Both layouts of the settings table (`[settings]`, and `[maple]` before the config was split
+/// into parts) read as `settings.`; seeds and the checkpoint cadence are left out.
+#[test]
+fn record_result_settings_read_both_layouts_and_drop_the_seeds() {
+    let read = |text: &str| {
+        let v: toml::Value = toml::from_str(text).unwrap();
+        RunInfo::from_config(Path::new("r"), v, Path::new("r/config.toml")).unwrap()
+    };
+    let head = "algo = \"mopo\"\ntask = \"hopper\"\nmopo_kind = \"random\"\n";
+    let new = read(&format!(
+        "{head}[settings]\nseed = 1\nhorizon = 5\ncheckpoint_every = 2\n[settings.penalty]\n\
+         members = \"all\"\n[dynamics]\nseed = 3\nmembers = 7\n"
+    ));
+    let old = read(&format!(
+        "{head}[maple]\nseed = 9\nhorizon = 5\ncheckpoint_every = 7\n[maple.penalty]\n\
+         members = \"all\"\n[dynamics]\nseed = 4\nmembers = 7\n"
+    ));
+    let want: BTreeMap<String, String> = [
+        ("dynamics.members", "7"),
+        ("mopo_kind", "\"random\""),
+        ("settings.horizon", "5"),
+        ("settings.penalty.members", "\"all\""),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    assert_eq!(new.result_settings(), want);
+    assert_eq!(old.result_settings(), want);
+}
