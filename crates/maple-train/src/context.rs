@@ -55,7 +55,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::EvalEnvs;
 use crate::rollout::{
     EnsembleModel, ModelSampling, RolloutBounds, RolloutConfig, RolloutError, RolloutModel,
-    RolloutPolicy, rollout,
+    RolloutPolicy, StepInput, rollout,
 };
 
 /// What can go wrong in the context experiments.
@@ -316,18 +316,14 @@ struct Recorder<'a> {
 impl RolloutPolicy for Recorder<'_> {
     fn act_batch(
         &mut self,
-        obs: &[f32],
-        last_action: &[f32],
-        last_reward: &[f32],
-        hidden: &[f32],
-        n: usize,
+        x: StepInput<'_>,
         rng: &mut Rng,
         action: &mut [f32],
         new_hidden: &mut [f32],
     ) {
-        let (sc, det) = (&mut self.scratch, self.deterministic);
-        let (l, lr) = (last_action, last_reward);
-        self.agent.act_into(obs, l, lr, hidden, n, det, rng, sc, action, new_hidden);
+        let (sc, det, n) = (&mut self.scratch, self.deterministic, x.n);
+        let (o, l, lr, h) = (x.obs, x.last_action, x.last_reward, x.hidden);
+        self.agent.act_into(o, l, lr, h, n, det, rng, sc, action, new_hidden);
         let e = self.agent.config().embed_dim;
         self.steps.push(sc.contexts()[..n * e].to_vec());
     }

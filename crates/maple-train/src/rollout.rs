@@ -56,9 +56,8 @@
 //! /// Always acts 0.01 on every dim.
 //! struct Constant;
 //! impl RolloutPolicy for Constant {
-//!     fn act_batch(&mut self, _o: &[f32], _l: &[f32], _r: &[f32], h: &[f32], _n: usize,
-//!                  _rng: &mut Rng, a: &mut [f32], nh: &mut [f32]) {
-//!         a.fill(0.01); nh.copy_from_slice(h);
+//!     fn act_batch(&mut self, x: StepInput<'_>, _rng: &mut Rng, a: &mut [f32], nh: &mut [f32]) {
+//!         a.fill(0.01); nh.copy_from_slice(x.hidden);
 //!     }
 //! }
 //! let dims = PoolDims { hidden: 2, ..PoolDims::new(11, 3, 4) };
@@ -276,7 +275,7 @@ mod step;
 mod windows;
 
 pub use model::{EnsembleModel, ModelSampling, RolloutModel};
-pub use policy::{ACT_CHUNK_ROWS, ContextSacPolicy, RolloutPolicy};
+pub use policy::{ACT_CHUNK_ROWS, ContextSacPolicy, RolloutPolicy, StepInput};
 use step::{Compact, LiveStep, Rows, finish_row, reward_bounds};
 use windows::{keep_started_windows, pad_last_windows};
 

@@ -39,7 +39,7 @@ use maple_dynamics::{
 use maple_env::Task;
 use maple_train::config::RunConfig;
 use maple_train::rollout::{
-    ContextSacPolicy, EnsembleModel, RolloutBounds, RolloutPolicy, rollout,
+    ContextSacPolicy, EnsembleModel, RolloutBounds, RolloutPolicy, StepInput, rollout,
 };
 
 /// Transitions the ensemble is fitted on (one epoch), enough for its rollouts to survive
@@ -290,16 +290,14 @@ impl Bench {
         let mut policy = ContextSacPolicy::new(&self.agent);
         let mut rng = self.root.fork(7);
         let t0 = Instant::now();
-        policy.act_batch(
-            &self.starts.observations,
-            &self.starts.last_actions,
-            &self.starts.last_rewards,
-            &self.starts.policy_hidden,
+        let input = StepInput {
+            obs: &self.starts.observations,
+            last_action: &self.starts.last_actions,
+            last_reward: &self.starts.last_rewards,
+            hidden: &self.starts.policy_hidden,
             n,
-            &mut rng,
-            &mut act,
-            &mut hid,
-        );
+        };
+        policy.act_batch(input, &mut rng, &mut act, &mut hid);
         let t1 = Instant::now();
         let mut pred = Prediction::with_capacity(self.ensemble.members(), n, 14, 12);
         self.ensemble.predict_into(&self.starts.observations, &act, n, &mut pred)?;

@@ -29,7 +29,7 @@ use crate::algos::maple::{AGENT_STATE, MODEL_POOL};
 use crate::config::RunConfig;
 use crate::error::RunError;
 use crate::rollout::{
-    EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, rollout,
+    EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, StepInput, rollout,
 };
 use crate::run::{Algorithm, RunRngs, UpdateMeans};
 /// [`RolloutPolicy`] for plain SAC: sampled actions from [`Sac::act`]; the recurrent state is
@@ -39,18 +39,14 @@ pub struct SacPolicy<'a>(pub &'a Sac);
 impl RolloutPolicy for SacPolicy<'_> {
     fn act_batch(
         &mut self,
-        obs: &[f32],
-        _last_action: &[f32],
-        _last_reward: &[f32],
-        hidden: &[f32],
-        n: usize,
+        input: StepInput<'_>,
         rng: &mut Rng,
         action: &mut [f32],
         new_hidden: &mut [f32],
     ) {
-        let (a, _) = self.0.act(obs, n, false, rng);
+        let (a, _) = self.0.act(input.obs, input.n, false, rng);
         action.copy_from_slice(&a);
-        new_hidden.copy_from_slice(hidden);
+        new_hidden.copy_from_slice(input.hidden);
     }
 }
 

@@ -8,7 +8,7 @@ use maple_nn::rows::{gather_rows, put_rows};
 
 use super::{
     ModelChoice, RewardClip, RolloutBounds, RolloutConfig, RolloutError, RolloutModel,
-    RolloutPolicy, RolloutStats,
+    RolloutPolicy, RolloutStats, StepInput,
 };
 
 /// The live rows' inputs and outputs of one step, gathered (see [`rollout`](super::rollout)).
@@ -192,9 +192,10 @@ impl LiveStep<'_> {
     ) -> Result<(), RolloutError> {
         let n = rows.alive.len();
         let Rows { obs, last, last_r, hid, new_hid, vhid, new_vhid, act, .. } = rows;
-        policy.act_batch(obs, last, last_r, hid, n, rng, act, new_hid);
+        let input = StepInput { obs, last_action: last, last_reward: last_r, hidden: hid, n };
+        policy.act_batch(input, rng, act, new_hid);
         if self.dims.3 > 0 {
-            policy.value_step(obs, last, last_r, vhid, n, new_vhid);
+            policy.value_step(StepInput { hidden: vhid, ..input }, new_vhid);
         }
         for r in 0..n {
             self.choose_member(r, &mut rows.members, rng);
@@ -225,10 +226,16 @@ impl LiveStep<'_> {
             gather_rows(&rows.vhid, live, d, &mut c.vhid);
         }
         if k > 0 {
-            let (o, l, lr) = (&c.obs, &c.last, &c.last_r);
-            policy.act_batch(o, l, lr, &c.hid, k, rng, &mut c.act, &mut c.new_hid);
+            let input = StepInput {
+                obs: &c.obs,
+                last_action: &c.last,
+                last_reward: &c.last_r,
+                hidden: &c.hid,
+                n: k,
+            };
+            policy.act_batch(input, rng, &mut c.act, &mut c.new_hid);
             if dv > 0 {
-                policy.value_step(o, l, lr, &c.vhid, k, &mut c.new_vhid);
+                policy.value_step(StepInput { hidden: &c.vhid, ..input }, &mut c.new_vhid);
             }
             for (j, &r) in live.iter().enumerate() {
                 self.choose_member(r, &mut rows.members, rng);

@@ -41,32 +41,20 @@ struct Counter;
 impl RolloutPolicy for Counter {
     fn act_batch(
         &mut self,
-        _obs: &[f32],
-        last: &[f32],
-        _last_r: &[f32],
-        hidden: &[f32],
-        n: usize,
+        x: StepInput<'_>,
         _rng: &mut Rng,
         action: &mut [f32],
         new_hidden: &mut [f32],
     ) {
-        for r in 0..n {
-            action[r] = last[r] + 1.0;
-            new_hidden[r] = hidden[r] + 1.0;
+        for r in 0..x.n {
+            action[r] = x.last_action[r] + 1.0;
+            new_hidden[r] = x.hidden[r] + 1.0;
         }
     }
     /// The value state counts down.
-    fn value_step(
-        &mut self,
-        _o: &[f32],
-        _l: &[f32],
-        _r: &[f32],
-        h: &[f32],
-        n: usize,
-        nh: &mut [f32],
-    ) {
-        for r in 0..n {
-            nh[r] = h[r] - 1.0;
+    fn value_step(&mut self, x: StepInput<'_>, nh: &mut [f32]) {
+        for (n, h) in nh.iter_mut().zip(x.hidden).take(x.n) {
+            *n = h - 1.0;
         }
     }
 }
