@@ -7,6 +7,7 @@
 #   scripts/campaign_snapshot.sh --commit   # the same, then commit docs/campaign/ alone
 #
 # Per run `runs/<dataset>/<run>/` → `docs/campaign/<dataset>/<run>/`: config.toml, meta.json,
+# checkpoints/epoch-NNNN/{progress.json,metrics.csv} of the kept checkpoints,
 # metrics.csv, eval*.json, dynamics/fit_report.json. Per dataset: dataset.json (`maple inspect
 # --json` of the data) and, per fitted or fitting ensemble, ensembles/m<K>/fit_report.json or the
 # unfinished fit's fit_state.json (its epoch, steps and wall seconds).
@@ -96,6 +97,16 @@ for ds in $datasets; do
     copy_small "$run" "$out" config.toml meta.json metrics.csv dynamics/fit_report.json
     for e in "$run"eval*.json; do
       [[ -f $e ]] && copy_small "$run" "$out" "$(basename "$e")"
+    done
+    # Each kept resume checkpoint's small files (its progress: epochs, updates, RNG states; and
+    # the metrics it was written with) — a record of what the checkpoint holds, not a way to
+    # resume (the pools and weights stay in campaign/); folders of deleted checkpoints go.
+    for ck in "$run"checkpoints/epoch-*/; do
+      [[ -f $ck/progress.json ]] || continue
+      copy_small "$ck" "$out/checkpoints/$(basename "$ck")" progress.json metrics.csv
+    done
+    for old in "$out"/checkpoints/epoch-*/; do
+      [[ -d $old && ! -d "$run"checkpoints/$(basename "$old") ]] && rm -rf "$old"
     done
   done
 done
