@@ -206,7 +206,8 @@ pub fn train_offline(
         None => None,
         Some(dcfg) => {
             let dir = req.out.join(crate::run::dir::DYNAMICS_DIR);
-            let store = req.ensemble_store.as_ref();
+            // The store only for a run that has no ensemble (nor fit) of its own yet.
+            let store = req.ensemble_store.as_ref().filter(|s| s.serves(&dir));
             let fits_in = store
                 .map_or(dir.clone(), |s| s.entry(&fingerprint(&traj.transitions, &label), dcfg));
             observer.on_dynamics_start(dcfg, &fits_in);

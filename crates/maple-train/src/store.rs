@@ -76,6 +76,12 @@ impl EnsembleStore {
         self.root.join(format!("{fingerprint}-{:08x}", d.finish() as u32))
     }
 
+    /// Whether [`EnsembleStore::provide`] would fill `run_dynamics`: it holds neither an
+    /// ensemble nor a fit of its own in progress (those are the run's, reused or resumed).
+    pub fn serves(&self, run_dynamics: &Path) -> bool {
+        !(run_dynamics.join(ENSEMBLE_FILE).exists() || run_dynamics.join(FIT_STATE_DIR).exists())
+    }
+
     /// Fills `run_dynamics` (a run's `dynamics/` folder) from the store (see the module docs);
     /// the observer sees the entry's fit epochs, and once [`StoreObserver::on_wait`] when
     /// another process holds the entry. Returns the entry used, or `None` when the run's folder
@@ -88,7 +94,7 @@ impl EnsembleStore {
         cfg: &DynamicsConfig,
         observer: &mut dyn StoreObserver,
     ) -> Result<Option<PathBuf>, StoreError> {
-        if run_dynamics.join(ENSEMBLE_FILE).exists() || run_dynamics.join(FIT_STATE_DIR).exists() {
+        if !self.serves(run_dynamics) {
             return Ok(None);
         }
         let entry = self.entry(&fingerprint(t, label), cfg);

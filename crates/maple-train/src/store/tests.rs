@@ -99,6 +99,7 @@ fn store_fits_an_entry_once_and_links_it_into_every_run_that_needs_it() {
     let loaded = fit_or_load(&b, &t, "data.hdf5", &cfg, &mut own).unwrap();
     assert!(loaded.loaded && own.0 == 0);
     // A run that already holds an ensemble is left alone.
+    assert!(!store.serves(&b) && store.serves(&root.join("run-c/dynamics")));
     assert_eq!(store.provide(&b, &t, "data.hdf5", &cfg, &mut Silent).unwrap(), None);
     std::fs::remove_dir_all(&root).unwrap();
 }
