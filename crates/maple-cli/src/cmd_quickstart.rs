@@ -190,13 +190,13 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
         evals.push(ev);
     }
     let report = out.join("report");
-    let c = cmd_report::collect(&dirs);
+    let c = maple_lab::report::collect(&dirs);
     for (d, why) in &c.skipped {
         eprintln!("quickstart: the report leaves out {}: {why}", d.display());
     }
     std::fs::create_dir_all(&report).with_context(|| format!("creating {}", report.display()))?;
     cmd_report::figure(&c, None).save(&report.join("curves"))?;
-    let md = cmd_report::markdown(&c, Path::new("curves.png"));
+    let md = maple_lab::report::markdown(&c, Path::new("curves.png"));
     maple_core::atomic_write(&report.join("report.md"), md.as_bytes())
         .with_context(|| format!("writing {}", report.join("report.md").display()))?;
     secs[3] = t.elapsed().as_secs_f64();

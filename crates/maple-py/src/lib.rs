@@ -1,8 +1,8 @@
 //! `maple_rs`, the Python package of maple-rs (built by maturin from `pyproject.toml`; see
 //! docs/PYTHON.md): a finished run's policy acting on NumPy observations ([`policy`]), the
 //! datasets `maple train` reads ([`dataset`]), training through the library entry point of
-//! `maple train` ([`train`]), and the Rust evaluation with an optional per-step record
-//! ([`evaluate`]).
+//! `maple train` ([`train`]), the Rust evaluation with an optional per-step record
+//! ([`evaluate`]), and run reports and sweep plans as data ([`lab`]).
 //!
 //! | module | what |
 //! |---|---|
@@ -13,6 +13,7 @@
 //! | [`train`] | `train`: request, run directory, the driver with the GIL released, progress and Ctrl-C |
 //! | [`settings`] | `train`'s keywords as the library's `TrainSpec` |
 //! | [`evaluate`] | `evaluate` |
+//! | [`lab`] | `report`, `sweep_plan`, `sweep_cells`: run reports and sweeps as data |
 //! | [`trace`] | evaluation environments that record each episode |
 //! | [`arrays`] | NumPy arrays in and out |
 //! | [`errors`] | `MapleError` and `ValueError`s |
@@ -27,6 +28,7 @@ pub mod arrays;
 pub mod dataset;
 pub mod errors;
 pub mod evaluate;
+pub mod lab;
 pub mod policy;
 pub mod run;
 pub mod settings;
@@ -52,6 +54,9 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dataset::read_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(train::train, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(lab::report, m)?)?;
+    m.add_function(wrap_pyfunction!(lab::sweep_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(lab::sweep_cells, m)?)?;
     m.add_function(wrap_pyfunction!(default_mujoco_assets, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

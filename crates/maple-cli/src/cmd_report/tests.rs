@@ -1,158 +1,17 @@
 use super::*;
 use maple_dynamics::StopReason;
+use maple_lab::fixtures::{fake_run, fit_report_json};
+use maple_lab::report::{diagnostics_table, markdown, table};
 
-/// A `fit_report.json` as maple-dynamics writes it, with these elites, final holdout MSEs,
-/// epochs, stop reason and wall time (the rest small and consistent).
-fn fit_report_json(
-    elites: Vec<usize>,
-    final_holdout_mse: Vec<f32>,
-    epochs: usize,
-    stop: StopReason,
-    wall_secs: f64,
-) -> String {
-    let k = final_holdout_mse.len();
-    let r = FitReport {
-        members: k,
-        elites,
-        epochs,
-        steps: epochs,
-        train_loss: vec![vec![1.0; k]; epochs],
-        holdout_mse: vec![final_holdout_mse.clone(); epochs],
-        best_epoch: vec![epochs - 1; k],
-        final_holdout_mse,
-        stop,
-        wall_secs,
-        epoch_secs: vec![wall_secs / epochs as f64; epochs],
-        train_rows: 10,
-        holdout_rows: 2,
-        holdout_indices: vec![0, 1],
-        dropped_nonfinite: 0,
-        fingerprint: None,
-    };
-    serde_json::to_string(&r).unwrap()
-}
-
-fn fake_run(dir: &Path, algo: &str, seed: u64, scores: &[&str]) {
-    std::fs::create_dir_all(dir).unwrap();
-    let cfg = format!(
-        "algo = \"{algo}\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
-             [maple]\nseed = {seed}\n"
-    );
-    std::fs::write(dir.join("config.toml"), cfg).unwrap();
-    let mut csv = String::from("epoch,updates,eval/return_mean,eval/normalized_score\n");
-    for (e, s) in scores.iter().enumerate() {
-        csv.push_str(&format!("{e},{},1.0,{s}\n", 10 * (e + 1)));
-    }
-    std::fs::write(dir.join("metrics.csv"), csv).unwrap();
-}
-
-fn fake_eval(dir: &Path, file: &str, score: f64) {
-    use maple_train::eval::{EvalSettings, EvalSummary};
-    use maple_train::run::RunEvaluation;
-    let summary = EvalSummary {
-        task: maple_env::Task::Hopper,
-        settings: EvalSettings::default(),
-        returns: vec![],
-        lengths: vec![],
-        return_mean: 0.0,
-        return_std: 0.0,
-        length_mean: 0.0,
-        normalized_score: score,
-        normalized_score_std: 0.0,
-        ref_scores: (0.0, 1.0),
-    };
-    let ev = RunEvaluation {
-        run: dir.into(),
-        algo: maple_train::config::Algo::Maple,
-        dataset: "d".into(),
-        updates: 1,
-        secs: 0.0,
-        summary,
-    };
-    std::fs::write(dir.join(file), serde_json::to_string(&ev).unwrap()).unwrap();
-}
-
+/// The whole command: files written, the out folder not mistaken for a run, runs without
+/// scores listed as left out; nothing to report is an error that says why.
 #[test]
-fn report_tabulates_perturbed_evaluations() {
-    let root = std::env::temp_dir().join(format!("maple-report-pert-{}", std::process::id()));
+fn report_writes_its_files_and_refuses_nothing_to_report() {
+    let root = std::env::temp_dir().join(format!("maple-report-cmd-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    for (d, algo, seed) in [("a", "maple", 0), ("b", "maple", 1), ("c", "mopo", 0)] {
-        fake_run(&root.join(d), algo, seed, &["1", "2"]);
-    }
-    fake_eval(&root.join("a"), "eval.json", 40.0);
-    fake_eval(&root.join("b"), "eval.json", 60.0);
-    fake_eval(&root.join("a"), "eval-mass1.2.json", 30.0);
-    fake_eval(&root.join("b"), "eval-mass1.2.json", 10.0);
-    fake_eval(&root.join("c"), "eval-gravity0.5.json", 7.0);
-    std::fs::write(root.join("c/eval-friction2.json"), "{ not json").unwrap();
-    let mut dirs = Vec::new();
-    discover(&root, &root.join("out"), &mut dirs).unwrap();
-    let c = collect(&dirs);
-    let t = robustness_table(&c).unwrap();
-    assert!(t.starts_with("| task | dataset | algo | seeds | nominal | gravity0.5 | mass1.2 |"));
-    assert!(t.contains("| hopper | hopper-medium | maple | 2 | 50.0 ± 10.0 | – | 20.0 ± 10.0 |"));
-    assert!(t.contains("| hopper | hopper-medium | mopo | 1 | – | 7.0 ± 0.0 | – |"), "{t}");
-    assert!(markdown(&c, &root.join("curves.png")).contains("## Perturbed dynamics"));
-    // Without perturbed files there is no such table.
-    std::fs::remove_file(root.join("c/eval-gravity0.5.json")).unwrap();
-    std::fs::remove_file(root.join("a/eval-mass1.2.json")).unwrap();
-    std::fs::remove_file(root.join("b/eval-mass1.2.json")).unwrap();
-    assert!(robustness_table(&collect(&dirs)).is_none());
-    std::fs::remove_dir_all(&root).unwrap();
-}
-
-#[test]
-fn report_groups_seeds_handles_lengths_and_missing_scores() {
-    let root = std::env::temp_dir().join(format!("maple-report-unit-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    // MAPLE: two seeds of different lengths; MOPO: one seed with a NaN epoch.
     fake_run(&root.join("a"), "maple", 0, &["10", "20", "30"]);
-    fake_run(
-        &root.join("b"),
-        "maple",
-        1,
-        &["20", "40", "50", "60", "70", "80", "90", "100", "110", "120", "130"],
-    );
-    fake_run(&root.join("c"), "mopo", 0, &["5", "NaN", "15"]);
+    fake_run(&root.join("b"), "maple", 1, &["20", "40"]);
     fake_run(&root.join("noeval"), "mopo", 1, &["NaN", "NaN"]);
-    std::fs::create_dir_all(root.join("nocol")).unwrap();
-    std::fs::write(root.join("nocol/config.toml"), "algo = \"maple\"\ntask = \"hopper\"\n")
-        .unwrap();
-    std::fs::write(root.join("nocol/metrics.csv"), "epoch,updates\n0,1\n").unwrap();
-    std::fs::create_dir_all(root.join("bad")).unwrap();
-    std::fs::write(root.join("bad/config.toml"), "algo = [").unwrap();
-    let mut dirs = Vec::new();
-    discover(&root, &root.join("out"), &mut dirs).unwrap();
-    assert_eq!(dirs.len(), 6, "{dirs:?}");
-    let c = collect(&dirs);
-    assert_eq!(c.groups.len(), 2);
-    let key = |a: &str| ("hopper".to_string(), "/d/hopper-medium.hdf5".to_string(), a.into());
-    let maple = &c.groups[&key("maple")];
-    assert_eq!(maple.len(), 2);
-    // Last epoch: 30 and 130; last tenth: 1 of 3 → 30, 2 of 11 → 125.
-    assert_eq!((maple[0].last(), maple[1].last()), (30.0, 130.0));
-    assert_eq!((maple[0].last_tenth(), maple[1].last_tenth()), (30.0, 125.0));
-    let cv = curve(maple);
-    assert_eq!(cv.len(), 11);
-    assert_eq!(cv[0], (0.0, 15.0, 5.0, 2));
-    assert_eq!(cv[10], (10.0, 130.0, 0.0, 1));
-    let mopo = &c.groups[&key("mopo")];
-    assert_eq!(mopo[0].scores, vec![(0.0, 5.0), (2.0, 15.0)]);
-    let why: Vec<&str> = c.skipped.iter().map(|s| s.1.as_str()).collect();
-    assert_eq!(why.len(), 3, "{why:?}");
-    assert!(why.iter().any(|w| w.contains("no finite") && w.contains("--eval-episodes 0")));
-    assert!(why.iter().any(|w| w.contains("no `eval/normalized_score` column")));
-    assert!(why.iter().any(|w| w.contains("not valid TOML")));
-    let t = table(&c);
-    assert!(
-        t.contains("| hopper | hopper-medium | maple | 2 | 3–11 | 80.0 ± 50.0 | 77.5 ± 47.5 | – |"),
-        "{t}"
-    );
-    assert!(
-        t.contains("| hopper | hopper-medium | mopo | 1 | 3 | 15.0 ± 0.0 | 15.0 ± 0.0 | – |"),
-        "{t}"
-    );
-    // The whole command: files written, the out folder not mistaken for a run.
     let out = root.join("out");
     run(&ReportArgs::new(vec![root.clone()], out.clone())).unwrap();
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -220,42 +79,6 @@ fn report_shows_the_data_level_the_paper_and_diagnostics() {
         })
         .sum();
     assert_eq!(lines, 1, "one dashed data line: hopper's file exists, walker2d's does not");
-    std::fs::remove_dir_all(&root).ok();
-}
-
-/// Runs that differ in a setting are separate groups labelled by it; runs that differ only
-/// in the seed or the checkpoint cadence are one group.
-#[test]
-fn runs_of_different_settings_are_never_averaged() {
-    let root = std::env::temp_dir().join(format!("maple-report-set-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    let run = |name: &str, seed: u64, extra: &str, score: &str| {
-        let dir = root.join(name);
-        std::fs::create_dir_all(&dir).unwrap();
-        let cfg = format!(
-            "algo = \"maple\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n\
-                 [maple]\nseed = {seed}\nlambda = 0.25\n{extra}\n[dynamics]\nmembers = 20\nseed = {seed}\n"
-        );
-        std::fs::write(dir.join("config.toml"), cfg).unwrap();
-        let csv = format!("epoch,eval/normalized_score\n0,{score}\n");
-        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
-        dir
-    };
-    let dirs = [
-        run("a", 0, "horizon = 10\ncheckpoint_every = 10", "10"),
-        run("b", 1, "horizon = 10\ncheckpoint_every = 5", "20"),
-        run("c", 0, "horizon = 5\ncheckpoint_every = 10", "70"),
-    ];
-    let c = collect(&dirs);
-    let labels: Vec<&str> = c.groups.keys().map(|k| k.2.as_str()).collect();
-    assert_eq!(labels, ["maple [horizon=10]", "maple [horizon=5]"], "{:?}", c.groups.keys());
-    let ten =
-        &c.groups[&("hopper".into(), "/d/hopper-medium.hdf5".into(), "maple [horizon=10]".into())];
-    assert_eq!(ten.len(), 2, "seeds 0 and 1 of horizon 10 (checkpoint cadence ignored)");
-    assert_eq!(ten.iter().map(RunCurve::last).sum::<f64>(), 30.0);
-    // Without the horizon-5 run, the two seeds form one plain `maple` group.
-    let c = collect(&dirs[..2]);
-    assert_eq!(c.groups.keys().map(|k| k.2.as_str()).collect::<Vec<_>>(), ["maple"]);
     std::fs::remove_dir_all(&root).ok();
 }
 

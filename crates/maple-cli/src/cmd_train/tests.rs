@@ -53,6 +53,25 @@ fn per_task_rows_for_maple_and_mopo_loose() {
     assert_eq!(config(&a, Task::HalfCheetah).unwrap().model.horizon, 20);
 }
 
+/// A sweep point is the request of `maple train` with the same flags: the sweep file's keys go
+/// through `TrainSpec::set`, the flags through clap, and both resolve to one run.
+#[test]
+fn a_sweep_point_is_the_request_of_the_same_flags() {
+    let text = "[base]\nalgo = \"maple\"\nenv = \"hopper\"\ndataset = \"d.hdf5\"\nreduced = true\n\
+                rollout_batch = 100\nset = [\"eval_max_steps=50\"]\n[axes]\n\"set.horizon\" = [10]\n\
+                \"set.lambda\" = [1.0]\nseed = [0]\n";
+    let f = maple_lab::sweep::SweepFile::parse(text, Path::new("sweeps/x.toml")).unwrap();
+    let spec = f.points()[0].spec().unwrap();
+    let argv: Vec<String> = "--algo maple --dataset d.hdf5 --env hopper --reduced \
+         --rollout-batch 100 --seed 0 --set eval_max_steps=50 --set horizon=10 \
+         --set lambda=1.0"
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    let a = parse_train_args(&argv).unwrap();
+    assert_eq!(spec.request().unwrap(), request_of(&a).unwrap());
+}
+
 #[test]
 fn config_file_and_set_override_loop_settings() {
     let dir = std::env::temp_dir().join(format!("maple-cli-set-{}", std::process::id()));

@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use maple_train::run::Status;
 
-use super::plan::{PlannedRun, State, SweepPlan, failure_note, hours, state_dir};
 use crate::signals;
+use maple_lab::sweep::plan::{PlannedRun, State, SweepPlan, failure_note, hours, state_dir};
 
 /// How one job ended.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,7 +1,7 @@
 //! `maple sweep plan|run|submit|status|exec S.toml`: grids of `maple train` runs from a sweep
-//! file ([`file`](mod@file)), their state read from the run directories ([`plan`]), trained by a local
-//! job pool ([`local`]) or a Slurm job array ([`slurm`]), summarised as the appendix does
-//! ([`report`]).
+//! file, their state read from the run directories ([`maple_lab::sweep`]: the file, the plan,
+//! the cells), trained by a local job pool ([`local`]) or a Slurm job array ([`slurm`]),
+//! summarised as the appendix does ([`report`]).
 
 use std::path::PathBuf;
 
@@ -9,14 +9,12 @@ use anyhow::{Context, Result, bail};
 use maple_train::offline::TrainOptions;
 use maple_train::store::EnsembleStore;
 
-pub mod file;
 pub mod local;
-pub mod plan;
 pub mod report;
 pub mod slurm;
 
-use file::SweepFile;
-use plan::{State, failure_note};
+use maple_lab::sweep::SweepFile;
+use maple_lab::sweep::plan::{self, State, failure_note};
 
 /// Arguments of `maple sweep`.
 #[derive(clap::Args, Clone, Debug)]

@@ -16,8 +16,8 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use super::file::SweepFile;
-use super::plan::{self, PlannedRun, state_dir};
+use maple_lab::sweep::SweepFile;
+use maple_lab::sweep::plan::{self, PlannedRun, state_dir};
 
 /// Arguments of `maple sweep submit`.
 #[derive(clap::Args, Clone, Debug)]

@@ -8,6 +8,8 @@ it. See docs/PYTHON.md in the maple-rs repository.
 - ``read_dataset(path)`` -> dict of NumPy arrays (D4RL HDF5, Minari, ``.npz``).
 - ``train(algo, dataset, env, out, **settings)`` -> the run directory (as ``maple train``).
 - ``evaluate(run_dir, ...)`` -> the Rust evaluation's returns, optionally every step.
+- ``report(runs)``, ``sweep_plan(file)``, ``sweep_cells(file)`` -> what ``maple report`` and
+  ``maple sweep plan|report`` read and tabulate, as dicts and lists.
 - ``MapleError``: what the library reports (same message as the ``maple`` command line).
 
 MuJoCo: the extension links ``libmujoco.so.3.17.0`` from the ``mujoco==3.17.0`` wheel (its
@@ -26,6 +28,9 @@ from ._native import (
     evaluate,
     load_policy,
     read_dataset,
+    report,
+    sweep_cells,
+    sweep_plan,
     train,
 )
 
@@ -37,6 +42,9 @@ __all__ = [
     "evaluate",
     "load_policy",
     "read_dataset",
+    "report",
+    "sweep_cells",
+    "sweep_plan",
     "train",
 ]
 

@@ -133,3 +133,16 @@ def evaluate(
     trace: bool = False,
 ) -> Dict[str, Any]:
     """The Rust evaluation of a run (as ``maple eval``), with every step when ``trace``."""
+
+def report(runs: Sequence[_Path]) -> Dict[str, Any]:
+    """The runs under ``runs`` grouped as ``maple report`` groups them: ``groups`` (``task``,
+    ``dataset``, ``label``, ``runs``, ``curve``), ``skipped``, ``data_scores``, ``markdown``."""
+
+def sweep_plan(file: _Path) -> Dict[str, Any]:
+    """Every run of a sweep file and where it stands (as ``maple sweep plan``): ``dir``,
+    ``runs`` (``id``, ``dir``, ``algo``, ``state``, ``epochs``, ``epochs_done``, ``label``,
+    ``values``), ``duplicates``, ``missing_data``, ``ensembles``."""
+
+def sweep_cells(file: _Path) -> Dict[str, Any]:
+    """A sweep's Table 3 cells (as ``maple sweep report``): ``axes``, ``cells`` (``task``,
+    ``setting``, ``scores``, ``mean``, ``standard_error``), ``left_out``, ``markdown``."""

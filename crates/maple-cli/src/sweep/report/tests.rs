@@ -1,101 +1,11 @@
 use super::*;
 use crate::plot::svg_tick_labels;
+use std::collections::BTreeMap;
 
-fn axis(key: &str, written: &[&str]) -> Axis {
-    let value = |w: &str| match w.parse::<i64>() {
-        Ok(i) => Value::Integer(i),
-        Err(_) => Value::Float(w.parse().unwrap()),
-    };
-    Axis {
-        key: key.into(),
-        values: written.iter().map(|w| value(w)).collect(),
-        written: written.iter().map(|w| w.to_string()).collect(),
-    }
-}
-
-/// Table 3's axes, in the order a sweep file's sorted keys give them.
-fn table3_axes() -> Vec<Axis> {
-    vec![
-        axis("models", &["7", "20", "50"]),
-        axis("set.horizon", &["5", "10", "40"]),
-        axis("set.lambda", &["1.0", "0.25", "0.05"]),
-    ]
-}
-
-fn cell(task: &str, setting: &[usize], scores: &[f64]) -> Cell {
-    Cell { task: task.into(), setting: setting.to_vec(), scores: scores.to_vec() }
-}
-
-#[test]
-fn a_cell_is_mean_and_standard_error_over_its_seeds() {
-    let c = cell("w", &[0, 0, 0], &[10.0, 20.0]);
-    // Sample std 7.07, over √2: 5.
-    assert!((c.standard_error().unwrap() - 5.0).abs() < 1e-12);
-    assert_eq!(c.mean_se(), "15.0 ± 5.0");
-    assert_eq!(cell("w", &[0, 0, 0], &[3.0]).mean_se(), "3.0 ± –");
-    assert_eq!(c.label(&table3_axes(), &[0, 1, 2]), "m=7 H=5 λ=1.0");
-}
-
-#[test]
-fn table3_is_a_row_per_task_and_setting_the_best_of_each_task_in_bold() {
-    let scored = [
-        ("walker", [0, 0, 0], 10.0),
-        ("walker", [0, 0, 0], 20.0),
-        ("hopper", [0, 0, 0], 3.0),
-        ("walker", [0, 2, 2], 50.0),
-    ]
-    .map(|(t, s, score)| Scored { task: t.into(), setting: s.to_vec(), score });
-    let t = table3(&cells(&scored), &table3_axes());
-    let rows: Vec<&str> = t.lines().filter(|l| l.starts_with('|')).collect();
-    assert_eq!(
-        rows,
-        [
-            "| task | m | H | λ | score | n |",
-            "|---|---:|---:|---:|---:|---:|",
-            "| hopper | 7 | 5 | 1.0 | **3.0 ± –** | 1 |",
-            "| walker | 7 | 5 | 1.0 | 15.0 ± 5.0 | 2 |",
-            "| walker | 7 | 40 | 0.05 | **50.0 ± –** | 1 |",
-        ]
-    );
-}
-
-#[test]
-fn best_and_loosest_per_first_axis() {
-    let cells = vec![
-        cell("w", &[0, 0, 0], &[30.0]),
-        cell("w", &[0, 1, 1], &[20.0]),
-        cell("w", &[0, 2, 2], &[10.0]),
-        cell("w", &[1, 0, 0], &[40.0]),
-        cell("w", &[1, 2, 2], &[60.0]),
-    ];
-    let t = best_vs_loosest(&cells, &table3_axes());
-    assert!(
-        t.contains("| w | 7 | m=7 H=5 λ=1.0 | 30.0 ± – | 5 | 1.0 | m=7 H=40 λ=0.05 | 10.0 ± – |"),
-        "{t}"
-    );
-    assert!(
-        t.contains(
-            "| w | 20 | m=20 H=40 λ=0.05 | 60.0 ± – | 40 | 0.05 | m=20 H=40 λ=0.05 | 60.0 ± – |"
-        ),
-        "{t}"
-    );
-}
-
-/// F.3's grid varies m and H at a fixed λ per task: the loosest column (H = 40) is there.
-#[test]
-fn the_loosest_column_is_shown_when_only_h_varies() {
-    let axes = vec![axis("models", &["7", "50"]), axis("set.horizon", &["10", "40"])];
-    let cells = vec![
-        cell("w", &[0, 0], &[30.0]),
-        cell("w", &[0, 1], &[10.0]),
-        cell("w", &[1, 0], &[20.0]),
-        cell("w", &[1, 1], &[25.0]),
-    ];
-    let t = best_vs_loosest(&cells, &axes);
-    assert!(t.contains("loosest (max H, then min λ)"), "{t}");
-    assert!(t.contains("| w | 7 | m=7 H=10 | 30.0 ± – | 10 | – | m=7 H=40 | 10.0 ± – |"), "{t}");
-    assert!(t.contains("| w | 50 | m=50 H=40 | 25.0 ± – | 40 | – | m=50 H=40 | 25.0 ± – |"), "{t}");
-}
+use maple_lab::fixtures::{axis, cell, table3_axes};
+use maple_lab::report::{Collected, RunCurve, SCORE_COLUMN};
+use maple_lab::sweep::PlannedRun;
+use maple_lab::sweep::cells::{setting_axes, task_of};
 
 /// Fig. 8's panel by H: a group per H value run, a bar per (m, λ); the best bar and the
 /// loosest (H = 40, λ = 0.05) of each m marked.
@@ -181,7 +91,7 @@ fn synthetic_sweep(
     for r in plan::plan(&sweep).unwrap().runs {
         let s = score(&axes, &r);
         std::fs::create_dir_all(&r.dir).unwrap();
-        let csv = format!("epoch,{}\n1,{}\n2,{s}\n", cmd_report::SCORE_COLUMN, s - 1.0);
+        let csv = format!("epoch,{}\n1,{}\n2,{s}\n", SCORE_COLUMN, s - 1.0);
         std::fs::write(r.dir.join("metrics.csv"), csv).unwrap();
     }
     sweep
@@ -190,7 +100,7 @@ fn synthetic_sweep(
 /// The position of `r`'s value on each axis and its seed.
 fn grid_point(axes: &[Axis], r: &PlannedRun) -> (Vec<usize>, f64) {
     let setting = axes.iter().map(|a| a.position(&r.point.values[&a.key]).unwrap()).collect();
-    (setting, num(&r.point.values["seed"]).unwrap())
+    (setting, r.point.values["seed"].as_integer().unwrap() as f64)
 }
 
 fn ticks(dir: &Path, stem: &str) -> (Vec<String>, Vec<String>) {
@@ -290,7 +200,7 @@ fn learning_curves_keep_a_continuous_epoch_axis() {
     let dir = std::env::temp_dir().join(format!("maple-sweep-curves-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (last, want) in [(4, vec![1, 2, 3, 4]), (1000, (1..=10).map(|k| 100 * k).collect())] {
-        let run = cmd_report::RunCurve {
+        let run = RunCurve {
             dir: dir.clone(),
             seed: Some(0),
             epochs: last,
@@ -300,9 +210,9 @@ fn learning_curves_keep_a_continuous_epoch_axis() {
             last_row: BTreeMap::new(),
             holdout_mse: None,
         };
-        let mut c = cmd_report::Collected::default();
+        let mut c = Collected::default();
         c.groups.insert(("hopper".into(), "d.hdf5".into(), "maple [horizon=5]".into()), vec![run]);
-        cmd_report::figure(&c, None).save(&dir.join("curves")).unwrap();
+        crate::cmd_report::figure(&c, None).save(&dir.join("curves")).unwrap();
         let (x, _) = ticks(&dir, "curves");
         let want: Vec<String> = want.iter().map(|e| e.to_string()).collect();
         assert_eq!(x, want);

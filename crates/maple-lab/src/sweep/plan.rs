@@ -10,12 +10,12 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
 use maple_train::RunError;
 use maple_train::run::identity::{self as run_id, Existing, RunRequest};
 use maple_train::run::{RunLock, read_metrics};
 
 use super::file::{Point, SweepFile};
+use crate::LabError;
 
 /// Where a run of a sweep stands.
 #[derive(Clone, Debug, PartialEq)]
@@ -126,7 +126,7 @@ fn mean_epoch_secs(run_dir: &Path) -> Option<f64> {
 }
 
 /// Resolves every point of `file` to its run and reads its state.
-pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
+pub fn plan(file: &SweepFile) -> Result<SweepPlan, LabError> {
     let mut runs: Vec<PlannedRun> = Vec::new();
     let mut duplicates = 0;
     let mut missing_data = Vec::new();
@@ -134,7 +134,10 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
     let mut model_runs = 0;
     for (i, point) in file.points().into_iter().enumerate() {
         let what = || format!("run {i} ({})", point.label());
-        let request = point.spec().and_then(|s| Ok(s.request()?)).with_context(what)?;
+        let request = point
+            .spec()
+            .and_then(|s| s.request())
+            .map_err(|cause| LabError::Run { what: what(), cause })?;
         let id = run_id::run_id(&request);
         if runs.iter().any(|r| r.id == id) {
             duplicates += 1;
@@ -156,7 +159,7 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan> {
             Ok(Existing::Resume { epochs_done }) => State::Partial { epochs_done },
             Ok(Existing::Finished { .. }) => State::Finished,
             Err(RunError::DivergedBefore { epochs_done, .. }) => State::Diverged { epochs_done },
-            Err(e) => return Err(e).with_context(what),
+            Err(cause) => return Err(LabError::Run { what: what(), cause }),
         };
         let epochs_done = run_id::epochs_done(&dir);
         let note = failure_note(&file.dir, &id);
@@ -210,10 +213,10 @@ impl SweepPlan {
     /// Takes the measured epoch times of the run directories under `dirs` (three levels deep:
     /// e.g. a campaign's runs at the same budget) as rates for the runs of an algorithm that
     /// the sweep has not measured yet. Returns how many runs it read.
-    pub fn borrow_rates(&mut self, dirs: &[PathBuf]) -> Result<usize> {
+    pub fn borrow_rates(&mut self, dirs: &[PathBuf]) -> Result<usize, LabError> {
         let mut found = Vec::new();
         for d in dirs {
-            crate::cmd_report::discover(d, &self.file.dir, &mut found)?;
+            crate::report::discover(d, &self.file.dir, &mut found)?;
         }
         for dir in found {
             let (Ok(info), Some(secs)) =

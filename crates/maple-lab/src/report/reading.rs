@@ -6,9 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Component, Path, PathBuf};
 
-use anyhow::{Context, Result};
-
 use super::{Collected, RunCurve, dataset_label, mean_std};
+use crate::LabError;
 
 /// The updates of the paper's full budget (1000 epochs × 1000 updates), against which a run's
 /// budget is stated.
@@ -262,14 +261,14 @@ pub fn replace_section(text: &str, name: &str, body: &str) -> String {
 
 /// Writes `body` into `file` as section `name` ([`replace_section`]; the file is created if
 /// missing), atomically.
-pub fn write_section(file: &Path, name: &str, body: &str) -> Result<()> {
+pub fn write_section(file: &Path, name: &str, body: &str) -> Result<(), LabError> {
     let text = match std::fs::read_to_string(file) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", file.display())),
+        Err(e) => return Err(LabError::io(file, "reading", e)),
     };
     maple_core::atomic_write(file, replace_section(&text, name, body).as_bytes())
-        .with_context(|| format!("writing {}", file.display()))
+        .map_err(|e| LabError::io(file, "writing", e))
 }
 
 #[cfg(test)]

@@ -32,11 +32,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use maple_env::Task;
+use maple_train::RunError;
 use maple_train::config::Algo;
 use maple_train::offline::spec::TrainSpec;
 use toml::Value;
+
+use crate::LabError;
 
 /// Flags the sweep sets itself.
 const RESERVED: [&str; 4] = ["out", "resume", "until-epoch", "quiet"];
@@ -78,27 +80,29 @@ fn normalise(key: &str) -> String {
     }
 }
 
-fn check_key(key: &str, place: &str) -> Result<()> {
+fn check_key(key: &str, place: &str) -> Result<(), String> {
     if RESERVED.contains(&key) {
-        bail!("{place}: `{key}` is set by the sweep itself (run directories go in `dir`)");
+        return Err(format!(
+            "{place}: `{key}` is set by the sweep itself (run directories go in `dir`)"
+        ));
     }
     if let Some((head, tail)) = key.split_once('.')
         && (head != "set" || tail.is_empty())
     {
-        bail!("{place}: `{key}`: only `set.<setting>` keys may have a dot");
+        return Err(format!("{place}: `{key}`: only `set.<setting>` keys may have a dot"));
     }
     Ok(())
 }
 
-fn table<'a>(v: &'a Value, place: &str) -> Result<&'a toml::Table> {
-    v.as_table().with_context(|| format!("`{place}` must be a table"))
+fn table<'a>(v: &'a Value, place: &str) -> Result<&'a toml::Table, String> {
+    v.as_table().ok_or_else(|| format!("`{place}` must be a table"))
 }
 
-fn list(key: &str, v: &Value, place: &str) -> Result<Vec<Value>> {
+fn list(key: &str, v: &Value, place: &str) -> Result<Vec<Value>, String> {
     let items =
-        v.as_array().with_context(|| format!("{place}: `{key}` must be a list of values"))?.clone();
+        v.as_array().ok_or_else(|| format!("{place}: `{key}` must be a list of values"))?.clone();
     if items.is_empty() {
-        bail!("{place}: `{key}` is an empty list (the sweep would have no runs)");
+        return Err(format!("{place}: `{key}` is an empty list (the sweep would have no runs)"));
     }
     Ok(items)
 }
@@ -150,22 +154,29 @@ fn spellings(text: &str) -> BTreeMap<String, Vec<String>> {
 
 impl SweepFile {
     /// Reads and checks `path`.
-    pub fn read(path: &Path) -> Result<SweepFile> {
+    pub fn read(path: &Path) -> Result<SweepFile, LabError> {
         let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading sweep file {}", path.display()))?;
-        SweepFile::parse(&text, path).with_context(|| format!("sweep file {}", path.display()))
+            .map_err(|e| LabError::io(path, "reading the sweep file", e))?;
+        SweepFile::parse(&text, path)
     }
 
     /// Parses the text of a sweep file read from `path`.
-    pub fn parse(text: &str, path: &Path) -> Result<SweepFile> {
-        let root: toml::Table = toml::from_str(text).context("not valid TOML")?;
+    pub fn parse(text: &str, path: &Path) -> Result<SweepFile, LabError> {
+        SweepFile::parse_text(text, path)
+            .map_err(|reason| LabError::SweepFile { path: path.to_path_buf(), reason })
+    }
+
+    fn parse_text(text: &str, path: &Path) -> Result<SweepFile, String> {
+        let root: toml::Table = toml::from_str(text).map_err(|e| format!("not valid TOML: {e}"))?;
         for k in root.keys() {
             if !["dir", "base", "axes", "zip", "exclude"].contains(&k.as_str()) {
-                bail!("unknown top-level key `{k}` (expected dir, base, axes, zip, exclude)");
+                return Err(format!(
+                    "unknown top-level key `{k}` (expected dir, base, axes, zip, exclude)"
+                ));
             }
         }
         let dir = match root.get("dir") {
-            Some(v) => PathBuf::from(v.as_str().context("`dir` must be a string")?),
+            Some(v) => PathBuf::from(v.as_str().ok_or("`dir` must be a string")?),
             None => {
                 let stem = path.file_stem().map(|s| s.to_string_lossy().to_string());
                 PathBuf::from("runs/sweeps").join(stem.unwrap_or_else(|| "sweep".into()))
@@ -180,9 +191,11 @@ impl SweepFile {
             }
         }
         let mut seen: Vec<String> = Vec::new();
-        let mut note = |key: &str, place: &str| -> Result<()> {
+        let mut note = |key: &str, place: &str| -> Result<(), String> {
             if seen.iter().any(|s| s == key) {
-                bail!("{place}: `{key}` is varied twice (an axis or zip key may appear once)");
+                return Err(format!(
+                    "{place}: `{key}` is varied twice (an axis or zip key may appear once)"
+                ));
             }
             seen.push(key.to_string());
             Ok(())
@@ -198,7 +211,7 @@ impl SweepFile {
         }
         let mut zips = Vec::new();
         if let Some(z) = root.get("zip") {
-            let groups = z.as_array().context("`zip` must be an array of tables ([[zip]])")?;
+            let groups = z.as_array().ok_or("`zip` must be an array of tables ([[zip]])")?;
             for (i, g) in groups.iter().enumerate() {
                 let place = format!("[[zip]] #{}", i + 1);
                 let mut group = Vec::new();
@@ -211,12 +224,12 @@ impl SweepFile {
                 if let Some((k0, v0)) = group.first()
                     && let Some((k, v)) = group.iter().find(|(_, v)| v.len() != v0.len())
                 {
-                    bail!(
+                    return Err(format!(
                         "{place}: `{k}` has {} values but `{k0}` has {}: zipped lists must \
                          have one length",
                         v.len(),
                         v0.len()
-                    );
+                    ));
                 }
                 if !group.is_empty() {
                     zips.push(group);
@@ -226,13 +239,13 @@ impl SweepFile {
         let mut exclude = Vec::new();
         if let Some(x) = root.get("exclude") {
             let entries =
-                x.as_array().context("`exclude` must be an array of tables ([[exclude]])")?;
+                x.as_array().ok_or("`exclude` must be an array of tables ([[exclude]])")?;
             for (i, e) in entries.iter().enumerate() {
                 let place = format!("[[exclude]] #{}", i + 1);
                 let entry: BTreeMap<String, Value> =
                     table(e, &place)?.iter().map(|(k, v)| (normalise(k), v.clone())).collect();
                 if entry.is_empty() {
-                    bail!("{place} is empty (it would exclude every run)");
+                    return Err(format!("{place} is empty (it would exclude every run)"));
                 }
                 exclude.push(entry);
             }
@@ -289,10 +302,13 @@ impl Point {
     /// The run's choices: every key through [`TrainSpec::set`] (the one setter of
     /// `maple_rs.train`'s keywords too); `env` and `dataset` are required, `algo` defaults to
     /// `maple` as for `maple train`.
-    pub fn spec(&self) -> Result<TrainSpec> {
+    pub fn spec(&self) -> Result<TrainSpec, RunError> {
         for k in ["env", "dataset"] {
             if !self.values.contains_key(k) {
-                bail!("`{k}` is required (in [base], an axis or a zip)");
+                return Err(RunError::Setting {
+                    key: k.into(),
+                    reason: format!("`{k}` is required (in [base], an axis or a zip)"),
+                });
             }
         }
         let mut spec = TrainSpec::new(Algo::Maple, Task::Hopper, "");
@@ -322,175 +338,4 @@ impl Point {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const DEMO: &str = r#"
-dir = "runs/sweeps/t"
-[base]
-algo = "maple"
-env = "hopper"
-dataset = "d.hdf5"
-reduced = true
-rollout_batch = 100
-set = ["eval_max_steps=50"]
-[axes]
-"set.horizon" = [5, 10]
-"set.lambda" = [1.0, 0.25]
-seed = [0, 1]
-[[exclude]]
-"set.horizon" = 5
-"set.lambda" = 0.25
-"#;
-
-    fn parse(text: &str) -> Result<SweepFile> {
-        SweepFile::parse(text, Path::new("sweeps/x.toml"))
-    }
-
-    #[test]
-    fn axes_expand_as_a_product_minus_exclusions() {
-        let f = parse(DEMO).unwrap();
-        assert_eq!(f.dir, PathBuf::from("runs/sweeps/t"));
-        let pts = f.points();
-        // 2 × 2 × 2 = 8, minus the 2 seeds of (H = 5, λ = 0.25).
-        assert_eq!(pts.len(), 6);
-        // Axes in the sorted order of their keys, the last varying fastest.
-        let labels: Vec<String> = pts.iter().map(Point::label).collect();
-        assert_eq!(labels[0], "seed=0 horizon=5 lambda=1.0");
-        assert_eq!(labels[1], "seed=0 horizon=10 lambda=1.0");
-        assert_eq!(labels[2], "seed=0 horizon=10 lambda=0.25");
-        assert!(labels.iter().all(|l| !l.contains("horizon=5 lambda=0.25")));
-        let s = pts[1].spec().unwrap();
-        assert_eq!(
-            (s.algo, s.task, s.dataset.to_str()),
-            (Algo::Maple, Task::Hopper, Some("d.hdf5"))
-        );
-        assert_eq!((s.seed, s.reduced, s.flags.rollout_batch), (0, true, Some(100)));
-        let o: Vec<String> = s.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        for want in ["horizon=10", "lambda=1.0", "eval_max_steps=50"] {
-            assert!(o.contains(&want.to_string()), "{want} not in {o:?}");
-        }
-        // The same request as `maple train` with the same flags.
-        let argv: Vec<String> = "--algo maple --dataset d.hdf5 --env hopper --reduced \
-             --rollout-batch 100 --seed 0 --set eval_max_steps=50 --set horizon=10 \
-             --set lambda=1.0"
-            .split_whitespace()
-            .map(str::to_string)
-            .collect();
-        let a = crate::cmd_train::parse_train_args(&argv).unwrap();
-        assert_eq!(s.request().unwrap(), crate::cmd_train::request_of(&a).unwrap());
-    }
-
-    /// The labels of reports are the values as written: `1.0` is not shortened to `1`, `5e-2`
-    /// is not rewritten as `0.05`, strings lose their quotes; zipped keys too.
-    #[test]
-    fn values_keep_the_spelling_of_the_file() {
-        let text = "[axes]\n\"set.lambda\" = [1.0, 5e-2]\nrollout_batch = [ 100 , 2_000 ]\n\
-                    [[zip]]\nenv = [\"hopper\", 'walker2d']\ndataset = [\"h.hdf5\", \"w.hdf5\"]\n";
-        let f = parse(text).unwrap();
-        let w = |k: &str| f.written[k].iter().map(String::as_str).collect::<Vec<_>>();
-        assert_eq!(w("set.lambda"), ["1.0", "5e-2"]);
-        assert_eq!(w("rollout-batch"), ["100", "2_000"]);
-        assert_eq!(w("env"), ["hopper", "walker2d"]);
-        assert_eq!(f.written.len(), 4);
-    }
-
-    #[test]
-    fn zipped_axes_vary_together_and_integers_match_floats() {
-        let text = r#"
-[base]
-algo = "mopo"
-[axes]
-seed = [0, 1]
-[[zip]]
-env = ["hopper", "walker2d"]
-dataset = ["h.hdf5", "w.hdf5"]
-[[exclude]]
-seed = 1.0
-env = "walker2d"
-"#;
-        let f = parse(text).unwrap();
-        assert_eq!(f.dir, PathBuf::from("runs/sweeps/x"));
-        let labels: Vec<String> = f.points().iter().map(Point::label).collect();
-        assert_eq!(
-            labels,
-            [
-                "seed=0 dataset=h env=hopper",
-                "seed=0 dataset=w env=walker2d",
-                "seed=1 dataset=h env=hopper"
-            ]
-        );
-    }
-
-    #[test]
-    fn bad_sweep_files_are_refused_with_the_reason() {
-        for (text, want) in [
-            ("[base]\nout = \"x\"", "set by the sweep"),
-            ("[axes]\nseed = 3", "must be a list"),
-            ("[axes]\nseed = []", "empty list"),
-            ("[[zip]]\nenv = [\"a\", \"b\"]\ndataset = [\"x\"]", "one length"),
-            ("[axes]\nseed = [1]\n[[zip]]\nseed = [2]", "varied twice"),
-            ("[axes]\n\"foo.bar\" = [1]", "only `set.<setting>`"),
-            ("[[exclude]]", "empty"),
-            ("sweep = 1", "unknown top-level key"),
-            ("[axes", "not valid TOML"),
-        ] {
-            let e = format!("{:#}", parse(text).unwrap_err());
-            assert!(e.contains(want), "{text:?}: {e}");
-        }
-        for (text, want) in [
-            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nset = [3]", "KEY=VALUE"),
-            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nthreads = 2", "unknown key `threads`"),
-            ("[base]\nenv = \"hopper\"\ndataset = \"d\"\nepochs = \"two\"", "epochs must be"),
-            ("[base]\nenv = \"hopper\"", "`dataset` is required"),
-        ] {
-            let e = parse(text).unwrap().points()[0].spec().unwrap_err().to_string();
-            assert!(e.contains(want), "{text:?}: {e}");
-        }
-    }
-
-    /// Every sweep file shipped in `sweeps/` parses and plans (every point a valid `maple
-    /// train` request), with the run count its header states.
-    #[test]
-    fn the_shipped_sweep_files_plan() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps");
-        let mut seen = 0;
-        for entry in std::fs::read_dir(&dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.extension().is_none_or(|e| e != "toml") {
-                continue;
-            }
-            let f = SweepFile::read(&path).unwrap();
-            let plan = crate::sweep::plan::plan(&f).unwrap_or_else(|e| panic!("{path:?}: {e:#}"));
-            assert!(!plan.runs.is_empty(), "{path:?}");
-            if path.ends_with("table2.toml") {
-                assert_eq!(plan.runs.len(), 120);
-            }
-            if path.ends_with("f3.toml") {
-                // F.3: Walker2d-medium at λ 0.25, Hopper-medium-expert at λ 1.0, nothing else.
-                assert_eq!(plan.runs.len(), 72);
-                for p in f.points() {
-                    let s = p.spec().unwrap();
-                    let lambda = s.overrides.iter().rev().find(|(k, _)| k == "lambda");
-                    let lambda = lambda.and_then(|(_, v)| v.as_float()).unwrap();
-                    let data = s.dataset.to_string_lossy().to_string();
-                    if data.contains("hopper-medium-expert") {
-                        assert_eq!(lambda, 1.0, "{data}");
-                    } else {
-                        assert!(data.contains("walker2d-medium.hdf5"), "{data}");
-                        assert_eq!(lambda, 0.25, "{data}");
-                    }
-                }
-            }
-            seen += 1;
-        }
-        assert!(seen >= 5, "{seen} sweep files in {dir:?}");
-    }
-
-    #[test]
-    fn no_axes_is_one_run() {
-        let f = parse("[base]\nalgo = \"maple\"").unwrap();
-        assert_eq!(f.points().len(), 1);
-        assert_eq!(f.points()[0].label(), "");
-    }
-}
+mod tests;
