@@ -112,6 +112,18 @@ fn reads_back(stored: &serde_json::Value, again: &serde_json::Value) -> bool {
     }
 }
 
+/// The config an inference checkpoint carries as JSON metadata under `key`; the error says
+/// what is wrong with the checkpoint at `path` (no such metadata, or JSON of another shape).
+pub(crate) fn checkpoint_config<T: serde::de::DeserializeOwned>(
+    ck: &maple_nn::Checkpoint,
+    key: &str,
+    path: &std::path::Path,
+) -> Result<T, String> {
+    let json =
+        ck.metadata.get(key).ok_or_else(|| format!("{} has no {key} metadata", path.display()))?;
+    serde_json::from_str(json).map_err(|e| format!("{}: {e}", path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::reads_back;

@@ -39,15 +39,9 @@ impl ContextSac {
     /// Loads an agent saved by [`ContextSac::save`] (fresh optimiser state).
     pub fn load(path: &Path) -> Result<Self, ContextSacError> {
         let ck = Checkpoint::load(path)?;
-        let json =
-            ck.metadata.get("context_sac_config").ok_or_else(|| ContextSacError::Config {
-                field: "context_sac_config",
-                reason: format!("{} has no context_sac_config metadata", path.display()),
-            })?;
         let cfg: ContextSacConfig =
-            serde_json::from_str(json).map_err(|e| ContextSacError::Config {
-                field: "context_sac_config",
-                reason: format!("{}: {e}", path.display()),
+            crate::state::checkpoint_config(&ck, "context_sac_config", path).map_err(|reason| {
+                ContextSacError::Config { field: "context_sac_config", reason }
             })?;
         let mut agent = ContextSac::new(cfg, &mut Rng::new(0))?;
         ck.load_arena("policy.", &mut agent.policy, path)?;

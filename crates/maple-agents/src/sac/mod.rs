@@ -37,17 +37,21 @@
 //! let (a, _logp) = sac.act(&[0.0; 3], 1, true, &mut rng);
 //! assert!(a[0].abs() < 1.0);
 //! ```
+//!
+//! The replay buffer and its batches are [`replay`]; saving and loading, [`io`](mod@io).
 
-use std::path::Path;
+mod io;
+mod replay;
+
+pub use replay::{Batch, ReplayBuffer};
 
 use maple_core::Rng;
-use maple_core::tensor_file::{TensorFile, TensorFileError, TensorFileWriter};
-use maple_data::PoolError;
+use maple_core::tensor_file::TensorFileError;
 use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::{concat_rows, split_halves};
 use maple_nn::{
-    Activation, Adam, AdamConfig, Checkpoint, GaussianCache, GaussianHeadConfig, Init, Mlp,
-    MlpCache, ParamArena, TanhGaussian, loss, parallel,
+    Activation, Adam, AdamConfig, GaussianCache, GaussianHeadConfig, Init, Mlp, MlpCache,
+    ParamArena, TanhGaussian, loss, parallel,
 };
 
 use crate::sac_core::{self, UpdateOrder};
@@ -186,178 +190,6 @@ impl SacConfig {
             return bad("q_target_bounds", format!("({lo}, {hi}): need lo < hi"));
         }
         Ok(())
-    }
-}
-
-/// A minibatch of transitions, row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Batch {
-    /// Rows.
-    pub len: usize,
-    /// `[len, S]`.
-    pub obs: Vec<f32>,
-    /// `[len, A]`.
-    pub act: Vec<f32>,
-    /// `[len]`.
-    pub rew: Vec<f32>,
-    /// `[len, S]`.
-    pub next_obs: Vec<f32>,
-    /// `[len]`: 1 where the transition ended in a terminal state (no bootstrap), else 0.
-    pub done: Vec<f32>,
-}
-
-impl Batch {
-    /// A zeroed batch of `len` rows.
-    pub fn new(len: usize, obs_dim: usize, act_dim: usize) -> Self {
-        Batch {
-            len,
-            obs: vec![0.0; len * obs_dim],
-            act: vec![0.0; len * act_dim],
-            rew: vec![0.0; len],
-            next_obs: vec![0.0; len * obs_dim],
-            done: vec![0.0; len],
-        }
-    }
-}
-
-/// A fixed-capacity FIFO replay buffer of transitions.
-#[derive(Clone, Debug)]
-pub struct ReplayBuffer {
-    cap: usize,
-    s: usize,
-    a: usize,
-    len: usize,
-    head: usize,
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rew: Vec<f32>,
-    next_obs: Vec<f32>,
-    done: Vec<f32>,
-}
-
-impl ReplayBuffer {
-    /// An empty buffer for `capacity` transitions.
-    pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
-        ReplayBuffer {
-            cap: capacity,
-            s: obs_dim,
-            a: act_dim,
-            len: 0,
-            head: 0,
-            obs: vec![0.0; capacity * obs_dim],
-            act: vec![0.0; capacity * act_dim],
-            rew: vec![0.0; capacity],
-            next_obs: vec![0.0; capacity * obs_dim],
-            done: vec![0.0; capacity],
-        }
-    }
-
-    /// Stored transitions.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    /// Whether nothing is stored.
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    /// Most transitions stored.
-    pub fn capacity(&self) -> usize {
-        self.cap
-    }
-
-    /// Writes the buffer to `path` atomically ([`maple_core::tensor_file`], kind
-    /// [`REPLAY_BUFFER_KIND`]): the stored transitions (`obs [len, S]`, `act [len, A]`,
-    /// `rew [len]`, `next_obs [len, S]`, `done [len]`) and, as metadata, the capacity, widths,
-    /// length and FIFO cursor. While the buffer fills the cursor equals `len` and later slots
-    /// are unwritten, so only the first `len` rows are stored.
-    pub fn save(&self, path: &Path) -> Result<(), PoolError> {
-        let (n, s, a) = (self.len, self.s, self.a);
-        let mut w = TensorFileWriter::new(REPLAY_BUFFER_KIND);
-        w.tensor("obs", &[n, s], &self.obs[..n * s])
-            .tensor("act", &[n, a], &self.act[..n * a])
-            .tensor("rew", &[n], &self.rew[..n])
-            .tensor("next_obs", &[n, s], &self.next_obs[..n * s])
-            .tensor("done", &[n], &self.done[..n]);
-        for (key, v) in [
-            ("capacity", self.cap),
-            ("obs_dim", s),
-            ("act_dim", a),
-            ("len", n),
-            ("head", self.head),
-        ] {
-            w.meta(key, v.to_string());
-        }
-        Ok(w.write(path)?)
-    }
-
-    /// Restores a buffer written by [`ReplayBuffer::save`]; pushing and sampling then behave
-    /// exactly like the original. A damaged file, another kind of file, or shapes and cursors
-    /// that do not fit are errors naming the file.
-    pub fn load(path: &Path) -> Result<Self, PoolError> {
-        let mut f = TensorFile::open(path)?;
-        f.expect_kind(REPLAY_BUFFER_KIND)?;
-        let cap: usize = f.parse("capacity")?;
-        let (s, a): (usize, usize) = (f.parse("obs_dim")?, f.parse("act_dim")?);
-        let (n, head): (usize, usize) = (f.parse("len")?, f.parse("head")?);
-        if cap == 0 || s == 0 || a == 0 || n > cap || head >= cap || (n < cap && head != n) {
-            return Err(f
-                .error(format!(
-                    "inconsistent replay buffer: capacity {cap}, obs_dim {s}, act_dim {a}, \
-                     len {n}, cursor {head}"
-                ))
-                .into());
-        }
-        for (name, shape) in [
-            ("obs", vec![n, s]),
-            ("act", vec![n, a]),
-            ("rew", vec![n]),
-            ("next_obs", vec![n, s]),
-            ("done", vec![n]),
-        ] {
-            f.check(name, &shape)?;
-        }
-        let mut buf = ReplayBuffer::new(cap, s, a);
-        f.read_into("obs", &[n, s], &mut buf.obs[..n * s])?;
-        f.read_into("act", &[n, a], &mut buf.act[..n * a])?;
-        f.read_into("rew", &[n], &mut buf.rew[..n])?;
-        f.read_into("next_obs", &[n, s], &mut buf.next_obs[..n * s])?;
-        f.read_into("done", &[n], &mut buf.done[..n])?;
-        buf.len = n;
-        buf.head = head;
-        Ok(buf)
-    }
-
-    /// Adds one transition, overwriting the oldest when full. `terminated` = the MDP ended
-    /// (not a time-limit truncation).
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminated: bool) {
-        let (i, s, a) = (self.head, self.s, self.a);
-        self.obs[i * s..(i + 1) * s].copy_from_slice(obs);
-        self.act[i * a..(i + 1) * a].copy_from_slice(act);
-        self.rew[i] = rew;
-        self.next_obs[i * s..(i + 1) * s].copy_from_slice(next_obs);
-        self.done[i] = if terminated { 1.0 } else { 0.0 };
-        self.head = (self.head + 1) % self.cap;
-        self.len = (self.len + 1).min(self.cap);
-    }
-
-    /// Fills `out` with `n` rows drawn uniformly with replacement.
-    ///
-    /// # Panics
-    /// If the buffer is empty or `out` has fewer than `n` rows.
-    pub fn sample(&self, n: usize, rng: &mut Rng, out: &mut Batch) {
-        assert!(self.len > 0, "sampling an empty replay buffer");
-        let (s, a) = (self.s, self.a);
-        out.len = n;
-        for r in 0..n {
-            let i = rng.below(self.len);
-            out.obs[r * s..(r + 1) * s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
-            out.act[r * a..(r + 1) * a].copy_from_slice(&self.act[i * a..(i + 1) * a]);
-            out.rew[r] = self.rew[i];
-            out.next_obs[r * s..(r + 1) * s].copy_from_slice(&self.next_obs[i * s..(i + 1) * s]);
-            out.done[r] = self.done[i];
-        }
     }
 }
 
@@ -755,100 +587,5 @@ impl Sac {
             h_bar,
             self.cfg.auto_alpha,
         )
-    }
-
-    /// Everything needed to act and to resume training's networks: actor, critics, targets,
-    /// `log_alpha`, and the config as JSON metadata (`sac_config`). Adam moments are not saved.
-    pub fn checkpoint(&self) -> Checkpoint {
-        let mut ck = Checkpoint::new();
-        ck.insert_arena("", &self.actor);
-        for (j, c) in self.critics.iter().enumerate() {
-            ck.insert_arena(&format!("critic{}.", j + 1), &c.arena);
-            ck.insert_arena(&format!("target{}.", j + 1), &c.target);
-        }
-        ck.insert("log_alpha", &[1], &[self.log_alpha]);
-        ck.metadata
-            .insert("sac_config".into(), serde_json::to_string(&self.cfg).unwrap_or_default());
-        ck.metadata.insert("updates".into(), self.updates.to_string());
-        ck
-    }
-
-    /// Writes [`Sac::checkpoint`] atomically to `path` (safetensors).
-    pub fn save(&self, path: &Path) -> Result<(), SacError> {
-        self.checkpoint().save(path).map_err(SacError::from)
-    }
-
-    /// Loads an agent saved by [`Sac::save`] (fresh optimiser state).
-    pub fn load(path: &Path) -> Result<Self, SacError> {
-        Self::from_checkpoint(&Checkpoint::load(path)?, path)
-    }
-
-    /// Builds an agent from an in-memory [`Sac::checkpoint`] (fresh optimiser state); `path`
-    /// names the checkpoint's origin in errors.
-    pub fn from_checkpoint(ck: &Checkpoint, path: &Path) -> Result<Self, SacError> {
-        let cfg_json = ck.metadata.get("sac_config").ok_or_else(|| SacError::Config {
-            field: "sac_config",
-            reason: format!("{} has no sac_config metadata", path.display()),
-        })?;
-        let cfg: SacConfig = serde_json::from_str(cfg_json).map_err(|e| SacError::Config {
-            field: "sac_config",
-            reason: format!("{}: {e}", path.display()),
-        })?;
-        let mut sac = Sac::new(cfg, &mut Rng::new(0))?;
-        ck.load_arena("", &mut sac.actor, path)?;
-        for (j, c) in sac.critics.iter_mut().enumerate() {
-            ck.load_arena(&format!("critic{}.", j + 1), &mut c.arena, path)?;
-            ck.load_arena(&format!("target{}.", j + 1), &mut c.target, path)?;
-        }
-        if let Some((_, v)) = ck.tensors.get("log_alpha") {
-            sac.log_alpha = v[0];
-        }
-        sac.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
-        Ok(sac)
-    }
-
-    /// Writes everything an [`update`](Sac::update) reads or writes into one file at `path`
-    /// (atomically; [`maple_core::tensor_file`], kind [`STATE_KIND`]): the actor (`actor.*`),
-    /// both critics and their targets (`critic{1,2}.*`, `target{1,2}.*`), `log_alpha`, the four
-    /// Adam optimisers with moments, step counts and hyper-parameters (`opt.actor.*`,
-    /// `opt.critic{1,2}.*`, `opt.alpha.*`), the update count (`updates`) and the config
-    /// (`sac_config`, JSON). [`Sac::load_state`] then continues bitwise. The caller's generator
-    /// is not part of the agent: save its state separately.
-    pub fn save_state(&self, path: &Path) -> Result<(), SacError> {
-        let mut w = TensorFileWriter::new(STATE_KIND);
-        crate::state::put_arena(&mut w, "", &self.actor);
-        crate::state::put_adam(&mut w, "opt.actor.", &self.actor_opt);
-        for (j, c) in self.critics.iter().enumerate() {
-            crate::state::put_arena(&mut w, &format!("critic{}.", j + 1), &c.arena);
-            crate::state::put_arena(&mut w, &format!("target{}.", j + 1), &c.target);
-            crate::state::put_adam(&mut w, &format!("opt.critic{}.", j + 1), &c.opt);
-        }
-        w.tensor("log_alpha", &[1], std::slice::from_ref(&self.log_alpha));
-        crate::state::put_adam(&mut w, "opt.alpha.", &self.alpha_opt);
-        crate::state::put_config(&mut w, "sac_config", &self.cfg)
-            .map_err(|e| SacError::Config { field: "sac_config", reason: e.to_string() })?;
-        w.meta("updates", self.updates.to_string());
-        Ok(w.write(path)?)
-    }
-
-    /// Restores an agent written by [`Sac::save_state`]. A damaged or truncated file, a file of
-    /// another kind (a context-SAC state, an inference checkpoint from [`Sac::save`]) or one
-    /// whose tensors do not fit its config is an error.
-    pub fn load_state(path: &Path) -> Result<Self, SacError> {
-        let mut f = TensorFile::open(path)?;
-        f.expect_kind(STATE_KIND)?;
-        let cfg: SacConfig = crate::state::get_config(&f, "sac_config")?;
-        let mut sac = Sac::new(cfg, &mut Rng::new(0))?;
-        crate::state::get_arena(&mut f, "", &mut sac.actor)?;
-        crate::state::get_adam(&mut f, "opt.actor.", &mut sac.actor_opt)?;
-        for (j, c) in sac.critics.iter_mut().enumerate() {
-            crate::state::get_arena(&mut f, &format!("critic{}.", j + 1), &mut c.arena)?;
-            crate::state::get_arena(&mut f, &format!("target{}.", j + 1), &mut c.target)?;
-            crate::state::get_adam(&mut f, &format!("opt.critic{}.", j + 1), &mut c.opt)?;
-        }
-        f.read_into("log_alpha", &[1], std::slice::from_mut(&mut sac.log_alpha))?;
-        crate::state::get_adam(&mut f, "opt.alpha.", &mut sac.alpha_opt)?;
-        sac.updates = f.parse("updates")?;
-        Ok(sac)
     }
 }
