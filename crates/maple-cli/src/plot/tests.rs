@@ -1,3 +1,4 @@
+use super::line::integer_ticks;
 use super::*;
 
 #[test]
