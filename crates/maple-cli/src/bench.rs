@@ -1,20 +1,18 @@
 //! The engine benchmark workloads: the four steps of docs/REFERENCES.md R8 with exactly
 //! those shapes. The SAC update, the context-SAC update and the ensemble training step run the
 //! shipped code (`maple_agents::sac::Sac::update`, `maple_agents::ContextSac::update`,
-//! `maple_dynamics::EnsembleTrainer::step`); the GRU BPTT and the ensemble inference are built
-//! from `maple-nn` primitives. `bench/pytorch_reference.py` runs the same
+//! `maple_dynamics::EnsembleTrainer::step`, `maple_dynamics::Ensemble::predict_into`); the GRU
+//! BPTT is built from `maple-nn` primitives. `bench/pytorch_reference.py` runs the same
 //! four steps in PyTorch; `maple bench --pytorch PYTHON` runs both side by side.
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig};
 use maple_agents::sac::{Batch, Sac, SacConfig};
 use maple_core::Rng;
 use maple_data::{PoolDims, SequenceBatch};
-use maple_dynamics::{DynamicsConfig, EnsembleTrainer, Index};
+use maple_dynamics::{DynamicsConfig, Ensemble, EnsembleTrainer, Index, Prediction};
 use maple_nn::{
-    Activation, Adam, AdamConfig, EnsembleLinear, Gru, GruCache, Init, Linear, Mlp, MlpCache,
-    ParamArena, loss,
+    Activation, Adam, AdamConfig, Gru, GruCache, Init, Linear, Mlp, MlpCache, ParamArena, loss,
 };
-use rayon::prelude::*;
 
 /// One benchmark workload: something that can take one timed step.
 pub trait Workload {
@@ -215,51 +213,6 @@ impl Workload for GruBptt {
 // 3./4. The probabilistic dynamics ensemble: 4 × 200 swish, separate mean and log-variance heads,
 // learned soft log-variance bounds, the reference NLL and per-layer L2 decay, Adam 1e-3.
 
-/// The ensemble network of the inference workloads (4; training runs `maple-dynamics` itself).
-pub struct EnsembleNet {
-    /// Parameters of every member, plus the shared log-variance bounds.
-    pub arena: ParamArena,
-    /// Hidden layers.
-    pub hidden: Vec<EnsembleLinear>,
-    /// Mean head.
-    pub mean: EnsembleLinear,
-    /// Log-variance head.
-    pub logvar: EnsembleLinear,
-    /// `[out]` upper bound.
-    pub max_lv: maple_nn::Slot,
-    /// `[out]` lower bound.
-    pub min_lv: maple_nn::Slot,
-}
-
-impl EnsembleNet {
-    /// `members` × (in → 200 ×4 swish → mean/logvar heads of `out`).
-    pub fn new(members: usize, in_dim: usize, hidden: usize, out: usize, seed: u64) -> Self {
-        let mut rng = Rng::new(seed);
-        let mut arena = ParamArena::new();
-        let mut layers = Vec::new();
-        let mut d = in_dim;
-        for l in 0..4 {
-            layers.push(EnsembleLinear::new(&mut arena, &format!("h{l}"), members, d, hidden));
-            d = hidden;
-        }
-        let mean = EnsembleLinear::new(&mut arena, "mean", members, hidden, out);
-        let logvar = EnsembleLinear::new(&mut arena, "logvar", members, hidden, out);
-        for l in layers.iter().chain([&mean, &logvar]) {
-            l.init(&mut arena.data, Init::TruncatedNormalFanIn, &mut rng);
-        }
-        let max_lv = arena.alloc("max_logvar", &[out]);
-        let min_lv = arena.alloc("min_logvar", &[out]);
-        arena.view_mut(max_lv).fill(0.5);
-        arena.view_mut(min_lv).fill(-10.0);
-        EnsembleNet { arena, hidden: layers, mean, logvar, max_lv, min_lv }
-    }
-
-    /// Members.
-    pub fn members(&self) -> usize {
-        self.mean.members
-    }
-}
-
 /// One training step of the ensemble (every member its own 256 rows): the shipped
 /// [`EnsembleTrainer::step`], the minibatch step `maple_dynamics::fit` repeats.
 pub struct EnsembleTrain {
@@ -323,75 +276,50 @@ impl Workload for EnsembleTrain {
     }
 }
 
-/// Forward-only inference of every member on the same rows, blocked: each (member, block of
-/// rows) is one task that runs the whole network on cache-resident buffers.
-pub struct EnsembleInfer {
-    net: EnsembleNet,
+/// The shipped ensemble inference ([`Ensemble::predict_into`], what a model rollout calls):
+/// every member on the same rows, the scaler applied, blocked into cache-resident tasks by
+/// `maple-dynamics`, on an ensemble initialised as the fit initialises it.
+pub struct EnsemblePredict {
+    ensemble: Ensemble,
     rows: usize,
-    x: Vec<f32>,
-    /// `[E, rows, out]` means and bounded log-variances.
-    mu: Vec<f32>,
-    lv: Vec<f32>,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    pred: Prediction,
 }
 
-/// Rows per inference task (256 rows × 200 units × 4 B = 200 KB per activation buffer).
-const INFER_BLOCK: usize = 256;
-
-impl EnsembleInfer {
-    /// `members` members with `in_dim → 200×4 → out`, on `rows` rows.
-    pub fn new(members: usize, in_dim: usize, out: usize, rows: usize, seed: u64) -> Self {
-        let net = EnsembleNet::new(members, in_dim, 200, out, seed);
+impl EnsemblePredict {
+    /// `members` members with `obs_dim + act_dim → 200×4 → 1 + obs_dim`, on `rows` rows.
+    pub fn new(members: usize, obs_dim: usize, act_dim: usize, rows: usize, seed: u64) -> Self {
+        let cfg = DynamicsConfig {
+            members,
+            elites: maple_dynamics::default_elites(members),
+            seed,
+            ..DynamicsConfig::default()
+        };
+        let ensemble = maple_dynamics::testing::initialised(&cfg, obs_dim, act_dim)
+            .expect("the bench's ensemble shape is valid");
         let mut rng = Rng::new(seed ^ 0x1F);
-        EnsembleInfer {
-            net,
+        EnsemblePredict {
+            ensemble,
             rows,
-            x: randn(&mut rng, rows * in_dim, 1.0),
-            mu: vec![0.0; members * rows * out],
-            lv: vec![0.0; members * rows * out],
+            obs: randn(&mut rng, rows * obs_dim, 1.0),
+            act: randn(&mut rng, rows * act_dim, 1.0),
+            pred: Prediction::with_capacity(members, rows, obs_dim + act_dim, 1 + obs_dim),
         }
     }
 }
 
-impl Workload for EnsembleInfer {
+impl Workload for EnsemblePredict {
     fn name(&self) -> &'static str {
-        if self.net.members() == 20 { "ensemble20_infer" } else { "ensemble_infer" }
+        if self.ensemble.members() == 20 { "ensemble20_infer" } else { "ensemble_infer" }
     }
 
     fn step(&mut self) -> f32 {
-        let net = &self.net;
-        let p = &net.arena.data;
-        let (e, o, rows) = (net.members(), net.mean.out_dim, self.rows);
-        let in_dim = net.hidden[0].in_dim;
-        let hid = net.hidden[0].out_dim;
-        let (max_lv, min_lv) = (net.max_lv.of(p), net.min_lv.of(p));
-        let blocks = rows.div_ceil(INFER_BLOCK);
-        let x = &self.x;
-        // Output rows of member k, block j live at [k, j·BLOCK .. ]; split the outputs by member
-        // then by block so every task owns its slice.
-        let mu_chunks: Vec<&mut [f32]> =
-            self.mu.chunks_mut(rows * o).flat_map(|m| m.chunks_mut(INFER_BLOCK * o)).collect();
-        let lv_chunks: Vec<&mut [f32]> =
-            self.lv.chunks_mut(rows * o).flat_map(|m| m.chunks_mut(INFER_BLOCK * o)).collect();
-        mu_chunks.into_par_iter().zip(lv_chunks).enumerate().for_each_init(
-            || (vec![0.0f32; INFER_BLOCK * hid], vec![0.0f32; INFER_BLOCK * hid]),
-            |(a, bb), (task, (mu, lv))| {
-                let (k, j) = (task / blocks, task % blocks);
-                let r0 = j * INFER_BLOCK;
-                let n = (rows - r0).min(INFER_BLOCK);
-                let xin = &x[r0 * in_dim..(r0 + n) * in_dim];
-                net.hidden[0].member(k).forward(p, xin, n, a);
-                Activation::Swish.forward_inplace(&mut a[..n * hid]);
-                for l in 1..4 {
-                    net.hidden[l].member(k).forward(p, &a[..n * hid], n, bb);
-                    Activation::Swish.forward_inplace(&mut bb[..n * hid]);
-                    std::mem::swap(a, bb);
-                }
-                net.mean.member(k).forward(p, &a[..n * hid], n, mu);
-                net.logvar.member(k).forward(p, &a[..n * hid], n, bb);
-                loss::soft_clamp(&bb[..n * o], max_lv, min_lv, &mut lv[..n * o]);
-            },
-        );
-        self.mu[0] + self.lv[e * rows * o - 1]
+        self.ensemble
+            .predict_into(&self.obs, &self.act, self.rows, &mut self.pred)
+            .expect("the bench's inputs have the ensemble's widths");
+        let last = self.pred.member_logvar(self.ensemble.members() - 1);
+        self.pred.member_mean(0)[0] + last[last.len() - 1]
     }
 }
 
@@ -440,8 +368,8 @@ pub fn make(name: &str, seed: u64) -> Option<Box<dyn Workload>> {
         "sac_update" => Box::new(SacUpdate::new(seed)),
         "gru_bptt" => Box::new(GruBptt::new(seed)),
         "ensemble_train" => Box::new(EnsembleTrain::new(seed)),
-        "ensemble_infer" => Box::new(EnsembleInfer::new(7, 23, 18, 50_000, seed)),
-        "ensemble20_infer" => Box::new(EnsembleInfer::new(20, 14, 12, 50_000, seed)),
+        "ensemble_infer" => Box::new(EnsemblePredict::new(7, 17, 6, 50_000, seed)),
+        "ensemble20_infer" => Box::new(EnsemblePredict::new(20, 11, 3, 50_000, seed)),
         "ensemble20_epoch" => Box::new(Ensemble20Epoch::new(seed)),
         "context_sac_update" => Box::new(ContextSacUpdate::new(seed)),
         _ => return None,

@@ -125,6 +125,25 @@ pub mod testing {
         v
     }
 
+    /// An unfitted ensemble of `cfg`'s shape, initialised as the fit initialises it (stream 1
+    /// of `cfg.seed`), with an identity scaler and the first `cfg.elites` members as elites:
+    /// the shipped inference on realistic weights without a fit (benchmarks).
+    pub fn initialised(
+        cfg: &crate::DynamicsConfig,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> crate::Result<Ensemble> {
+        use crate::net::{Layout, Net};
+        cfg.validate()?;
+        let layout =
+            Layout::new(obs_dim + act_dim, 1 + obs_dim, cfg.hidden_units, cfg.hidden_layers);
+        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
+        net.init(cfg.init, &maple_core::Rng::new(cfg.seed).fork(1));
+        let scaler = maple_data::Normalizer::identity(obs_dim + act_dim);
+        let elites = (0..cfg.elites.min(cfg.members)).collect();
+        Ok(Ensemble::from_parts(cfg.clone(), obs_dim, act_dim, net, scaler, elites))
+    }
+
     /// Scales member `e`'s parameters by `factor` (to build ensembles with known disagreement).
     pub fn scale_member(ens: &mut Ensemble, e: usize, factor: f32) {
         let ml = ens.net.layout.member_len;

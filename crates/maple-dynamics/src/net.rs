@@ -562,6 +562,24 @@ mod tests {
         assert!((clamp_logvar(-4.0, mx, mn) - -4.0).abs() < 0.02);
     }
 
+    /// The member loss by hand: one row, μ = (1, 0), bounded lv = (0, ln 4), y = (0, 2):
+    /// errors (1, −2), `(μ − y)² e^{−lv}` = (1, 1), so `mean` 1 + `mean(lv)` ln 2 = 1.6931;
+    /// ∂/∂μ = 2 (μ − y) e^{−lv} / 2 = (1, −0.5).
+    #[test]
+    fn member_loss_matches_a_hand_computed_row() {
+        let lay = Layout::new(1, 2, 3, 1);
+        let mut w = MemberWork::new(&lay, 1);
+        let (max, min) = ([10.0f32; 2], [-10.0f32; 2]);
+        w.head[..4].copy_from_slice(&[1.0, 0.0, 0.0, 4f32.ln()]);
+        w.logvar[..2].copy_from_slice(&[0.0, 4f32.ln()]);
+        w.y[..2].copy_from_slice(&[0.0, 2.0]);
+        let l = w.loss(&lay, &max, &min, 1);
+        assert!((l - (1.0 + 2f32.ln())).abs() < 1e-6, "{l}");
+        assert!((w.dhead[0] - 1.0).abs() < 1e-6 && (w.dhead[1] + 0.5).abs() < 1e-6);
+        // ∂/∂lv = (1 − e²e^{−lv}) / 2 = 0 for both: the variance already fits the error.
+        assert!(w.dhead[2].abs() < 1e-6 && w.dhead[3].abs() < 1e-6, "{:?}", &w.dhead[..4]);
+    }
+
     /// The objective the training step differentiates, in f64 over the f32 forward:
     /// `loss(p, max, min) + Σ_weights wd·½‖W‖²` (hidden layers, mean rows, log-variance rows).
     fn objective(

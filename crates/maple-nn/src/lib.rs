@@ -10,11 +10,11 @@
 //! | piece | what |
 //! |---|---|
 //! | [`ParamArena`], [`Slot`] | flat parameters + gradients with named views |
-//! | [`Linear`], [`EnsembleLinear`], [`Mlp`] | dense layers; E members in one batched op |
+//! | [`Linear`], [`Mlp`] | dense layers |
 //! | [`Gru`] | PyTorch-formulation GRU, single step and masked sequences with full BPTT |
 //! | [`Activation`] | relu, tanh, sigmoid, swish |
 //! | [`TanhGaussian`], [`DiagGaussian`], [`Categorical`] | policy heads |
-//! | [`loss`] | MSE, Gaussian NLL, the ensemble loss, the log-variance soft clamp |
+//! | [`loss`] | MSE (masked) |
 //! | [`Adam`], [`AdamState`], [`polyak`], [`clip_grad_norm`] | optimisation; the full optimiser state for resume |
 //! | [`Checkpoint`] | safetensors checkpoints, atomic writes |
 //! | [`check_gradient`] | central finite differences |
@@ -55,7 +55,6 @@
 mod activation;
 mod arena;
 mod checkpoint;
-mod ensemble_linear;
 mod error;
 pub mod fastmath;
 mod fdcheck;
@@ -74,7 +73,6 @@ pub mod rows;
 pub use activation::{Activation, sigmoid, softplus};
 pub use arena::{Entry, ParamArena, Slot, two_mut};
 pub use checkpoint::{Checkpoint, FORMAT_KEY, FORMAT_VERSION};
-pub use ensemble_linear::EnsembleLinear;
 pub use error::NnError;
 pub use fdcheck::{GradCheck, check_gradient};
 pub use gru::{Gru, GruCache};

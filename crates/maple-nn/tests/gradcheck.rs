@@ -84,60 +84,6 @@ fn linear_backward_matches_finite_differences() {
 }
 
 #[test]
-fn ensemble_linear_backward_matches_finite_differences() {
-    let mut rng = Rng::new(2);
-    let (e, b, i, o) = (3, 4, 5, 2);
-    let mut arena = ParamArena::new();
-    let l = EnsembleLinear::new(&mut arena, "e", e, i, o);
-    l.init(&mut arena.data, Init::TruncatedNormalFanIn, &mut rng);
-    // Non-zero biases so their gradient path is exercised on a non-trivial point.
-    let bias = l.bias;
-    arena.view_mut(bias).iter_mut().for_each(|v| *v = 0.3);
-    let mut x = randn(&mut rng, e * b * i, 1.0);
-    let w = randn(&mut rng, e * b * o, 1.0);
-    let mut y = vec![0.0; e * b * o];
-    let mut dx = vec![0.0; e * b * i];
-    let (p, g) = arena.split();
-    l.backward(p, g, &x, &w, b, Some(&mut dx));
-    let analytic = arena.grad.clone();
-    let xs = x.clone();
-    let mut data = arena.data.clone();
-    let c = check_gradient(
-        &mut data,
-        &analytic,
-        |d| {
-            l.forward(d, &xs, b, &mut y);
-            dot(&y, &w)
-        },
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("ensemble params", c);
-    let d = arena.data.clone();
-    let c = check_gradient(
-        &mut x,
-        &dx,
-        |x| {
-            l.forward(&d, x, b, &mut y);
-            dot(&y, &w)
-        },
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("ensemble input", c);
-    // The shared-input forward equals the per-member forward on replicated rows.
-    let shared = randn(&mut rng, b * i, 1.0);
-    let replicated: Vec<f32> = (0..e).flat_map(|_| shared.iter().cloned()).collect();
-    let mut y1 = vec![0.0; e * b * o];
-    let mut y2 = vec![0.0; e * b * o];
-    l.forward(&arena.data, &replicated, b, &mut y1);
-    l.forward_shared_input(&arena.data, &shared, b, &mut y2);
-    assert_eq!(y1, y2);
-}
-
-#[test]
 fn mlp_backward_matches_finite_differences_for_every_activation() {
     for (k, act) in [
         Activation::Tanh,
@@ -481,132 +427,15 @@ fn categorical_backward_matches_finite_differences() {
 }
 
 #[test]
-fn losses_and_soft_clamp_match_finite_differences() {
-    let mut rng = Rng::new(7);
-    let n = 12;
-    let d = 3;
-    let mut mu = randn(&mut rng, n, 1.0);
-    let mut lv = randn(&mut rng, n, 0.5);
-    let y = randn(&mut rng, n, 1.0);
-    let (mut dmu, mut dlv) = (vec![0.0; n], vec![0.0; n]);
-    gaussian_nll_grads(&mu, &lv, &y, &mut dmu, &mut dlv, false);
-    let (lvs, mus) = (lv.clone(), mu.clone());
-    let (mut a, mut b2) = (vec![0.0; n], vec![0.0; n]);
-    let c = check_gradient(
-        &mut mu,
-        &dmu,
-        |m| loss::gaussian_nll(m, &lvs, &y, &mut a, &mut b2) as f64,
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("nll mu", c);
-    let c = check_gradient(
-        &mut lv,
-        &dlv,
-        |l| loss::gaussian_nll(&mus, l, &y, &mut a, &mut b2) as f64,
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("nll logvar", c);
-    gaussian_nll_grads(&mu, &lv, &y, &mut dmu, &mut dlv, true);
-    let c = check_gradient(
-        &mut mu,
-        &dmu,
-        |m| loss::ensemble_nll(m, &lvs, &y, &mut a, &mut b2) as f64,
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("ensemble nll mu", c);
-    // Known value: μ = 0, lv = 0, y = 1 → ½(1 + 0) + ½ ln 2π = 1.418939.
-    let v = loss::gaussian_nll(&[0.0], &[0.0], &[1.0], &mut [0.0], &mut [0.0]);
-    assert!((v - 1.418_938_5).abs() < 1e-6);
-    let v = loss::ensemble_nll(
-        &[0.0, 1.0],
-        &[0.0, 2f32.ln()],
-        &[1.0, 1.0],
-        &mut [0.0; 2],
-        &mut [0.0; 2],
-    );
-    assert!((v - (1.0 + 2f32.ln()) / 2.0).abs() < 1e-6);
+fn masked_mse_is_the_mean_over_valid_elements() {
     // MSE with a mask: only valid elements count.
     let mut g = [0.0f32; 3];
     let m = loss::mse(&[1.0, 2.0, 5.0], &[0.0, 0.0, 0.0], Some(&[1.0, 1.0, 0.0]), &mut g);
     assert!((m - 2.5).abs() < 1e-6);
     assert_eq!(g, [1.0, 2.0, 0.0]);
-
-    // Soft clamp: values are inside (min, max) and gradients match finite differences.
-    let mut raw = randn(&mut rng, n, 6.0);
-    let mut max = vec![0.5, 0.2, 1.0];
-    let mut min = vec![-10.0, -3.0, -5.0];
-    let w = randn(&mut rng, n, 1.0);
-    let mut out = vec![0.0; n];
-    loss::soft_clamp(&raw, &max, &min, &mut out);
-    for (i, o) in out.iter().enumerate() {
-        // The lower softplus can lift the value above `max` by at most softplus(min − max).
-        let (mx, mn) = (max[i % d], min[i % d]);
-        assert!(*o <= mx + softplus(mn - mx) && *o >= mn, "{o} outside [{mn}, {mx}]");
-    }
-    let (mut draw, mut dmax, mut dmin) = (vec![0.0; n], vec![0.0; d], vec![0.0; d]);
-    loss::soft_clamp_backward(&raw, &max, &min, &w, &mut draw, &mut dmax, &mut dmin);
-    let (mx, mn) = (max.clone(), min.clone());
-    let c = check_gradient(
-        &mut raw,
-        &draw,
-        |r| {
-            let mut o = vec![0.0; n];
-            loss::soft_clamp(r, &mx, &mn, &mut o);
-            dot(&o, &w)
-        },
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("soft clamp raw", c);
-    let rs = raw.clone();
-    let c = check_gradient(
-        &mut max,
-        &dmax,
-        |mx| {
-            let mut o = vec![0.0; n];
-            loss::soft_clamp(&rs, mx, &mn, &mut o);
-            dot(&o, &w)
-        },
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("soft clamp max", c);
-    let c = check_gradient(
-        &mut min,
-        &dmin,
-        |mn| {
-            let mut o = vec![0.0; n];
-            loss::soft_clamp(&rs, &mx, mn, &mut o);
-            dot(&o, &w)
-        },
-        H,
-        None,
-        1e-2,
-    );
-    assert_check("soft clamp min", c);
-}
-
-fn gaussian_nll_grads(
-    mu: &[f32],
-    lv: &[f32],
-    y: &[f32],
-    dmu: &mut [f32],
-    dlv: &mut [f32],
-    ensemble: bool,
-) {
-    if ensemble {
-        loss::ensemble_nll(mu, lv, y, dmu, dlv);
-    } else {
-        loss::gaussian_nll(mu, lv, y, dmu, dlv);
-    }
+    // An empty mask: zero loss and zero gradient.
+    let m = loss::mse(&[1.0], &[0.0], Some(&[0.0]), &mut g[..1]);
+    assert_eq!((m, g[0]), (0.0, 0.0));
 }
 
 #[test]

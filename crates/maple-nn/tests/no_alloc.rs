@@ -57,10 +57,8 @@ fn a_training_step_through_every_layer_allocates_nothing() {
     let mut arena = ParamArena::new();
     let gru = Gru::new(&mut arena, "gru", i, h);
     let mlp = Mlp::new(&mut arena, "mlp", h, &[32, 2 * a], Activation::Relu, Activation::Identity);
-    let ens = EnsembleLinear::new(&mut arena, "ens", 3, i, 4);
     gru.init_torch_default(&mut arena.data, &mut rng);
     mlp.init(&mut arena.data, Init::TorchLinear, &mut rng);
-    ens.init(&mut arena.data, Init::TruncatedNormalFanIn, &mut rng);
     let mut opt = Adam::new(AdamConfig::torch_adam(1e-3), arena.len());
     let head =
         TanhGaussian(GaussianHeadConfig { log_std_min: -5.0, log_std_max: 2.0, mean_clip: None });
@@ -68,14 +66,12 @@ fn a_training_step_through_every_layer_allocates_nothing() {
     let mut mc = mlp.cache(b * t);
     let mut hc = GaussianCache::new(b * t, a);
     let x: Vec<f32> = (0..b * t * i).map(|_| rng.normal()).collect();
-    let xe: Vec<f32> = (0..3 * b * i).map(|_| rng.normal()).collect();
     let (mut y, mut dy) = (vec![0.0; b * t * h], vec![0.0; b * t * h]);
     let (mut mean, mut ls, mut eps) =
         (vec![0.0; b * t * a], vec![0.0; b * t * a], vec![0.0; b * t * a]);
     let (mut act, mut logp) = (vec![0.0; b * t * a], vec![0.0; b * t]);
     let (mut dm, mut dl, mut dout) =
         (vec![0.0; b * t * a], vec![0.0; b * t * a], vec![0.0; b * t * 2 * a]);
-    let (mut ye, mut dxe) = (vec![0.0; 3 * b * 4], vec![0.0; 3 * b * i]);
     let dlogp = vec![0.1; b * t];
     let mut step = |arena: &mut ParamArena, rng: &mut Rng| {
         arena.zero_grad();
@@ -93,11 +89,9 @@ fn a_training_step_through_every_layer_allocates_nothing() {
             dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&dm[r * a..(r + 1) * a]);
             dout[r * 2 * a + a..(r + 1) * 2 * a].copy_from_slice(&dl[r * a..(r + 1) * a]);
         }
-        ens.forward(p, &xe, b, &mut ye);
         let (p, g) = arena.split();
         mlp.backward(p, g, &y, &dout, &mut mc, Some(&mut dy));
         gru.backward(p, g, &x, &dy, None, &mut gc, None, None);
-        ens.backward(p, g, &xe, &ye, b, Some(&mut dxe));
         clip_grad_norm(g, 1.0);
         let ParamArena { data, grad, .. } = arena;
         opt.step(data, grad);
