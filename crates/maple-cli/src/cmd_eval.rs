@@ -128,14 +128,17 @@ pub(crate) mod tests {
         cmd_collect::run(&c).unwrap();
     }
 
-    /// `maple train` with a tiny budget (3 members, 2 fitting epochs, 20 updates, 200 rollouts).
+    /// `maple train` with a tiny budget (3 members, 2 fitting epochs, 20 updates, 200 rollouts),
+    /// its ensemble from the store `ensembles/` beside `out` (fitted by the first run).
     fn tiny_train(data: &Path, out: &Path, algo: &str, seed: u64, epochs: usize, evals: usize) {
+        let store = out.parent().unwrap().join("ensembles");
         let argv: Vec<String> = format!(
             "--algo {algo} --dataset {} --env hopper --reduced --epochs {epochs} --updates 20 \
              --rollout-batch 200 --eval-episodes {evals} --models 3 --dynamics-max-epochs 2 \
-             --seed {seed} --dynamics-seed 0 --out {} --quiet",
+             --seed {seed} --dynamics-seed 0 --out {} --ensemble-store {} --quiet",
             data.display(),
-            out.display()
+            out.display(),
+            store.display()
         )
         .split_whitespace()
         .map(String::from)
@@ -161,14 +164,15 @@ pub(crate) mod tests {
             runs.join("mopo-s1"),
             runs.join("noeval"),
         );
+        // One ensemble for the four (same data, members and dynamics seed): the store's.
         tiny_train(&data, &m1, "maple", 1, 2, 2);
-        for d in [&m2, &mopo, &quiet] {
-            // The same ensemble (same data, members and dynamics seed) is loaded, not refitted.
-            crate::cmd_quickstart::copy_files(&m1.join("dynamics"), &d.join("dynamics")).unwrap();
-        }
         tiny_train(&data, &m2, "maple", 2, 3, 2);
         tiny_train(&data, &mopo, "mopo", 1, 2, 2);
         tiny_train(&data, &quiet, "maple", 3, 2, 0);
+        let entries: Vec<_> = std::fs::read_dir(runs.join("ensembles")).unwrap().collect();
+        assert_eq!(entries.len(), 1, "one fit for the four runs: {entries:?}");
+        let bytes = |d: &Path| std::fs::read(d.join("dynamics/ensemble.safetensors")).unwrap();
+        assert!([&m2, &mopo, &quiet].iter().all(|d| bytes(d) == bytes(&m1)));
 
         // eval: both agent kinds, eval.json, determinism, perturbation in its own file.
         let args = |run: &Path| EvalArgs {

@@ -3,10 +3,11 @@
 //! 1. The built-in dataset `OUT/hopper-quickstart.hdf5` (`cmd_collect::quickstart_args`:
 //!    deterministic, about two minutes), reused when present.
 //! 2. `maple train --algo maple` into `OUT/maple` with a reduced budget ([`Budget`]); its
-//!    first step fits the small dynamics ensemble into `OUT/maple/dynamics`
-//!    (`maple_dynamics::fit_or_load`, so a second quickstart reuses it).
-//! 3. The same ensemble copied to `OUT/mopo/dynamics`, then `maple train --algo mopo` with the
-//!    same budget (it loads the ensemble: same data, members and dynamics seed).
+//!    first step fits the small dynamics ensemble into the ensemble store `OUT/ensembles`
+//!    ([`maple_train::store`]), linked into `OUT/maple/dynamics` (a second quickstart reuses
+//!    it).
+//! 3. `maple train --algo mopo` with the same budget into `OUT/mopo`: the same data, members
+//!    and dynamics seed, so the store links the same ensemble into `OUT/mopo/dynamics`.
 //! 4. `maple eval` of both (10 episodes, deterministic), `maple report` of both into
 //!    `OUT/report` (curves PNG/SVG, `report.md`), and a short table.
 //!
@@ -22,7 +23,9 @@ use anyhow::{Context, Result};
 use maple_env::Task;
 use maple_train::config::{Algo, DatasetKind, Layers, LoopFlags, resolve_loop};
 use maple_train::eval::EvalSettings;
+use maple_train::offline::TrainOptions;
 use maple_train::run::{RunEvaluation, evaluate_run};
+use maple_train::store::EnsembleStore;
 
 use crate::cmd_train::{self, Plan};
 use crate::{cmd_collect, cmd_report};
@@ -98,7 +101,7 @@ pub fn plan(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Result<Plan> {
 }
 
 /// The `maple train` arguments that reproduce one quickstart run (printed before it).
-pub fn train_argv(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Vec<String> {
+pub fn train_argv(algo: Algo, data: &Path, out: &Path, store: &Path, b: &Budget) -> Vec<String> {
     let mut v: Vec<String> = vec!["--algo".into(), algo.name().into()];
     let s = |x: &dyn std::fmt::Display| x.to_string();
     for (k, val) in [
@@ -113,6 +116,7 @@ pub fn train_argv(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Vec<String
         ("--seed", "0".into()),
         ("--dynamics-seed", "0".into()),
         ("--out", s(&out.display())),
+        ("--ensemble-store", s(&store.display())),
     ] {
         v.push(k.into());
         v.push(val);
@@ -123,20 +127,6 @@ pub fn train_argv(algo: Algo, data: &Path, out: &Path, b: &Budget) -> Vec<String
         v.extend(["--kind".into(), "medium-replay".into()]);
     }
     v
-}
-
-/// Copies the files (not the folders) of `from` into `to`, creating it.
-pub fn copy_files(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
-    for e in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
-        let p = e?.path();
-        if p.is_file() {
-            let dst = to.join(p.file_name().unwrap_or_default());
-            std::fs::copy(&p, &dst)
-                .with_context(|| format!("copying {} to {}", p.display(), dst.display()))?;
-        }
-    }
-    Ok(())
 }
 
 /// What a quickstart produced.
@@ -170,15 +160,17 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
     let t_data = t0.elapsed().as_secs_f64();
     let mut secs = [t_data, 0.0, 0.0, 0.0];
     let dirs = [out.join("maple"), out.join("mopo")];
+    // One fit for both runs: the store links it into each run's `dynamics/`.
+    let store = out.join("ensembles");
+    let opts = TrainOptions {
+        until_epoch: None,
+        ensemble_store: Some(EnsembleStore::new(store.clone())),
+    };
     for (i, (algo, dir)) in [Algo::Maple, Algo::Mopo].into_iter().zip(&dirs).enumerate() {
         let t = Instant::now();
-        if i == 1 {
-            copy_files(&dirs[0].join("dynamics"), &dir.join("dynamics"))?;
-        }
-        eprintln!("quickstart: maple train {}", train_argv(algo, &data, dir, b).join(" "));
+        eprintln!("quickstart: maple train {}", train_argv(algo, &data, dir, &store, b).join(" "));
         let p = plan(algo, &data, dir, b)?;
-        cmd_train::execute(&p, false, &Default::default())
-            .with_context(|| format!("training {algo}"))?;
+        cmd_train::execute(&p, false, &opts).with_context(|| format!("training {algo}"))?;
         secs[1 + i] = t.elapsed().as_secs_f64();
     }
     let t = Instant::now();
@@ -328,7 +320,8 @@ mod tests {
         assert!(!summary(&low, &b).contains("below the behaviour data"));
         // The printed command lines resolve to the plans the quickstart trained.
         for (algo, dir) in [(Algo::Maple, "maple"), (Algo::Mopo, "mopo")] {
-            let argv = train_argv(algo, &out.join(DATASET), &out.join(dir), &b);
+            let argv =
+                train_argv(algo, &out.join(DATASET), &out.join(dir), &out.join("ensembles"), &b);
             let from_argv =
                 cmd_train::plan_of(&cmd_train::parse_train_args(&argv).unwrap()).unwrap();
             let direct = plan(algo, &out.join(DATASET), &out.join(dir), &b).unwrap();
