@@ -162,10 +162,8 @@ pub fn run_with(out: &Path, b: &Budget) -> Result<Outcome> {
     let dirs = [out.join("maple"), out.join("mopo")];
     // One fit for both runs: the store links it into each run's `dynamics/`.
     let store = out.join("ensembles");
-    let opts = TrainOptions {
-        until_epoch: None,
-        ensemble_store: Some(EnsembleStore::new(store.clone())),
-    };
+    let opts =
+        TrainOptions { until_epoch: None, ensemble_store: Some(EnsembleStore::new(store.clone())) };
     for (i, (algo, dir)) in [Algo::Maple, Algo::Mopo].into_iter().zip(&dirs).enumerate() {
         let t = Instant::now();
         eprintln!("quickstart: maple train {}", train_argv(algo, &data, dir, &store, b).join(" "));
