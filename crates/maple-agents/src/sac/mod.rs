@@ -43,7 +43,7 @@
 mod io;
 mod replay;
 
-pub use replay::{Batch, ReplayBuffer};
+pub use replay::{Batch, ReplayBuffer, sample_mixed};
 
 use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;

@@ -5,6 +5,7 @@ use std::path::Path;
 use maple_core::Rng;
 use maple_core::tensor_file::{TensorFile, TensorFileWriter};
 use maple_data::PoolError;
+use maple_data::pools::{SequenceBatch, real_rows};
 
 use super::REPLAY_BUFFER_KIND;
 
@@ -161,15 +162,24 @@ impl ReplayBuffer {
         self.len = (self.len + 1).min(self.cap);
     }
 
-    /// Fills `out` with `n` rows drawn uniformly with replacement.
+    /// Fills `out` with `n` rows drawn uniformly with replacement (its `len` becomes `n`).
     ///
     /// # Panics
     /// If the buffer is empty or `out` has fewer than `n` rows.
     pub fn sample(&self, n: usize, rng: &mut Rng, out: &mut Batch) {
+        self.sample_into(n, 0, rng, out);
+        out.len = n;
+    }
+
+    /// Draws `n` transitions uniformly with replacement into rows `offset..offset + n` of `out`
+    /// (its `len` is left to the caller).
+    ///
+    /// # Panics
+    /// If the buffer is empty or `out` has fewer than `offset + n` rows.
+    pub fn sample_into(&self, n: usize, offset: usize, rng: &mut Rng, out: &mut Batch) {
         assert!(self.len > 0, "sampling an empty replay buffer");
         let (s, a) = (self.s, self.a);
-        out.len = n;
-        for r in 0..n {
+        for r in offset..offset + n {
             let i = rng.below(self.len);
             out.obs[r * s..(r + 1) * s].copy_from_slice(&self.obs[i * s..(i + 1) * s]);
             out.act[r * a..(r + 1) * a].copy_from_slice(&self.act[i * a..(i + 1) * a]);
@@ -178,4 +188,43 @@ impl ReplayBuffer {
             out.done[r] = self.done[i];
         }
     }
+
+    /// Pushes every valid step of model-rollout windows (`valid` 1), in row-major step order:
+    /// the transitions a plain-SAC agent learns from (MOPO's model buffer).
+    pub fn push_windows(&mut self, w: &SequenceBatch) {
+        let (s, a) = (self.s, self.a);
+        for k in 0..w.rows * w.dims.horizon {
+            if w.valid[k] > 0.0 {
+                self.push(
+                    &w.observations[k * s..(k + 1) * s],
+                    &w.actions[k * a..(k + 1) * a],
+                    w.rewards[k],
+                    &w.next_observations[k * s..(k + 1) * s],
+                    w.terminals[k] > 0.0,
+                );
+            }
+        }
+    }
 }
+
+/// Fills `out` with `batch` rows as [`maple_data::pools::sample_mixed`] does for window pools:
+/// the first [`real_rows`]`(batch, real_ratio)` drawn from `real`, the rest from `model` (every
+/// row real while `model` is empty); real rows are drawn first, then model rows, from `rng`.
+pub fn sample_mixed(
+    real: &ReplayBuffer,
+    model: &ReplayBuffer,
+    batch: usize,
+    real_ratio: f64,
+    rng: &mut Rng,
+    out: &mut Batch,
+) {
+    let n_real = if model.is_empty() { batch } else { real_rows(batch, real_ratio) };
+    real.sample_into(n_real, 0, rng, out);
+    if n_real < batch {
+        model.sample_into(batch - n_real, n_real, rng, out);
+    }
+    out.len = batch;
+}
+
+#[cfg(test)]
+mod tests;

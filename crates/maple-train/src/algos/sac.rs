@@ -17,10 +17,10 @@
 
 use std::path::Path;
 
-use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig};
+use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig, sample_mixed};
 use maple_core::Rng;
 use maple_data::Trajectories;
-use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch, real_rows};
+use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch};
 use maple_dynamics::Ensemble;
 use maple_env::Task;
 use maple_nn::Checkpoint;
@@ -78,8 +78,6 @@ pub struct SacAlgorithm<'a> {
     agent: Sac,
     real: ReplayBuffer,
     imagined: ReplayBuffer,
-    part_real: Batch,
-    part_model: Batch,
     batch: Batch,
 }
 
@@ -139,8 +137,6 @@ impl<'a> SacAlgorithm<'a> {
             agent,
             real,
             imagined: ReplayBuffer::new(cap, s, a),
-            part_real: Batch::new(cfg.sac.batch_rows, s, a),
-            part_model: Batch::new(cfg.sac.batch_rows, s, a),
             batch: Batch::new(cfg.sac.batch_rows, s, a),
         })
     }
@@ -167,44 +163,16 @@ impl Algorithm for SacAlgorithm<'_> {
             &mut rngs.rollout,
             &mut m.windows,
         )?;
-        let (s, a, w) = (self.agent.config().obs_dim, self.agent.config().act_dim, &m.windows);
-        for k in 0..w.rows * w.dims.horizon {
-            if w.valid[k] > 0.0 {
-                self.imagined.push(
-                    &w.observations[k * s..(k + 1) * s],
-                    &w.actions[k * a..(k + 1) * a],
-                    w.rewards[k],
-                    &w.next_observations[k * s..(k + 1) * s],
-                    w.terminals[k] > 0.0,
-                );
-            }
-        }
+        self.imagined.push_windows(&m.windows);
         Ok(stats)
     }
 
     fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, RunError> {
-        let rows = self.cfg.sac.batch_rows;
-        let (s, a) = (self.agent.config().obs_dim, self.agent.config().act_dim);
-        let n_real = real_rows(rows, self.cfg.sac.real_ratio);
+        let (rows, ratio) = (self.cfg.sac.batch_rows, self.cfg.sac.real_ratio);
         let mut sum = UpdateMeans::default();
         for _ in 0..n {
-            let nr = if self.imagined.is_empty() { rows } else { n_real };
-            self.real.sample(nr, &mut rngs.batch, &mut self.part_real);
-            if nr < rows {
-                self.imagined.sample(rows - nr, &mut rngs.batch, &mut self.part_model);
-            }
-            let b = &mut self.batch;
-            for r in 0..rows {
-                let (src, j) =
-                    if r < nr { (&self.part_real, r) } else { (&self.part_model, r - nr) };
-                b.obs[r * s..(r + 1) * s].copy_from_slice(&src.obs[j * s..(j + 1) * s]);
-                b.act[r * a..(r + 1) * a].copy_from_slice(&src.act[j * a..(j + 1) * a]);
-                b.rew[r] = src.rew[j];
-                b.next_obs[r * s..(r + 1) * s].copy_from_slice(&src.next_obs[j * s..(j + 1) * s]);
-                b.done[r] = src.done[j];
-            }
-            b.len = rows;
-            let m = self.agent.update(b, &mut rngs.update);
+            sample_mixed(&self.real, &self.imagined, rows, ratio, &mut rngs.batch, &mut self.batch);
+            let m = self.agent.update(&self.batch, &mut rngs.update);
             sum.add(&UpdateMeans::from(&m));
         }
         sum.scale(n);
