@@ -454,7 +454,7 @@ impl Plan {
 /// The plan of `maple train`'s arguments.
 pub fn plan_of(a: &TrainArgs) -> Result<Plan> {
     if let Some(dir) = &a.resume {
-        let path = dir.join("config.toml");
+        let path = dir.join(maple_train::run::dir::CONFIG_FILE);
         let r = ResolvedConfig::read(dir).context("--resume")?;
         if r.algo.uses_model() && r.dynamics.is_none() {
             bail!("--resume: {} records no [dynamics] settings", path.display());

@@ -38,6 +38,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use maple_dynamics::FitReport;
+use maple_train::run::dir::CONFIG_FILE;
 use maple_train::run::{Metrics, RunRecord};
 
 use crate::LabError;
@@ -156,7 +157,7 @@ pub fn scores(m: &Metrics) -> Result<(usize, Vec<(f64, f64)>), String> {
 /// Finds run directories under `p` (itself, or up to three levels down).
 pub fn discover(p: &Path, out_dir: &Path, found: &mut Vec<PathBuf>) -> Result<(), LabError> {
     fn walk(p: &Path, depth: usize, out_dir: &Path, found: &mut Vec<PathBuf>) {
-        if p.join("config.toml").is_file() {
+        if p.join(CONFIG_FILE).is_file() {
             found.push(p.to_path_buf());
             return;
         }
@@ -242,7 +243,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
         let key =
             (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
         if c.data_scores.get(&info.dataset).is_none_or(Option::is_none) {
-            c.data_scores.insert(info.dataset.clone(), data_score(&info.dataset, dir));
+            c.data_scores.insert(info.dataset.clone(), data_score(&info.dataset, &record));
         }
         let run = RunCurve {
             dir: dir.clone(),
@@ -293,16 +294,13 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
 }
 
 /// The mean normalised episode score of the dataset at `path` (`maple inspect`'s), or, where
-/// that file is not readable here, of the `dataset.json` (`maple inspect --json`) in the run
-/// directory `run` or its parent.
-fn data_score(path: &str, run: &Path) -> Option<f64> {
+/// that file is not readable here, of the run's dataset summary
+/// ([`RunRecord::dataset_summary_score`]).
+fn data_score(path: &str, run: &RunRecord) -> Option<f64> {
     if let Ok(r) = maple_data::inspect(path) {
         return Some(r.normalized_score?.score.mean);
     }
-    [run.join("dataset.json"), run.parent()?.join("dataset.json")].iter().find_map(|p| {
-        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
-        v.pointer("/normalized_score/score/mean")?.as_f64()
-    })
+    run.dataset_summary_score()
 }
 
 /// Mean final holdout MSE over the elites of a fit report.

@@ -97,6 +97,9 @@ pub const AGENT_CHECKPOINT: &str = "checkpoints/agent.safetensors";
 pub const DYNAMICS_DIR: &str = "dynamics";
 /// The unperturbed `maple eval` result ([`eval_file_name`] of no perturbation).
 pub const EVAL_FILE: &str = "eval.json";
+/// The behaviour data's summary (`maple inspect --json`) kept beside a run whose dataset file
+/// is not there (committed copies of runs): in the run's folder or the one above.
+pub const DATASET_SUMMARY_FILE: &str = "dataset.json";
 
 /// The result file of an evaluation in a run directory: `eval.json` for the unperturbed task,
 /// `eval-gravity1.5-friction0.8.json` (the scales that differ from 1) for a perturbed one, so a

@@ -23,8 +23,8 @@ use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::eval::{Agent, EvalError, EvalSummary};
 use crate::run::dir::{
-    AGENT_CHECKPOINT, CONFIG_FILE, DYNAMICS_DIR, EVAL_FILE, META_FILE, METRICS_FILE, Meta,
-    eval_file_name, io_err,
+    AGENT_CHECKPOINT, CONFIG_FILE, DATASET_SUMMARY_FILE, DYNAMICS_DIR, EVAL_FILE, META_FILE,
+    METRICS_FILE, Meta, eval_file_name, io_err,
 };
 use crate::run::resolved::ResolvedConfig;
 
@@ -124,6 +124,18 @@ impl RunRecord {
     /// The inference checkpoint's path.
     pub fn agent_checkpoint(&self) -> PathBuf {
         self.dir.join(AGENT_CHECKPOINT)
+    }
+
+    /// The behaviour data's mean normalised episode score from a [`DATASET_SUMMARY_FILE`]
+    /// (`maple inspect --json`) in the run's folder or the one above, if there is a readable
+    /// one (for runs whose dataset file is not readable here).
+    pub fn dataset_summary_score(&self) -> Option<f64> {
+        let here = self.dir.join(DATASET_SUMMARY_FILE);
+        let above = self.dir.parent().map(|p| p.join(DATASET_SUMMARY_FILE));
+        [Some(here), above].into_iter().flatten().find_map(|p| {
+            let v: serde_json::Value = read_json(&p)?;
+            v.pointer("/normalized_score/score/mean")?.as_f64()
+        })
     }
 }
 

@@ -237,3 +237,23 @@ fn record_result_settings_read_both_layouts_and_drop_the_seeds() {
     assert_eq!(new.result_settings(), want);
     assert_eq!(old.result_settings(), want);
 }
+
+/// The behaviour data's score of a committed run comes from `dataset.json` in its folder, or
+/// the folder above; a malformed or missing summary gives none.
+#[test]
+fn the_dataset_summary_is_read_from_the_run_or_the_folder_above() {
+    let root = std::env::temp_dir().join(format!("maple-train-summary-{}", std::process::id()));
+    let run = root.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join(CONFIG_FILE), "algo = \"mopo\"\ntask = \"hopper\"\n").unwrap();
+    let r = RunRecord::open(&run).unwrap();
+    assert_eq!(r.dataset_summary_score(), None);
+    let summary = |v: f64| format!(r#"{{"normalized_score": {{"score": {{"mean": {v}}}}}}}"#);
+    std::fs::write(root.join(DATASET_SUMMARY_FILE), summary(7.5)).unwrap();
+    assert_eq!(r.dataset_summary_score(), Some(7.5));
+    std::fs::write(run.join(DATASET_SUMMARY_FILE), summary(2.0)).unwrap();
+    assert_eq!(r.dataset_summary_score(), Some(2.0), "the run's own first");
+    std::fs::write(run.join(DATASET_SUMMARY_FILE), "{ not json").unwrap();
+    assert_eq!(r.dataset_summary_score(), Some(7.5));
+    std::fs::remove_dir_all(&root).ok();
+}
