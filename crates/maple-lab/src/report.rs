@@ -204,69 +204,64 @@ pub fn dataset_label(d: &str) -> String {
     p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| d.to_string())
 }
 
+/// One run read: its group key, its resolved settings but the seed, its curve.
+type ReadRun = (GroupKey, BTreeMap<String, String>, RunCurve);
+
 /// Reads every run of `dirs` (see the module docs).
 pub fn collect(dirs: &[PathBuf]) -> Collected {
     let mut c = Collected::default();
-    let mut read: Vec<(GroupKey, BTreeMap<String, String>, RunCurve)> = Vec::new();
+    let mut read: Vec<ReadRun> = Vec::new();
     for dir in dirs {
-        let record = match RunRecord::open(dir) {
-            Ok(r) => r,
-            Err(e) => {
-                c.skipped.push((dir.clone(), e.to_string()));
-                continue;
-            }
-        };
-        let (info, metrics) = match (record.info(), record.metrics()) {
-            (Ok(i), Ok(m)) => (i, m),
-            (Err(e), _) => {
-                c.skipped.push((dir.clone(), e.to_string()));
-                continue;
-            }
-            (_, Err(e)) => {
-                c.skipped.push((dir.clone(), e.to_string()));
-                continue;
-            }
-        };
-        let (epochs, scores) = match scores(&metrics) {
-            Ok(x) => x,
-            Err(why) => {
-                c.skipped.push((dir.clone(), why));
-                continue;
-            }
-        };
-        let eval_score = record.evaluation().map(|e| e.summary.normalized_score);
-        let perturbed = record
-            .perturbed_evaluations()
-            .into_iter()
-            .map(|(label, e)| (label, e.summary.normalized_score))
-            .collect();
-        let key =
-            (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
-        if c.data_scores.get(&info.dataset).is_none_or(Option::is_none) {
-            c.data_scores.insert(info.dataset.clone(), data_score(&info.dataset, &record));
+        match read_run(dir, &mut c.data_scores) {
+            Ok(run) => read.push(run),
+            Err(why) => c.skipped.push((dir.clone(), why)),
         }
-        let run = RunCurve {
-            dir: dir.clone(),
-            seed: info.seed,
-            epochs,
-            scores,
-            eval_score,
-            perturbed,
-            last_row: metrics.last_row(),
-            holdout_mse: record.fit_report().as_ref().and_then(elite_holdout_mse),
-        };
-        read.push((key, info.result_settings(), run));
     }
-    // Runs of one (task, dataset, algo) that differ in a setting other than the seed are never
-    // averaged together: each distinct setting gets its own group, labelled by the values of
-    // the keys that differ (`maple [horizon=5 lambda=1]`).
+    c.groups = group_by_settings(read);
+    c
+}
+
+/// One run directory's curve, group key and settings, or why it is left out; the behaviour
+/// data's score of its dataset goes into `data_scores` the first time it is known.
+fn read_run(
+    dir: &Path,
+    data_scores: &mut BTreeMap<String, Option<f64>>,
+) -> Result<ReadRun, String> {
+    let record = RunRecord::open(dir).map_err(|e| e.to_string())?;
+    let info = record.info().map_err(|e| e.to_string())?;
+    let metrics = record.metrics().map_err(|e| e.to_string())?;
+    let (epochs, scores) = scores(&metrics)?;
+    let eval_score = record.evaluation().map(|e| e.summary.normalized_score);
+    let perturbed = record
+        .perturbed_evaluations()
+        .into_iter()
+        .map(|(label, e)| (label, e.summary.normalized_score))
+        .collect();
+    let key = (info.task.name().to_string(), info.dataset.clone(), info.algo.name().to_string());
+    if data_scores.get(&info.dataset).is_none_or(Option::is_none) {
+        data_scores.insert(info.dataset.clone(), data_score(&info.dataset, &record));
+    }
+    let run = RunCurve {
+        dir: dir.to_path_buf(),
+        seed: info.seed,
+        epochs,
+        scores,
+        eval_score,
+        perturbed,
+        last_row: metrics.last_row(),
+        holdout_mse: record.fit_report().as_ref().and_then(elite_holdout_mse),
+    };
+    Ok((key, info.result_settings(), run))
+}
+
+/// Runs of one (task, dataset, algo) that differ in a setting other than the seed are never
+/// averaged together: each distinct setting gets its own group, labelled by the values of the
+/// keys that differ (`maple [horizon=5 lambda=1]`).
+fn group_by_settings(read: Vec<ReadRun>) -> BTreeMap<GroupKey, Vec<RunCurve>> {
     let mut differing: BTreeMap<GroupKey, std::collections::BTreeSet<String>> = BTreeMap::new();
     for (key, set, _) in &read {
         let d = differing.entry(key.clone()).or_default();
-        for (other_key, other, _) in &read {
-            if other_key != key {
-                continue;
-            }
+        for (_, other, _) in read.iter().filter(|(k, _, _)| k == key) {
             for k in set.keys().chain(other.keys()) {
                 if set.get(k) != other.get(k) {
                     d.insert(k.clone());
@@ -274,6 +269,7 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
             }
         }
     }
+    let mut groups: BTreeMap<GroupKey, Vec<RunCurve>> = BTreeMap::new();
     for (key, set, run) in read {
         let keys = &differing[&key];
         let label = if keys.is_empty() {
@@ -288,9 +284,9 @@ pub fn collect(dirs: &[PathBuf]) -> Collected {
                 .collect();
             format!("{} [{}]", key.2, kv.join(" "))
         };
-        c.groups.entry((key.0, key.1, label)).or_default().push(run);
+        groups.entry((key.0, key.1, label)).or_default().push(run);
     }
-    c
+    groups
 }
 
 /// The mean normalised episode score of the dataset at `path` (`maple inspect`'s), or, where
