@@ -152,6 +152,45 @@ fn spellings(text: &str) -> BTreeMap<String, Vec<String>> {
     out
 }
 
+/// The keys varied so far (by `[axes]` and `[[zip]]` tables): each may be varied once.
+#[derive(Default)]
+struct Varied(Vec<String>);
+
+impl Varied {
+    /// The `(key, values)` lists of an axes or zip table at `place`, each key checked and noted.
+    fn lists(&mut self, t: &toml::Table, place: &str) -> Result<Vec<(String, Vec<Value>)>, String> {
+        let mut out = Vec::new();
+        for (k, v) in t {
+            let key = normalise(k);
+            check_key(&key, place)?;
+            if self.0.contains(&key) {
+                return Err(format!(
+                    "{place}: `{key}` is varied twice (an axis or zip key may appear once)"
+                ));
+            }
+            self.0.push(key.clone());
+            out.push((key.clone(), list(&key, v, place)?));
+        }
+        Ok(out)
+    }
+}
+
+/// The `[[exclude]]` entries (normalised keys; none may be empty).
+fn exclusions(x: &Value) -> Result<Vec<BTreeMap<String, Value>>, String> {
+    let entries = x.as_array().ok_or("`exclude` must be an array of tables ([[exclude]])")?;
+    let mut out = Vec::new();
+    for (i, e) in entries.iter().enumerate() {
+        let place = format!("[[exclude]] #{}", i + 1);
+        let entry: BTreeMap<String, Value> =
+            table(e, &place)?.iter().map(|(k, v)| (normalise(k), v.clone())).collect();
+        if entry.is_empty() {
+            return Err(format!("{place} is empty (it would exclude every run)"));
+        }
+        out.push(entry);
+    }
+    Ok(out)
+}
+
 impl SweepFile {
     /// Reads and checks `path`.
     pub fn read(path: &Path) -> Result<SweepFile, LabError> {
@@ -190,37 +229,17 @@ impl SweepFile {
                 base.insert(key, v.clone());
             }
         }
-        let mut seen: Vec<String> = Vec::new();
-        let mut note = |key: &str, place: &str| -> Result<(), String> {
-            if seen.iter().any(|s| s == key) {
-                return Err(format!(
-                    "{place}: `{key}` is varied twice (an axis or zip key may appear once)"
-                ));
-            }
-            seen.push(key.to_string());
-            Ok(())
-        };
+        let mut varied = Varied::default();
         let mut axes = Vec::new();
         if let Some(a) = root.get("axes") {
-            for (k, v) in table(a, "axes")? {
-                let key = normalise(k);
-                check_key(&key, "[axes]")?;
-                note(&key, "[axes]")?;
-                axes.push((key.clone(), list(&key, v, "[axes]")?));
-            }
+            axes = varied.lists(table(a, "axes")?, "[axes]")?;
         }
         let mut zips = Vec::new();
         if let Some(z) = root.get("zip") {
             let groups = z.as_array().ok_or("`zip` must be an array of tables ([[zip]])")?;
             for (i, g) in groups.iter().enumerate() {
                 let place = format!("[[zip]] #{}", i + 1);
-                let mut group = Vec::new();
-                for (k, v) in table(g, &place)? {
-                    let key = normalise(k);
-                    check_key(&key, &place)?;
-                    note(&key, &place)?;
-                    group.push((key.clone(), list(&key, v, &place)?));
-                }
+                let group = varied.lists(table(g, &place)?, &place)?;
                 if let Some((k0, v0)) = group.first()
                     && let Some((k, v)) = group.iter().find(|(_, v)| v.len() != v0.len())
                 {
@@ -236,20 +255,10 @@ impl SweepFile {
                 }
             }
         }
-        let mut exclude = Vec::new();
-        if let Some(x) = root.get("exclude") {
-            let entries =
-                x.as_array().ok_or("`exclude` must be an array of tables ([[exclude]])")?;
-            for (i, e) in entries.iter().enumerate() {
-                let place = format!("[[exclude]] #{}", i + 1);
-                let entry: BTreeMap<String, Value> =
-                    table(e, &place)?.iter().map(|(k, v)| (normalise(k), v.clone())).collect();
-                if entry.is_empty() {
-                    return Err(format!("{place} is empty (it would exclude every run)"));
-                }
-                exclude.push(entry);
-            }
-        }
+        let exclude = match root.get("exclude") {
+            Some(x) => exclusions(x)?,
+            None => Vec::new(),
+        };
         let written = spellings(text);
         Ok(SweepFile { path: path.to_path_buf(), dir, base, axes, zips, exclude, written })
     }
