@@ -12,7 +12,8 @@
 #      metrics.csv must be equal except the `time/*` columns;
 #   2. OLD_BIN trains it to epoch 2 (`--until-epoch 2`), NEW_BIN resumes that run directory
 #      to 3: the old checkpoints must load, and metrics.csv must equal OLD_BIN's straight run.
-# Prints one line per check and exits non-zero on the first difference.
+# Prints one line per check and exits non-zero on the first difference. ALGOS="mopo sac-offline"
+# checks only those (a change that touches one family); the default is all six.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 old=$(realpath "${1:?usage: numerics_guard.sh OLD_BIN NEW_BIN [WORK_DIR]}")
@@ -52,7 +53,7 @@ same() { # A B WHAT
   fi
 }
 
-for algo in maple mopo mopo-loose sac-offline varibad-maple varibad; do
+for algo in ${ALGOS:-maple mopo mopo-loose sac-offline varibad-maple varibad}; do
   train "$old" "$algo" "$work/$algo-old"
   train "$new" "$algo" "$work/$algo-new"
   same "$work/$algo-old/metrics.csv" "$work/$algo-new/metrics.csv" "$algo: straight runs"
