@@ -38,7 +38,8 @@
 //! assert!(a[0].abs() < 1.0);
 //! ```
 //!
-//! The replay buffer and its batches are [`replay`]; saving and loading, [`io`](mod@io).
+//! The replay buffer and its batches are [`ReplayBuffer`], [`Batch`] and [`sample_mixed`]
+//! (`sac/replay.rs`); saving and loading, [`Sac::save`], [`Sac::save_state`] (`sac/io.rs`).
 
 mod io;
 mod replay;
