@@ -173,6 +173,22 @@ pub fn polyak_targets(target: &mut [f32], online: &[f32], tau: f32) {
     polyak(target, online, tau);
 }
 
+/// The settings checks plain and context SAC share: the Polyak rate `τ` in `(0, 1]`, the actor,
+/// critic and temperature learning rates and the initial temperature `[actor_lr, critic_lr,
+/// alpha_lr, init_alpha]` positive and finite. `Err((field, why))` names the first that fails.
+pub fn check_rates(tau: f32, rates: [f32; 4]) -> Result<(), (&'static str, String)> {
+    if !(tau > 0.0 && tau <= 1.0) {
+        return Err(("tau", format!("{tau} is outside (0, 1]")));
+    }
+    let names = ["actor_lr", "critic_lr", "alpha_lr", "init_alpha"];
+    for (f, v) in names.into_iter().zip(rates) {
+        if !(v.is_finite() && v > 0.0) {
+            return Err((f, format!("{v} must be positive and finite")));
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

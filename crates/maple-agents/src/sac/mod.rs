@@ -166,18 +166,9 @@ impl SacConfig {
         if !(0.0..=1.0).contains(&self.gamma) {
             return bad("gamma", format!("{} is outside [0, 1]", self.gamma));
         }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return bad("tau", format!("{} is outside (0, 1]", self.tau));
-        }
-        for (f, v) in [
-            ("actor_lr", self.actor_lr),
-            ("critic_lr", self.critic_lr),
-            ("alpha_lr", self.alpha_lr),
-            ("init_alpha", self.init_alpha),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(f, format!("{v} must be positive and finite"));
-            }
+        let rates = [self.actor_lr, self.critic_lr, self.alpha_lr, self.init_alpha];
+        if let Err((f, why)) = crate::sac_core::check_rates(self.tau, rates) {
+            return bad(f, why);
         }
         if self.batch_size == 0 {
             return bad("batch_size", "must be positive".into());
