@@ -133,12 +133,8 @@ pub mod testing {
         obs_dim: usize,
         act_dim: usize,
     ) -> crate::Result<Ensemble> {
-        use crate::net::{Layout, Net};
         cfg.validate()?;
-        let layout =
-            Layout::new(obs_dim + act_dim, 1 + obs_dim, cfg.hidden_units, cfg.hidden_layers);
-        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
-        net.init(cfg.init, &maple_core::Rng::new(cfg.seed).fork(1));
+        let net = crate::net::Net::initialised(cfg, obs_dim, act_dim);
         let scaler = maple_data::Normalizer::identity(obs_dim + act_dim);
         let elites = (0..cfg.elites.min(cfg.members)).collect();
         Ok(Ensemble::from_parts(cfg.clone(), obs_dim, act_dim, net, scaler, elites))

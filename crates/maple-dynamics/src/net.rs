@@ -13,6 +13,8 @@
 //! The learned log-variance bounds (`[out]` each, shared by all members) live outside.
 
 use maple_core::Rng;
+
+use crate::DynamicsConfig;
 use maple_nn::{Init, Linear, ParamArena, Slot, Trans, matmul};
 use rayon::prelude::*;
 
@@ -133,6 +135,17 @@ pub(crate) struct Net {
 }
 
 impl Net {
+    /// `cfg`'s network for `obs_dim`-dimensional observations and `act_dim` actions (inputs
+    /// `S + A`, targets `1 + S`), initialised as the fit initialises it (stream 1 of
+    /// `cfg.seed`).
+    pub fn initialised(cfg: &DynamicsConfig, obs_dim: usize, act_dim: usize) -> Self {
+        let layout =
+            Layout::new(obs_dim + act_dim, 1 + obs_dim, cfg.hidden_units, cfg.hidden_layers);
+        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
+        net.init(cfg.init, &Rng::new(cfg.seed).fork(1));
+        net
+    }
+
     /// Zero parameters, bounds at their initial values.
     pub fn zeros(layout: Layout, members: usize, max_init: f32, min_init: f32) -> Self {
         let o = layout.out_dim;

@@ -1,7 +1,6 @@
 //! One minibatch training step of the whole ensemble ([`EnsembleTrainer`]), the holdout MSE
 //! and the elites' choice.
 
-use maple_core::Rng;
 use maple_nn::Adam;
 use rayon::prelude::*;
 
@@ -45,11 +44,7 @@ impl EnsembleTrainer {
     /// `cfg.seed`), with buffers for minibatches of up to `batch` rows per member.
     pub fn new(cfg: &DynamicsConfig, obs_dim: usize, act_dim: usize, batch: usize) -> Result<Self> {
         cfg.validate()?;
-        let layout =
-            Layout::new(obs_dim + act_dim, 1 + obs_dim, cfg.hidden_units, cfg.hidden_layers);
-        let mut net = Net::zeros(layout, cfg.members, cfg.max_logvar_init, cfg.min_logvar_init);
-        net.init(cfg.init, &Rng::new(cfg.seed).fork(1));
-        Ok(Self::from_net(net, cfg, batch))
+        Ok(Self::from_net(Net::initialised(cfg, obs_dim, act_dim), cfg, batch))
     }
 
     fn from_net(net: Net, cfg: &DynamicsConfig, batch: usize) -> Self {

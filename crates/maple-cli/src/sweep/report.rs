@@ -76,7 +76,7 @@ fn write_report(sweep: &SweepFile, out: &Path) -> Result<String> {
         sweep.path.display(),
         p.runs.len(),
         sweep.dir.display(),
-        scored.scored
+        scored.scored()
     );
     md.push_str(&scored.tables());
     let figures = [

@@ -25,8 +25,6 @@ pub struct SweepCells {
     pub axes: Vec<Axis>,
     /// The cells: by task (sorted), then setting in the sweep's grid order.
     pub cells: Vec<Cell>,
-    /// Runs with an evaluated epoch.
-    pub scored: usize,
     /// The others, as `run id (state)`.
     pub left_out: Vec<String>,
 }
@@ -36,7 +34,12 @@ impl SweepCells {
     pub fn of(plan: &SweepPlan) -> SweepCells {
         let axes = setting_axes(&plan.file);
         let (scored, left_out) = score_runs(&plan.runs, &axes);
-        SweepCells { cells: cells(&scored), scored: scored.len(), axes, left_out }
+        SweepCells { cells: cells(&scored), axes, left_out }
+    }
+
+    /// Runs with an evaluated epoch (each is one seed of one cell).
+    pub fn scored(&self) -> usize {
+        self.cells.iter().map(|c| c.scores.len()).sum()
     }
 
     /// Table 3 and the best-against-loosest table, and the runs left out.
