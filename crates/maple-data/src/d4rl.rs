@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use rust_hdf5::{H5File, H5Group, HBool};
 
 use crate::dataset::{
-    Column, Columns, Dataset, Format, InfoArray, MetaEntry, MetaValue, NextObsOrigin, Provenance,
-    TimeoutOrigin, check_finite, count_timeouts, version_from_name,
+    ArrayInfo, Column, Columns, Dataset, Format, InfoArray, MetaEntry, MetaValue, NextObsOrigin,
+    Provenance, TimeoutOrigin, check_finite, count_timeouts, version_from_name,
 };
 use crate::error::{DataError, Result};
 use crate::h5::{H5, guard};
@@ -102,6 +102,59 @@ pub(crate) fn matrix_shape(
     Ok((rows, w))
 }
 
+/// What a flat (D4RL-layout) reader has read: the columns, where `timeouts` and next
+/// observations came from, and the arrays as stored.
+pub(crate) struct FlatRead {
+    /// Every column the file gave.
+    pub(crate) cols: Columns,
+    /// Where `timeouts` came from.
+    pub(crate) timeouts: TimeoutOrigin,
+    /// Where next observations came from.
+    pub(crate) next_observations: NextObsOrigin,
+    /// The arrays as stored, in reading order.
+    pub(crate) arrays: Vec<ArrayInfo>,
+}
+
+impl FlatRead {
+    /// Checks that the values are finite (unless `opts` allows otherwise), names the dataset
+    /// after the file's stem (`hopper-medium-v2.hdf5` → `hopper-medium-v2`) and builds it.
+    pub(crate) fn into_dataset(
+        self,
+        path: &Path,
+        format: Format,
+        opts: &ReadOptions,
+    ) -> Result<Dataset> {
+        if !opts.allow_non_finite {
+            check_finite(&self.cols, path)?;
+        }
+        let stem = path.file_name().map(|s| {
+            let s = s.to_string_lossy();
+            s.split('.').next().unwrap_or(&s).to_string()
+        });
+        let provenance = Provenance {
+            path: path.to_path_buf(),
+            format,
+            version: stem.as_deref().and_then(version_from_name),
+            name: stem,
+            timeouts: self.timeouts,
+            next_observations: self.next_observations,
+            arrays: self.arrays,
+        };
+        Dataset::from_columns(self.cols, provenance)
+    }
+}
+
+/// `timeouts` for a file without them, counted as D4RL does for v0 files.
+pub(crate) fn counted_timeouts(
+    terminals: &[bool],
+    opts: &ReadOptions,
+) -> (Vec<bool>, TimeoutOrigin) {
+    (
+        count_timeouts(terminals, opts.max_episode_steps),
+        TimeoutOrigin::Counted { max_episode_steps: opts.max_episode_steps },
+    )
+}
+
 /// Reads a D4RL-layout HDF5 file.
 ///
 /// Required: `observations` `[N, S]`, `actions` `[N, A]`, `rewards` `[N]` or `[N, 1]`,
@@ -112,20 +165,40 @@ pub(crate) fn matrix_shape(
 pub fn read_d4rl(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset> {
     let path = path.as_ref();
     let h5 = H5::open(path)?;
-    let p = &h5.path;
+    refuse_minari_main_data(&h5)?;
     let mut arrays = Vec::new();
+    let (n, mut cols) = read_step_columns(&h5, &mut arrays)?;
+    let (timeouts, timeout_origin) = read_timeouts(&h5, n, &cols.terminals, opts, &mut arrays)?;
+    cols.timeouts = timeouts;
+    let (next_observations, next_origin) =
+        read_next_observations(&h5, n, cols.obs_dim, &mut arrays)?;
+    cols.next_observations = next_observations;
+    (cols.infos, cols.metadata) = read_infos_and_metadata(&h5, n, opts, &mut arrays)?;
+    let read = FlatRead { cols, timeouts: timeout_origin, next_observations: next_origin, arrays };
+    read.into_dataset(&h5.path, Format::D4rlHdf5, opts)
+}
 
+/// Refuses a Minari `main_data.hdf5` (episode groups, no `observations`), naming the reader
+/// that takes it.
+fn refuse_minari_main_data(h5: &H5) -> Result<()> {
     if !h5.has("observations")
         && h5.group_names("").is_ok_and(|g| g.iter().any(|n| n.starts_with("episode_")))
     {
         return Err(DataError::MissingKey {
-            path: p.clone(),
+            path: h5.path.clone(),
             key: "observations".into(),
             hint: "this file holds episode_* groups: it is a Minari main_data.hdf5, read it \
                    with read_minari (or read_dataset on its folder)"
                 .into(),
         });
     }
+    Ok(())
+}
+
+/// Reads the required per-step columns (`observations`, `actions`, `rewards`, `terminals`),
+/// checking their shapes against N = rows of observations; returns N and the columns.
+fn read_step_columns(h5: &H5, arrays: &mut Vec<ArrayInfo>) -> Result<(usize, Columns)> {
+    let p = &h5.path;
     let (observations, shape, _) =
         h5.read_f32("observations", "every D4RL file has `observations` [N, S]")?;
     let (n, obs_dim) = matrix_shape(p, "observations", &shape, None, None)?;
@@ -145,61 +218,6 @@ pub fn read_d4rl(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset> 
     let (terminals, shape, _) = h5.read_bool("terminals", "every D4RL file has `terminals` [N]")?;
     vector_rows(p, "terminals", &shape, Some(n))?;
     arrays.push(h5.array_info("terminals")?);
-
-    let (timeouts, timeout_origin) = if h5.has("timeouts") {
-        let (t, shape, _) = h5.read_bool("timeouts", "")?;
-        vector_rows(p, "timeouts", &shape, Some(n))?;
-        arrays.push(h5.array_info("timeouts")?);
-        (t, TimeoutOrigin::File)
-    } else {
-        (
-            count_timeouts(&terminals, opts.max_episode_steps),
-            TimeoutOrigin::Counted { max_episode_steps: opts.max_episode_steps },
-        )
-    };
-    let (next_observations, next_origin) = if h5.has("next_observations") {
-        let (v, shape, _) = h5.read_f32("next_observations", "")?;
-        matrix_shape(p, "next_observations", &shape, Some(n), Some(obs_dim))?;
-        arrays.push(h5.array_info("next_observations")?);
-        (Some(v), NextObsOrigin::File)
-    } else {
-        (None, NextObsOrigin::Absent)
-    };
-
-    let mut infos = Vec::new();
-    let mut metadata = Vec::new();
-    let names: Vec<String> =
-        h5.dataset_names().iter().map(|s| s.trim_start_matches('/').to_string()).collect();
-    for name in &names {
-        if let Some(key) = name.strip_prefix("infos/") {
-            arrays.push(h5.array_info(name)?);
-            if !opts.read_infos {
-                continue;
-            }
-            let (data, shape) = match h5.read_column(name) {
-                Ok(x) => x,
-                // A string-valued info cannot be a per-row numeric column; skip it rather than
-                // refuse the whole file (it is still listed in the provenance arrays).
-                Err(DataError::Dtype { .. }) => continue,
-                Err(e) => return Err(e),
-            };
-            if shape.first() != Some(&n) {
-                return Err(DataError::Shape {
-                    path: p.clone(),
-                    key: name.clone(),
-                    expected: format!("[{n}, ...] (one row per transition)"),
-                    found: shape,
-                });
-            }
-            infos.push(InfoArray { key: key.to_string(), shape, data });
-        } else if let Some(key) = name.strip_prefix("metadata/") {
-            arrays.push(h5.array_info(name)?);
-            if opts.read_metadata {
-                metadata.push(MetaEntry { key: key.to_string(), value: h5.read_meta(name)? });
-            }
-        }
-    }
-
     let cols = Columns {
         obs_dim,
         act_dim,
@@ -207,28 +225,89 @@ pub fn read_d4rl(path: impl AsRef<Path>, opts: &ReadOptions) -> Result<Dataset> 
         actions,
         rewards,
         terminals,
-        timeouts,
-        next_observations,
-        infos,
-        metadata,
+        ..Columns::default()
     };
-    if !opts.allow_non_finite {
-        check_finite(&cols, p)?;
+    Ok((n, cols))
+}
+
+/// The file's `timeouts`, or D4RL's counted ones when it has none.
+fn read_timeouts(
+    h5: &H5,
+    n: usize,
+    terminals: &[bool],
+    opts: &ReadOptions,
+    arrays: &mut Vec<ArrayInfo>,
+) -> Result<(Vec<bool>, TimeoutOrigin)> {
+    if !h5.has("timeouts") {
+        return Ok(counted_timeouts(terminals, opts));
     }
-    let stem = path.file_name().map(|s| {
-        let s = s.to_string_lossy();
-        s.split('.').next().unwrap_or(&s).to_string()
-    });
-    let provenance = Provenance {
-        path: p.clone(),
-        format: Format::D4rlHdf5,
-        version: stem.as_deref().and_then(version_from_name),
-        name: stem,
-        timeouts: timeout_origin,
-        next_observations: next_origin,
-        arrays,
+    let (t, shape, _) = h5.read_bool("timeouts", "")?;
+    vector_rows(&h5.path, "timeouts", &shape, Some(n))?;
+    arrays.push(h5.array_info("timeouts")?);
+    Ok((t, TimeoutOrigin::File))
+}
+
+/// The file's `next_observations` `[N, S]`, when it has them.
+fn read_next_observations(
+    h5: &H5,
+    n: usize,
+    obs_dim: usize,
+    arrays: &mut Vec<ArrayInfo>,
+) -> Result<(Option<Vec<f32>>, NextObsOrigin)> {
+    if !h5.has("next_observations") {
+        return Ok((None, NextObsOrigin::Absent));
+    }
+    let (v, shape, _) = h5.read_f32("next_observations", "")?;
+    matrix_shape(&h5.path, "next_observations", &shape, Some(n), Some(obs_dim))?;
+    arrays.push(h5.array_info("next_observations")?);
+    Ok((Some(v), NextObsOrigin::File))
+}
+
+/// Lists every `infos/*` and `metadata/*` array and reads those that `opts` asks for.
+fn read_infos_and_metadata(
+    h5: &H5,
+    n: usize,
+    opts: &ReadOptions,
+    arrays: &mut Vec<ArrayInfo>,
+) -> Result<(Vec<InfoArray>, Vec<MetaEntry>)> {
+    let mut infos = Vec::new();
+    let mut metadata = Vec::new();
+    let names: Vec<String> =
+        h5.dataset_names().iter().map(|s| s.trim_start_matches('/').to_string()).collect();
+    for name in &names {
+        if let Some(key) = name.strip_prefix("infos/") {
+            arrays.push(h5.array_info(name)?);
+            if opts.read_infos {
+                infos.extend(read_info(h5, name, key, n)?);
+            }
+        } else if let Some(key) = name.strip_prefix("metadata/") {
+            arrays.push(h5.array_info(name)?);
+            if opts.read_metadata {
+                metadata.push(MetaEntry { key: key.to_string(), value: h5.read_meta(name)? });
+            }
+        }
+    }
+    Ok((infos, metadata))
+}
+
+/// One `infos/<key>` array with one row per transition; `None` for a string-valued info.
+fn read_info(h5: &H5, name: &str, key: &str, n: usize) -> Result<Option<InfoArray>> {
+    let (data, shape) = match h5.read_column(name) {
+        Ok(x) => x,
+        // A string-valued info cannot be a per-row numeric column; skip it rather than
+        // refuse the whole file (it is still listed in the provenance arrays).
+        Err(DataError::Dtype { .. }) => return Ok(None),
+        Err(e) => return Err(e),
     };
-    Dataset::from_columns(cols, provenance)
+    if shape.first() != Some(&n) {
+        return Err(DataError::Shape {
+            path: h5.path.clone(),
+            key: name.to_string(),
+            expected: format!("[{n}, ...] (one row per transition)"),
+            found: shape,
+        });
+    }
+    Ok(Some(InfoArray { key: key.to_string(), shape, data }))
 }
 
 /// Options for [`write_d4rl`].

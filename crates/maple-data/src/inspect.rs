@@ -6,7 +6,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::d4rl::{ReadOptions, read_d4rl};
-use crate::dataset::{ArrayInfo, Dataset, EpisodeEnd, Format, NextObsOrigin, TimeoutOrigin};
+use crate::dataset::{
+    ArrayInfo, Dataset, EpisodeEnd, EpisodeSpan, Format, NextObsOrigin, TimeoutOrigin,
+};
 use crate::error::{DataError, Result};
 use crate::h5::has_hdf5_signature;
 use crate::minari::{minari_files, read_minari};
@@ -244,66 +246,13 @@ pub fn inspect_dataset(ds: &Dataset, path: &Path) -> InspectReport {
     let prov = ds.provenance();
     let (s, a, n) = (ds.obs_dim(), ds.act_dim(), ds.len());
     let spans = ds.episode_spans();
-    let count = |e: EpisodeEnd| spans.iter().filter(|sp| sp.end == e).count();
     let returns: Vec<f64> = spans
         .iter()
         .map(|sp| ds.rewards()[sp.rows.clone()].iter().map(|&r| r as f64).sum())
         .collect();
-    let complete: Vec<f64> = spans
-        .iter()
-        .zip(&returns)
-        .filter(|(sp, _)| sp.end != EpisodeEnd::Unfinished)
-        .map(|(_, &r)| r)
-        .collect();
-    let minari_refs =
-        ds.minari().and_then(|m| Some((m.metadata.ref_min_score?, m.metadata.ref_max_score?)));
-    let name_task =
-        prov.name.as_deref().and_then(Task::from_dataset_name).or_else(|| {
-            path.file_name().and_then(|f| Task::from_dataset_name(&f.to_string_lossy()))
-        });
-    // D4RL-style `metadata/env_name`, or the `metadata/env` our collector writes ("Hopper-v4").
-    let meta_task = ds
-        .metadata_text("env_name")
-        .and_then(Task::from_dataset_name)
-        .or_else(|| ds.metadata_text("env").and_then(Task::from_dataset_name));
-    let task = name_task.or(meta_task);
-    let refs = match (minari_refs, prov.format, task) {
-        (Some((lo, hi)), _, _) => {
-            Some(("Minari metadata ref_min_score/ref_max_score".to_string(), lo, hi))
-        }
-        // Minari's mujoco/* datasets are a different benchmark (Gymnasium v5): D4RL's reference
-        // scores do not apply to them.
-        (None, Format::Minari, _) => None,
-        (None, _, Some(t)) => {
-            let (lo, hi) = t.d4rl_ref_scores();
-            Some((format!("D4RL {}", t.name()), lo, hi))
-        }
-        _ => None,
-    };
-    let (over, score_returns) = if complete.is_empty() {
-        ("all episodes (none is complete)".to_string(), returns.clone())
-    } else {
-        (format!("{} complete episodes", complete.len()), complete)
-    };
-    let normalized_score = refs.and_then(|(source, lo, hi)| {
-        Stats::of(score_returns.iter().map(|&r| normalized_score(r, lo, hi))).map(|score| {
-            ScoreSummary { source, ref_min: lo, ref_max: hi, over: over.clone(), score }
-        })
-    });
-    let next_obs_mismatches = ds.next_observations().map(|next| {
-        spans
-            .iter()
-            .flat_map(|sp| sp.rows.start..sp.rows.end.saturating_sub(1))
-            .filter(|&i| next[i * s..(i + 1) * s] != ds.observations()[(i + 1) * s..(i + 2) * s])
-            .count()
-    });
-    let mut nf = Vec::new();
-    nf.extend(non_finite("observations", ds.observations()));
-    nf.extend(non_finite("actions", ds.actions()));
-    nf.extend(non_finite("rewards", ds.rewards()));
-    if let Some(next) = ds.next_observations() {
-        nf.extend(non_finite("next_observations", next));
-    }
+    let task = task_of(ds, path);
+    let normalized_score =
+        reference_scores(ds, task).and_then(|refs| score_summary(&spans, &returns, refs));
     let (obs_min, obs_max) = min_max(ds.observations(), s);
     let (act_min, act_max) = min_max(ds.actions(), a);
     let terminals = ds.terminals().iter().filter(|&&t| t).count();
@@ -327,22 +276,108 @@ pub fn inspect_dataset(ds: &Dataset, path: &Path) -> InspectReport {
         timeouts,
         terminal_and_timeout: both,
         qlearning_transitions: qlearning,
-        next_obs_mismatches,
-        episodes: EpisodeSummary {
-            count: spans.len(),
-            terminated: count(EpisodeEnd::Terminated),
-            truncated: count(EpisodeEnd::Truncated),
-            unfinished: count(EpisodeEnd::Unfinished),
-            length: Stats::of(spans.iter().map(|sp| sp.len() as f64)),
-        },
+        next_obs_mismatches: next_obs_mismatches(ds, &spans),
+        episodes: episode_summary(&spans),
         returns: Stats::of(returns.iter().copied()),
         normalized_score,
         rewards: Stats::of(ds.rewards().iter().map(|&r| r as f64)),
-        non_finite: nf,
+        non_finite: non_finite_counts(ds),
         obs_min,
         obs_max,
         act_min,
         act_max,
+    }
+}
+
+/// The locomotion task: from the dataset's or the file's name, else from its metadata
+/// (D4RL-style `metadata/env_name`, or the `metadata/env` our collector writes, "Hopper-v4").
+fn task_of(ds: &Dataset, path: &Path) -> Option<Task> {
+    let name_task =
+        ds.provenance().name.as_deref().and_then(Task::from_dataset_name).or_else(|| {
+            path.file_name().and_then(|f| Task::from_dataset_name(&f.to_string_lossy()))
+        });
+    let meta_task = ds
+        .metadata_text("env_name")
+        .and_then(Task::from_dataset_name)
+        .or_else(|| ds.metadata_text("env").and_then(Task::from_dataset_name));
+    name_task.or(meta_task)
+}
+
+/// Where the reference scores come from and the (min, max) returns: Minari metadata first,
+/// else D4RL's for the task.
+fn reference_scores(ds: &Dataset, task: Option<Task>) -> Option<(String, f64, f64)> {
+    let minari_refs =
+        ds.minari().and_then(|m| Some((m.metadata.ref_min_score?, m.metadata.ref_max_score?)));
+    match (minari_refs, ds.provenance().format, task) {
+        (Some((lo, hi)), _, _) => {
+            Some(("Minari metadata ref_min_score/ref_max_score".to_string(), lo, hi))
+        }
+        // Minari's mujoco/* datasets are a different benchmark (Gymnasium v5): D4RL's reference
+        // scores do not apply to them.
+        (None, Format::Minari, _) => None,
+        (None, _, Some(t)) => {
+            let (lo, hi) = t.d4rl_ref_scores();
+            Some((format!("D4RL {}", t.name()), lo, hi))
+        }
+        _ => None,
+    }
+}
+
+/// The normalised score of the complete episodes' returns (of all when none is complete).
+fn score_summary(
+    spans: &[EpisodeSpan],
+    returns: &[f64],
+    (source, lo, hi): (String, f64, f64),
+) -> Option<ScoreSummary> {
+    let complete: Vec<f64> = spans
+        .iter()
+        .zip(returns)
+        .filter(|(sp, _)| sp.end != EpisodeEnd::Unfinished)
+        .map(|(_, &r)| r)
+        .collect();
+    let (over, score_returns) = if complete.is_empty() {
+        ("all episodes (none is complete)".to_string(), returns.to_vec())
+    } else {
+        (format!("{} complete episodes", complete.len()), complete)
+    };
+    Stats::of(score_returns.iter().map(|&r| normalized_score(r, lo, hi)))
+        .map(|score| ScoreSummary { source, ref_min: lo, ref_max: hi, over, score })
+}
+
+/// Rows inside an episode whose stored next observation differs from the following row's
+/// observation; `None` without stored next observations.
+fn next_obs_mismatches(ds: &Dataset, spans: &[EpisodeSpan]) -> Option<usize> {
+    let s = ds.obs_dim();
+    ds.next_observations().map(|next| {
+        spans
+            .iter()
+            .flat_map(|sp| sp.rows.start..sp.rows.end.saturating_sub(1))
+            .filter(|&i| next[i * s..(i + 1) * s] != ds.observations()[(i + 1) * s..(i + 2) * s])
+            .count()
+    })
+}
+
+/// NaN/inf counts of the float arrays that have some.
+fn non_finite_counts(ds: &Dataset) -> Vec<NonFiniteCount> {
+    let mut nf = Vec::new();
+    nf.extend(non_finite("observations", ds.observations()));
+    nf.extend(non_finite("actions", ds.actions()));
+    nf.extend(non_finite("rewards", ds.rewards()));
+    if let Some(next) = ds.next_observations() {
+        nf.extend(non_finite("next_observations", next));
+    }
+    nf
+}
+
+/// Episode counts by how they end, and their length distribution.
+fn episode_summary(spans: &[EpisodeSpan]) -> EpisodeSummary {
+    let count = |e: EpisodeEnd| spans.iter().filter(|sp| sp.end == e).count();
+    EpisodeSummary {
+        count: spans.len(),
+        terminated: count(EpisodeEnd::Terminated),
+        truncated: count(EpisodeEnd::Truncated),
+        unfinished: count(EpisodeEnd::Unfinished),
+        length: Stats::of(spans.iter().map(|sp| sp.len() as f64)),
     }
 }
 
@@ -364,6 +399,16 @@ fn fmt_dims(v: &[f32]) -> String {
 
 impl fmt::Display for InspectReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.fmt_header(f)?;
+        self.fmt_flags(f)?;
+        self.fmt_episodes(f)?;
+        self.fmt_values(f)
+    }
+}
+
+impl InspectReport {
+    /// The path, format, name, task, size, row counts and the arrays as stored.
+    fn fmt_header(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "{}", self.path)?;
         writeln!(
             f,
@@ -387,6 +432,11 @@ impl fmt::Display for InspectReport {
         for a in &self.arrays {
             writeln!(f, "    {:<32} {:<8} {:?}", a.key, a.dtype, a.shape)?;
         }
+        Ok(())
+    }
+
+    /// The terminal/timeout flag counts and where next observations come from.
+    fn fmt_flags(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let origin = match self.timeouts_origin {
             TimeoutOrigin::File => "from the file".to_string(),
             TimeoutOrigin::Counted { max_episode_steps } => {
@@ -404,7 +454,11 @@ impl fmt::Display for InspectReport {
             (o, Some(m)) => format!("{o:?}; {m} in-episode rows disagree with the next row's obs"),
             (o, None) => format!("{o:?}"),
         };
-        writeln!(f, "  next observations  {next}")?;
+        writeln!(f, "  next observations  {next}")
+    }
+
+    /// Episode counts, length/return/reward statistics and the normalised score.
+    fn fmt_episodes(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let e = &self.episodes;
         writeln!(
             f,
@@ -420,10 +474,14 @@ impl fmt::Display for InspectReport {
                     f,
                     "  normalised score   mean {:.2} (min {:.2}, max {:.2}) over {}; refs {} .. {} ({})",
                     s.score.mean, s.score.min, s.score.max, s.over, s.ref_min, s.ref_max, s.source
-                )?;
+                )
             }
-            None => writeln!(f, "  normalised score   - (task unknown)")?,
+            None => writeln!(f, "  normalised score   - (task unknown)"),
         }
+    }
+
+    /// NaN/inf counts and the per-dimension observation and action ranges.
+    fn fmt_values(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.non_finite.is_empty() {
             writeln!(f, "  non-finite         none")?;
         } else {

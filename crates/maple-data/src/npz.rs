@@ -4,14 +4,11 @@ use std::io::Read;
 use std::path::Path;
 
 use ndarray::ArrayD;
-use ndarray_npy::ReadNpyExt;
+use ndarray_npy::{ReadNpyError, ReadNpyExt, ReadableElement};
 use serde::{Deserialize, Serialize};
 
-use crate::d4rl::{ReadOptions, matrix_shape, vector_rows};
-use crate::dataset::{
-    ArrayInfo, Columns, Dataset, Format, NextObsOrigin, Provenance, TimeoutOrigin, check_finite,
-    count_timeouts, version_from_name,
-};
+use crate::d4rl::{FlatRead, ReadOptions, counted_timeouts, matrix_shape, vector_rows};
+use crate::dataset::{ArrayInfo, Columns, Dataset, Format, NextObsOrigin, TimeoutOrigin};
 use crate::error::{DataError, Result};
 use crate::h5::guard;
 
@@ -240,87 +237,10 @@ impl Npz {
             expected: "little-endian float32/float64, bool or integer".into(),
             found,
         })?;
-        let info =
-            ArrayInfo { key: key.to_string(), dtype: kind.name(), shape: header.shape.clone() };
-        let count = header.shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
-        let need = count.and_then(|c| c.checked_mul(kind.size()));
         let have = bytes.len() - header.data_offset;
-        if need.is_none_or(|need| need > have) {
-            return Err(corrupt(
-                &path,
-                key,
-                format!(
-                    "shape {:?} of {} needs more bytes than the {have} stored",
-                    header.shape,
-                    kind.name()
-                ),
-            ));
-        }
-        let values = guard(&path, "NPZ", key, || {
-            let e = |e: ndarray_npy::ReadNpyError| corrupt(&path, key, e);
-            Ok(match (kind, flags) {
-                (Kind::F32, false) => {
-                    Values::F32(flat(ArrayD::<f32>::read_npy(&bytes[..]).map_err(e)?))
-                }
-                (Kind::F64, false) => Values::F32(
-                    flat(ArrayD::<f64>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x as f32)
-                        .collect(),
-                ),
-                (Kind::Bool, true) => {
-                    Values::Bool(flat(ArrayD::<bool>::read_npy(&bytes[..]).map_err(e)?))
-                }
-                (Kind::F32, true) => Values::Bool(
-                    flat(ArrayD::<f32>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0.0)
-                        .collect(),
-                ),
-                (Kind::F64, true) => Values::Bool(
-                    flat(ArrayD::<f64>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0.0)
-                        .collect(),
-                ),
-                (Kind::Int { size: 1, signed: false }, true) => Values::Bool(
-                    flat(ArrayD::<u8>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0)
-                        .collect(),
-                ),
-                (Kind::Int { size: 1, signed: true }, true) => Values::Bool(
-                    flat(ArrayD::<i8>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0)
-                        .collect(),
-                ),
-                (Kind::Int { size: 4, signed: true }, true) => Values::Bool(
-                    flat(ArrayD::<i32>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0)
-                        .collect(),
-                ),
-                (Kind::Int { size: 8, signed: true }, true) => Values::Bool(
-                    flat(ArrayD::<i64>::read_npy(&bytes[..]).map_err(e)?)
-                        .into_iter()
-                        .map(|x| x != 0)
-                        .collect(),
-                ),
-                (k, _) => {
-                    return Err(DataError::Dtype {
-                        path: path.clone(),
-                        key: key.to_string(),
-                        expected: if flags {
-                            "bool, int8/uint8/int32/int64 or float flags".into()
-                        } else {
-                            "float32 or float64".into()
-                        },
-                        found: k.name(),
-                    });
-                }
-            })
-        })?;
+        check_payload(&path, key, &header.shape, kind, have)?;
+        let info = ArrayInfo { key: key.to_string(), dtype: kind.name(), shape: header.shape };
+        let values = guard(&path, "NPZ", key, || decode(&path, key, kind, flags, &bytes))?;
         Ok((values, info))
     }
 
@@ -347,6 +267,121 @@ impl Npz {
             }),
         }
     }
+
+    /// Reads the required per-step columns named by `keys`, checking their shapes against
+    /// N = rows of observations; returns N and the columns.
+    fn step_columns(
+        &mut self,
+        keys: &NpzKeys,
+        arrays: &mut Vec<ArrayInfo>,
+    ) -> Result<(usize, Columns)> {
+        let p = self.path.clone();
+        let (observations, info) = self.floats(&keys.observations, "observations [N, S]")?;
+        let (n, obs_dim) = matrix_shape(&p, &keys.observations, &info.shape, None, None)?;
+        arrays.push(info);
+        if n == 0 {
+            return Err(DataError::Empty {
+                path: p,
+                detail: format!("`{}` has 0 rows", keys.observations),
+            });
+        }
+        let (actions, info) = self.floats(&keys.actions, "actions [N, A]")?;
+        let (_, act_dim) = matrix_shape(&p, &keys.actions, &info.shape, Some(n), None)?;
+        arrays.push(info);
+        let (rewards, info) = self.floats(&keys.rewards, "rewards [N]")?;
+        vector_rows(&p, &keys.rewards, &info.shape, Some(n))?;
+        arrays.push(info);
+        let terminals = self.vector_flags(&keys.terminals, "terminals [N]", n, arrays)?;
+        let cols = Columns {
+            obs_dim,
+            act_dim,
+            observations,
+            actions,
+            rewards,
+            terminals,
+            ..Columns::default()
+        };
+        Ok((n, cols))
+    }
+
+    /// A `[N]` or `[N, 1]` flags member, listed in `arrays`.
+    fn vector_flags(
+        &mut self,
+        key: &str,
+        hint: &str,
+        n: usize,
+        arrays: &mut Vec<ArrayInfo>,
+    ) -> Result<Vec<bool>> {
+        let (v, info) = self.flags(key, hint)?;
+        vector_rows(&self.path, key, &info.shape, Some(n))?;
+        arrays.push(info);
+        Ok(v)
+    }
+}
+
+/// Refuses a member whose shape needs more data bytes than it stores.
+fn check_payload(path: &Path, key: &str, shape: &[usize], kind: Kind, have: usize) -> Result<()> {
+    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d));
+    let need = count.and_then(|c| c.checked_mul(kind.size()));
+    if need.is_none_or(|need| need > have) {
+        return Err(corrupt(
+            path,
+            key,
+            format!("shape {:?} of {} needs more bytes than the {have} stored", shape, kind.name()),
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes a member's `.npy` bytes: floats as f32 (float64 narrowed), or, when `flags`,
+/// bool/int/float values as "non-zero" flags.
+fn decode(path: &Path, key: &str, kind: Kind, flags: bool, bytes: &[u8]) -> Result<Values> {
+    let e = |e: ndarray_npy::ReadNpyError| corrupt(path, key, e);
+    Ok(match (kind, flags) {
+        (Kind::F32, false) => Values::F32(array::<f32>(bytes).map_err(e)?),
+        (Kind::F64, false) => {
+            Values::F32(array::<f64>(bytes).map_err(e)?.into_iter().map(|x| x as f32).collect())
+        }
+        (Kind::Bool, true) => Values::Bool(array::<bool>(bytes).map_err(e)?),
+        (Kind::F32, true) => Values::Bool(nonzero::<f32>(bytes).map_err(e)?),
+        (Kind::F64, true) => Values::Bool(nonzero::<f64>(bytes).map_err(e)?),
+        (Kind::Int { size: 1, signed: false }, true) => {
+            Values::Bool(nonzero::<u8>(bytes).map_err(e)?)
+        }
+        (Kind::Int { size: 1, signed: true }, true) => {
+            Values::Bool(nonzero::<i8>(bytes).map_err(e)?)
+        }
+        (Kind::Int { size: 4, signed: true }, true) => {
+            Values::Bool(nonzero::<i32>(bytes).map_err(e)?)
+        }
+        (Kind::Int { size: 8, signed: true }, true) => {
+            Values::Bool(nonzero::<i64>(bytes).map_err(e)?)
+        }
+        (k, _) => {
+            return Err(DataError::Dtype {
+                path: path.to_path_buf(),
+                key: key.to_string(),
+                expected: if flags {
+                    "bool, int8/uint8/int32/int64 or float flags".into()
+                } else {
+                    "float32 or float64".into()
+                },
+                found: k.name(),
+            });
+        }
+    })
+}
+
+/// The row-major values of a `.npy` member of element type `T`.
+fn array<T: ReadableElement + Clone>(bytes: &[u8]) -> std::result::Result<Vec<T>, ReadNpyError> {
+    Ok(flat(ArrayD::<T>::read_npy(bytes)?))
+}
+
+/// "Non-zero" flags of a `.npy` member of numeric type `T`.
+fn nonzero<T: ReadableElement + Clone + Default + PartialEq>(
+    bytes: &[u8],
+) -> std::result::Result<Vec<bool>, ReadNpyError> {
+    Ok(array::<T>(bytes)?.into_iter().map(|x| x != T::default()).collect())
 }
 
 /// Row-major values of any array (Fortran-ordered arrays are reordered).
@@ -359,76 +394,27 @@ fn flat<T: Clone>(a: ArrayD<T>) -> Vec<T> {
 pub fn read_npz(path: impl AsRef<Path>, keys: &NpzKeys, opts: &ReadOptions) -> Result<Dataset> {
     let path = path.as_ref();
     let mut npz = Npz::open(path)?;
-    let p = npz.path.clone();
     let mut arrays = Vec::new();
-    let (observations, info) = npz.floats(&keys.observations, "observations [N, S]")?;
-    let (n, obs_dim) = matrix_shape(&p, &keys.observations, &info.shape, None, None)?;
-    arrays.push(info);
-    if n == 0 {
-        return Err(DataError::Empty {
-            path: p,
-            detail: format!("`{}` has 0 rows", keys.observations),
-        });
-    }
-    let (actions, info) = npz.floats(&keys.actions, "actions [N, A]")?;
-    let (_, act_dim) = matrix_shape(&p, &keys.actions, &info.shape, Some(n), None)?;
-    arrays.push(info);
-    let (rewards, info) = npz.floats(&keys.rewards, "rewards [N]")?;
-    vector_rows(&p, &keys.rewards, &info.shape, Some(n))?;
-    arrays.push(info);
-    let (terminals, info) = npz.flags(&keys.terminals, "terminals [N]")?;
-    vector_rows(&p, &keys.terminals, &info.shape, Some(n))?;
-    arrays.push(info);
+    let (n, mut cols) = npz.step_columns(keys, &mut arrays)?;
     let (timeouts, timeout_origin) = match &keys.timeouts {
         Some(k) if npz.has(k) => {
-            let (t, info) = npz.flags(k, "timeouts [N]")?;
-            vector_rows(&p, k, &info.shape, Some(n))?;
-            arrays.push(info);
-            (t, TimeoutOrigin::File)
+            (npz.vector_flags(k, "timeouts [N]", n, &mut arrays)?, TimeoutOrigin::File)
         }
-        _ => (
-            count_timeouts(&terminals, opts.max_episode_steps),
-            TimeoutOrigin::Counted { max_episode_steps: opts.max_episode_steps },
-        ),
+        _ => counted_timeouts(&cols.terminals, opts),
     };
+    cols.timeouts = timeouts;
     let (next_observations, next_origin) = match &keys.next_observations {
         Some(k) if npz.has(k) => {
             let (v, info) = npz.floats(k, "next_observations [N, S]")?;
-            matrix_shape(&p, k, &info.shape, Some(n), Some(obs_dim))?;
+            matrix_shape(&npz.path, k, &info.shape, Some(n), Some(cols.obs_dim))?;
             arrays.push(info);
             (Some(v), NextObsOrigin::File)
         }
         _ => (None, NextObsOrigin::Absent),
     };
-    let cols = Columns {
-        obs_dim,
-        act_dim,
-        observations,
-        actions,
-        rewards,
-        terminals,
-        timeouts,
-        next_observations,
-        infos: Vec::new(),
-        metadata: Vec::new(),
-    };
-    if !opts.allow_non_finite {
-        check_finite(&cols, &p)?;
-    }
-    let stem = path.file_name().map(|s| {
-        let s = s.to_string_lossy();
-        s.split('.').next().unwrap_or(&s).to_string()
-    });
-    let provenance = Provenance {
-        path: p,
-        format: Format::Npz,
-        version: stem.as_deref().and_then(version_from_name),
-        name: stem,
-        timeouts: timeout_origin,
-        next_observations: next_origin,
-        arrays,
-    };
-    Dataset::from_columns(cols, provenance)
+    cols.next_observations = next_observations;
+    let read = FlatRead { cols, timeouts: timeout_origin, next_observations: next_origin, arrays };
+    read.into_dataset(&npz.path, Format::Npz, opts)
 }
 
 #[cfg(test)]
