@@ -45,16 +45,7 @@ const PROBE: plotters::style::RGBColor = PALETTE[3];
 
 /// Runs the experiment and writes everything into `args.out`.
 pub fn run(args: &TreasureArgs) -> Result<()> {
-    let mut cfg = TreasureRunConfig::default();
-    cfg.env.ghost_reward = args.ghost;
-    cfg.seed = args.base_seed;
-    if let Some(it) = args.iterations {
-        cfg.iterations = it;
-    }
-    if let Some(percent) = args.treasure_percent {
-        cfg.adaptable_draw = DynamicsDraw::TreasureFavoured { percent };
-    }
-    cfg.validate().context("invalid treasure configuration")?;
+    let cfg = run_config(args)?;
     anyhow::ensure!(args.seeds >= 1, "--seeds must be at least 1");
     let seeds: Vec<u64> = (0..args.seeds).collect();
     std::fs::create_dir_all(&args.out)
@@ -68,6 +59,34 @@ pub fn run(args: &TreasureArgs) -> Result<()> {
         cfg.env.ghost_reward,
         threads
     );
+    let (res, wall) = train_with_progress(&cfg, &seeds)?;
+    eprintln!("trained in {wall:.1} s; writing {}", args.out.display());
+    write_outputs(&res, &args.out, wall, threads)?;
+    println!("{}", summary_lines(&res));
+    println!(
+        "wrote {}/{{report.md, results.json, fig3_learning_curves, fig4_cumulative_reward, fig5_trajectories, fig_theorem1}}",
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// The run's configuration: the defaults with the command line's overrides, validated.
+fn run_config(args: &TreasureArgs) -> Result<TreasureRunConfig> {
+    let mut cfg = TreasureRunConfig::default();
+    cfg.env.ghost_reward = args.ghost;
+    cfg.seed = args.base_seed;
+    if let Some(it) = args.iterations {
+        cfg.iterations = it;
+    }
+    if let Some(percent) = args.treasure_percent {
+        cfg.adaptable_draw = DynamicsDraw::TreasureFavoured { percent };
+    }
+    cfg.validate().context("invalid treasure configuration")?;
+    Ok(cfg)
+}
+
+/// Trains both policies for every seed behind a progress bar; the results and the wall seconds.
+fn train_with_progress(cfg: &TreasureRunConfig, seeds: &[u64]) -> Result<(TreasureResults, f64)> {
     let total = seeds.len() as u64 * 2 * cfg.iterations as u64;
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -77,32 +96,30 @@ pub fn run(args: &TreasureArgs) -> Result<()> {
         .context("progress template")?,
     );
     let t0 = Instant::now();
-    let res = treasure::run(&cfg, &seeds, &|| bar.inc(1)).context("training failed")?;
+    let res = treasure::run(cfg, seeds, &|| bar.inc(1)).context("training failed")?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    eprintln!("trained in {wall:.1} s; writing {}", args.out.display());
+    Ok((res, wall))
+}
 
-    fig3(&res, &args.out.join("fig3_learning_curves"))?;
-    fig4(&res, &args.out.join("fig4_cumulative_reward"))?;
-    fig5(&res, &args.out.join("fig5_trajectories"))?;
-    fig_theorem1(&res, &args.out.join("fig_theorem1"))?;
+/// The run directory's files: the four figures, `results.json` and `report.md`.
+fn write_outputs(res: &TreasureResults, out: &Path, wall: f64, threads: usize) -> Result<()> {
+    fig3(res, &out.join("fig3_learning_curves"))?;
+    fig4(res, &out.join("fig4_cumulative_reward"))?;
+    fig5(res, &out.join("fig5_trajectories"))?;
+    fig_theorem1(res, &out.join("fig_theorem1"))?;
     let json = serde_json::json!({
         "maple_version": env!("CARGO_PKG_VERSION"),
         "threads": threads,
         "train_wall_seconds": wall,
-        "results": &res,
+        "results": res,
     });
     maple_core::atomic_write(
-        &args.out.join("results.json"),
+        &out.join("results.json"),
         serde_json::to_string_pretty(&json)?.as_bytes(),
     )?;
-    let report = report_md(&res, wall, threads);
-    maple_core::atomic_write(&args.out.join("report.md"), report.as_bytes())?;
-    println!("{}", summary_lines(&res));
-    println!(
-        "wrote {}/{{report.md, results.json, fig3_learning_curves, fig4_cumulative_reward, fig5_trajectories, fig_theorem1}}",
-        args.out.display()
-    );
+    let report = report_md(res, wall, threads);
+    maple_core::atomic_write(&out.join("report.md"), report.as_bytes())?;
     Ok(())
 }
 
@@ -330,12 +347,22 @@ fn summary_lines(res: &TreasureResults) -> String {
     )
 }
 
+/// `report.md`: header → returns → done-when checks → Theorem 1 → trajectories → figures and
+/// configuration.
 fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
-    let s = &res.summary;
-    let r = &res.references;
-    let n = res.seeds.len();
-    let c = &res.config;
     let mut o = String::new();
+    report_header(&mut o, res, wall, threads);
+    returns_section(&mut o, res);
+    done_when_section(&mut o, res);
+    theorem1_section(&mut o, res);
+    trajectories_section(&mut o, res);
+    figures_and_config(&mut o, res);
+    o
+}
+
+/// The title and the run's one-paragraph summary (dynamics, seeds, budget, training time).
+fn report_header(o: &mut String, res: &TreasureResults, wall: f64, threads: usize) {
+    let c = &res.config;
     let _ = writeln!(o, "# Treasure Explorer (Appendix B)\n");
     let _ = writeln!(
         o,
@@ -343,13 +370,21 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
          training took {:.1} s on {} threads.\n",
         c.env.ghost_reward,
         c.env.horizon,
-        n,
+        res.seeds.len(),
         res.seeds,
         c.iterations,
         c.episodes_per_iter,
         wall,
         threads
     );
+}
+
+/// The returns table: the exact reference policies, then the learned greedy ones; the
+/// Bayes-optimal return and the sampling policies' expected returns below it.
+fn returns_section(o: &mut String, res: &TreasureResults) {
+    let s = &res.summary;
+    let r = &res.references;
+    let n = res.seeds.len();
     let _ = writeln!(o, "## Returns (uniform over the three dynamics)\n");
     let _ =
         writeln!(o, "| policy | ghost | nothing | treasure | mean |\n|---|---:|---:|---:|---:|");
@@ -387,6 +422,12 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
         "Exact expected return of the *sampling* policies (mean over seeds): adaptable {:.3}, conservative {:.3}.\n",
         s.adaptable_expected_mean, s.conservative_expected_mean
     );
+}
+
+/// The done-when checks, each with its measured value and yes / **no**.
+fn done_when_section(o: &mut String, res: &TreasureResults) {
+    let s = &res.summary;
+    let n = res.seeds.len();
     let _ = writeln!(o, "## Done-when checks\n");
     let ok = |b: bool| if b { "yes" } else { "**no**" };
     let _ = writeln!(
@@ -415,6 +456,11 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
         s.theorem1_holds_all_seeds,
         ok(s.theorem1_holds_all_seeds.iter().all(|&b| b))
     );
+}
+
+/// Theorem 1 per dynamics: the learned policies' table, then the exact reference pair's.
+fn theorem1_section(o: &mut String, res: &TreasureResults) {
+    let s = &res.summary;
     let _ = writeln!(o, "## Theorem 1: J(π_a) − J(π_c) ≥ Δ_c − Δ_p − γ^(N_m+1)·J_ρΔ(π*)\n");
     let _ = writeln!(
         o,
@@ -462,6 +508,11 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
             t.holds
         );
     }
+}
+
+/// The greedy action strings per seed and whether the adaptable one is probe-reduce's.
+fn trajectories_section(o: &mut String, res: &TreasureResults) {
+    let r = &res.references;
     let _ = writeln!(o, "\n## Greedy trajectories per seed (ghost / nothing / treasure)\n");
     let _ = writeln!(o, "| seed | adaptable | conservative | = probe-reduce |\n|---:|---|---|---|");
     for sr in &res.per_seed {
@@ -483,6 +534,10 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
         r.probe_reduce.actions.join(" / "),
         r.optimal.actions.join(" / ")
     );
+}
+
+/// The figure links and the run's configuration as JSON.
+fn figures_and_config(o: &mut String, res: &TreasureResults) {
     let _ = writeln!(
         o,
         "## Figures\n\n![Figure 3](fig3_learning_curves.png)\n\n![Figure 4](fig4_cumulative_reward.png)\n\n![Figure 5](fig5_trajectories.png)\n\n![Theorem 1](fig_theorem1.png)\n"
@@ -492,7 +547,6 @@ fn report_md(res: &TreasureResults, wall: f64, threads: usize) -> String {
         "## Configuration\n\n```json\n{}\n```",
         serde_json::to_string_pretty(&res.config).unwrap_or_default()
     );
-    o
 }
 
 #[cfg(test)]
