@@ -1,9 +1,19 @@
+use super::deployment::{HiddenScale, replace_hidden};
+use super::model::{agent_dims, experiment_in, mean_separation_at};
 use super::*;
-use crate::env::EnvConfig;
+use crate::env::{EnvConfig, EvalEnvs};
+use crate::rollout::{RolloutBounds, RolloutModel};
+use maple_agents::context_sac::ContextSac;
 use maple_agents::context_sac::ContextSacConfig;
+use maple_core::Rng;
+use maple_data::RolloutStarts;
+use maple_data::Transitions;
 use maple_data::{SegmentOptions, segment};
+use maple_dynamics::Ensemble;
 use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
+use maple_env::Task;
 use maple_env::probe::DriftConfig;
+use maple_env::termination::Variant;
 
 /// `n` transitions (S = 2, A = 1) of `s′ = 0.9·s + (0.3, −0.2)·a`, a new trajectory (a
 /// fresh random state, so `segment` cuts there) every 7 steps.
