@@ -125,8 +125,14 @@ impl DynamicsConfig {
 
     /// Checks every field; each error names the field and what would work.
     pub fn validate(&self) -> Result<()> {
-        let bad =
-            |field: &'static str, reason: String| Err(DynamicsError::Config { field, reason });
+        self.check_architecture()?;
+        self.check_regularisers()?;
+        check_optimizer(&self.optimizer)?;
+        self.check_fitting()
+    }
+
+    /// Ensemble size, elites and the hidden layers.
+    fn check_architecture(&self) -> Result<()> {
         if self.members == 0 {
             return bad("members", "must be at least 1".into());
         }
@@ -152,6 +158,11 @@ impl DynamicsConfig {
                 ),
             );
         }
+        Ok(())
+    }
+
+    /// The L2 coefficients and the initial log-variance bounds.
+    fn check_regularisers(&self) -> Result<()> {
         for (field, v) in [
             ("hidden_decay", self.hidden_decay.iter().copied().fold(0.0f32, f32::max)),
             ("hidden_decay", self.hidden_decay.iter().copied().fold(0.0f32, f32::min)),
@@ -178,19 +189,11 @@ impl DynamicsConfig {
                 ),
             );
         }
-        let o = &self.optimizer;
-        if !(o.lr.is_finite() && o.lr > 0.0) {
-            return bad("optimizer.lr", format!("must be finite and > 0, got {}", o.lr));
-        }
-        if !((0.0..1.0).contains(&o.beta1) && (0.0..1.0).contains(&o.beta2)) {
-            return bad("optimizer.beta1", format!("β must be in [0, 1), got {o:?}"));
-        }
-        if !(o.eps.is_finite() && o.eps > 0.0) {
-            return bad("optimizer.eps", format!("must be finite and > 0, got {}", o.eps));
-        }
-        if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
-            return bad("optimizer.weight_decay", format!("must be ≥ 0, got {}", o.weight_decay));
-        }
+        Ok(())
+    }
+
+    /// Minibatch, holdout, early stopping and the epoch and wall-time caps.
+    fn check_fitting(&self) -> Result<()> {
         if self.batch_size == 0 {
             return bad("batch_size", "must be at least 1".into());
         }
@@ -222,6 +225,28 @@ impl DynamicsConfig {
         }
         Ok(())
     }
+}
+
+/// The configuration error for `field`.
+fn bad(field: &'static str, reason: String) -> Result<()> {
+    Err(DynamicsError::Config { field, reason })
+}
+
+/// Adam's learning rate, β, ε and decoupled decay.
+fn check_optimizer(o: &AdamConfig) -> Result<()> {
+    if !(o.lr.is_finite() && o.lr > 0.0) {
+        return bad("optimizer.lr", format!("must be finite and > 0, got {}", o.lr));
+    }
+    if !((0.0..1.0).contains(&o.beta1) && (0.0..1.0).contains(&o.beta2)) {
+        return bad("optimizer.beta1", format!("β must be in [0, 1), got {o:?}"));
+    }
+    if !(o.eps.is_finite() && o.eps > 0.0) {
+        return bad("optimizer.eps", format!("must be finite and > 0, got {}", o.eps));
+    }
+    if !(o.weight_decay.is_finite() && o.weight_decay >= 0.0) {
+        return bad("optimizer.weight_decay", format!("must be ≥ 0, got {}", o.weight_decay));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

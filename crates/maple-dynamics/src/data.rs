@@ -40,28 +40,72 @@ impl TrainingData {
     /// Rows with NaN/inf fail with [`DynamicsError::NonFinite`] (counts per column) unless
     /// `drop_nonfinite`, which drops them and records how many.
     pub fn from_transitions(t: &Transitions, drop_nonfinite: bool) -> Result<Self> {
-        let (s, a, m) = (t.obs_dim, t.act_dim, t.rewards.len());
-        let shape = |what: &str, expected: usize, found: usize| DynamicsError::Shape {
-            what: what.into(),
-            expected: format!("{expected} values ([{m}, ·])"),
-            found: format!("{found} values"),
-        };
-        if s == 0 || a == 0 {
-            return Err(DynamicsError::Shape {
-                what: "transitions".into(),
-                expected: "obs_dim > 0 and act_dim > 0".into(),
-                found: format!("obs_dim {s}, act_dim {a}"),
-            });
+        check_shapes(t)?;
+        let scan = FiniteScan::of(t);
+        if scan.rows > 0 && !drop_nonfinite {
+            return Err(scan.error(t.rewards.len()));
         }
-        if t.observations.len() != m * s {
-            return Err(shape("observations", m * s, t.observations.len()));
-        }
-        if t.next_observations.len() != m * s {
-            return Err(shape("next_observations", m * s, t.next_observations.len()));
-        }
-        if t.actions.len() != m * a {
-            return Err(shape("actions", m * a, t.actions.len()));
-        }
+        let (inputs, targets) = model_rows(t, &scan.keep);
+        Ok(TrainingData {
+            obs_dim: t.obs_dim,
+            act_dim: t.act_dim,
+            inputs,
+            targets,
+            dropped_nonfinite: scan.rows,
+            source: scan.keep,
+        })
+    }
+}
+
+/// Checks the widths (both > 0) and the column lengths against the row count.
+fn check_shapes(t: &Transitions) -> Result<()> {
+    let (s, a, m) = (t.obs_dim, t.act_dim, t.rewards.len());
+    let shape = |what: &str, expected: usize, found: usize| DynamicsError::Shape {
+        what: what.into(),
+        expected: format!("{expected} values ([{m}, ·])"),
+        found: format!("{found} values"),
+    };
+    if s == 0 || a == 0 {
+        return Err(DynamicsError::Shape {
+            what: "transitions".into(),
+            expected: "obs_dim > 0 and act_dim > 0".into(),
+            found: format!("obs_dim {s}, act_dim {a}"),
+        });
+    }
+    if t.observations.len() != m * s {
+        return Err(shape("observations", m * s, t.observations.len()));
+    }
+    if t.next_observations.len() != m * s {
+        return Err(shape("next_observations", m * s, t.next_observations.len()));
+    }
+    if t.actions.len() != m * a {
+        return Err(shape("actions", m * a, t.actions.len()));
+    }
+    Ok(())
+}
+
+/// Which transitions hold NaN/inf: counts per column, and the rows free of them.
+struct FiniteScan {
+    /// Rows with a non-finite observation.
+    observations: usize,
+    /// Rows with a non-finite action.
+    actions: usize,
+    /// Rows with a non-finite reward.
+    rewards: usize,
+    /// Rows with a non-finite next observation.
+    next_observations: usize,
+    /// Rows with any.
+    rows: usize,
+    /// The first such row.
+    first_row: Option<usize>,
+    /// The rows without any, in order.
+    keep: Vec<usize>,
+}
+
+impl FiniteScan {
+    /// Scans every transition of `t`.
+    fn of(t: &Transitions) -> FiniteScan {
+        let m = t.rewards.len();
         let bad = |v: &[f32]| v.iter().any(|x| !x.is_finite());
         let (mut n_obs, mut n_act, mut n_rew, mut n_next, mut rows) = (0, 0, 0, 0, 0);
         let mut first = None;
@@ -80,35 +124,43 @@ impl TrainingData {
                 keep.push(i);
             }
         }
-        if rows > 0 && !drop_nonfinite {
-            return Err(DynamicsError::NonFinite {
-                rows,
-                total: m,
-                observations: n_obs,
-                actions: n_act,
-                rewards: n_rew,
-                next_observations: n_next,
-                first_row: first.unwrap_or(0),
-            });
+        FiniteScan {
+            observations: n_obs,
+            actions: n_act,
+            rewards: n_rew,
+            next_observations: n_next,
+            rows,
+            first_row: first,
+            keep,
         }
-        let (i_dim, o_dim) = (s + a, 1 + s);
-        let mut inputs = Vec::with_capacity(keep.len() * i_dim);
-        let mut targets = Vec::with_capacity(keep.len() * o_dim);
-        for &i in &keep {
-            inputs.extend_from_slice(t.observation(i));
-            inputs.extend_from_slice(t.action(i));
-            targets.push(t.rewards[i]);
-            targets.extend(t.next_observation(i).iter().zip(t.observation(i)).map(|(n, o)| n - o));
-        }
-        Ok(TrainingData {
-            obs_dim: s,
-            act_dim: a,
-            inputs,
-            targets,
-            dropped_nonfinite: rows,
-            source: keep,
-        })
     }
+
+    /// The error refusing the non-finite rows among `total`.
+    fn error(&self, total: usize) -> DynamicsError {
+        DynamicsError::NonFinite {
+            rows: self.rows,
+            total,
+            observations: self.observations,
+            actions: self.actions,
+            rewards: self.rewards,
+            next_observations: self.next_observations,
+            first_row: self.first_row.unwrap_or(0),
+        }
+    }
+}
+
+/// The `keep` rows' inputs `[s, a]` and targets `[r, s′ − s]`.
+fn model_rows(t: &Transitions, keep: &[usize]) -> (Vec<f32>, Vec<f32>) {
+    let (i_dim, o_dim) = (t.obs_dim + t.act_dim, 1 + t.obs_dim);
+    let mut inputs = Vec::with_capacity(keep.len() * i_dim);
+    let mut targets = Vec::with_capacity(keep.len() * o_dim);
+    for &i in keep {
+        inputs.extend_from_slice(t.observation(i));
+        inputs.extend_from_slice(t.action(i));
+        targets.push(t.rewards[i]);
+        targets.extend(t.next_observation(i).iter().zip(t.observation(i)).map(|(n, o)| n - o));
+    }
+    (inputs, targets)
 }
 
 /// A row index of the training data (`u32`: half the memory of `usize` per bootstrap entry, so

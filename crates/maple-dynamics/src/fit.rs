@@ -110,22 +110,13 @@ pub fn fit_resumable(
         (Some(dir), Some(id)) => resume_newest(dir, id, cfg, &mut st)?,
         _ => None,
     };
-    observer.on_start(&FitStart {
-        train_rows: split.n_train,
-        holdout_rows: split.hold.len(),
-        steps_per_epoch: split.n_train.div_ceil(cfg.batch_size.min(split.n_train)),
-        max_epochs: cfg.max_epochs,
-    });
+    observer.on_start(&FitStart::of(&split, cfg));
     // A resumed fit first asks what the uninterrupted fit asked after that epoch (the wall-time
     // cap aside: it counts this call only).
     let mut stop = None;
     if let Some(done) = resumed {
         observer.on_resume(done);
-        if st.epochs_since_update > cfg.patience {
-            stop = Some(StopReason::EarlyStopped);
-        } else if cfg.max_epochs.is_some_and(|m| done >= m) {
-            stop = Some(StopReason::MaxEpochs);
-        }
+        stop = stopping_rule(cfg, st.epochs_since_update, done);
     }
     let checkpoint = match (state_dir, &identity) {
         (Some(dir), Some(id)) if every > 0 => Some((dir, id)),
@@ -140,14 +131,11 @@ pub fn fit_resumable(
         let interrupted = train_epoch(&mut st, &split, cfg, observer, &mut holdout)?;
         stop = if interrupted {
             Some(StopReason::Interrupted)
-        } else if st.epochs_since_update > cfg.patience {
-            Some(StopReason::EarlyStopped)
-        } else if cfg.max_epochs.is_some_and(|m| st.epoch >= m) {
-            Some(StopReason::MaxEpochs)
-        } else if cfg.max_wall_secs.is_some_and(|t| start.elapsed().as_secs_f64() > t) {
-            Some(StopReason::WallTime)
         } else {
-            None
+            stopping_rule(cfg, st.epochs_since_update, st.epoch).or_else(|| {
+                let over = cfg.max_wall_secs.is_some_and(|t| start.elapsed().as_secs_f64() > t);
+                over.then_some(StopReason::WallTime)
+            })
         };
         // The state after a complete epoch: every `every` epochs and after the last one.
         if let Some((dir, id)) = checkpoint
@@ -160,6 +148,35 @@ pub fn fit_resumable(
     };
     let wall_secs = wall_before + start.elapsed().as_secs_f64();
     Ok(finish(st, data, cfg, split, &mut holdout, stop, wall_secs))
+}
+
+impl FitStart {
+    /// The start of a fit on `split` with `cfg`.
+    fn of(split: &Split, cfg: &DynamicsConfig) -> FitStart {
+        FitStart {
+            train_rows: split.n_train,
+            holdout_rows: split.hold.len(),
+            steps_per_epoch: split.n_train.div_ceil(cfg.batch_size.min(split.n_train)),
+            max_epochs: cfg.max_epochs,
+        }
+    }
+}
+
+/// The stopping rules checked after an epoch (the interrupt and the wall-time cap aside):
+/// early stopping once no member improved for more than `patience` epochs, then the epoch cap
+/// with `epochs` done.
+fn stopping_rule(
+    cfg: &DynamicsConfig,
+    epochs_since_update: usize,
+    epochs: usize,
+) -> Option<StopReason> {
+    if epochs_since_update > cfg.patience {
+        Some(StopReason::EarlyStopped)
+    } else if cfg.max_epochs.is_some_and(|m| epochs >= m) {
+        Some(StopReason::MaxEpochs)
+    } else {
+        None
+    }
 }
 
 /// Loads the newest complete state under `dir` into `st`, if there is one; returns the epochs

@@ -263,32 +263,21 @@ pub fn fit_or_load_with(
     let path = dir.join(ENSEMBLE_FILE);
     let mut not_reused = None;
     if path.exists() {
-        match Ensemble::load(&path) {
-            Ok((ens, old_fp)) => {
-                if old_fp.as_deref() != Some(fp.as_str()) {
-                    not_reused = Some(format!(
-                        "dataset fingerprint differs ({} vs {fp})",
-                        old_fp.as_deref().unwrap_or("none")
-                    ));
-                } else if ens.config() != cfg {
-                    not_reused = Some("config differs".into());
-                } else if ens.obs_dim != t.obs_dim || ens.act_dim != t.act_dim {
-                    not_reused = Some("dims differ".into());
-                } else {
-                    let report = std::fs::read(dir.join(REPORT_FILE))
-                        .ok()
-                        .and_then(|b| serde_json::from_slice(&b).ok());
-                    return Ok(FitOutcome {
-                        ensemble: ens,
-                        report,
-                        loaded: true,
-                        not_reused: None,
-                        fingerprint: fp,
-                        path,
-                    });
-                }
+        match reusable(&path, &fp, t, cfg) {
+            Ok(ens) => {
+                let report = std::fs::read(dir.join(REPORT_FILE))
+                    .ok()
+                    .and_then(|b| serde_json::from_slice(&b).ok());
+                return Ok(FitOutcome {
+                    ensemble: ens,
+                    report,
+                    loaded: true,
+                    not_reused: None,
+                    fingerprint: fp,
+                    path,
+                });
             }
-            Err(e) => not_reused = Some(format!("unreadable: {e}")),
+            Err(why) => not_reused = Some(why),
         }
     }
     let data = TrainingData::from_transitions(t, cfg.drop_nonfinite)?;
@@ -311,6 +300,29 @@ pub fn fit_or_load_with(
         fingerprint: fp,
         path,
     })
+}
+
+/// The ensemble at `path` when it was fitted on data with fingerprint `fp`, with `cfg` and
+/// `t`'s dims; otherwise why it is not reused.
+fn reusable(
+    path: &Path,
+    fp: &str,
+    t: &Transitions,
+    cfg: &DynamicsConfig,
+) -> std::result::Result<Ensemble, String> {
+    let (ens, old_fp) = Ensemble::load(path).map_err(|e| format!("unreadable: {e}"))?;
+    if old_fp.as_deref() != Some(fp) {
+        Err(format!(
+            "dataset fingerprint differs ({} vs {fp})",
+            old_fp.as_deref().unwrap_or("none")
+        ))
+    } else if ens.config() != cfg {
+        Err("config differs".into())
+    } else if ens.obs_dim != t.obs_dim || ens.act_dim != t.act_dim {
+        Err("dims differ".into())
+    } else {
+        Ok(ens)
+    }
 }
 
 /// Pretty JSON of a plain serialisable struct (numbers, strings, vectors: cannot fail).

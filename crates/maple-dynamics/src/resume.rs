@@ -6,11 +6,11 @@
 use std::path::{Path, PathBuf};
 
 use maple_core::Rng;
-use maple_core::tensor_file::{Digest, TensorFile, TensorFileWriter};
+use maple_core::tensor_file::{Digest, TensorFile, TensorFileError, TensorFileWriter};
 use serde::{Deserialize, Serialize};
 
 use crate::config::DynamicsConfig;
-use crate::data::TrainingData;
+use crate::data::{Index, TrainingData};
 use crate::error::{DynamicsError, Result};
 use crate::state::LoopState;
 
@@ -131,6 +131,19 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState) -> Result<PathBuf> 
     let tmp = dir.join(format!("{TMP_PREFIX}{epoch:06}"));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).map_err(|e| io_err(&tmp, e))?;
+    write_tensors(&tmp, s)?;
+    let scalars = Scalars::of(id, s);
+    let text =
+        serde_json::to_string_pretty(&scalars).map_err(|e| state_err(&tmp, e.to_string()))?;
+    maple_core::atomic_write(&tmp.join(SCALARS), text.as_bytes())?;
+    publish(dir, &tmp, &fin)?;
+    remove_stale(dir, epoch);
+    Ok(fin)
+}
+
+/// Writes the state's tensors (weights, bounds, snapshot, Adam moments, per-epoch losses and
+/// the bootstrap samples) into `tmp/state.safetensors`.
+fn write_tensors(tmp: &Path, s: &LoopState) -> Result<()> {
     let t = &s.trainer;
     let (k, ml, o) = (t.net.members, t.layout.member_len, t.layout.out_dim);
     let n_train = s.idx.first().map_or(0, Vec::len);
@@ -157,34 +170,47 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState) -> Result<PathBuf> 
         let bits: Vec<f32> = ix.iter().map(|&i| f32::from_bits(i)).collect();
         w.tensor_owned(format!("bootstrap.{e:04}"), &[n_train], bits);
     }
-    w.meta("epoch", epoch.to_string());
-    w.write(&tmp.join(TENSORS)).map_err(|e| state_err(&tmp, e.to_string()))?;
-    let scalars = Scalars {
-        version: STATE_VERSION,
-        identity: id.clone(),
-        epoch,
-        steps: s.report.steps,
-        epochs_since_update: s.epochs_since_update,
-        best_epoch: s.best_epoch.clone(),
-        rngs: s.rngs.iter().map(Rng::state).collect(),
-        adam_t: t.adams.iter().map(|a| a.t).collect(),
-        adam_max_t: t.adam_max.t,
-        adam_min_t: t.adam_min.t,
-        train_rows: n_train,
-        epoch_secs: s.report.epoch_secs.clone(),
-        wall_secs: s.wall_secs,
-    };
-    let text =
-        serde_json::to_string_pretty(&scalars).map_err(|e| state_err(&tmp, e.to_string()))?;
-    maple_core::atomic_write(&tmp.join(SCALARS), text.as_bytes())?;
-    if fin.exists() {
-        std::fs::remove_dir_all(&fin).map_err(|e| io_err(&fin, e))?;
+    w.meta("epoch", s.epoch.to_string());
+    w.write(&tmp.join(TENSORS)).map_err(|e| state_err(tmp, e.to_string()))
+}
+
+impl Scalars {
+    /// The scalars of `s`, saved for `id`.
+    fn of(id: &Identity, s: &LoopState) -> Scalars {
+        let t = &s.trainer;
+        Scalars {
+            version: STATE_VERSION,
+            identity: id.clone(),
+            epoch: s.epoch,
+            steps: s.report.steps,
+            epochs_since_update: s.epochs_since_update,
+            best_epoch: s.best_epoch.clone(),
+            rngs: s.rngs.iter().map(Rng::state).collect(),
+            adam_t: t.adams.iter().map(|a| a.t).collect(),
+            adam_max_t: t.adam_max.t,
+            adam_min_t: t.adam_min.t,
+            train_rows: s.idx.first().map_or(0, Vec::len),
+            epoch_secs: s.report.epoch_secs.clone(),
+            wall_secs: s.wall_secs,
+        }
     }
-    std::fs::rename(&tmp, &fin).map_err(|e| io_err(&fin, e))?;
+}
+
+/// Renames the written folder `tmp` over `fin` and fsyncs `dir`.
+fn publish(dir: &Path, tmp: &Path, fin: &Path) -> Result<()> {
+    if fin.exists() {
+        std::fs::remove_dir_all(fin).map_err(|e| io_err(fin, e))?;
+    }
+    std::fs::rename(tmp, fin).map_err(|e| io_err(fin, e))?;
     if let Ok(f) = std::fs::File::open(dir) {
         let _ = f.sync_all();
     }
-    // Only the newest complete state is kept; stale temporary folders go too.
+    Ok(())
+}
+
+/// Removes every state folder but `epoch`'s, and stale temporary folders: only the newest
+/// complete state is kept.
+fn remove_stale(dir: &Path, epoch: usize) {
     if let Ok(entries) = std::fs::read_dir(dir) {
         for e in entries.filter_map(|e| e.ok()) {
             let name = e.file_name().to_string_lossy().into_owned();
@@ -197,28 +223,15 @@ pub(crate) fn save(dir: &Path, id: &Identity, s: &LoopState) -> Result<PathBuf> 
             }
         }
     }
-    Ok(fin)
 }
 
 /// Reads the state in `path` (a complete `epoch-EEEEEE` folder) into `s`, after checking that
 /// it was saved for `id` and that it fits the fit's shapes. Returns the epochs completed.
 pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState) -> Result<usize> {
     let sc_path = path.join(SCALARS);
-    let text = std::fs::read(&sc_path).map_err(|e| io_err(&sc_path, e))?;
-    let sc: Scalars = serde_json::from_slice(&text)
-        .map_err(|e| state_err(&sc_path, format!("unreadable fit state: {e}")))?;
-    if sc.version != STATE_VERSION {
-        return Err(state_err(
-            &sc_path,
-            format!("fit state version {}, this build reads {STATE_VERSION}", sc.version),
-        ));
-    }
-    if let Some(differs) = id.differs(&sc.identity) {
-        return Err(DynamicsError::StateMismatch { path: path.to_path_buf(), differs });
-    }
-    let t = &mut s.trainer;
-    let (k, ml, o) = (t.net.members, t.layout.member_len, t.layout.out_dim);
+    let sc = read_scalars(path, &sc_path, id)?;
     let n_train = s.idx.first().map_or(0, Vec::len);
+    let k = s.trainer.net.members;
     let e_done = sc.epoch;
     let lens_ok = sc.best_epoch.len() == k
         && sc.rngs.len() == k
@@ -229,38 +242,14 @@ pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState) -> Result<usiz
         return Err(state_err(&sc_path, "fit state does not fit this ensemble's sizes"));
     }
     let tf_path = path.join(TENSORS);
-    let mut f = TensorFile::open(&tf_path).map_err(|e| state_err(&tf_path, e.to_string()))?;
-    let terr = |e: maple_core::tensor_file::TensorFileError| state_err(&tf_path, e.to_string());
+    let terr = |e: TensorFileError| state_err(&tf_path, e.to_string());
+    let mut f = TensorFile::open(&tf_path).map_err(terr)?;
     f.expect_kind(KIND).map_err(terr)?;
     if f.parse::<usize>("epoch").map_err(terr)? != e_done {
         return Err(state_err(&tf_path, "tensor file and state.json are of different epochs"));
     }
-    f.read_into("params", &[k, ml], &mut t.net.params).map_err(terr)?;
-    f.read_into("max_logvar", &[o], &mut t.net.max_logvar).map_err(terr)?;
-    f.read_into("min_logvar", &[o], &mut t.net.min_logvar).map_err(terr)?;
-    f.read_into("snapshot", &[k, ml], &mut s.snapshot).map_err(terr)?;
-    f.read_into("best", &[k], &mut s.best).map_err(terr)?;
-    f.read_into("adam_max.m", &[o], &mut t.adam_max.m).map_err(terr)?;
-    f.read_into("adam_max.v", &[o], &mut t.adam_max.v).map_err(terr)?;
-    f.read_into("adam_min.m", &[o], &mut t.adam_min.m).map_err(terr)?;
-    f.read_into("adam_min.v", &[o], &mut t.adam_min.v).map_err(terr)?;
-    t.adam_max.t = sc.adam_max_t;
-    t.adam_min.t = sc.adam_min_t;
-    for (e, adam) in t.adams.iter_mut().enumerate() {
-        f.read_into(&format!("adam.{e:04}.m"), &[ml], &mut adam.m).map_err(terr)?;
-        f.read_into(&format!("adam.{e:04}.v"), &[ml], &mut adam.v).map_err(terr)?;
-        adam.t = sc.adam_t[e];
-    }
-    let mut buf = vec![0.0f32; n_train];
-    for (e, ix) in s.idx.iter_mut().enumerate() {
-        f.read_into(&format!("bootstrap.{e:04}"), &[n_train], &mut buf).map_err(terr)?;
-        for (i, x) in ix.iter_mut().zip(&buf) {
-            *i = x.to_bits();
-        }
-        if ix.iter().any(|&i| i as usize >= n_train) {
-            return Err(state_err(&tf_path, format!("bootstrap {e} indexes past {n_train} rows")));
-        }
-    }
+    read_trainer(&mut f, &sc, s).map_err(terr)?;
+    read_bootstraps(&mut f, &tf_path, &mut s.idx)?;
     let mut rows = |name: &str| -> Result<Vec<Vec<f32>>> {
         let mut v = vec![0.0f32; e_done * k];
         f.read_into(name, &[e_done, k], &mut v).map_err(terr)?;
@@ -268,13 +257,82 @@ pub(crate) fn load(path: &Path, id: &Identity, s: &mut LoopState) -> Result<usiz
     };
     s.report.train_loss = rows("train_loss")?;
     s.report.holdout_mse = rows("holdout_mse")?;
-    s.report.epoch_secs = sc.epoch_secs;
-    s.report.epochs = e_done;
-    s.report.steps = sc.steps;
-    s.rngs = sc.rngs.into_iter().map(Rng::from_state).collect();
-    s.best_epoch = sc.best_epoch;
-    s.epochs_since_update = sc.epochs_since_update;
-    s.epoch = e_done;
-    s.wall_secs = sc.wall_secs;
+    sc.restore(s);
     Ok(e_done)
+}
+
+/// Reads `state.json` and checks its version and that it was saved for `id`.
+fn read_scalars(path: &Path, sc_path: &Path, id: &Identity) -> Result<Scalars> {
+    let text = std::fs::read(sc_path).map_err(|e| io_err(sc_path, e))?;
+    let sc: Scalars = serde_json::from_slice(&text)
+        .map_err(|e| state_err(sc_path, format!("unreadable fit state: {e}")))?;
+    if sc.version != STATE_VERSION {
+        return Err(state_err(
+            sc_path,
+            format!("fit state version {}, this build reads {STATE_VERSION}", sc.version),
+        ));
+    }
+    if let Some(differs) = id.differs(&sc.identity) {
+        return Err(DynamicsError::StateMismatch { path: path.to_path_buf(), differs });
+    }
+    Ok(sc)
+}
+
+/// Reads the trainer's weights, bounds and Adam states, and the snapshot and best values.
+fn read_trainer(
+    f: &mut TensorFile,
+    sc: &Scalars,
+    s: &mut LoopState,
+) -> std::result::Result<(), TensorFileError> {
+    let t = &mut s.trainer;
+    let (k, ml, o) = (t.net.members, t.layout.member_len, t.layout.out_dim);
+    f.read_into("params", &[k, ml], &mut t.net.params)?;
+    f.read_into("max_logvar", &[o], &mut t.net.max_logvar)?;
+    f.read_into("min_logvar", &[o], &mut t.net.min_logvar)?;
+    f.read_into("snapshot", &[k, ml], &mut s.snapshot)?;
+    f.read_into("best", &[k], &mut s.best)?;
+    f.read_into("adam_max.m", &[o], &mut t.adam_max.m)?;
+    f.read_into("adam_max.v", &[o], &mut t.adam_max.v)?;
+    f.read_into("adam_min.m", &[o], &mut t.adam_min.m)?;
+    f.read_into("adam_min.v", &[o], &mut t.adam_min.v)?;
+    t.adam_max.t = sc.adam_max_t;
+    t.adam_min.t = sc.adam_min_t;
+    for (e, adam) in t.adams.iter_mut().enumerate() {
+        f.read_into(&format!("adam.{e:04}.m"), &[ml], &mut adam.m)?;
+        f.read_into(&format!("adam.{e:04}.v"), &[ml], &mut adam.v)?;
+        adam.t = sc.adam_t[e];
+    }
+    Ok(())
+}
+
+/// Reads every member's bootstrap sample (f32 bit patterns) into `idx`, refusing indices past
+/// the training rows.
+fn read_bootstraps(f: &mut TensorFile, tf_path: &Path, idx: &mut [Vec<Index>]) -> Result<()> {
+    let n_train = idx.first().map_or(0, Vec::len);
+    let mut buf = vec![0.0f32; n_train];
+    for (e, ix) in idx.iter_mut().enumerate() {
+        f.read_into(&format!("bootstrap.{e:04}"), &[n_train], &mut buf)
+            .map_err(|e| state_err(tf_path, e.to_string()))?;
+        for (i, x) in ix.iter_mut().zip(&buf) {
+            *i = x.to_bits();
+        }
+        if ix.iter().any(|&i| i as usize >= n_train) {
+            return Err(state_err(tf_path, format!("bootstrap {e} indexes past {n_train} rows")));
+        }
+    }
+    Ok(())
+}
+
+impl Scalars {
+    /// Puts the loaded counters, generators and report scalars into `s`.
+    fn restore(self, s: &mut LoopState) {
+        s.report.epoch_secs = self.epoch_secs;
+        s.report.epochs = self.epoch;
+        s.report.steps = self.steps;
+        s.rngs = self.rngs.into_iter().map(Rng::from_state).collect();
+        s.best_epoch = self.best_epoch;
+        s.epochs_since_update = self.epochs_since_update;
+        s.epoch = self.epoch;
+        s.wall_secs = self.wall_secs;
+    }
 }
