@@ -331,6 +331,93 @@ impl<'a> TensorFileWriter<'a> {
     }
 }
 
+/// The error for a file that is damaged or not a training-state file at all.
+fn damaged(path: &Path, what: String) -> TensorFileError {
+    TensorFileError::new(path, format!("damaged or not a training-state file: {what}"))
+}
+
+/// Reads the header length and the safetensors header that follows it.
+fn read_header(
+    file: &mut File,
+    path: &Path,
+    file_len: u64,
+) -> Result<(u64, Metadata), TensorFileError> {
+    let mut n8 = [0u8; 8];
+    file.read_exact(&mut n8).map_err(|_| {
+        damaged(path, format!("{file_len} bytes, shorter than a safetensors header"))
+    })?;
+    let n = u64::from_le_bytes(n8);
+    if n > MAX_HEADER || n > file_len - 8 {
+        return Err(damaged(
+            path,
+            format!("header length {n} does not fit a {file_len}-byte file"),
+        ));
+    }
+    let mut hbytes = vec![0u8; n as usize];
+    file.read_exact(&mut hbytes).map_err(|e| damaged(path, format!("reading the header: {e}")))?;
+    let header: Metadata = std::str::from_utf8(&hbytes)
+        .map_err(|e| damaged(path, format!("header is not UTF-8: {e}")))
+        .and_then(|s| {
+            serde_json::from_str(s).map_err(|e| damaged(path, format!("invalid header: {e}")))
+        })?;
+    Ok((n, header))
+}
+
+/// Refuses a file of another training-state format version, or an ordinary safetensors file.
+fn check_format_version(
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+) -> Result<(), TensorFileError> {
+    match metadata.get(FORMAT_KEY) {
+        Some(v) if v == FORMAT_VERSION => Ok(()),
+        Some(v) => Err(TensorFileError::new(
+            path,
+            format!("training-state format version {v}, this build reads {FORMAT_VERSION}"),
+        )),
+        None => Err(TensorFileError::new(
+            path,
+            format!(
+                "a safetensors file without {FORMAT_KEY} metadata: not a training-state \
+                 file (an inference checkpoint written by `save` is read with `load`)"
+            ),
+        )),
+    }
+}
+
+/// Recomputes the digest over the header's description and the `data_len` data bytes (read
+/// from `file`, which stands at the data section) and compares it with the stored one.
+fn verify_digest(
+    file: &mut File,
+    path: &Path,
+    metadata: &BTreeMap<String, String>,
+    tensors: &BTreeMap<String, Stored>,
+    data_len: u64,
+) -> Result<(), TensorFileError> {
+    let stored =
+        metadata.get(DIGEST_KEY).ok_or_else(|| damaged(path, format!("no {DIGEST_KEY}")))?;
+    let mut d =
+        digest_header(metadata, tensors.iter().map(|(k, (_, s, o))| (k.as_str(), &s[..], *o)));
+    let mut buf = vec![0u8; PIECE];
+    let mut left = data_len;
+    while left > 0 {
+        let k = left.min(PIECE as u64) as usize;
+        file.read_exact(&mut buf[..k]).map_err(|e| damaged(path, format!("reading data: {e}")))?;
+        d.update(&buf[..k]);
+        left -= k as u64;
+    }
+    let found = format!("{:016x}", d.finish());
+    if *stored != found {
+        return Err(damaged(
+            path,
+            format!(
+                "integrity digest mismatch (stored {stored}, content gives {found}): the file \
+                 was modified or corrupted"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// An opened, verified training-state file. Tensors are read on demand.
 #[derive(Debug)]
 pub struct TensorFile {
@@ -353,67 +440,26 @@ impl TensorFile {
         let err = |reason: String| TensorFileError::new(path, reason);
         let mut file = File::open(path).map_err(|e| err(format!("cannot open: {e}")))?;
         let file_len = file.metadata().map_err(|e| err(format!("cannot stat: {e}")))?.len();
-        let damaged = |what: String| err(format!("damaged or not a training-state file: {what}"));
-        let mut n8 = [0u8; 8];
-        file.read_exact(&mut n8)
-            .map_err(|_| damaged(format!("{file_len} bytes, shorter than a safetensors header")))?;
-        let n = u64::from_le_bytes(n8);
-        if n > MAX_HEADER || n > file_len - 8 {
-            return Err(damaged(format!("header length {n} does not fit a {file_len}-byte file")));
-        }
-        let mut hbytes = vec![0u8; n as usize];
-        file.read_exact(&mut hbytes).map_err(|e| damaged(format!("reading the header: {e}")))?;
-        let header: Metadata = std::str::from_utf8(&hbytes)
-            .map_err(|e| damaged(format!("header is not UTF-8: {e}")))
-            .and_then(|s| {
-                serde_json::from_str(s).map_err(|e| damaged(format!("invalid header: {e}")))
-            })?;
+        let (n, header) = read_header(&mut file, path, file_len)?;
         let data_len = header.data_len() as u64;
         if 8 + n + data_len != file_len {
-            return Err(damaged(format!(
-                "the header describes {} bytes, the file has {file_len} (truncated?)",
-                8 + n + data_len
-            )));
+            return Err(damaged(
+                path,
+                format!(
+                    "the header describes {} bytes, the file has {file_len} (truncated?)",
+                    8 + n + data_len
+                ),
+            ));
         }
         let metadata: BTreeMap<String, String> =
             header.metadata().clone().unwrap_or_default().into_iter().collect();
-        match metadata.get(FORMAT_KEY) {
-            Some(v) if v == FORMAT_VERSION => {}
-            Some(v) => {
-                return Err(err(format!(
-                    "training-state format version {v}, this build reads {FORMAT_VERSION}"
-                )));
-            }
-            None => {
-                return Err(err(format!(
-                    "a safetensors file without {FORMAT_KEY} metadata: not a training-state \
-                     file (an inference checkpoint written by `save` is read with `load`)"
-                )));
-            }
-        }
+        check_format_version(path, &metadata)?;
         let tensors: BTreeMap<String, Stored> = header
             .tensors()
             .into_iter()
             .map(|(k, info)| (k, (info.dtype, info.shape.clone(), info.data_offsets)))
             .collect();
-        let stored = metadata.get(DIGEST_KEY).ok_or_else(|| damaged(format!("no {DIGEST_KEY}")))?;
-        let mut d =
-            digest_header(&metadata, tensors.iter().map(|(k, (_, s, o))| (k.as_str(), &s[..], *o)));
-        let mut buf = vec![0u8; PIECE];
-        let mut left = data_len;
-        while left > 0 {
-            let k = left.min(PIECE as u64) as usize;
-            file.read_exact(&mut buf[..k]).map_err(|e| damaged(format!("reading data: {e}")))?;
-            d.update(&buf[..k]);
-            left -= k as u64;
-        }
-        let found = format!("{:016x}", d.finish());
-        if *stored != found {
-            return Err(damaged(format!(
-                "integrity digest mismatch (stored {stored}, content gives {found}): the file \
-                 was modified or corrupted"
-            )));
-        }
+        verify_digest(&mut file, path, &metadata, &tensors, data_len)?;
         Ok(TensorFile { path: path.to_path_buf(), file, data_start: 8 + n, metadata, tensors })
     }
 
