@@ -16,12 +16,12 @@
 //! episodes (`fork(3).fork(eval index)`), so a seed fixes the whole run for a thread count.
 
 mod log;
+mod session;
 mod state;
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig, SacError, SacMetrics};
+use maple_agents::sac::{ReplayBuffer, Sac, SacConfig, SacError, SacMetrics};
 use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;
 use maple_data::PoolError;
@@ -30,6 +30,7 @@ use maple_env::mujoco::{EvalReport, MujocoConfig, MujocoEnv, MujocoError, VecEnv
 use maple_nn::Checkpoint;
 
 pub use log::TransitionLog;
+use session::Session;
 use state::Resumed;
 
 /// What can stop [`train`] or [`rollout`].
@@ -289,10 +290,9 @@ pub fn train(
     observer: &mut dyn Observer,
 ) -> Result<Trained, OnlineSacError> {
     let task = env_cfg.task;
-    let (s, a) = (task.obs_dim(), task.act_dim());
     let mut sac_cfg = cfg.sac.clone();
-    sac_cfg.obs_dim = s;
-    sac_cfg.act_dim = a;
+    sac_cfg.obs_dim = task.obs_dim();
+    sac_cfg.act_dim = task.act_dim();
     let root = Rng::new(cfg.seed);
     let identity = state::Identity::new(env_cfg, cfg, record);
     let resumed = match checkpointing {
@@ -300,138 +300,41 @@ pub fn train(
         None => None,
     };
     let resumed_at = resumed.as_ref().map(|r| r.progress.step);
-    let Resumed { mut agent, mut buf, mut log, mut rng, mut env_rng, mut progress, complete } =
-        match resumed {
-            Some(r) => r,
-            None => Resumed {
-                agent: Sac::new(sac_cfg.clone(), &mut root.fork(0))?,
-                buf: ReplayBuffer::new(cfg.replay_capacity.min(cfg.total_steps.max(1)), s, a),
-                log: record.then(TransitionLog::default),
-                rng: root.fork(1),
-                env_rng: root.fork(2),
-                progress: Progress { train_return: f64::NAN, ..Progress::default() },
-                complete: false,
-            },
-        };
+    let run = match resumed {
+        Some(r) => r,
+        None => fresh_start(&sac_cfg, cfg, record, &root)?,
+    };
     let eval_root = root.fork(3);
-    if complete {
-        return Ok(finish(agent, log, progress, resumed_at));
+    if run.complete {
+        return Ok(finish(run.agent, run.log, run.progress, resumed_at));
     }
     if let Some(step) = resumed_at {
         observer.on_event(Event::Resumed { step });
     }
-    let started = Instant::now();
-    let mut env = MujocoEnv::new(env_cfg.clone())?;
-    let mut venv = VecEnv::new(env_cfg, cfg.eval_envs.max(1))?;
-    let mut batch = Batch::new(sac_cfg.batch_size, s, a);
-    // A checkpoint is taken at an episode end and holds the reset generator as it was before
-    // the reset, so the resumed process starts the same episode from a fresh environment.
-    let mut env_rng_at_reset = env_rng.clone();
-    let mut obs = env.reset(&mut env_rng);
-    let mut ep_ret = 0.0;
-    let mut next_checkpoint =
-        checkpointing.map(|c| (progress.step / c.every.max(1) + 1) * c.every.max(1));
-    let mut stopped = false;
-    while progress.step < cfg.total_steps {
-        let (act, logp) = if progress.step < cfg.start_steps {
-            ((0..a).map(|_| rng.uniform_range(-1.0, 1.0)).collect(), uniform_log_prob(a))
-        } else {
-            let (act, lp) = agent.act(&obs, 1, false, &mut rng);
-            (act, lp[0])
-        };
-        if let Some(l) = log.as_mut() {
-            l.push_state(&env);
-        }
-        let r = env.step_raw(&act);
-        if let Some(l) = log.as_mut() {
-            l.push(&obs, &act, logp, &r);
-        }
-        buf.push(&obs, &act, r.reward as f32, &r.obs, r.terminated);
-        ep_ret += r.reward;
-        let done = r.done();
-        obs = if done {
-            env_rng_at_reset = env_rng.clone();
-            env.reset(&mut env_rng)
-        } else {
-            r.obs
-        };
-        progress.step += 1;
-        let step = progress.step;
-        if step > cfg.start_steps && step % cfg.update_every.max(1) == 0 {
-            for _ in 0..cfg.updates_per_step {
-                buf.sample(sac_cfg.batch_size, &mut rng, &mut batch);
-                progress.metrics = Some(agent.update(&batch, &mut rng));
-            }
-        }
-        let finished = done.then_some(ep_ret);
-        if done {
-            progress.train_return = ep_ret;
-            ep_ret = 0.0;
-        }
-        let mut stop = observer.on_event(Event::Step {
-            step,
-            episode_return: finished,
-            metrics: progress.metrics.as_ref(),
-        }) == Control::Stop;
-        if cfg.eval_every > 0 && (step % cfg.eval_every == 0 || step == cfg.total_steps) {
-            let report =
-                evaluate(&agent, &mut venv, cfg.eval_episodes, &eval_root.fork(progress.evals));
-            progress.evals += 1;
-            let new_medium = progress.record_eval(
-                &agent,
-                &report,
-                progress.wall_s + started.elapsed().as_secs_f64(),
-                cfg.medium_return,
-            );
-            stop |= observer.on_event(Event::Eval {
-                step,
-                report: &report,
-                curve: &progress.curve,
-                new_medium,
-                agent: &agent,
-                log: log.as_ref(),
-            }) == Control::Stop;
-        }
-        if stop {
-            stopped = true;
-            break;
-        }
-        if let (Some(c), Some(due)) = (checkpointing, next_checkpoint)
-            && done
-            && step >= due
-            && step < cfg.total_steps
-        {
-            let mut p = progress.clone();
-            p.wall_s += started.elapsed().as_secs_f64();
-            let parts = state::Parts {
-                agent: &agent,
-                buf: &buf,
-                log: log.as_ref(),
-                rng: &rng,
-                env_rng: &env_rng_at_reset,
-                progress: &p,
-                complete: false,
-            };
-            state::save(&c.dir, &identity, task, &parts)?;
-            next_checkpoint = Some((step / c.every.max(1) + 1) * c.every.max(1));
-            observer.on_event(Event::Checkpoint { step });
-        }
-    }
-    progress.wall_s += started.elapsed().as_secs_f64();
-    if let (Some(c), false) = (checkpointing, stopped) {
-        let parts = state::Parts {
-            agent: &agent,
-            buf: &buf,
-            log: log.as_ref(),
-            rng: &rng,
-            env_rng: &env_rng_at_reset,
-            progress: &progress,
-            complete: true,
-        };
-        state::save(&c.dir, &identity, task, &parts)?;
-        observer.on_event(Event::Checkpoint { step: progress.step });
-    }
-    Ok(finish(agent, log, progress, resumed_at))
+    let saving = checkpointing.map(|c| session::Saving { checkpointing: c, identity: &identity });
+    let mut session = Session::open(run, env_cfg, cfg, sac_cfg.batch_size)?;
+    let stopped = session.run(&eval_root, saving.as_ref(), observer)?;
+    session.close(saving.as_ref(), stopped, observer, resumed_at)
+}
+
+/// A run's state before its first step: the network initialised from `root.fork(0)`, the
+/// exploration and update noise `root.fork(1)`, the resets `root.fork(2)`.
+fn fresh_start(
+    sac_cfg: &SacConfig,
+    cfg: &OnlineSacConfig,
+    record: bool,
+    root: &Rng,
+) -> Result<Resumed, OnlineSacError> {
+    let (s, a) = (sac_cfg.obs_dim, sac_cfg.act_dim);
+    Ok(Resumed {
+        agent: Sac::new(sac_cfg.clone(), &mut root.fork(0))?,
+        buf: ReplayBuffer::new(cfg.replay_capacity.min(cfg.total_steps.max(1)), s, a),
+        log: record.then(TransitionLog::default),
+        rng: root.fork(1),
+        env_rng: root.fork(2),
+        progress: Progress { train_return: f64::NAN, ..Progress::default() },
+        complete: false,
+    })
 }
 
 impl Progress {
