@@ -22,7 +22,7 @@ use maple_agents::context_sac::{ContextActScratch, ContextSac};
 use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_data::normalized_score;
-use maple_env::{EnvError, Perturbation, Task};
+use maple_env::{EnvError, Perturbation, StepResult, Task};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Algo;
@@ -186,10 +186,151 @@ pub struct Episodes {
     pub lengths: Vec<usize>,
 }
 
-/// A policy with its acting buffers.
-enum Actor<'a> {
+/// A policy with its acting buffers: the live episodes' inputs gathered in row order, the
+/// actions and next hidden states they give.
+struct Actor<'a> {
+    kind: ActorKind<'a>,
+    /// Deterministic acting draws nothing; the generator is only a parameter.
+    noise: Rng,
+    obs: Vec<f32>,
+    last_action: Vec<f32>,
+    last_reward: Vec<f32>,
+    hidden: Vec<f32>,
+    /// `[k_max, A]`.
+    action: Vec<f32>,
+    /// `[k_max, D]`.
+    new_hidden: Vec<f32>,
+}
+
+/// The two kinds of agent, the context one with its scratch.
+enum ActorKind<'a> {
     Context(&'a ContextSac, Box<ContextActScratch>),
     Plain(&'a Sac),
+}
+
+impl<'a> Actor<'a> {
+    fn new(policy: Policy<'a>, k_max: usize) -> Self {
+        let ((_, a), d) = (policy.dims(), policy.hidden_dim());
+        let kind = match policy {
+            Policy::Context(p) => ActorKind::Context(p, Box::new(p.act_scratch(k_max))),
+            Policy::Plain(p) => ActorKind::Plain(p),
+        };
+        Actor {
+            kind,
+            noise: Rng::new(0),
+            obs: Vec::new(),
+            last_action: Vec::new(),
+            last_reward: Vec::new(),
+            hidden: Vec::new(),
+            action: vec![0.0; k_max * a],
+            new_hidden: vec![0.0; k_max * d],
+        }
+    }
+
+    /// The deterministic actions `[live, A]` of the wave's live episodes (and, for the context
+    /// agent, their next hidden states).
+    fn act(&mut self, wave: &Wave) -> &[f32] {
+        let (m, a, d) = (wave.live.len(), wave.a, wave.d);
+        self.obs.clear();
+        for &i in &wave.live {
+            self.obs.extend_from_slice(&wave.obs[i]);
+        }
+        match &mut self.kind {
+            ActorKind::Context(p, sc) => {
+                self.last_action.clear();
+                self.hidden.clear();
+                self.last_reward.clear();
+                for &i in &wave.live {
+                    self.last_action.extend_from_slice(&wave.last_action[i * a..(i + 1) * a]);
+                    self.hidden.extend_from_slice(&wave.hidden[i * d..(i + 1) * d]);
+                    self.last_reward.push(wave.last_reward[i]);
+                }
+                p.act_into(
+                    &self.obs,
+                    &self.last_action,
+                    &self.last_reward,
+                    &self.hidden,
+                    m,
+                    true,
+                    &mut self.noise,
+                    sc,
+                    &mut self.action[..m * a],
+                    &mut self.new_hidden[..m * d],
+                );
+            }
+            ActorKind::Plain(p) => {
+                let (out, _) = p.act(&self.obs, m, true, &mut self.noise);
+                self.action[..m * a].copy_from_slice(&out);
+            }
+        }
+        &self.action[..m * a]
+    }
+}
+
+/// Up to `venv.len()` episodes run side by side: episodes `first..first + k`.
+struct Wave {
+    first: usize,
+    a: usize,
+    d: usize,
+    obs: Vec<Vec<f32>>,
+    /// Per-episode state: previous action, previous reward and hidden state start at zero.
+    last_action: Vec<f32>,
+    last_reward: Vec<f32>,
+    hidden: Vec<f32>,
+    /// The episodes still running, in order.
+    live: Vec<usize>,
+}
+
+impl Wave {
+    /// Resets environment `i` from `rng.fork(first + i)` for each of the `k` episodes.
+    fn reset(
+        venv: &mut dyn EvalEnvs,
+        first: usize,
+        k: usize,
+        (a, d): (usize, usize),
+        rng: &Rng,
+    ) -> Wave {
+        let mut obs: Vec<Vec<f32>> = Vec::with_capacity(k);
+        for i in 0..k {
+            obs.push(venv.reset(i, &mut rng.fork((first + i) as u64)));
+        }
+        Wave {
+            first,
+            a,
+            d,
+            obs,
+            last_action: vec![0.0; k * a],
+            last_reward: vec![0.0; k],
+            hidden: vec![0.0; k * d],
+            live: (0..k).collect(),
+        }
+    }
+
+    /// Takes the live episodes' step results (`actor` holds what they acted on): returns and
+    /// lengths into `out`, the new inputs, and drops the episodes that ended or reached
+    /// `max_steps`.
+    fn advance(
+        &mut self,
+        results: Vec<StepResult>,
+        actor: &Actor,
+        max_steps: usize,
+        out: &mut Episodes,
+    ) {
+        let (a, d, first) = (self.a, self.d, self.first);
+        let mut still = Vec::with_capacity(self.live.len());
+        for (j, (&i, r)) in self.live.iter().zip(results).enumerate() {
+            out.returns[first + i] += r.reward;
+            out.lengths[first + i] += 1;
+            self.last_action[i * a..(i + 1) * a].copy_from_slice(&actor.action[j * a..(j + 1) * a]);
+            self.last_reward[i] = r.reward as f32;
+            self.hidden[i * d..(i + 1) * d].copy_from_slice(&actor.new_hidden[j * d..(j + 1) * d]);
+            if !r.done() && out.lengths[first + i] < max_steps {
+                still.push(i);
+            }
+            self.obs[i] = r.obs;
+        }
+        self.live = still;
+    }
 }
 
 /// Deterministic evaluation of `policy` for `episodes` episodes of at most `max_steps` steps in
@@ -202,6 +343,31 @@ pub fn evaluate(
     max_steps: usize,
     rng: &Rng,
 ) -> Result<Episodes, EvalError> {
+    check_evaluation(&policy, venv, episodes, max_steps)?;
+    let dims = (policy.dims().1, policy.hidden_dim());
+    let k_max = venv.len();
+    let mut actor = Actor::new(policy, k_max);
+    let mut out = Episodes { returns: vec![0.0; episodes], lengths: vec![0; episodes] };
+    let mut first = 0;
+    while first < episodes {
+        let k = k_max.min(episodes - first);
+        let mut wave = Wave::reset(venv, first, k, dims, rng);
+        while !wave.live.is_empty() {
+            let results = venv.step_some(&wave.live, actor.act(&wave))?;
+            wave.advance(results, &actor, max_steps, &mut out);
+        }
+        first += k;
+    }
+    Ok(out)
+}
+
+/// Refuses settings [`evaluate`] cannot run and a policy that does not fit the environments.
+fn check_evaluation(
+    policy: &Policy<'_>,
+    venv: &dyn EvalEnvs,
+    episodes: usize,
+    max_steps: usize,
+) -> Result<(), EvalError> {
     let setting =
         |field, value: usize, why| Err(EvalError::Setting { field, value: value.to_string(), why });
     if episodes == 0 {
@@ -218,82 +384,7 @@ pub fn evaluate(
     if (s, a) != (need_obs, need_act) {
         return Err(EvalError::Mismatch { env: venv.label(), obs: s, act: a, need_obs, need_act });
     }
-    let d = policy.hidden_dim();
-    let k_max = venv.len();
-    let mut actor = match policy {
-        Policy::Context(p) => Actor::Context(p, Box::new(p.act_scratch(k_max))),
-        Policy::Plain(p) => Actor::Plain(p),
-    };
-    let mut noise = Rng::new(0); // deterministic acting draws nothing
-    let mut returns = vec![0.0; episodes];
-    let mut lengths = vec![0usize; episodes];
-    let (mut xo, mut xl, mut xh, mut xr) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut act = vec![0.0f32; k_max * a];
-    let mut nh = vec![0.0f32; k_max * d];
-    let mut next = 0;
-    while next < episodes {
-        let k = k_max.min(episodes - next);
-        let mut obs: Vec<Vec<f32>> = Vec::with_capacity(k);
-        for i in 0..k {
-            obs.push(venv.reset(i, &mut rng.fork((next + i) as u64)));
-        }
-        // Per-episode state: previous action, previous reward and hidden state start at zero.
-        let mut last = vec![0.0f32; k * a];
-        let mut last_r = vec![0.0f32; k];
-        let mut hid = vec![0.0f32; k * d];
-        let mut live: Vec<usize> = (0..k).collect();
-        while !live.is_empty() {
-            let m = live.len();
-            xo.clear();
-            for &i in &live {
-                xo.extend_from_slice(&obs[i]);
-            }
-            match &mut actor {
-                Actor::Context(p, sc) => {
-                    xl.clear();
-                    xh.clear();
-                    xr.clear();
-                    for &i in &live {
-                        xl.extend_from_slice(&last[i * a..(i + 1) * a]);
-                        xh.extend_from_slice(&hid[i * d..(i + 1) * d]);
-                        xr.push(last_r[i]);
-                    }
-                    p.act_into(
-                        &xo,
-                        &xl,
-                        &xr,
-                        &xh,
-                        m,
-                        true,
-                        &mut noise,
-                        sc,
-                        &mut act[..m * a],
-                        &mut nh[..m * d],
-                    );
-                }
-                Actor::Plain(p) => {
-                    let (out, _) = p.act(&xo, m, true, &mut noise);
-                    act[..m * a].copy_from_slice(&out);
-                }
-            }
-            let results = venv.step_some(&live, &act[..m * a])?;
-            let mut still = Vec::with_capacity(m);
-            for (j, (&i, r)) in live.iter().zip(results).enumerate() {
-                returns[next + i] += r.reward;
-                lengths[next + i] += 1;
-                last[i * a..(i + 1) * a].copy_from_slice(&act[j * a..(j + 1) * a]);
-                last_r[i] = r.reward as f32;
-                hid[i * d..(i + 1) * d].copy_from_slice(&nh[j * d..(j + 1) * d]);
-                if !r.done() && lengths[next + i] < max_steps {
-                    still.push(i);
-                }
-                obs[i] = r.obs;
-            }
-            live = still;
-        }
-        next += k;
-    }
-    Ok(Episodes { returns, lengths })
+    Ok(())
 }
 
 /// How to evaluate ([`evaluate_task`]).
