@@ -181,6 +181,27 @@ pub fn drive(
     opts: &RunOptions,
 ) -> Result<RunOutcome, RunError> {
     let cfg = &resolved.settings;
+    let (dir, resumes) = open_run_dir(resolved, run_dir, opts)?;
+    let Start { mut rngs, mut csv, epoch: start, last_checkpoint } =
+        restore(&dir, algorithm.as_mut(), cfg.schedule.seed, opts)?;
+    let mut meta = first_meta(resolved, algorithm.updates_done(), start, last_checkpoint, resumes);
+    dir.write_meta(&mut meta)?;
+    observer.on_start(start, cfg.schedule.epochs);
+    let l = epoch::Loop { resolved, dir: &dir, rngs: &mut rngs, csv: &mut csv, meta: &mut meta };
+    let result = epoch::epochs(l, algorithm.as_mut(), start, observer, opts);
+    record_outcome(&mut meta, &result);
+    dir.write_meta(&mut meta)?;
+    result
+}
+
+/// Creates the run directory (dropping half-written checkpoints) and writes `config.toml`, or
+/// on resume checks that the one there equals `resolved`; returns the directory and how many
+/// times the run has now been resumed.
+fn open_run_dir(
+    resolved: &ResolvedConfig,
+    run_dir: &Path,
+    opts: &RunOptions,
+) -> Result<(RunDir, usize), RunError> {
     let dir = RunDir { root: run_dir.to_path_buf() };
     std::fs::create_dir_all(dir.checkpoints()).map_err(|e| io_err(run_dir, e))?;
     dir.remove_partial_checkpoints()?;
@@ -197,27 +218,60 @@ pub fn drive(
     } else {
         write_atomic(&cfg_path, text.as_bytes())?;
     }
+    Ok((dir, resumes))
+}
 
-    let mut rngs = RunRngs::new(cfg.schedule.seed);
+/// Where the epoch loop starts: fresh, or the newest checkpoint's state.
+struct Start {
+    rngs: RunRngs,
+    /// `metrics.csv` so far.
+    csv: String,
+    /// Epochs already done.
+    epoch: usize,
+    /// The checkpoint restored, relative to the run directory.
+    last_checkpoint: Option<String>,
+}
+
+/// With `opts.resume` and a checkpoint in `dir`, loads the newest one into `algorithm` and
+/// rewrites `metrics.csv` (in today's columns) and the TensorBoard file from it; else a fresh
+/// start from `seed`.
+fn restore(
+    dir: &RunDir,
+    algorithm: &mut dyn Algorithm,
+    seed: u64,
+    opts: &RunOptions,
+) -> Result<Start, RunError> {
     let mut csv = METRIC_COLUMNS.join(",");
     csv.push('\n');
-    let mut start = 0;
-    let mut last_checkpoint = None;
-    if opts.resume
-        && let Some((n, path)) = dir.latest_checkpoint()
-    {
-        algorithm.load_state(&path)?;
-        let (p, checkpoint_csv) = dir::read_checkpoint_progress(&path)?;
-        rngs = RunRngs::from_states(p.rngs);
-        csv = checkpoint_csv;
-        // A checkpoint written before a column was added keeps its rows, in today's columns.
-        csv = metrics::with_current_columns(&csv);
-        write_atomic(&run_dir.join(dir::METRICS_FILE), csv.as_bytes())?;
-        write_atomic(&run_dir.join(tensorboard::EVENTS_FILE), &tensorboard::events_from_csv(&csv))?;
-        start = n;
-        last_checkpoint = Some(format!("{}/{}", dir::CHECKPOINTS_DIR, checkpoint_name(n)));
-    }
-    let mut meta = Meta {
+    let fresh = Start { rngs: RunRngs::new(seed), csv, epoch: 0, last_checkpoint: None };
+    let newest = if opts.resume { dir.latest_checkpoint() } else { None };
+    let Some((n, path)) = newest else {
+        return Ok(fresh);
+    };
+    algorithm.load_state(&path)?;
+    let (p, checkpoint_csv) = dir::read_checkpoint_progress(&path)?;
+    // A checkpoint written before a column was added keeps its rows, in today's columns.
+    let csv = metrics::with_current_columns(&checkpoint_csv);
+    write_atomic(&dir.root.join(dir::METRICS_FILE), csv.as_bytes())?;
+    write_atomic(&dir.root.join(tensorboard::EVENTS_FILE), &tensorboard::events_from_csv(&csv))?;
+    Ok(Start {
+        rngs: RunRngs::from_states(p.rngs),
+        csv,
+        epoch: n,
+        last_checkpoint: Some(format!("{}/{}", dir::CHECKPOINTS_DIR, checkpoint_name(n))),
+    })
+}
+
+/// `meta.json` of a run starting (or resuming) at epoch `start`.
+fn first_meta(
+    resolved: &ResolvedConfig,
+    updates: u64,
+    start: usize,
+    last_checkpoint: Option<String>,
+    resumes: usize,
+) -> Meta {
+    let cfg = &resolved.settings;
+    Meta {
         version: env!("CARGO_PKG_VERSION").into(),
         algo: resolved.algo,
         task: resolved.task,
@@ -225,7 +279,7 @@ pub fn drive(
         seed: cfg.schedule.seed,
         epochs: cfg.schedule.epochs,
         epochs_done: start,
-        updates: algorithm.updates_done(),
+        updates,
         status: Status::Running,
         error: None,
         last_checkpoint,
@@ -236,12 +290,12 @@ pub fn drive(
         git_revision: identity::GIT_REVISION.into(),
         machine: identity::machine(),
         finished_at: None,
-    };
-    dir.write_meta(&mut meta)?;
-    observer.on_start(start, cfg.schedule.epochs);
-    let l = epoch::Loop { resolved, dir: &dir, rngs: &mut rngs, csv: &mut csv, meta: &mut meta };
-    let result = epoch::epochs(l, algorithm.as_mut(), start, observer, opts);
-    match &result {
+    }
+}
+
+/// The run's end in `meta`: finished or stopped, diverged, or failed with the error.
+fn record_outcome(meta: &mut Meta, result: &Result<RunOutcome, RunError>) {
+    match result {
         Ok(o) => {
             meta.status = o.status;
             if o.status == Status::Finished {
@@ -257,6 +311,4 @@ pub fn drive(
             meta.error = Some(e.to_string());
         }
     }
-    dir.write_meta(&mut meta)?;
-    result
 }
