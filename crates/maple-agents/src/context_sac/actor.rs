@@ -7,7 +7,7 @@ use super::add_into;
 use crate::sac_core;
 use maple_data::Extractor;
 use maple_nn::ParamArena;
-use maple_nn::rows::{concat_parts, scatter_rows, split_halves};
+use maple_nn::rows::{concat_parts, concat_rows, scatter_rows, split_halves};
 
 impl ContextSac {
     /// The actor on `[z^π_t, s_t]` of every valid entry (cache `actor` and `actor_in` kept for
@@ -86,21 +86,10 @@ impl ContextSac {
         let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width());
         let w = e + s + a;
         let alpha = self.alpha();
+        self.critics_at_policy_actions();
         let sc = &mut self.sc;
         let n = sc.vidx.len();
         let inv = 1.0 / sc.n_valid as f32;
-        // z^v from step 1 (pre-critic-update), detached; the critics just updated.
-        concat_parts(&[(&sc.zv, e), (&sc.obs_c, s), (&sc.a_pi, a)], n, &mut sc.critic_in);
-        {
-            let cin = &sc.critic_in[..n * w];
-            let [c0, c1] = &mut self.caches.q;
-            let [q0, q1] = &mut sc.q;
-            let (nets, vp) = (&self.nets, &self.value.data);
-            maple_nn::parallel::join(
-                || q0[..n].copy_from_slice(nets.q[0].forward(vp, cin, n, c0)),
-                || q1[..n].copy_from_slice(nets.q[1].forward(vp, cin, n, c1)),
-            );
-        }
         let mut loss = 0.0f64;
         {
             let [dq0, dq1] = &mut sc.dq;
@@ -139,12 +128,25 @@ impl ContextSac {
             &mut sc.dmean[..n * a],
             &mut sc.dlog_std[..n * a],
         );
-        for r in 0..n {
-            sc.dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&sc.dmean[r * a..(r + 1) * a]);
-            sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
-                .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
-        }
+        concat_rows(&sc.dmean[..n * a], a, &sc.dlog_std[..n * a], a, n, &mut sc.dout);
         (loss / sc.n_valid as f64) as f32
+    }
+
+    /// Both critics (just updated) on `[z^v, s, ã]` of the valid entries into `sc.q`, `z^v`
+    /// from step 1 (pre-critic-update) detached; the two in parallel.
+    fn critics_at_policy_actions(&mut self) {
+        let (s, a, e) = (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.context_width());
+        let sc = &mut self.sc;
+        let n = sc.vidx.len();
+        concat_parts(&[(&sc.zv, e), (&sc.obs_c, s), (&sc.a_pi, a)], n, &mut sc.critic_in);
+        let cin = &sc.critic_in[..n * (e + s + a)];
+        let [c0, c1] = &mut self.caches.q;
+        let [q0, q1] = &mut sc.q;
+        let (nets, vp) = (&self.nets, &self.value.data);
+        maple_nn::parallel::join(
+            || q0[..n].copy_from_slice(nets.q[0].forward(vp, cin, n, c0)),
+            || q1[..n].copy_from_slice(nets.q[1].forward(vp, cin, n, c1)),
+        );
     }
 
     /// The actor MLP's backward from `dout` into the zeroed policy gradients; when the actor's

@@ -420,62 +420,16 @@ impl Sac {
 
     /// One SAC update on `batch` (at most `batch_size` rows); see the module docs for the order.
     pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> SacMetrics {
-        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
         let b = batch.len;
         assert!(
             b > 0 && b <= self.cfg.batch_size,
             "batch of {b} rows, capacity {}",
             self.cfg.batch_size
         );
-        let (gamma, tau) = (self.cfg.gamma, self.cfg.tau);
-        let alpha = self.log_alpha.exp();
-        // A copy of the layer layout (a few offsets) so the critics can be borrowed mutably.
-        let net = &self.critic_net.clone();
-
         // 1. Bellman target y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′)), stop-gradient.
-        self.policy_sample(&batch.next_obs, b, rng);
-        let sc = &mut self.scratch;
-        concat_rows(&batch.next_obs, s, &sc.a_pi, a, b, &mut sc.sa);
-        {
-            let sa = &sc.sa[..b * (s + a)];
-            let [c1, c2] = &mut self.critics;
-            let [q1, q2] = &mut sc.q;
-            parallel::join(
-                || q1[..b].copy_from_slice(net.forward(&c1.target.data, sa, b, &mut c1.cache)),
-                || q2[..b].copy_from_slice(net.forward(&c2.target.data, sa, b, &mut c2.cache)),
-            );
-        }
-        sac_core::bellman_targets(
-            &batch.rew[..b],
-            &batch.done[..b],
-            &sc.q[0][..b],
-            &sc.q[1][..b],
-            &sc.logp[..b],
-            alpha,
-            gamma,
-            self.cfg.q_target_bounds,
-            &mut sc.y[..b],
-        );
-
+        self.bellman_target(batch, rng);
         // 2. Critic regression on (s, a), the two critics in parallel, one Adam each.
-        concat_rows(&batch.obs, s, &batch.act, a, b, &mut sc.sa);
-        let (sa, y) = (&sc.sa[..b * (s + a)], &sc.y[..b]);
-        let [c1, c2] = &mut self.critics;
-        let [d1, d2] = &mut sc.dq;
-        let critic_step = |c: &mut Critic, dq: &mut [f32]| {
-            c.arena.zero_grad();
-            let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
-            let q_mean = q.iter().sum::<f32>() / b as f32;
-            let l = loss::mse(q, y, None, dq);
-            let (p, g) = c.arena.split();
-            net.backward(p, g, sa, dq, &mut c.cache, None);
-            let ParamArena { data, grad, .. } = &mut c.arena;
-            c.opt.step(data, grad);
-            (l, q_mean)
-        };
-        let ((qf1_loss, q1_mean), (qf2_loss, _)) =
-            parallel::join(|| critic_step(c1, &mut d1[..b]), || critic_step(c2, &mut d2[..b]));
-
+        let ((qf1_loss, q1_mean), (qf2_loss, _)) = self.critic_step(batch);
         // 3./4. Actor and temperature on one fresh sample ã ~ π(·|s), in the configured order.
         self.policy_sample(&batch.obs, b, rng);
         let inv_b = 1.0 / b as f32;
@@ -490,11 +444,8 @@ impl Sac {
                 (self.actor_step(&batch.obs, b), alpha_loss)
             }
         };
-
         // 5. Polyak averaging of the target critics.
-        for c in &mut self.critics {
-            sac_core::polyak_targets(&mut c.target.data, &c.arena.data, tau);
-        }
+        self.polyak_targets();
         self.updates += 1;
         SacMetrics {
             qf1_loss,
@@ -507,6 +458,51 @@ impl Sac {
         }
     }
 
+    /// Step 1: `a′ ~ π(·|s′)` ([`Self::policy_sample`] on `batch.next_obs`), the target critics
+    /// at `(s′, a′)` and the (clipped) Bellman target into `scratch.y`.
+    fn bellman_target(&mut self, batch: &Batch, rng: &mut Rng) {
+        let (s, a, b) = (self.cfg.obs_dim, self.cfg.act_dim, batch.len);
+        let alpha = self.log_alpha.exp();
+        self.policy_sample(&batch.next_obs, b, rng);
+        let sc = &mut self.scratch;
+        concat_rows(&batch.next_obs, s, &sc.a_pi, a, b, &mut sc.sa);
+        let [c1, c2] = &mut self.critics;
+        twin_q(&self.critic_net, [(&c1.target, &mut c1.cache), (&c2.target, &mut c2.cache)], sc, b);
+        sac_core::bellman_targets(
+            &batch.rew[..b],
+            &batch.done[..b],
+            &sc.q[0][..b],
+            &sc.q[1][..b],
+            &sc.logp[..b],
+            alpha,
+            self.cfg.gamma,
+            self.cfg.q_target_bounds,
+            &mut sc.y[..b],
+        );
+    }
+
+    /// Step 2: each critic regressed on `scratch.y` at `(s, a)`, in parallel. Returns each
+    /// critic's `(loss, mean Q)`.
+    fn critic_step(&mut self, batch: &Batch) -> ((f32, f32), (f32, f32)) {
+        let (s, a, b) = (self.cfg.obs_dim, self.cfg.act_dim, batch.len);
+        let sc = &mut self.scratch;
+        concat_rows(&batch.obs, s, &batch.act, a, b, &mut sc.sa);
+        let (net, sa, y) = (&self.critic_net, &sc.sa[..b * (s + a)], &sc.y[..b]);
+        let [c1, c2] = &mut self.critics;
+        let [d1, d2] = &mut sc.dq;
+        parallel::join(
+            || regress_critic(c1, net, sa, y, &mut d1[..b]),
+            || regress_critic(c2, net, sa, y, &mut d2[..b]),
+        )
+    }
+
+    /// Step 5: Polyak averaging `Q̄ ← τ Q + (1 − τ) Q̄` of both target critics.
+    fn polyak_targets(&mut self) {
+        for c in &mut self.critics {
+            sac_core::polyak_targets(&mut c.target.data, &c.arena.data, self.cfg.tau);
+        }
+    }
+
     /// The actor step on the sample [`Self::policy_sample`] left in scratch for `obs[b, S]`:
     /// minimise `mean(α log π(ã|s) − min_j Q_j(s, ã))`, `ã = tanh(μ + σε)`, with the current α
     /// and critics. Returns the actor loss.
@@ -516,13 +512,9 @@ impl Sac {
         let net = &self.critic_net;
         let sc = &mut self.scratch;
         concat_rows(obs, s, &sc.a_pi, a, b, &mut sc.sa);
-        let sa = &sc.sa[..b * (s + a)];
         let [c1, c2] = &mut self.critics;
-        let [q1, q2] = &mut sc.q;
-        parallel::join(
-            || q1[..b].copy_from_slice(net.forward(&c1.arena.data, sa, b, &mut c1.cache)),
-            || q2[..b].copy_from_slice(net.forward(&c2.arena.data, sa, b, &mut c2.cache)),
-        );
+        twin_q(net, [(&c1.arena, &mut c1.cache), (&c2.arena, &mut c2.cache)], sc, b);
+        let [q1, q2] = &sc.q;
         let inv_b = 1.0 / b as f32;
         let mut actor_loss = 0.0f32;
         let [d1, d2] = &mut sc.dq;
@@ -555,11 +547,7 @@ impl Sac {
             &mut sc.dmean[..b * a],
             &mut sc.dlog_std[..b * a],
         );
-        for r in 0..b {
-            sc.dout[r * 2 * a..r * 2 * a + a].copy_from_slice(&sc.dmean[r * a..(r + 1) * a]);
-            sc.dout[r * 2 * a + a..(r + 1) * 2 * a]
-                .copy_from_slice(&sc.dlog_std[r * a..(r + 1) * a]);
-        }
+        concat_rows(&sc.dmean[..b * a], a, &sc.dlog_std[..b * a], a, b, &mut sc.dout);
         self.actor.zero_grad();
         let (p, g) = self.actor.split();
         self.actor_net.backward(p, g, obs, &sc.dout[..b * 2 * a], &mut self.actor_cache, None);
@@ -580,4 +568,31 @@ impl Sac {
             self.cfg.auto_alpha,
         )
     }
+}
+
+/// Both critics (parameters `params[j]`, caches) on the first `b` rows of `sc.sa`, in
+/// parallel, into `sc.q`.
+fn twin_q(net: &Mlp, params: [(&ParamArena, &mut MlpCache); 2], sc: &mut Scratch, b: usize) {
+    let [(p1, c1), (p2, c2)] = params;
+    let sa = &sc.sa[..b * net.in_dim()];
+    let [q1, q2] = &mut sc.q;
+    parallel::join(
+        || q1[..b].copy_from_slice(net.forward(&p1.data, sa, b, c1)),
+        || q2[..b].copy_from_slice(net.forward(&p2.data, sa, b, c2)),
+    );
+}
+
+/// One critic's regression step on `y` at `sa` (its gradient in `dq`, one Adam step).
+/// Returns `(loss, mean Q)`.
+fn regress_critic(c: &mut Critic, net: &Mlp, sa: &[f32], y: &[f32], dq: &mut [f32]) -> (f32, f32) {
+    let b = y.len();
+    c.arena.zero_grad();
+    let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
+    let q_mean = q.iter().sum::<f32>() / b as f32;
+    let l = loss::mse(q, y, None, dq);
+    let (p, g) = c.arena.split();
+    net.backward(p, g, sa, dq, &mut c.cache, None);
+    let ParamArena { data, grad, .. } = &mut c.arena;
+    c.opt.step(data, grad);
+    (l, q_mean)
 }
