@@ -227,83 +227,32 @@ fn train(
 ) -> anyhow::Result<Training> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let task = env_cfg.task;
-    let mut cfg = OnlineSacConfig::new(args.train_steps, args.seed);
-    cfg.eval_every = args.eval_every;
-    cfg.start_steps = args.start_steps;
-    cfg.update_every = args.update_every;
-    cfg.sac.hidden = args.hidden.clone();
-    cfg.sac.batch_size = args.batch_size;
-    cfg.medium_return = Some(args.medium_return.unwrap_or(ref_max(task) / 3.0));
+    let cfg = online_sac_config(args, task);
     std::fs::write(dir.join("config.json"), serde_json::to_string_pretty(&cfg)?)?;
     let checkpointing = (args.checkpoint_every > 0)
         .then(|| Checkpointing { dir: dir.join("train"), every: args.checkpoint_every });
     let curve_path = dir.join("curve.csv");
-    let bar = indicatif::ProgressBar::new(args.train_steps as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} SAC {pos}/{len} [{elapsed_precise} < {eta_precise}] {per_sec} {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = training_bar(args.train_steps);
     let start = Instant::now();
-    // `ProgressBar::println` prints nothing when the bar is hidden (stderr not a terminal, as in
-    // a background job's log); `suspend` + `eprintln!` prints in both cases.
-    let say = |line: String| bar.suspend(|| eprintln!("{line}"));
-    let mut io_err: Option<std::io::Error> = None;
-    let mut observer = |ev: Event<'_>| -> Control {
-        match ev {
-            Event::Resumed { step } => {
-                bar.set_position(step as u64);
-                bar.reset_eta();
-                say(format!("continuing the training checkpoint at step {step}"));
-            }
-            Event::Step { step, .. } => {
-                if step % 100 == 0 {
-                    bar.set_position(step as u64);
-                }
-            }
-            Event::Eval { step, report, curve, new_medium, agent, log, .. } => {
-                if let Err(e) = write_curve(&curve_path, curve) {
-                    io_err = Some(e);
-                    return Control::Stop;
-                }
-                bar.set_message(format!("eval {:.0} ± {:.0}", report.mean(), report.std()));
-                if new_medium {
-                    say(format!(
-                        "medium policy at step {step}: eval {:.1} >= {:.1}",
-                        report.mean(),
-                        cfg.medium_return.unwrap_or_default()
-                    ));
-                    // Written at once, so the medium data can be used while training goes on.
-                    if let Err(e) = write_medium_now(args, env_cfg, dir, agent, step, log) {
-                        say(format!("could not write the medium outputs: {e:#}"));
-                        io_err = Some(std::io::Error::other(format!("{e:#}")));
-                        return Control::Stop;
-                    }
-                    if stop_at_medium {
-                        return Control::Stop;
-                    }
-                }
-            }
-            Event::Checkpoint { .. } => {}
-        }
-        Control::Continue
+    let mut observer = TrainingObserver {
+        args,
+        env_cfg,
+        dir,
+        bar: &bar,
+        curve_path: &curve_path,
+        medium_return: cfg.medium_return.unwrap_or_default(),
+        stop_at_medium,
+        io_err: None,
     };
     let trained = online_sac::train(env_cfg, &cfg, record, checkpointing.as_ref(), &mut observer)?;
     bar.finish_and_clear();
-    if let Some(e) = io_err {
+    if let Some(e) = observer.io_err {
         return Err(e).context("writing the training outputs");
     }
     write_curve(&curve_path, &trained.curve).context("writing curve.csv")?;
     trained.agent.save(&dir.join("final.safetensors"))?;
-    let keep = |snap: &Option<Snapshot>, name: &str| -> anyhow::Result<Option<(Sac, usize, f64)>> {
-        let Some(sn) = snap else { return Ok(None) };
-        let path = dir.join(format!("{name}.safetensors"));
-        sn.checkpoint.save(&path).with_context(|| format!("writing {}", path.display()))?;
-        Ok(Some((sn.agent()?, sn.step, sn.mean)))
-    };
-    let medium = keep(&trained.medium, "medium")?;
-    let best = keep(&trained.best, "best")?;
+    let medium = keep_snapshot(dir, &trained.medium, "medium")?;
+    let best = keep_snapshot(dir, &trained.best, "best")?;
     if let Some((_, step, mean)) = &best {
         eprintln!("best policy at step {step}: eval {mean:.1}");
     }
@@ -315,6 +264,112 @@ fn train(
         dir.display()
     );
     Ok(Training { medium, best, replay: trained.log, task })
+}
+
+/// The online SAC run's configuration from the command line (medium level: the given return,
+/// else a third of D4RL's expert reference).
+fn online_sac_config(args: &CollectArgs, task: Task) -> OnlineSacConfig {
+    let mut cfg = OnlineSacConfig::new(args.train_steps, args.seed);
+    cfg.eval_every = args.eval_every;
+    cfg.start_steps = args.start_steps;
+    cfg.update_every = args.update_every;
+    cfg.sac.hidden = args.hidden.clone();
+    cfg.sac.batch_size = args.batch_size;
+    cfg.medium_return = Some(args.medium_return.unwrap_or(ref_max(task) / 3.0));
+    cfg
+}
+
+/// The training's progress bar over its environment steps.
+fn training_bar(steps: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(steps as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} SAC {pos}/{len} [{elapsed_precise} < {eta_precise}] {per_sec} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Follows the training: moves the bar, rewrites the curve at every evaluation and writes the
+/// medium outputs the moment the medium policy appears (stopping there when asked to).
+struct TrainingObserver<'a> {
+    args: &'a CollectArgs,
+    env_cfg: &'a MujocoConfig,
+    /// The policies' folder.
+    dir: &'a Path,
+    bar: &'a indicatif::ProgressBar,
+    curve_path: &'a Path,
+    /// The evaluation return that makes the medium policy.
+    medium_return: f64,
+    stop_at_medium: bool,
+    /// The first failure to write an output; training stops at it.
+    io_err: Option<std::io::Error>,
+}
+
+impl TrainingObserver<'_> {
+    /// Prints a line above the bar. `ProgressBar::println` prints nothing when the bar is
+    /// hidden (stderr not a terminal, as in a background job's log); `suspend` + `eprintln!`
+    /// prints in both cases.
+    fn say(&self, line: String) {
+        self.bar.suspend(|| eprintln!("{line}"));
+    }
+}
+
+impl online_sac::Observer for TrainingObserver<'_> {
+    fn on_event(&mut self, ev: Event<'_>) -> Control {
+        match ev {
+            Event::Resumed { step } => {
+                self.bar.set_position(step as u64);
+                self.bar.reset_eta();
+                self.say(format!("continuing the training checkpoint at step {step}"));
+            }
+            Event::Step { step, .. } => {
+                if step % 100 == 0 {
+                    self.bar.set_position(step as u64);
+                }
+            }
+            Event::Eval { step, report, curve, new_medium, agent, log, .. } => {
+                if let Err(e) = write_curve(self.curve_path, curve) {
+                    self.io_err = Some(e);
+                    return Control::Stop;
+                }
+                self.bar.set_message(format!("eval {:.0} ± {:.0}", report.mean(), report.std()));
+                if new_medium {
+                    self.say(format!(
+                        "medium policy at step {step}: eval {:.1} >= {:.1}",
+                        report.mean(),
+                        self.medium_return
+                    ));
+                    // Written at once, so the medium data can be used while training goes on.
+                    if let Err(e) =
+                        write_medium_now(self.args, self.env_cfg, self.dir, agent, step, log)
+                    {
+                        self.say(format!("could not write the medium outputs: {e:#}"));
+                        self.io_err = Some(std::io::Error::other(format!("{e:#}")));
+                        return Control::Stop;
+                    }
+                    if self.stop_at_medium {
+                        return Control::Stop;
+                    }
+                }
+            }
+            Event::Checkpoint { .. } => {}
+        }
+        Control::Continue
+    }
+}
+
+/// Saves a training snapshot as `dir/<name>.safetensors`; the policy, its step and evaluation.
+fn keep_snapshot(
+    dir: &Path,
+    snap: &Option<Snapshot>,
+    name: &str,
+) -> anyhow::Result<Option<(Sac, usize, f64)>> {
+    let Some(sn) = snap else { return Ok(None) };
+    let path = dir.join(format!("{name}.safetensors"));
+    sn.checkpoint.save(&path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(Some((sn.agent()?, sn.step, sn.mean)))
 }
 
 /// Keeps the first `n` rows of a log (closing the last episode).
@@ -380,6 +435,8 @@ fn text(key: &str, v: impl Into<String>) -> MetaEntry {
     MetaEntry { key: key.into(), value: MetaValue::Text(v.into()) }
 }
 
+/// Writes `log` as a D4RL-layout HDF5 file at `out`: the arrays, the `infos/` (qpos, qvel,
+/// action log-probabilities) and the `metadata/` (with the policy's layers when given).
 fn write(
     args: &CollectArgs,
     out: &Path,
@@ -389,58 +446,18 @@ fn write(
     policy: Option<&Sac>,
 ) -> anyhow::Result<()> {
     let task = env_cfg.task;
-    let (s, a, q) = (task.obs_dim(), task.act_dim(), task.nq());
     let n = log.len();
-    let version = match env_cfg.version {
-        Version::V4 => "v4",
-        Version::V5 => "v5",
-    };
-    let gym_name = match task {
-        Task::Hopper => "Hopper",
-        Task::HalfCheetah => "HalfCheetah",
-        Task::Walker2d => "Walker2d",
-    };
-    let mut metadata = vec![
-        text("algorithm", "SAC"),
-        MetaEntry {
-            key: "iteration".into(),
-            value: MetaValue::Numeric {
-                shape: vec![],
-                data: Column::I32(vec![policy.map_or(0, |p| p.updates() as i32)]),
-            },
-        },
-        text("env", format!("{gym_name}-{version}")),
-        text("engine", "MuJoCo 3.17.0 via mujoco-rs 7.0.0; models from Gymnasium 1.4.0"),
-        text("kind", kind),
-        text("generator", format!("maple collect {}", env!("CARGO_PKG_VERSION"))),
-        MetaEntry {
-            key: "seed".into(),
-            value: MetaValue::Numeric { shape: vec![], data: Column::U64(vec![args.seed]) },
-        },
-    ];
-    if let Some(p) = policy {
-        metadata.extend(policy_metadata(p));
-    }
-    let infos = vec![
-        InfoArray { key: "qpos".into(), shape: vec![n, q], data: Column::F64(log.qpos.clone()) },
-        InfoArray { key: "qvel".into(), shape: vec![n, q], data: Column::F64(log.qvel.clone()) },
-        InfoArray {
-            key: "action_log_probs".into(),
-            shape: vec![n],
-            data: Column::F64(log.action_log_probs.iter().map(|&x| f64::from(x)).collect()),
-        },
-    ];
     let cols = Columns {
-        obs_dim: s,
-        act_dim: a,
+        obs_dim: task.obs_dim(),
+        act_dim: task.act_dim(),
         observations: log.observations.clone(),
         actions: log.actions.clone(),
         rewards: log.rewards.clone(),
         terminals: log.terminals.clone(),
         timeouts: log.timeouts.clone(),
         next_observations: Some(log.next_observations.clone()),
-        infos,
-        metadata,
+        infos: info_arrays(log, task.nq()),
+        metadata: dataset_metadata(args, env_cfg, kind, policy),
     };
     let name = format!("{}-{kind}", task.name());
     let ds = Dataset::from_columns(cols, Provenance::in_memory(Some(name)))?;
@@ -454,6 +471,66 @@ fn write(
         rets.len()
     );
     Ok(())
+}
+
+/// The Gymnasium name of the task, e.g. `Hopper-v4`.
+fn gym_env_name(env_cfg: &MujocoConfig) -> String {
+    let version = match env_cfg.version {
+        Version::V4 => "v4",
+        Version::V5 => "v5",
+    };
+    let gym_name = match env_cfg.task {
+        Task::Hopper => "Hopper",
+        Task::HalfCheetah => "HalfCheetah",
+        Task::Walker2d => "Walker2d",
+    };
+    format!("{gym_name}-{version}")
+}
+
+/// The dataset's `metadata/`: algorithm, iteration, env, engine, kind, generator and seed, then
+/// the policy's layers when given.
+fn dataset_metadata(
+    args: &CollectArgs,
+    env_cfg: &MujocoConfig,
+    kind: &str,
+    policy: Option<&Sac>,
+) -> Vec<MetaEntry> {
+    let mut metadata = vec![
+        text("algorithm", "SAC"),
+        MetaEntry {
+            key: "iteration".into(),
+            value: MetaValue::Numeric {
+                shape: vec![],
+                data: Column::I32(vec![policy.map_or(0, |p| p.updates() as i32)]),
+            },
+        },
+        text("env", gym_env_name(env_cfg)),
+        text("engine", "MuJoCo 3.17.0 via mujoco-rs 7.0.0; models from Gymnasium 1.4.0"),
+        text("kind", kind),
+        text("generator", format!("maple collect {}", env!("CARGO_PKG_VERSION"))),
+        MetaEntry {
+            key: "seed".into(),
+            value: MetaValue::Numeric { shape: vec![], data: Column::U64(vec![args.seed]) },
+        },
+    ];
+    if let Some(p) = policy {
+        metadata.extend(policy_metadata(p));
+    }
+    metadata
+}
+
+/// The dataset's `infos/`: qpos and qvel (`nq` wide) and the actions' log-probabilities.
+fn info_arrays(log: &TransitionLog, nq: usize) -> Vec<InfoArray> {
+    let n = log.len();
+    vec![
+        InfoArray { key: "qpos".into(), shape: vec![n, nq], data: Column::F64(log.qpos.clone()) },
+        InfoArray { key: "qvel".into(), shape: vec![n, nq], data: Column::F64(log.qvel.clone()) },
+        InfoArray {
+            key: "action_log_probs".into(),
+            shape: vec![n],
+            data: Column::F64(log.action_log_probs.iter().map(|&x| f64::from(x)).collect()),
+        },
+    ]
 }
 
 /// A training run that passed the medium level also yields the medium-replay data for free:
@@ -487,6 +564,28 @@ fn load_policy(path: &Path, task: Task) -> anyhow::Result<Sac> {
 
 /// Runs `maple collect`.
 pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
+    let env_cfg = env_config(args)?;
+    let root = Rng::new(args.seed);
+    // Rollouts draw from their own stream, so training does not shift them.
+    let roll_rng = root.fork(0xC011EC7);
+    let mut c = Collector { args, env_cfg, dir: policy_dir(&args.out), root, roll_rng };
+    let kind = args.kind;
+    match (kind, args.policy.as_deref()) {
+        (None, None) => bail!("give --kind or --policy"),
+        (None | Some(Kind::Random), Some("random")) | (Some(Kind::Random), None) => c.random(),
+        (None | Some(Kind::Medium) | Some(Kind::Expert) | Some(Kind::Random), Some(ckpt)) => {
+            c.given(Path::new(ckpt), kind.map_or("policy", Kind::name))
+        }
+        (Some(Kind::Medium), None) => c.medium(),
+        (Some(Kind::Expert), None) => c.expert(),
+        (Some(Kind::MediumReplay), _) => c.medium_replay(),
+        (Some(Kind::FullReplay), _) => c.full_replay(),
+        (Some(Kind::MediumExpert), m) => c.medium_expert(m),
+    }
+}
+
+/// The environment of `--env` and `--gym-version`.
+fn env_config(args: &CollectArgs) -> anyhow::Result<MujocoConfig> {
     let task = Task::parse(&args.env).with_context(|| {
         format!("unknown --env {:?}: use hopper, halfcheetah or walker2d", args.env)
     })?;
@@ -495,115 +594,124 @@ pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
         "v5" => Version::V5,
         v => bail!("unknown --gym-version {v:?}: use v4 or v5"),
     };
-    let env_cfg = MujocoConfig { version, ..MujocoConfig::new(task) };
-    let root = Rng::new(args.seed);
-    // Rollouts draw from their own stream, so training does not shift them.
-    let mut roll_rng = root.fork(0xC011EC7);
-    let dir = policy_dir(&args.out);
-    let given = args.policy.as_deref();
-    let kind = args.kind;
-    let untrained = || -> anyhow::Result<Sac> {
+    Ok(MujocoConfig { version, ..MujocoConfig::new(task) })
+}
+
+/// The error when training ended before any evaluation reached the medium return.
+fn no_medium_policy(args: &CollectArgs) -> anyhow::Error {
+    anyhow::anyhow!("SAC did not reach the medium return within --train-steps {}", args.train_steps)
+}
+
+/// One `maple collect` run: the environment, the policies' folder and the generators; one
+/// method per dataset kind.
+struct Collector<'a> {
+    args: &'a CollectArgs,
+    env_cfg: MujocoConfig,
+    /// `<out stem>.policies/`.
+    dir: PathBuf,
+    /// The run's root generator (the untrained actor's initialisation forks it).
+    root: Rng,
+    /// The rollouts' own stream.
+    roll_rng: Rng,
+}
+
+impl Collector<'_> {
+    /// `--steps` transitions of `policy` (sampled actions), from the rollouts' stream.
+    fn roll_out(&mut self, policy: &Sac) -> anyhow::Result<TransitionLog> {
+        let steps = self.args.steps;
+        Ok(online_sac::rollout(
+            &self.env_cfg,
+            RolloutPolicy::Sample(policy),
+            steps,
+            &mut self.roll_rng,
+        )?)
+    }
+
+    /// Writes `log` to `--out` as a dataset of `kind`.
+    fn write_out(
+        &self,
+        log: &TransitionLog,
+        kind: &str,
+        policy: Option<&Sac>,
+    ) -> anyhow::Result<()> {
+        write(self.args, &self.args.out, &self.env_cfg, log, kind, policy)
+    }
+
+    /// Trains SAC into the policies' folder (the module's `train`).
+    fn train(&self, stop_at_medium: bool, record: bool) -> anyhow::Result<Training> {
+        train(self.args, &self.env_cfg, stop_at_medium, record, &self.dir)
+    }
+
+    /// `random`: a freshly initialised actor (saved as `random.safetensors`), rolled out.
+    fn random(&mut self) -> anyhow::Result<()> {
+        let task = self.env_cfg.task;
         let mut cfg = maple_agents::sac::SacConfig::new(task.obs_dim(), task.act_dim());
         cfg.batch_size = 1;
-        Ok(Sac::new(cfg, &mut root.fork(0))?)
-    };
-    match (kind, given) {
-        (None, None) => bail!("give --kind or --policy"),
-        (None | Some(Kind::Random), Some("random")) | (Some(Kind::Random), None) => {
-            let p = untrained()?;
-            std::fs::create_dir_all(&dir)?;
-            p.save(&dir.join("random.safetensors"))?;
-            let log = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&p),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            write(args, &args.out, &env_cfg, &log, "random", Some(&p))
-        }
-        (None | Some(Kind::Medium) | Some(Kind::Expert) | Some(Kind::Random), Some(ckpt)) => {
-            let p = load_policy(Path::new(ckpt), task)?;
-            let log = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&p),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            write(args, &args.out, &env_cfg, &log, kind.map_or("policy", Kind::name), Some(&p))
-        }
-        (Some(Kind::Medium), None) => {
-            let t = train(args, &env_cfg, true, false, &dir)?;
-            let Some((p, _, _)) = t.medium else {
-                bail!(
-                    "SAC did not reach the medium return within --train-steps {}",
-                    args.train_steps
-                )
-            };
-            let log = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&p),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            write(args, &args.out, &env_cfg, &log, "medium", Some(&p))
-        }
-        (Some(Kind::Expert), None) => {
-            let t = train(args, &env_cfg, false, true, &dir)?;
-            write_replay_beside(args, &env_cfg, &t, &dir)?;
-            let (p, _, _) = t.best.context("no evaluation ran: give --eval-every > 0")?;
-            let log = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&p),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            write(args, &args.out, &env_cfg, &log, "expert", Some(&p))
-        }
-        (Some(Kind::MediumReplay), _) => {
-            let t = train(args, &env_cfg, true, true, &dir)?;
-            let Some(log) = t.medium_replay() else {
-                bail!(
-                    "SAC did not reach the medium return within --train-steps {}",
-                    args.train_steps
-                )
-            };
-            write(args, &args.out, &env_cfg, &log, "medium-replay", None)
-        }
-        (Some(Kind::FullReplay), _) => {
-            let t = train(args, &env_cfg, false, true, &dir)?;
-            let log = t.replay.context("the training stream was not recorded")?;
-            write(args, &args.out, &env_cfg, &log, "full-replay", None)
-        }
-        (Some(Kind::MediumExpert), m) => {
-            let (medium, expert) = match (m, &args.expert_policy) {
-                (Some(m), Some(e)) => (load_policy(Path::new(m), task)?, load_policy(e, task)?),
-                _ => {
-                    let t = train(args, &env_cfg, false, true, &dir)?;
-                    write_replay_beside(args, &env_cfg, &t, &dir)?;
-                    let (Some((med, _, _)), Some((best, _, _))) = (t.medium, t.best) else {
-                        bail!(
-                            "SAC did not reach the medium return within --train-steps {}",
-                            args.train_steps
-                        )
-                    };
-                    (med, best)
-                }
-            };
-            let mut log = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&medium),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            let ex = online_sac::rollout(
-                &env_cfg,
-                RolloutPolicy::Sample(&expert),
-                args.steps,
-                &mut roll_rng,
-            )?;
-            log.extend(&ex);
-            write(args, &args.out, &env_cfg, &log, "medium-expert", None)
-        }
+        let p = Sac::new(cfg, &mut self.root.fork(0))?;
+        std::fs::create_dir_all(&self.dir)?;
+        p.save(&self.dir.join("random.safetensors"))?;
+        let log = self.roll_out(&p)?;
+        self.write_out(&log, "random", Some(&p))
+    }
+
+    /// `--policy CKPT`: the given checkpoint, rolled out.
+    fn given(&mut self, ckpt: &Path, kind: &str) -> anyhow::Result<()> {
+        let p = load_policy(ckpt, self.env_cfg.task)?;
+        let log = self.roll_out(&p)?;
+        self.write_out(&log, kind, Some(&p))
+    }
+
+    /// `medium`: SAC trained up to the medium return, that policy rolled out.
+    fn medium(&mut self) -> anyhow::Result<()> {
+        let t = self.train(true, false)?;
+        let Some((p, _, _)) = t.medium else { return Err(no_medium_policy(self.args)) };
+        let log = self.roll_out(&p)?;
+        self.write_out(&log, "medium", Some(&p))
+    }
+
+    /// `expert`: SAC trained for `--train-steps`, its best-evaluated policy rolled out (the
+    /// medium-replay data written beside it).
+    fn expert(&mut self) -> anyhow::Result<()> {
+        let t = self.train(false, true)?;
+        write_replay_beside(self.args, &self.env_cfg, &t, &self.dir)?;
+        let (p, _, _) = t.best.context("no evaluation ran: give --eval-every > 0")?;
+        let log = self.roll_out(&p)?;
+        self.write_out(&log, "expert", Some(&p))
+    }
+
+    /// `medium-replay`: the training stream up to the medium policy.
+    fn medium_replay(&mut self) -> anyhow::Result<()> {
+        let t = self.train(true, true)?;
+        let Some(log) = t.medium_replay() else { return Err(no_medium_policy(self.args)) };
+        self.write_out(&log, "medium-replay", None)
+    }
+
+    /// `full-replay`: the whole training stream.
+    fn full_replay(&mut self) -> anyhow::Result<()> {
+        let t = self.train(false, true)?;
+        let log = t.replay.context("the training stream was not recorded")?;
+        self.write_out(&log, "full-replay", None)
+    }
+
+    /// `medium-expert`: `--steps` of the medium policy, then `--steps` of the expert (both
+    /// given, or both from one training run).
+    fn medium_expert(&mut self, given_medium: Option<&str>) -> anyhow::Result<()> {
+        let task = self.env_cfg.task;
+        let (medium, expert) = match (given_medium, &self.args.expert_policy) {
+            (Some(m), Some(e)) => (load_policy(Path::new(m), task)?, load_policy(e, task)?),
+            _ => {
+                let t = self.train(false, true)?;
+                write_replay_beside(self.args, &self.env_cfg, &t, &self.dir)?;
+                let (Some((med, _, _)), Some((best, _, _))) = (t.medium, t.best) else {
+                    return Err(no_medium_policy(self.args));
+                };
+                (med, best)
+            }
+        };
+        let mut log = self.roll_out(&medium)?;
+        let ex = self.roll_out(&expert)?;
+        log.extend(&ex);
+        self.write_out(&log, "medium-expert", None)
     }
 }
 
