@@ -277,7 +277,7 @@ mod windows;
 pub use model::{EnsembleModel, ModelSampling, RolloutModel};
 pub use policy::{ACT_CHUNK_ROWS, ContextSacPolicy, RolloutPolicy, StepInput};
 use step::{Compact, LiveStep, Rows, finish_row, reward_bounds};
-use windows::{keep_started_windows, pad_last_windows};
+use windows::{WindowLayout, keep_started_windows, open_windows, pad_last_windows, store_step};
 
 /// What one rollout produced (over valid steps unless said otherwise).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -338,8 +338,7 @@ pub fn rollout(
     // The value extractor's state is needed only where a later window starts.
     let dv = if nw > 1 { d } else { 0 };
     out.rows = n * nw;
-    // Start `r`, step `i` → its column in `out`.
-    let column = |r: usize, i: usize| (r * nw + i / w) * w + i % w;
+    let layout = WindowLayout { n, w, nw };
     let mut rows = Rows::new(starts, s, a, d, dv);
     // The live rows once some have terminated, and their gathered inputs and outputs.
     let mut live: Vec<usize> = Vec::with_capacity(n);
@@ -348,15 +347,7 @@ pub fn rollout(
     let mut st = RolloutStats { rows: n, ..RolloutStats::default() };
     for i in 0..h {
         if i % w == 0 {
-            // A window starts: both extractors' states before its first step.
-            let v_from = if dv > 0 { &rows.vhid } else { &starts.value_hidden };
-            for r in 0..n {
-                let row = r * nw + i / w;
-                out.policy_hidden[row * d..(row + 1) * d]
-                    .copy_from_slice(&rows.hid[r * d..(r + 1) * d]);
-                out.value_hidden[row * d..(row + 1) * d]
-                    .copy_from_slice(&v_from[r * d..(r + 1) * d]);
-            }
+            open_windows(out, layout, i, &rows, starts, dv > 0);
         }
         // 1.–2. The policy and the model on the live rows.
         live.clear();
@@ -369,25 +360,9 @@ pub fn rollout(
         }
         // 3.–6. Each row's prediction finished and stored in its column.
         for r in 0..n {
-            let valid = rows.alive[r];
             let next = &mut rows.next[r * s..(r + 1) * s];
             let row = finish_row(cfg, bounds, r_bounds, next, rows.rew[r], rows.pen[r]);
-            let col = column(r, i);
-            out.observations[col * s..(col + 1) * s].copy_from_slice(&rows.obs[r * s..(r + 1) * s]);
-            out.actions[col * a..(col + 1) * a].copy_from_slice(&rows.act[r * a..(r + 1) * a]);
-            out.last_actions[col * a..(col + 1) * a]
-                .copy_from_slice(&rows.last[r * a..(r + 1) * a]);
-            out.next_observations[col * s..(col + 1) * s]
-                .copy_from_slice(&rows.next[r * s..(r + 1) * s]);
-            out.rewards[col] = row.penalised;
-            out.last_rewards[col] = rows.last_r[r];
-            out.terminals[col] = if valid && row.done { 1.0 } else { 0.0 };
-            out.valid[col] = if valid { 1.0 } else { 0.0 };
-            if valid {
-                rows.last_r[r] = row.penalised;
-                st.add(&row, rows.rew[r]);
-                rows.alive[r] = !row.done;
-            }
+            store_step(out, layout.column(r, i), &mut rows, r, &row, &mut st);
         }
         rows.advance();
     }
