@@ -90,6 +90,23 @@ impl GruCache {
 /// halves (below it the task hand-off costs more than it saves).
 const GATE_PAR_MIN_ELEMS: usize = 16 * 1024;
 
+/// Copies `bias` into every row of `rows` (`[n, bias.len()]`): the bias term a projection
+/// accumulates onto.
+#[inline]
+fn fill_rows(rows: &mut [f32], bias: &[f32]) {
+    for row in rows.chunks_exact_mut(bias.len()) {
+        row.copy_from_slice(bias);
+    }
+}
+
+/// Adds every row of `rows` (`[n, acc.len()]`) into `acc`, in row order: a bias gradient.
+#[inline]
+fn add_rows(acc: &mut [f32], rows: &[f32]) {
+    for row in rows.chunks_exact(acc.len()) {
+        acc.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
+    }
+}
+
 /// The forward pass's values for some rows at one step, read by the gate backward loop: `mask`,
 /// `dy` batch-major from the first row (`[rows, T]`, `[rows, T, H]`), the rest `[rows, H]`.
 struct GateRows<'a> {
@@ -244,62 +261,65 @@ impl Gru {
         }
         // Input projection for every (row, step) at once: gi = X · W_ihᵀ + b_ih.
         let gi = &mut c.gi[..batch * steps * 3 * h];
-        let bih = self.b_ih.of(p);
-        for row in gi.chunks_exact_mut(3 * h) {
-            row.copy_from_slice(bih);
-        }
+        fill_rows(gi, self.b_ih.of(p));
         matmul(gi, x, Trans::N, self.w_ih.of(p), Trans::T, batch * steps, self.in_dim, 3 * h, true);
         match h0 {
             Some(h0) => c.hs[..bh].copy_from_slice(&h0[..bh]),
             None => c.hs[..bh].fill(0.0),
         }
-        let (whh, bhh) = (self.w_hh.of(p), self.b_hh.of(p));
         for t in 0..steps {
-            let (prev_all, next_all) = c.hs.split_at_mut((t + 1) * bh);
-            let hprev = &prev_all[t * bh..];
-            let hnext = &mut next_all[..bh];
-            let gh = &mut c.gh[..batch * 3 * h];
-            for row in gh.chunks_exact_mut(3 * h) {
-                row.copy_from_slice(bhh);
-            }
-            matmul(gh, hprev, Trans::N, whh, Trans::T, batch, h, 3 * h, true);
-            let o = t * bh;
-            for b in 0..batch {
-                let m = c.mask[b * steps + t];
-                // Row slices of exactly H elements, so the gate loop has no bounds checks and
-                // compiles to SIMD (the fastmath sigmoid/tanh are branch-free).
-                let gib = &c.gi[(b * steps + t) * 3 * h..(b * steps + t + 1) * 3 * h];
-                let (gi_r, gi_zn) = gib.split_at(h);
-                let (gi_z, gi_n) = gi_zn.split_at(h);
-                let ghb = &gh[b * 3 * h..(b + 1) * 3 * h];
-                let (gh_r, gh_zn) = ghb.split_at(h);
-                let (gh_z, gh_n) = gh_zn.split_at(h);
-                let hp = &hprev[b * h..(b + 1) * h];
-                let k0 = o + b * h;
-                let rr = &mut c.r[k0..k0 + h];
-                let zz = &mut c.z[k0..k0 + h];
-                let nn = &mut c.n[k0..k0 + h];
-                let gg = &mut c.ghn[k0..k0 + h];
-                let hn = &mut hnext[b * h..(b + 1) * h];
-                for j in 0..h {
-                    let r = sigmoid(gi_r[j] + gh_r[j]);
-                    let z = sigmoid(gi_z[j] + gh_z[j]);
-                    let ghn = gh_n[j];
-                    let n = crate::fastmath::tanh(gi_n[j] + r * ghn);
-                    let new = (1.0 - z) * n + z * hp[j];
-                    rr[j] = r;
-                    zz[j] = z;
-                    nn[j] = n;
-                    gg[j] = ghn;
-                    hn[j] = if m > 0.0 { new } else { hp[j] };
-                }
-            }
+            self.forward_step(p, t, c);
         }
         // y[b, t] = hs[t + 1][b]
         for b in 0..batch {
             for t in 0..steps {
                 let src = &c.hs[(t + 1) * bh + b * h..(t + 1) * bh + (b + 1) * h];
                 y[(b * steps + t) * h..(b * steps + t + 1) * h].copy_from_slice(src);
+            }
+        }
+    }
+
+    /// Step `t` of [`Gru::forward`]: the recurrent projection `gh = h_{t−1} · W_hhᵀ + b_hh`,
+    /// then the gates and `h_t` for every row (kept in `c` for the backward pass).
+    #[inline]
+    fn forward_step(&self, p: &[f32], t: usize, c: &mut GruCache) {
+        let (batch, steps, h) = (c.batch, c.steps, self.hidden);
+        let bh = batch * h;
+        let (prev_all, next_all) = c.hs.split_at_mut((t + 1) * bh);
+        let hprev = &prev_all[t * bh..];
+        let hnext = &mut next_all[..bh];
+        let gh = &mut c.gh[..batch * 3 * h];
+        fill_rows(gh, self.b_hh.of(p));
+        matmul(gh, hprev, Trans::N, self.w_hh.of(p), Trans::T, batch, h, 3 * h, true);
+        let o = t * bh;
+        for b in 0..batch {
+            let m = c.mask[b * steps + t];
+            // Row slices of exactly H elements, so the gate loop has no bounds checks and
+            // compiles to SIMD (the fastmath sigmoid/tanh are branch-free).
+            let gib = &c.gi[(b * steps + t) * 3 * h..(b * steps + t + 1) * 3 * h];
+            let (gi_r, gi_zn) = gib.split_at(h);
+            let (gi_z, gi_n) = gi_zn.split_at(h);
+            let ghb = &gh[b * 3 * h..(b + 1) * 3 * h];
+            let (gh_r, gh_zn) = ghb.split_at(h);
+            let (gh_z, gh_n) = gh_zn.split_at(h);
+            let hp = &hprev[b * h..(b + 1) * h];
+            let k0 = o + b * h;
+            let rr = &mut c.r[k0..k0 + h];
+            let zz = &mut c.z[k0..k0 + h];
+            let nn = &mut c.n[k0..k0 + h];
+            let gg = &mut c.ghn[k0..k0 + h];
+            let hn = &mut hnext[b * h..(b + 1) * h];
+            for j in 0..h {
+                let r = sigmoid(gi_r[j] + gh_r[j]);
+                let z = sigmoid(gi_z[j] + gh_z[j]);
+                let ghn = gh_n[j];
+                let n = crate::fastmath::tanh(gi_n[j] + r * ghn);
+                let new = (1.0 - z) * n + z * hp[j];
+                rr[j] = r;
+                zz[j] = z;
+                nn[j] = n;
+                gg[j] = ghn;
+                hn[j] = if m > 0.0 { new } else { hp[j] };
             }
         }
     }
@@ -319,90 +339,90 @@ impl Gru {
         dx: Option<&mut [f32]>,
         dh0: Option<&mut [f32]>,
     ) {
-        let (batch, steps, h) = (c.batch, c.steps, self.hidden);
-        let bh = batch * h;
-        let whh = self.w_hh.of(p);
+        let bh = c.batch * self.hidden;
         match dh_last {
             Some(d) => c.dh[..bh].copy_from_slice(&d[..bh]),
             None => c.dh[..bh].fill(0.0),
         }
         // The forward pass's input projections are no longer needed: reuse gi for dGI.
-        for t in (0..steps).rev() {
-            let o = t * bh;
-            let hprev = &c.hs[t * bh..(t + 1) * bh];
-            let dgh_t = &mut c.dgh[t * batch * 3 * h..(t + 1) * batch * 3 * h];
-            let rows = GateRows {
-                mask: &c.mask[..batch * steps],
-                dy: &dy[..batch * steps * h],
-                r: &c.r[o..o + bh],
-                z: &c.z[o..o + bh],
-                n: &c.n[o..o + bh],
-                ghn: &c.ghn[o..o + bh],
-                hprev,
-                dh: &c.dh[..bh],
-            };
-            let (gi, dnext) = (&mut c.gi[..batch * steps * 3 * h], &mut c.dh_next[..bh]);
-            // The gate loop's rows are independent: two halves in parallel when large enough
-            // (each element's arithmetic is the same either way).
-            let half = batch / 2;
-            if batch * h >= GATE_PAR_MIN_ELEMS && half > 0 {
-                let (ra, rb) = rows.split_at(half, steps, h);
-                let (gia, gib) = gi.split_at_mut(half * steps * 3 * h);
-                let (dga, dgb) = dgh_t.split_at_mut(half * 3 * h);
-                let (dna, dnb) = dnext.split_at_mut(half * h);
-                crate::parallel::join(
-                    || ra.backward(t, steps, h, gia, dga, dna),
-                    || rb.backward(t, steps, h, gib, dgb, dnb),
-                );
-            } else {
-                rows.backward(t, steps, h, gi, dgh_t, dnext);
-            }
-            // Through the recurrent product: dh_{t−1} += dGH_t · W_hh.
-            matmul(&mut c.dh_next[..bh], dgh_t, Trans::N, whh, Trans::N, batch, 3 * h, h, true);
-            std::mem::swap(&mut c.dh, &mut c.dh_next);
+        for t in (0..c.steps).rev() {
+            self.backward_step(p, dy, t, c);
         }
-        // Parameter gradients, one product each over all steps.
-        {
-            let (gw, gb) = two_mut(g, self.w_hh, self.b_hh);
-            // dW_hh += Σ_t dGH_tᵀ · h_{t−1}; hs[0..T] is [T·B, H] time-major like dgh.
-            matmul(
-                gw,
-                &c.dgh[..steps * batch * 3 * h],
-                Trans::T,
-                &c.hs[..steps * bh],
-                Trans::N,
-                3 * h,
-                steps * batch,
-                h,
-                true,
-            );
-            for row in c.dgh[..steps * batch * 3 * h].chunks_exact(3 * h) {
-                gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
-            }
-        }
-        {
-            let dgi = &c.gi[..batch * steps * 3 * h];
-            let (gw, gb) = two_mut(g, self.w_ih, self.b_ih);
-            matmul(gw, dgi, Trans::T, x, Trans::N, 3 * h, batch * steps, self.in_dim, true);
-            for row in dgi.chunks_exact(3 * h) {
-                gb.iter_mut().zip(row).for_each(|(b, &d)| *b += d);
-            }
-            if let Some(dx) = dx {
-                matmul(
-                    dx,
-                    dgi,
-                    Trans::N,
-                    self.w_ih.of(p),
-                    Trans::N,
-                    batch * steps,
-                    3 * h,
-                    self.in_dim,
-                    false,
-                );
-            }
-        }
+        self.recurrent_param_grads(g, c);
+        self.input_grads(p, g, x, c, dx);
         if let Some(dh0) = dh0 {
             dh0[..bh].copy_from_slice(&c.dh[..bh]);
+        }
+    }
+
+    /// Step `t` of [`Gru::backward`]: the gate gradients (`dGI` into `gi`, `dGH_t` into `dgh`)
+    /// and `dh_{t−1}`, which becomes the running hidden-state gradient.
+    #[inline]
+    fn backward_step(&self, p: &[f32], dy: &[f32], t: usize, c: &mut GruCache) {
+        let (batch, steps, h) = (c.batch, c.steps, self.hidden);
+        let bh = batch * h;
+        let o = t * bh;
+        let hprev = &c.hs[t * bh..(t + 1) * bh];
+        let dgh_t = &mut c.dgh[t * batch * 3 * h..(t + 1) * batch * 3 * h];
+        let rows = GateRows {
+            mask: &c.mask[..batch * steps],
+            dy: &dy[..batch * steps * h],
+            r: &c.r[o..o + bh],
+            z: &c.z[o..o + bh],
+            n: &c.n[o..o + bh],
+            ghn: &c.ghn[o..o + bh],
+            hprev,
+            dh: &c.dh[..bh],
+        };
+        let (gi, dnext) = (&mut c.gi[..batch * steps * 3 * h], &mut c.dh_next[..bh]);
+        // The gate loop's rows are independent: two halves in parallel when large enough
+        // (each element's arithmetic is the same either way).
+        let half = batch / 2;
+        if batch * h >= GATE_PAR_MIN_ELEMS && half > 0 {
+            let (ra, rb) = rows.split_at(half, steps, h);
+            let (gia, gib) = gi.split_at_mut(half * steps * 3 * h);
+            let (dga, dgb) = dgh_t.split_at_mut(half * 3 * h);
+            let (dna, dnb) = dnext.split_at_mut(half * h);
+            crate::parallel::join(
+                || ra.backward(t, steps, h, gia, dga, dna),
+                || rb.backward(t, steps, h, gib, dgb, dnb),
+            );
+        } else {
+            rows.backward(t, steps, h, gi, dgh_t, dnext);
+        }
+        // Through the recurrent product: dh_{t−1} += dGH_t · W_hh.
+        let whh = self.w_hh.of(p);
+        matmul(&mut c.dh_next[..bh], dgh_t, Trans::N, whh, Trans::N, batch, 3 * h, h, true);
+        std::mem::swap(&mut c.dh, &mut c.dh_next);
+    }
+
+    /// `dW_hh += Σ_t dGH_tᵀ · h_{t−1}` and `db_hh += Σ_t dGH_t`, one product over all steps.
+    fn recurrent_param_grads(&self, g: &mut [f32], c: &GruCache) {
+        let (batch, steps, h) = (c.batch, c.steps, self.hidden);
+        let (gw, gb) = two_mut(g, self.w_hh, self.b_hh);
+        // hs[0..T] is [T·B, H] time-major like dgh.
+        let dgh = &c.dgh[..steps * batch * 3 * h];
+        let hs = &c.hs[..steps * batch * h];
+        matmul(gw, dgh, Trans::T, hs, Trans::N, 3 * h, steps * batch, h, true);
+        add_rows(gb, dgh);
+    }
+
+    /// `dW_ih += dGIᵀ · X`, `db_ih += Σ dGI`, and `dx = dGI · W_ih` when asked.
+    fn input_grads(
+        &self,
+        p: &[f32],
+        g: &mut [f32],
+        x: &[f32],
+        c: &GruCache,
+        dx: Option<&mut [f32]>,
+    ) {
+        let (rows, h, in_dim) = (c.batch * c.steps, self.hidden, self.in_dim);
+        let dgi = &c.gi[..rows * 3 * h];
+        let (gw, gb) = two_mut(g, self.w_ih, self.b_ih);
+        matmul(gw, dgi, Trans::T, x, Trans::N, 3 * h, rows, in_dim, true);
+        add_rows(gb, dgi);
+        if let Some(dx) = dx {
+            matmul(dx, dgi, Trans::N, self.w_ih.of(p), Trans::N, rows, 3 * h, in_dim, false);
         }
     }
 
