@@ -54,47 +54,14 @@ impl TrainSpec {
         }
         let f = &mut self.flags;
         match name.as_str() {
-            "algo" => {
-                let s = string(key, value)?;
-                self.algo = Algo::from_name(&s).ok_or_else(|| {
-                    let all: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
-                    bad(key, format!("unknown algo {s:?}: expected one of {}", all.join(", ")))
-                })?;
-            }
-            "env" => {
-                let s = string(key, value)?;
-                self.task = Task::parse(&s).ok_or_else(|| {
-                    bad(key, format!("unknown env {s:?}: expected hopper, halfcheetah or walker2d"))
-                })?;
-            }
+            "algo" => self.algo = algo(key, value)?,
+            "env" => self.task = task(key, value)?,
             "dataset" => self.dataset = PathBuf::from(string(key, value)?),
-            "preset" => {
-                self.preset = match string(key, value)?.as_str() {
-                    "paper" => Preset::Paper,
-                    "official" => Preset::Official,
-                    other => {
-                        return Err(bad(
-                            key,
-                            format!("unknown preset {other:?}: expected \"paper\" or \"official\""),
-                        ));
-                    }
-                };
-            }
+            "preset" => self.preset = preset(key, value)?,
             "maple-200" => {
                 self.scale = if flag(key, value)? { Scale::Maple200 } else { Scale::Maple20 };
             }
-            "kind" => {
-                let s = string(key, value)?;
-                self.kind = Some(DatasetKind::parse(&s).ok_or_else(|| {
-                    bad(
-                        key,
-                        format!(
-                            "unknown kind {s:?}: expected random, medium, medium-replay or \
-                             medium-expert"
-                        ),
-                    )
-                })?);
-            }
+            "kind" => self.kind = Some(kind(key, value)?),
             "reduced" => self.reduced = flag(key, value)?,
             "epochs" => f.epochs = Some(count(key, value)?),
             "updates" => f.updates = Some(count(key, value)?),
@@ -106,13 +73,7 @@ impl TrainSpec {
             "dynamics-max-epochs" => self.dynamics_max_epochs = Some(count(key, value)?),
             "seed" => self.seed = seed(key, value)?,
             "dynamics-seed" => self.dynamics_seed = Some(seed(key, value)?),
-            "config" => {
-                let path = PathBuf::from(string(key, value)?);
-                let text = std::fs::read_to_string(&path)
-                    .map_err(|e| bad(key, format!("config: reading {}: {e}", path.display())))?;
-                self.file = config::settings_from_toml(&text)
-                    .map_err(|e| bad(key, format!("config: parsing {}: {e}", path.display())))?;
-            }
+            "config" => self.file = config_file(key, value)?,
             "set" => self.overrides.extend(assignments(value)?),
             _ => {
                 return Err(bad(
@@ -126,6 +87,54 @@ impl TrainSpec {
         }
         Ok(())
     }
+}
+
+/// An algorithm by its name.
+fn algo(key: &str, value: &toml::Value) -> Result<Algo, RunError> {
+    let s = string(key, value)?;
+    Algo::from_name(&s).ok_or_else(|| {
+        let all: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
+        bad(key, format!("unknown algo {s:?}: expected one of {}", all.join(", ")))
+    })
+}
+
+/// A MuJoCo task by its name.
+fn task(key: &str, value: &toml::Value) -> Result<Task, RunError> {
+    let s = string(key, value)?;
+    Task::parse(&s).ok_or_else(|| {
+        bad(key, format!("unknown env {s:?}: expected hopper, halfcheetah or walker2d"))
+    })
+}
+
+/// `paper` or `official`.
+fn preset(key: &str, value: &toml::Value) -> Result<Preset, RunError> {
+    match string(key, value)?.as_str() {
+        "paper" => Ok(Preset::Paper),
+        "official" => Ok(Preset::Official),
+        other => {
+            Err(bad(key, format!("unknown preset {other:?}: expected \"paper\" or \"official\"")))
+        }
+    }
+}
+
+/// A D4RL dataset kind by its name.
+fn kind(key: &str, value: &toml::Value) -> Result<DatasetKind, RunError> {
+    let s = string(key, value)?;
+    DatasetKind::parse(&s).ok_or_else(|| {
+        bad(
+            key,
+            format!("unknown kind {s:?}: expected random, medium, medium-replay or medium-expert"),
+        )
+    })
+}
+
+/// The settings of a `--config` TOML file, read from the path `value`.
+fn config_file(key: &str, value: &toml::Value) -> Result<Vec<(String, toml::Value)>, RunError> {
+    let path = PathBuf::from(string(key, value)?);
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| bad(key, format!("config: reading {}: {e}", path.display())))?;
+    config::settings_from_toml(&text)
+        .map_err(|e| bad(key, format!("config: parsing {}: {e}", path.display())))
 }
 
 fn bad(key: &str, reason: String) -> RunError {
