@@ -154,46 +154,19 @@ pub(crate) fn load(
     id: &Identity,
     task: Task,
 ) -> Result<Option<Resumed>, OnlineSacError> {
-    let (cur, tmp, old) = folders(dir);
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-    }
-    if !cur.exists() && old.exists() {
-        std::fs::rename(&old, &cur).map_err(io(&old))?;
-    }
-    if !cur.exists() {
+    let Some(cur) = newest_folder(dir)? else {
         return Ok(None);
-    }
+    };
     let mut f = TensorFile::open(&cur.join("progress.safetensors"))?;
     f.expect_kind(PROGRESS_KIND)?;
     id.check(&f, dir)?;
     let agent = Sac::load_state(&cur.join("agent.safetensors"))?;
     let buf = ReplayBuffer::load(&cur.join("replay.safetensors"))?;
     let scalars = read_f64s(&mut f, "scalars", 2)?;
-    let metrics = if f.shape("metrics").is_some() {
-        let mut m = [0.0f32; 7];
-        f.read_into("metrics", &[7], &mut m)?;
-        Some(metrics_from(&m))
-    } else {
-        None
-    };
-    let n = f.shape("curve").map_or(0, |s| s[0]);
-    let mut raw = vec![0.0f32; n * 16];
-    f.read_into("curve", &[n, 16], &mut raw)?;
-    let curve = curve_from(&from_f64_bits(&raw));
-    let mut snapshot = |name: &str| -> Result<Option<Snapshot>, OnlineSacError> {
-        if f.shape(&format!("{name}.at")).is_none() {
-            return Ok(None);
-        }
-        let at = read_f64s(&mut f, &format!("{name}.at"), 2)?;
-        let mut checkpoint = Checkpoint::load(&cur.join(format!("{name}.safetensors")))
-            .map_err(maple_agents::sac::SacError::from)?;
-        // As it was in memory: the format key is added by every save.
-        checkpoint.metadata.remove(maple_nn::FORMAT_KEY);
-        Ok(Some(Snapshot { step: at[0] as usize, mean: at[1], checkpoint }))
-    };
-    let medium = snapshot("medium")?;
-    let best = snapshot("best")?;
+    let metrics = read_metrics(&mut f)?;
+    let curve = read_curve(&mut f)?;
+    let medium = read_snapshot(&mut f, &cur, "medium")?;
+    let best = read_snapshot(&mut f, &cur, "best")?;
     let log = if id.record {
         Some(TransitionLog::get(&mut f, "log.", task.obs_dim(), task.act_dim(), task.nq())?)
     } else {
@@ -221,6 +194,54 @@ pub(crate) fn load(
         progress,
         complete: f.parse("complete")?,
     }))
+}
+
+/// The newest checkpoint folder of `dir`, if any, after discarding a half-written `state.tmp/`
+/// and bringing back `state.old/` when a save was interrupted between its two renames.
+fn newest_folder(dir: &Path) -> Result<Option<PathBuf>, OnlineSacError> {
+    let (cur, tmp, old) = folders(dir);
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    if !cur.exists() && old.exists() {
+        std::fs::rename(&old, &cur).map_err(io(&old))?;
+    }
+    Ok(cur.exists().then_some(cur))
+}
+
+/// The last update's metrics, when the run had updated.
+fn read_metrics(f: &mut TensorFile) -> Result<Option<SacMetrics>, OnlineSacError> {
+    if f.shape("metrics").is_none() {
+        return Ok(None);
+    }
+    let mut m = [0.0f32; 7];
+    f.read_into("metrics", &[7], &mut m)?;
+    Ok(Some(metrics_from(&m)))
+}
+
+/// Every evaluation so far.
+fn read_curve(f: &mut TensorFile) -> Result<Vec<EvalRecord>, OnlineSacError> {
+    let n = f.shape("curve").map_or(0, |s| s[0]);
+    let mut raw = vec![0.0f32; n * 16];
+    f.read_into("curve", &[n, 16], &mut raw)?;
+    Ok(curve_from(&from_f64_bits(&raw)))
+}
+
+/// The policy snapshot `name` (`medium`, `best`), when the run has one.
+fn read_snapshot(
+    f: &mut TensorFile,
+    cur: &Path,
+    name: &str,
+) -> Result<Option<Snapshot>, OnlineSacError> {
+    if f.shape(&format!("{name}.at")).is_none() {
+        return Ok(None);
+    }
+    let at = read_f64s(f, &format!("{name}.at"), 2)?;
+    let mut checkpoint = Checkpoint::load(&cur.join(format!("{name}.safetensors")))
+        .map_err(maple_agents::sac::SacError::from)?;
+    // As it was in memory: the format key is added by every save.
+    checkpoint.metadata.remove(maple_nn::FORMAT_KEY);
+    Ok(Some(Snapshot { step: at[0] as usize, mean: at[1], checkpoint }))
 }
 
 fn read_f64s(f: &mut TensorFile, name: &str, n: usize) -> Result<Vec<f64>, OnlineSacError> {
