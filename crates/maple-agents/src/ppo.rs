@@ -292,10 +292,33 @@ pub fn update(
     cfg: &PpoConfig,
     rng: &mut Rng,
 ) -> Result<UpdateStats, AgentError> {
-    let (b, t, o) = (data.batch, data.steps, ac.cfg.obs_dim);
-    let rows = b * t;
+    check_shapes(ac, opt, data)?;
+    let (b, t) = (data.batch, data.steps);
+    let mb_eps = b.div_ceil(cfg.minibatches);
+    let mut ws: SeqWorkspace = ac.seq_workspace(mb_eps, t);
+    let mut order: Vec<usize> = (0..b).collect();
+    let mut sums = UpdateStats::default();
+    let mut count = 0usize;
+    let mut mb = Minibatch::default();
+    for _ in 0..cfg.epochs {
+        rng.shuffle(&mut order);
+        for chunk in order.chunks(mb_eps) {
+            mb.gather(data, chunk, ac.cfg.obs_dim);
+            if mb.valid.is_empty() {
+                continue;
+            }
+            sums.add(&minibatch_step(ac, opt, data, cfg, &mb, &mut ws));
+            count += 1;
+        }
+    }
+    Ok(sums.averaged(count))
+}
+
+/// Every buffer of `data` and the optimiser's state against the agent's sizes.
+fn check_shapes(ac: &ActorCritic, opt: &Adam, data: &EpisodeBatch) -> Result<(), AgentError> {
+    let rows = data.batch * data.steps;
     for (what, expected, actual) in [
-        ("batch.obs", rows * o, data.obs.len()),
+        ("batch.obs", rows * ac.cfg.obs_dim, data.obs.len()),
         ("batch.actions", rows, data.actions.len()),
         ("batch.mask", rows, data.mask.len()),
         ("batch.logp", rows, data.logp.len()),
@@ -308,90 +331,156 @@ pub fn update(
             return Err(AgentError::Shape { what, expected, actual });
         }
     }
-    let mb_eps = b.div_ceil(cfg.minibatches);
-    let mut ws: SeqWorkspace = ac.seq_workspace(mb_eps, t);
-    let mut order: Vec<usize> = (0..b).collect();
-    let mut stats = UpdateStats::default();
-    let mut count = 0usize;
-    // Gathered minibatch buffers, reused.
-    let (mut obs, mut act, mut mask) = (Vec::new(), Vec::new(), Vec::new());
-    for _ in 0..cfg.epochs {
-        rng.shuffle(&mut order);
-        for chunk in order.chunks(mb_eps) {
-            let nb = chunk.len();
-            obs.clear();
-            act.clear();
-            mask.clear();
-            for &e in chunk {
-                obs.extend_from_slice(&data.obs[e * t * o..(e + 1) * t * o]);
-                act.extend_from_slice(&data.actions[e * t..(e + 1) * t]);
-                mask.extend_from_slice(&data.mask[e * t..(e + 1) * t]);
-            }
-            // The valid rows of the minibatch, as indices into the gathered [nb·t] layout and
-            // into the full batch.
-            let valid: Vec<(usize, usize)> = chunk
+    Ok(())
+}
+
+/// One minibatch's episodes gathered from an [`EpisodeBatch`] (buffers reused between
+/// minibatches).
+#[derive(Default)]
+struct Minibatch {
+    /// Episodes in the minibatch.
+    episodes: usize,
+    /// `[nb, steps, obs_dim]` observations, `[nb, steps]` actions and mask.
+    obs: Vec<f32>,
+    act: Vec<usize>,
+    mask: Vec<f32>,
+    /// The valid rows, as indices into the gathered `[nb·steps]` layout and into the full
+    /// batch.
+    valid: Vec<(usize, usize)>,
+}
+
+impl Minibatch {
+    /// Gathers the episodes `chunk` of `data` (observations `o` wide) and lists their valid
+    /// rows.
+    fn gather(&mut self, data: &EpisodeBatch, chunk: &[usize], o: usize) {
+        let t = data.steps;
+        self.episodes = chunk.len();
+        self.obs.clear();
+        self.act.clear();
+        self.mask.clear();
+        for &e in chunk {
+            self.obs.extend_from_slice(&data.obs[e * t * o..(e + 1) * t * o]);
+            self.act.extend_from_slice(&data.actions[e * t..(e + 1) * t]);
+            self.mask.extend_from_slice(&data.mask[e * t..(e + 1) * t]);
+        }
+        self.valid.clear();
+        self.valid.extend(
+            chunk
                 .iter()
                 .enumerate()
                 .flat_map(|(j, &e)| (0..t).map(move |s| (j * t + s, e * t + s)))
-                .filter(|&(_, full)| data.mask[full] > 0.0)
-                .collect();
-            if valid.is_empty() {
-                continue;
-            }
-            ac.forward_seq(&obs, Some(&mask), nb, t, &mut ws);
-            let logp_new: Vec<f32> =
-                valid.iter().map(|&(r, _)| ws.head.log_prob(r, act[r])).collect();
-            let logp_old: Vec<f32> = valid.iter().map(|&(_, f)| data.logp[f]).collect();
-            let mut adv: Vec<f32> = valid.iter().map(|&(_, f)| data.advantages[f]).collect();
-            if cfg.normalize_advantages && adv.len() > 1 {
-                let n = adv.len() as f32;
-                let mean = adv.iter().sum::<f32>() / n;
-                // Unbiased std, as `torch.Tensor.std`.
-                let var = adv.iter().map(|a| (a - mean) * (a - mean)).sum::<f32>() / (n - 1.0);
-                let sd = var.sqrt() + 1e-8;
-                adv.iter_mut().for_each(|a| *a = (*a - mean) / sd);
-            }
-            let sur = clipped_surrogate(&logp_new, &logp_old, &adv, cfg.clip_eps);
-            let v_new: Vec<f32> = valid.iter().map(|&(r, _)| ws.values()[r]).collect();
-            let v_old: Vec<f32> = valid.iter().map(|&(_, f)| data.values[f]).collect();
-            let ret: Vec<f32> = valid.iter().map(|&(_, f)| data.returns[f]).collect();
-            let (vloss, dv) = clipped_value_loss(&v_new, &v_old, &ret, cfg.value_clip);
-            let n = valid.len() as f32;
-            let entropy = valid.iter().map(|&(r, _)| ws.head.entropy(r)).sum::<f32>() / n;
-            // Scatter gradients back to the [nb·t] rows (zero on padding).
-            let (mut dlogp, mut dent, mut dval) =
-                (vec![0.0; nb * t], vec![0.0; nb * t], vec![0.0; nb * t]);
-            for (k, &(r, _)) in valid.iter().enumerate() {
-                dlogp[r] = sur.dlogp[k];
-                dent[r] = -cfg.ent_coef / n;
-                dval[r] = cfg.vf_coef * dv[k];
-            }
-            ac.arena.zero_grad();
-            ac.backward_seq(&obs, &act, &dlogp, &dent, &dval, &mut ws);
-            let gn = clip_grad_norm(&mut ac.arena.grad, cfg.max_grad_norm);
-            let maple_nn::ParamArena { data: params, grad, .. } = &mut ac.arena;
-            opt.step(params, grad);
-            stats.policy_loss += sur.loss;
-            stats.value_loss += vloss;
-            stats.entropy += entropy;
-            stats.approx_kl += sur.approx_kl;
-            stats.clip_frac += sur.clip_frac;
-            stats.grad_norm += gn;
-            count += 1;
+                .filter(|&(_, full)| data.mask[full] > 0.0),
+        );
+    }
+}
+
+/// The losses of one minibatch at its valid rows, and the value loss's gradient.
+struct MinibatchLosses {
+    /// The clipped surrogate and its gradient.
+    sur: Surrogate,
+    /// The value loss and `∂L_V/∂V` per valid row.
+    value_loss: f32,
+    dv: Vec<f32>,
+    /// Mean policy entropy.
+    entropy: f32,
+}
+
+/// The minibatch's losses from the forward pass in `ws`: the clipped surrogate on the
+/// (optionally normalised) advantages, the clipped value loss and the mean entropy.
+fn minibatch_losses(
+    data: &EpisodeBatch,
+    cfg: &PpoConfig,
+    mb: &Minibatch,
+    ws: &SeqWorkspace,
+) -> MinibatchLosses {
+    let valid = &mb.valid;
+    let logp_new: Vec<f32> = valid.iter().map(|&(r, _)| ws.head.log_prob(r, mb.act[r])).collect();
+    let logp_old: Vec<f32> = valid.iter().map(|&(_, f)| data.logp[f]).collect();
+    let mut adv: Vec<f32> = valid.iter().map(|&(_, f)| data.advantages[f]).collect();
+    if cfg.normalize_advantages && adv.len() > 1 {
+        normalize_advantages(&mut adv);
+    }
+    let sur = clipped_surrogate(&logp_new, &logp_old, &adv, cfg.clip_eps);
+    let v_new: Vec<f32> = valid.iter().map(|&(r, _)| ws.values()[r]).collect();
+    let v_old: Vec<f32> = valid.iter().map(|&(_, f)| data.values[f]).collect();
+    let ret: Vec<f32> = valid.iter().map(|&(_, f)| data.returns[f]).collect();
+    let (value_loss, dv) = clipped_value_loss(&v_new, &v_old, &ret, cfg.value_clip);
+    let n = valid.len() as f32;
+    let entropy = valid.iter().map(|&(r, _)| ws.head.entropy(r)).sum::<f32>() / n;
+    MinibatchLosses { sur, value_loss, dv, entropy }
+}
+
+/// `(Â − mean) / (std + 1e−8)` in place, with the unbiased std of `torch.Tensor.std`.
+fn normalize_advantages(adv: &mut [f32]) {
+    let n = adv.len() as f32;
+    let mean = adv.iter().sum::<f32>() / n;
+    let var = adv.iter().map(|a| (a - mean) * (a - mean)).sum::<f32>() / (n - 1.0);
+    let sd = var.sqrt() + 1e-8;
+    adv.iter_mut().for_each(|a| *a = (*a - mean) / sd);
+}
+
+/// One minibatch's Adam step: forward over its episodes, the losses, their gradients
+/// scattered back to the `[nb·t]` rows (zero on padding), backward, global-norm clip, Adam.
+/// Returns its statistics.
+fn minibatch_step(
+    ac: &mut ActorCritic,
+    opt: &mut Adam,
+    data: &EpisodeBatch,
+    cfg: &PpoConfig,
+    mb: &Minibatch,
+    ws: &mut SeqWorkspace,
+) -> UpdateStats {
+    let (nb, t) = (mb.episodes, data.steps);
+    ac.forward_seq(&mb.obs, Some(&mb.mask), nb, t, ws);
+    let l = minibatch_losses(data, cfg, mb, ws);
+    let n = mb.valid.len() as f32;
+    let (mut dlogp, mut dent, mut dval) = (vec![0.0; nb * t], vec![0.0; nb * t], vec![0.0; nb * t]);
+    for (k, &(r, _)) in mb.valid.iter().enumerate() {
+        dlogp[r] = l.sur.dlogp[k];
+        dent[r] = -cfg.ent_coef / n;
+        dval[r] = cfg.vf_coef * l.dv[k];
+    }
+    ac.arena.zero_grad();
+    ac.backward_seq(&mb.obs, &mb.act, &dlogp, &dent, &dval, ws);
+    let grad_norm = clip_grad_norm(&mut ac.arena.grad, cfg.max_grad_norm);
+    let maple_nn::ParamArena { data: params, grad, .. } = &mut ac.arena;
+    opt.step(params, grad);
+    UpdateStats {
+        policy_loss: l.sur.loss,
+        value_loss: l.value_loss,
+        entropy: l.entropy,
+        approx_kl: l.sur.approx_kl,
+        clip_frac: l.sur.clip_frac,
+        grad_norm,
+    }
+}
+
+impl UpdateStats {
+    /// Adds one minibatch's statistics, field by field.
+    fn add(&mut self, o: &UpdateStats) {
+        self.policy_loss += o.policy_loss;
+        self.value_loss += o.value_loss;
+        self.entropy += o.entropy;
+        self.approx_kl += o.approx_kl;
+        self.clip_frac += o.clip_frac;
+        self.grad_norm += o.grad_norm;
+    }
+
+    /// The sums divided by `count` minibatches (at least 1).
+    fn averaged(mut self, count: usize) -> UpdateStats {
+        let c = count.max(1) as f32;
+        for s in [
+            &mut self.policy_loss,
+            &mut self.value_loss,
+            &mut self.entropy,
+            &mut self.approx_kl,
+            &mut self.clip_frac,
+            &mut self.grad_norm,
+        ] {
+            *s /= c;
         }
+        self
     }
-    let c = count.max(1) as f32;
-    for s in [
-        &mut stats.policy_loss,
-        &mut stats.value_loss,
-        &mut stats.entropy,
-        &mut stats.approx_kl,
-        &mut stats.clip_frac,
-        &mut stats.grad_norm,
-    ] {
-        *s /= c;
-    }
-    Ok(stats)
 }
 
 #[cfg(test)]

@@ -411,19 +411,25 @@ impl VaeHead {
     /// [`VaeHead::d_mu`] and [`VaeHead::d_h`] then hold the whole gradient at `μ` and
     /// through the `log σ` head.
     pub fn loss_and_backward(&mut self, x: &VaeInputs<'_>, rl: Option<&[f32]>) -> VaeLosses {
-        let (s, a, hd, e) = self.dims;
+        let (s, _, hd, e) = self.dims;
         let v = x.vidx.len();
-        let w = e + s + a;
-        let c = &self.cfg;
-        let inv = 1.0 / v as f32;
         gather_rows(&self.eps, x.vidx, e, &mut self.eps_c);
         self.arena.zero_grad();
-        let (p, g) = self.arena.split();
-        self.log_std.forward(p, &x.h[..v * hd], v, &mut self.ls_cache);
         // log σ, `[V, E]`: the head's output, read from its cache until its backward.
+        self.log_std.forward(&self.arena.data, &x.h[..v * hd], v, &mut self.ls_cache);
+        self.decoder_input(x);
+        let sums = self.decode_and_backward(x);
+        self.posterior_backward(x, rl);
+        sums.losses(&self.cfg, v, s)
+    }
+
+    /// `z̃ = μ + σ ε` of each entry (`log σ` from the head's cache), then the decoder's input
+    /// `[z̃, s, a]`.
+    fn decoder_input(&mut self, x: &VaeInputs<'_>) {
+        let (s, a, _, e) = self.dims;
+        let w = e + s + a;
         let ls = self.ls_cache.output();
-        // z̃ = μ + σ ε, then the decoder's input [z̃, s, a].
-        for i in 0..v {
+        for i in 0..x.vidx.len() {
             let row = &mut self.dec_in[i * w..(i + 1) * w];
             for k in 0..e {
                 let j = i * e + k;
@@ -432,34 +438,18 @@ impl VaeHead {
             row[e..e + s].copy_from_slice(&x.obs[i * s..(i + 1) * s]);
             row[e + s..].copy_from_slice(&x.act[i * a..(i + 1) * a]);
         }
+    }
+
+    /// The decoder on its input, the reconstruction errors and the KL
+    /// ([`reconstruction_and_kl`]), and the decoder's backward into its gradient and
+    /// `∂L/∂[z̃, s, a]` (`d_in`).
+    fn decode_and_backward(&mut self, x: &VaeInputs<'_>) -> LossSums {
+        let (s, a, _, e) = self.dims;
+        let (v, w) = (x.vidx.len(), e + s + a);
+        let (p, g) = self.arena.split();
         let out = self.decoder.forward(p, &self.dec_in[..v * w], v, &mut self.dec_cache);
-        let (mut ls_state, mut ls_rew, mut kl) = (0.0f64, 0.0f64, 0.0f64);
-        let official = c.scaling == VaeScaling::Official;
-        // The per-dimension weight of the state error: summed (official) or averaged.
-        let ws = if official {
-            c.loss_weight * c.state_weight
-        } else {
-            c.loss_weight * c.state_weight / s as f32
-        };
-        let wr = c.loss_weight * c.reward_weight;
-        let target = |t: f32| {
-            if official {
-                t.clamp(-OFFICIAL_TARGET_SCALE, OFFICIAL_TARGET_SCALE) / OFFICIAL_TARGET_SCALE
-            } else {
-                t
-            }
-        };
-        for i in 0..v {
-            for d in 0..s {
-                let err = out[i * (s + 1) + d] - target(x.next[i * s + d] - x.obs[i * s + d]);
-                ls_state += (err as f64) * (err as f64);
-                self.d_out[i * (s + 1) + d] = 2.0 * ws * err * inv;
-            }
-            let err = out[i * (s + 1) + s] - target(x.rew[i]);
-            ls_rew += (err as f64) * (err as f64);
-            self.d_out[i * (s + 1) + s] = 2.0 * wr * err * inv;
-            kl += kl_to_standard_normal(&x.mu[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e]);
-        }
+        let ls = self.ls_cache.output();
+        let sums = reconstruction_and_kl(&self.cfg, x, out, ls, self.dims, &mut self.d_out);
         self.decoder.backward(
             p,
             g,
@@ -468,11 +458,19 @@ impl VaeHead {
             &mut self.dec_cache,
             Some(&mut self.d_in[..v * w]),
         );
-        // Through z̃ = μ + σ ε and β·KL: ∂/∂μ = ∂z̃ + β μ, ∂/∂log σ = ∂z̃ σ ε + β (σ² − 1);
-        // plus the RL loss's gradient through the context it read.
-        let beta = c.loss_weight * c.kl_weight * inv;
-        let input = c.policy_input;
-        let f = c.context_factor();
+        sums
+    }
+
+    /// Through `z̃ = μ + σ ε` and `β·KL`: `∂/∂μ = ∂z̃ + β μ`, `∂/∂log σ = ∂z̃ σ ε + β (σ² − 1)`,
+    /// plus the RL loss's gradient `rl` through the context it read, into `d_mu`, `d_ls`; then
+    /// the `log σ` head's backward into its gradient and `d_h`.
+    fn posterior_backward(&mut self, x: &VaeInputs<'_>, rl: Option<&[f32]>) {
+        let (s, a, hd, e) = self.dims;
+        let (v, w) = (x.vidx.len(), e + s + a);
+        let c = &self.cfg;
+        let beta = c.loss_weight * c.kl_weight * (1.0 / v as f32);
+        let (input, f) = (c.policy_input, c.context_factor());
+        let ls = self.ls_cache.output();
         for i in 0..v {
             for k in 0..e {
                 let j = i * e + k;
@@ -493,6 +491,7 @@ impl VaeHead {
                 }
             }
         }
+        let (p, g) = self.arena.split();
         self.log_std.backward(
             p,
             g,
@@ -501,14 +500,6 @@ impl VaeHead {
             &mut self.ls_cache,
             Some(&mut self.d_h[..v * hd]),
         );
-        let nv = v as f64;
-        let state = ls_state / (nv * if official { 1.0 } else { s as f64 });
-        let (reward, kl) = (ls_rew / nv, kl / nv);
-        let total = c.loss_weight as f64
-            * (c.state_weight as f64 * state
-                + c.reward_weight as f64 * reward
-                + c.kl_weight as f64 * kl);
-        VaeLosses { state: state as f32, reward: reward as f32, kl: kl as f32, total: total as f32 }
     }
 
     /// Adam on this head's parameters with the gradient of the last
@@ -517,6 +508,73 @@ impl VaeHead {
         let ParamArena { data, grad, .. } = &mut self.arena;
         self.opt.step(data, grad);
     }
+}
+
+/// The sums over the valid entries of the squared state and reward errors and of the KL
+/// (in `f64`, as accumulated).
+struct LossSums {
+    state: f64,
+    reward: f64,
+    kl: f64,
+}
+
+impl LossSums {
+    /// The means over `v` entries (the state error also over the `s` state dimensions unless
+    /// [`VaeScaling::Official`]) and their weighted total.
+    fn losses(&self, c: &VaeConfig, v: usize, s: usize) -> VaeLosses {
+        let official = c.scaling == VaeScaling::Official;
+        let nv = v as f64;
+        let state = self.state / (nv * if official { 1.0 } else { s as f64 });
+        let (reward, kl) = (self.reward / nv, self.kl / nv);
+        let total = c.loss_weight as f64
+            * (c.state_weight as f64 * state
+                + c.reward_weight as f64 * reward
+                + c.kl_weight as f64 * kl);
+        VaeLosses { state: state as f32, reward: reward as f32, kl: kl as f32, total: total as f32 }
+    }
+}
+
+/// The decoder's errors against the [`VaeScaling`]'s targets `[Δs, r]` and the KL of each
+/// entry (posterior `x.mu`, `log σ` `ls`), summed, and the weighted loss's gradient at the
+/// decoder's output into `d_out[V, S+1]`.
+fn reconstruction_and_kl(
+    c: &VaeConfig,
+    x: &VaeInputs<'_>,
+    out: &[f32],
+    ls: &[f32],
+    (s, _, _, e): (usize, usize, usize, usize),
+    d_out: &mut [f32],
+) -> LossSums {
+    let v = x.vidx.len();
+    let inv = 1.0 / v as f32;
+    let (mut ls_state, mut ls_rew, mut kl) = (0.0f64, 0.0f64, 0.0f64);
+    let official = c.scaling == VaeScaling::Official;
+    // The per-dimension weight of the state error: summed (official) or averaged.
+    let ws = if official {
+        c.loss_weight * c.state_weight
+    } else {
+        c.loss_weight * c.state_weight / s as f32
+    };
+    let wr = c.loss_weight * c.reward_weight;
+    let target = |t: f32| {
+        if official {
+            t.clamp(-OFFICIAL_TARGET_SCALE, OFFICIAL_TARGET_SCALE) / OFFICIAL_TARGET_SCALE
+        } else {
+            t
+        }
+    };
+    for i in 0..v {
+        for d in 0..s {
+            let err = out[i * (s + 1) + d] - target(x.next[i * s + d] - x.obs[i * s + d]);
+            ls_state += (err as f64) * (err as f64);
+            d_out[i * (s + 1) + d] = 2.0 * ws * err * inv;
+        }
+        let err = out[i * (s + 1) + s] - target(x.rew[i]);
+        ls_rew += (err as f64) * (err as f64);
+        d_out[i * (s + 1) + s] = 2.0 * wr * err * inv;
+        kl += kl_to_standard_normal(&x.mu[i * e..(i + 1) * e], &ls[i * e..(i + 1) * e]);
+    }
+    LossSums { state: ls_state, reward: ls_rew, kl }
 }
 
 /// Entry `i` of the context the policy reads: `z̃ = μ + σ ε` ([`PolicyInput::Sample`]) or
