@@ -60,3 +60,23 @@ pub(super) fn category_at(labels: &[String], x: f64) -> String {
     }
     labels.get(k as usize).cloned().unwrap_or_default()
 }
+
+/// A chart on a [`Ticked`] x axis and a continuous y axis (line and bar plots).
+pub(super) type TickedChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<Ticked, RangedCoordf64>>;
+
+/// The series' legend as a box inside the plot at `pos` (line plots, bar plots with
+/// `BarLegend::Inside`).
+pub(super) fn draw_legend_box<'a, DB: DrawingBackend + 'a>(
+    chart: &mut TickedChart<'a, DB>,
+    pos: &SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(pos.clone())
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()
+        .map_err(super::err)?;
+    Ok(())
+}

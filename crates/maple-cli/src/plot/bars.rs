@@ -5,8 +5,8 @@ use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::axes::{TICK_FONT, categorical, category_at};
-use super::{Bar, BarLegend, BarPlot, MarkShape, Rgb, err};
+use super::axes::{TICK_FONT, TickedChart, categorical, category_at, draw_legend_box};
+use super::{Bar, BarLegend, BarMember, BarPlot, MarkShape, Rgb, err};
 
 /// The y range of a bar plot: zero, every bar, whisker and point, with room above for marks.
 fn bar_range(p: &BarPlot) -> (f64, f64) {
@@ -71,6 +71,8 @@ fn draw_side_legend<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Draws a grouped bar plot: the axes, then per member its bars, whiskers and points, the
+/// marks above their bars, and the legend (inside the plot or in a column on the right).
 pub(super) fn draw_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &BarPlot,
@@ -84,8 +86,53 @@ pub(super) fn draw_bars<DB: DrawingBackend>(
         BarLegend::Inside(_) => (area.clone(), None),
     };
     let (lo, hi) = bar_range(p);
+    let mut chart = bar_axes(&plot_area, p, (lo, hi))?;
+    let slots = Slots { w: 0.8 / p.members.len().max(1) as f64 };
+    for (j, member) in p.members.iter().enumerate() {
+        draw_member(&mut chart, p, slots, j, member)?;
+    }
+    // Marks stack above their bar: a bar marked twice (best and loosest) shows both.
+    draw_marks(&mut chart, p, slots, (hi - lo) * 0.05)?;
+    match (&p.legend, side) {
+        (BarLegend::Inside(pos), _) => draw_legend_box(&mut chart, pos)?,
+        (BarLegend::Right(_), Some(side)) => {
+            let mut entries: Vec<(String, Glyph)> =
+                p.members.iter().map(|m| (m.name.clone(), Glyph::Swatch(m.color))).collect();
+            entries.extend(p.marks.iter().map(|m| (m.name.clone(), Glyph::Mark(m.shape))));
+            draw_side_legend(&side, &entries)?;
+        }
+        (BarLegend::Right(_), None) => {}
+    }
+    Ok(())
+}
+
+/// Where the bars sit: in category `i`, member `j`'s bar is `w` wide, the group's members side
+/// by side over the category's middle 80 %.
+#[derive(Clone, Copy)]
+struct Slots {
+    w: f64,
+}
+
+impl Slots {
+    /// The left edge of member `j`'s bar in category `i`.
+    fn left(self, j: usize, i: usize) -> f64 {
+        i as f64 + 0.1 + j as f64 * self.w
+    }
+
+    /// The centre of member `j`'s bar in category `i` (its whisker, points and marks).
+    fn centre(self, j: usize, i: usize) -> f64 {
+        i as f64 + 0.1 + (j as f64 + 0.46) * self.w
+    }
+}
+
+/// The chart with its caption, one tick per category (labelled with it) and the axis labels.
+fn bar_axes<'a, DB: DrawingBackend>(
+    plot_area: &'a DrawingArea<DB, Shift>,
+    p: &BarPlot,
+    (lo, hi): (f64, f64),
+) -> Result<TickedChart<'a, DB>> {
     let n = p.categories.len();
-    let mut chart = ChartBuilder::on(&plot_area)
+    let mut chart = ChartBuilder::on(plot_area)
         .caption(&p.title, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(if p.x_label.is_empty() { 40 } else { 55 })
@@ -105,48 +152,74 @@ pub(super) fn draw_bars<DB: DrawingBackend>(
         mesh.x_desc(&p.x_label);
     }
     mesh.draw().map_err(err)?;
-    let w = 0.8 / p.members.len().max(1) as f64;
-    let centre = |j: usize, i: usize| i as f64 + 0.1 + (j as f64 + 0.46) * w;
-    for (j, member) in p.members.iter().enumerate() {
-        let color = member.color;
-        let bars: Vec<(usize, &Bar)> =
-            member.bars.iter().enumerate().filter_map(|(i, b)| Some((i, b.as_ref()?))).collect();
-        let anno = chart
-            .draw_series(bars.iter().map(|&(i, b)| {
-                let x = i as f64 + 0.1 + j as f64 * w;
-                Rectangle::new([(x, 0.0), (x + w * 0.92, b.height)], color.filled())
+    Ok(chart)
+}
+
+/// Member `j`'s bars (with a legend entry when the legend is inside), then each bar's whisker
+/// and points.
+fn draw_member<DB: DrawingBackend>(
+    chart: &mut TickedChart<'_, DB>,
+    p: &BarPlot,
+    slots: Slots,
+    j: usize,
+    member: &BarMember,
+) -> Result<()> {
+    let (color, w) = (member.color, slots.w);
+    let bars: Vec<(usize, &Bar)> =
+        member.bars.iter().enumerate().filter_map(|(i, b)| Some((i, b.as_ref()?))).collect();
+    let anno = chart
+        .draw_series(bars.iter().map(|&(i, b)| {
+            let x = slots.left(j, i);
+            Rectangle::new([(x, 0.0), (x + w * 0.92, b.height)], color.filled())
+        }))
+        .map_err(err)?;
+    if matches!(p.legend, BarLegend::Inside(_)) {
+        anno.label(&member.name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()));
+    }
+    for &(i, b) in &bars {
+        let x = slots.centre(j, i);
+        if let Some(e) = b.whisker.filter(|e| e.is_finite()) {
+            draw_whisker(chart, x, (b.height - e, b.height + e), w * 0.2)?;
+        }
+        let k = b.points.len();
+        let spread = w * 0.5 / k.max(1) as f64;
+        chart
+            .draw_series(b.points.iter().enumerate().map(|(q, &v)| {
+                let dx = (q as f64 - (k as f64 - 1.0) / 2.0) * spread;
+                Circle::new((x + dx, v), 3, BLACK.mix(0.7).filled())
             }))
             .map_err(err)?;
-        if matches!(p.legend, BarLegend::Inside(_)) {
-            anno.label(&member.name).legend(move |(x, y)| {
-                Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled())
-            });
-        }
-        for &(i, b) in &bars {
-            let x = centre(j, i);
-            if let Some(e) = b.whisker.filter(|e| e.is_finite()) {
-                let (y0, y1, cap) = (b.height - e, b.height + e, w * 0.2);
-                let style = BLACK.stroke_width(2);
-                chart
-                    .draw_series([
-                        PathElement::new(vec![(x, y0), (x, y1)], style),
-                        PathElement::new(vec![(x - cap, y0), (x + cap, y0)], style),
-                        PathElement::new(vec![(x - cap, y1), (x + cap, y1)], style),
-                    ])
-                    .map_err(err)?;
-            }
-            let k = b.points.len();
-            let spread = w * 0.5 / k.max(1) as f64;
-            chart
-                .draw_series(b.points.iter().enumerate().map(|(q, &v)| {
-                    let dx = (q as f64 - (k as f64 - 1.0) / 2.0) * spread;
-                    Circle::new((x + dx, v), 3, BLACK.mix(0.7).filled())
-                }))
-                .map_err(err)?;
-        }
     }
-    // Marks stack above their bar: a bar marked twice (best and loosest) shows both.
-    let lift = (hi - lo) * 0.05;
+    Ok(())
+}
+
+/// A whisker at `x` from `y0` to `y1`, with caps `cap` wide either side.
+fn draw_whisker<DB: DrawingBackend>(
+    chart: &mut TickedChart<'_, DB>,
+    x: f64,
+    (y0, y1): (f64, f64),
+    cap: f64,
+) -> Result<()> {
+    let style = BLACK.stroke_width(2);
+    chart
+        .draw_series([
+            PathElement::new(vec![(x, y0), (x, y1)], style),
+            PathElement::new(vec![(x - cap, y0), (x + cap, y0)], style),
+            PathElement::new(vec![(x - cap, y1), (x + cap, y1)], style),
+        ])
+        .map_err(err)?;
+    Ok(())
+}
+
+/// Every mark above the top of its bar, `lift` higher per mark already on that bar (marks of
+/// missing bars are skipped).
+fn draw_marks<DB: DrawingBackend>(
+    chart: &mut TickedChart<'_, DB>,
+    p: &BarPlot,
+    slots: Slots,
+    lift: f64,
+) -> Result<()> {
     let mut stacked: Vec<(usize, usize)> = Vec::new();
     for mark in &p.marks {
         for &(j, i) in &mark.at {
@@ -156,7 +229,7 @@ pub(super) fn draw_bars<DB: DrawingBackend>(
             };
             let below = stacked.iter().filter(|&&x| x == (j, i)).count() as f64;
             stacked.push((j, i));
-            let at = (centre(j, i), bar_top(b) + lift * (1.0 + 1.2 * below));
+            let at = (slots.centre(j, i), bar_top(b) + lift * (1.0 + 1.2 * below));
             match mark.shape {
                 MarkShape::Triangle => {
                     chart.draw_series([TriangleMarker::new(at, 7, BLACK.filled())]).map_err(err)?
@@ -166,25 +239,6 @@ pub(super) fn draw_bars<DB: DrawingBackend>(
                 }
             };
         }
-    }
-    match (&p.legend, side) {
-        (BarLegend::Inside(pos), _) => {
-            chart
-                .configure_series_labels()
-                .position(pos.clone())
-                .label_font(("sans-serif", 14))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .draw()
-                .map_err(err)?;
-        }
-        (BarLegend::Right(_), Some(side)) => {
-            let mut entries: Vec<(String, Glyph)> =
-                p.members.iter().map(|m| (m.name.clone(), Glyph::Swatch(m.color))).collect();
-            entries.extend(p.marks.iter().map(|m| (m.name.clone(), Glyph::Mark(m.shape))));
-            draw_side_legend(&side, &entries)?;
-        }
-        (BarLegend::Right(_), None) => {}
     }
     Ok(())
 }

@@ -6,8 +6,8 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::axes::{TICK_FONT, Ticked};
-use super::{LinePlot, Style, err};
+use super::axes::{TICK_FONT, Ticked, TickedChart, draw_legend_box};
+use super::{LinePlot, Series, Style, err};
 
 fn data_range(p: &LinePlot) -> ((f64, f64), (f64, f64)) {
     let mut xs = (f64::INFINITY, f64::NEG_INFINITY);
@@ -58,11 +58,30 @@ pub(super) fn integer_ticks(x0: f64, x1: f64) -> Vec<f64> {
     (0..).map(|k| first + k as f64 * step).take_while(|x| *x <= hi).collect()
 }
 
+/// Draws a line plot: the axes, then the bands, the reference lines, the series and the legend
+/// (in that order, so lines lie over bands and the legend over everything).
 pub(super) fn draw_line<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &LinePlot,
 ) -> Result<()> {
     let ((x0, x1), (y0, y1)) = data_range(p);
+    let mut chart = line_axes(area, p, (x0, x1), (y0, y1))?;
+    draw_bands(&mut chart, p)?;
+    draw_ref_lines(&mut chart, p, (x0, x1))?;
+    for s in &p.series {
+        draw_series(&mut chart, s)?;
+    }
+    draw_legend_box(&mut chart, &p.legend)
+}
+
+/// The chart with its caption, its axes (integer ticks for `integer_x`, else ten) and their
+/// labels.
+fn line_axes<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    p: &LinePlot,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> Result<TickedChart<'a, DB>> {
     let ticks = if p.integer_x {
         integer_ticks(x0, x1)
     } else {
@@ -86,6 +105,11 @@ pub(super) fn draw_line<DB: DrawingBackend>(
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(err)?;
+    Ok(chart)
+}
+
+/// Every series' shaded band (upper edge forwards, lower edge back), under all lines.
+fn draw_bands<DB: DrawingBackend>(chart: &mut TickedChart<'_, DB>, p: &LinePlot) -> Result<()> {
     for s in &p.series {
         if let Some(band) = &s.band {
             let mut poly: Vec<(f64, f64)> =
@@ -96,6 +120,15 @@ pub(super) fn draw_line<DB: DrawingBackend>(
                 .map_err(err)?;
         }
     }
+    Ok(())
+}
+
+/// The dashed horizontal reference lines across `[x0, x1]`, each with a legend entry.
+fn draw_ref_lines<DB: DrawingBackend>(
+    chart: &mut TickedChart<'_, DB>,
+    p: &LinePlot,
+    (x0, x1): (f64, f64),
+) -> Result<()> {
     for r in &p.ref_lines {
         let style = r.color.stroke_width(2);
         chart
@@ -104,45 +137,43 @@ pub(super) fn draw_line<DB: DrawingBackend>(
             .label(&r.name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
     }
-    for s in &p.series {
-        let style = s.color.stroke_width(if s.style == Style::Dashed { 2 } else { 4 });
-        let pts: Vec<(f64, f64)> = match s.style {
-            Style::Step => {
-                let mut v = Vec::new();
-                for w in s.points.windows(2) {
-                    v.push(w[0]);
-                    v.push((w[1].0, w[0].1));
-                }
-                v.extend(s.points.last());
-                v
-            }
-            _ => s.points.clone(),
-        };
-        let anno = match s.style {
-            Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 10, 6, style)),
-            _ => chart.draw_series(LineSeries::new(pts, style)),
-        }
-        .map_err(err)?;
-        // A series without a name (a marker line, say) gets no legend entry.
-        if !s.name.is_empty() {
-            anno.label(&s.name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-        }
-        if s.markers {
-            chart
-                .draw_series(
-                    s.points.iter().map(|&(x, y)| Circle::new((x, y), 4, s.color.filled())),
-                )
-                .map_err(err)?;
-        }
-    }
-    chart
-        .configure_series_labels()
-        .position(p.legend.clone())
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()
-        .map_err(err)?;
     Ok(())
+}
+
+/// One series: its line (solid, dashed or steps), its legend entry when named, its markers.
+fn draw_series<DB: DrawingBackend>(chart: &mut TickedChart<'_, DB>, s: &Series) -> Result<()> {
+    let style = s.color.stroke_width(if s.style == Style::Dashed { 2 } else { 4 });
+    let pts = line_path(s);
+    let anno = match s.style {
+        Style::Dashed => chart.draw_series(DashedLineSeries::new(pts, 10, 6, style)),
+        _ => chart.draw_series(LineSeries::new(pts, style)),
+    }
+    .map_err(err)?;
+    // A series without a name (a marker line, say) gets no legend entry.
+    if !s.name.is_empty() {
+        anno.label(&s.name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+    }
+    if s.markers {
+        chart
+            .draw_series(s.points.iter().map(|&(x, y)| Circle::new((x, y), 4, s.color.filled())))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// The points the line goes through: a step series holds each value until the next point.
+fn line_path(s: &Series) -> Vec<(f64, f64)> {
+    match s.style {
+        Style::Step => {
+            let mut v = Vec::new();
+            for w in s.points.windows(2) {
+                v.push(w[0]);
+                v.push((w[1].0, w[0].1));
+            }
+            v.extend(s.points.last());
+            v
+        }
+        _ => s.points.clone(),
+    }
 }
