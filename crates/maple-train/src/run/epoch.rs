@@ -20,6 +20,7 @@ use std::time::Instant;
 use maple_core::Rng;
 use maple_data::normalized_score;
 
+use crate::config::Schedule;
 use crate::env::EvalEnvs;
 use crate::error::RunError;
 use crate::run::dir::{self, write_atomic};
@@ -53,36 +54,7 @@ pub(crate) fn epochs(
     let mut out = Vec::new();
     let mut status = Status::Finished;
     for epoch in start..cfg.epochs {
-        let t0 = Instant::now();
-        let rollout = algo.rollouts(l.rngs)?;
-        let rollout_secs = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        let mut train = algo.updates(cfg.updates_per_epoch, l.rngs)?;
-        if opts.inject_nan_at_epoch == Some(epoch) {
-            train.qf1_loss = f64::NAN;
-        }
-        let update_secs = t1.elapsed().as_secs_f64();
-        check_updates(epoch, &train, cfg.q_abs_limit)?;
-        let t2 = Instant::now();
-        let eval = evaluation.when_due(algo, epoch)?;
-        let eval_secs = t2.elapsed().as_secs_f64();
-        let refreshed = algo.end_epoch(epoch)?;
-        let m = EpochMetrics {
-            epoch,
-            updates: algo.updates_done(),
-            epoch_secs: t0.elapsed().as_secs_f64(),
-            rollout_secs,
-            update_secs,
-            eval_secs,
-            rollout,
-            model_pool_rows: algo.model_rows(),
-            train,
-            eval_return_mean: eval.return_mean,
-            eval_return_std: eval.return_std,
-            eval_length_mean: eval.length_mean,
-            eval_normalized_score: eval.score,
-            refreshed,
-        };
+        let m = run_epoch(algo, l.rngs, &mut evaluation, epoch, cfg, opts)?;
         record(&mut l, &m)?;
         let done = epoch + 1;
         let last = done == cfg.epochs;
@@ -109,6 +81,48 @@ pub(crate) fn epochs(
         status,
         run_dir: l.dir.root.clone(),
         final_params: algo.agent_checkpoint(),
+    })
+}
+
+/// Steps 1–5 of one epoch (see the module docs): rollouts, updates (checked for divergence),
+/// the evaluation when due, the epoch's end; the epoch's metrics with the time of each part.
+fn run_epoch(
+    algo: &mut dyn Algorithm,
+    rngs: &mut RunRngs,
+    evaluation: &mut Evaluation,
+    epoch: usize,
+    cfg: &Schedule,
+    opts: &RunOptions,
+) -> Result<EpochMetrics, RunError> {
+    let t0 = Instant::now();
+    let rollout = algo.rollouts(rngs)?;
+    let rollout_secs = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let mut train = algo.updates(cfg.updates_per_epoch, rngs)?;
+    if opts.inject_nan_at_epoch == Some(epoch) {
+        train.qf1_loss = f64::NAN;
+    }
+    let update_secs = t1.elapsed().as_secs_f64();
+    check_updates(epoch, &train, cfg.q_abs_limit)?;
+    let t2 = Instant::now();
+    let eval = evaluation.when_due(algo, epoch)?;
+    let eval_secs = t2.elapsed().as_secs_f64();
+    let refreshed = algo.end_epoch(epoch)?;
+    Ok(EpochMetrics {
+        epoch,
+        updates: algo.updates_done(),
+        epoch_secs: t0.elapsed().as_secs_f64(),
+        rollout_secs,
+        update_secs,
+        eval_secs,
+        rollout,
+        model_pool_rows: algo.model_rows(),
+        train,
+        eval_return_mean: eval.return_mean,
+        eval_return_std: eval.return_std,
+        eval_length_mean: eval.length_mean,
+        eval_normalized_score: eval.score,
+        refreshed,
     })
 }
 
