@@ -288,6 +288,13 @@ impl RunConfig {
 
     /// Checks every field; the message says what a valid value is.
     pub fn validate(&self) -> Result<(), RunError> {
+        self.check_counts()?;
+        self.check_penalty_and_shapes()?;
+        self.check_rates()
+    }
+
+    /// The counts and widths that must be positive.
+    fn check_counts(&self) -> Result<(), RunError> {
         let bad = |field, value: String, why| Err(RunError::Config { field, value, why });
         let (s, m, a, c) = (&self.schedule, &self.model, &self.sac, &self.context);
         for (f, v) in [
@@ -307,6 +314,13 @@ impl RunConfig {
                 return bad(f, "0".into(), "must be positive");
             }
         }
+        Ok(())
+    }
+
+    /// The data ratio, the penalty, the networks' widths and the rollout windows.
+    fn check_penalty_and_shapes(&self) -> Result<(), RunError> {
+        let bad = |field, value: String, why| Err(RunError::Config { field, value, why });
+        let (m, a) = (&self.model, &self.sac);
         if !(0.0..=1.0).contains(&a.real_ratio) {
             return bad("real_ratio", a.real_ratio.to_string(), "must lie in [0, 1]");
         }
@@ -338,6 +352,13 @@ impl RunConfig {
                  model_pool_rows (one epoch's rollouts would overwrite themselves)",
             );
         }
+        Ok(())
+    }
+
+    /// The learning rate, the divergence limit, the entropy target and the VAE's weights.
+    fn check_rates(&self) -> Result<(), RunError> {
+        let bad = |field, value: String, why| Err(RunError::Config { field, value, why });
+        let (s, a, c) = (&self.schedule, &self.sac, &self.context);
         if !(a.lr.is_finite() && a.lr > 0.0) {
             return bad("lr", a.lr.to_string(), "must be finite and > 0");
         }
