@@ -103,13 +103,48 @@ pub fn run(plan: &SweepPlan, jobs: usize, threads: usize) -> Result<()> {
     let sweep_file = std::fs::canonicalize(&plan.file.path)
         .with_context(|| format!("finding {}", plan.file.path.display()))?;
     let todo: Vec<&PlannedRun> = plan.runs.iter().filter(|r| r.state.wants_training()).collect();
+    announce(plan, todo.len(), jobs, threads);
+    signals::install();
+    let t0 = Instant::now();
+    let mut pool = JobPool {
+        sweep_file: &sweep_file,
+        dir,
+        jobs,
+        threads,
+        todo: &todo,
+        next: 0,
+        running: Vec::new(),
+        results: Vec::new(),
+        durations: Vec::new(),
+    };
+    let mut forwarded = false;
+    loop {
+        pool.launch()?;
+        if pool.running.is_empty() {
+            break;
+        }
+        if let Some(sig) = signals::requested()
+            && !forwarded
+        {
+            forwarded = true;
+            pool.forward_stop(sig);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        pool.reap()?;
+    }
+    summarise(dir, todo.len(), &pool.results, t0)
+}
+
+/// The opening lines: how many runs are finished, to train and how; the runs skipped as
+/// diverged or held by another process.
+fn announce(plan: &SweepPlan, to_train: usize, jobs: usize, threads: usize) {
+    let dir = &plan.file.dir;
     let finished = plan.runs.iter().filter(|r| r.state == State::Finished).count();
     eprintln!(
-        "sweep {}: {} run(s): {finished} finished already, {} to train, {jobs} at a time with {threads} \
+        "sweep {}: {} run(s): {finished} finished already, {to_train} to train, {jobs} at a time with {threads} \
          thread(s) each; logs in {}",
         dir.display(),
         plan.runs.len(),
-        todo.len(),
         state_dir(dir).join("logs").display()
     );
     for r in &plan.runs {
@@ -124,75 +159,105 @@ pub fn run(plan: &SweepPlan, jobs: usize, threads: usize) -> Result<()> {
             _ => {}
         }
     }
-    signals::install();
-    let t0 = Instant::now();
-    let mut next = 0;
-    let mut running: Vec<(Child, &PlannedRun, Instant)> = Vec::new();
-    let mut results: Vec<(&PlannedRun, Ended)> = Vec::new();
-    let mut durations: Vec<f64> = Vec::new();
-    let mut forwarded = false;
-    loop {
-        while running.len() < jobs && next < todo.len() && signals::requested().is_none() {
-            let r = todo[next];
-            next += 1;
-            let child = spawn(&sweep_file, r, dir, threads)?;
-            eprintln!("  started {} ({})", r.id, r.point.label());
-            running.push((child, r, Instant::now()));
-        }
-        if running.is_empty() {
-            break;
-        }
-        if let Some(sig) = signals::requested()
-            && !forwarded
+}
+
+/// The jobs of a local sweep: the runs to train, those running (child, run, start), and how
+/// the finished ones ended.
+struct JobPool<'a> {
+    sweep_file: &'a Path,
+    dir: &'a Path,
+    /// Jobs at a time.
+    jobs: usize,
+    /// Threads per job.
+    threads: usize,
+    todo: &'a [&'a PlannedRun],
+    /// The next run of `todo` to start.
+    next: usize,
+    running: Vec<(Child, &'a PlannedRun, Instant)>,
+    results: Vec<(&'a PlannedRun, Ended)>,
+    /// Wall seconds of the runs trained to the end (for the ETA).
+    durations: Vec<f64>,
+}
+
+impl JobPool<'_> {
+    /// Starts runs until every slot is busy, none is left or a stop was asked for.
+    fn launch(&mut self) -> Result<()> {
+        while self.running.len() < self.jobs
+            && self.next < self.todo.len()
+            && signals::requested().is_none()
         {
-            forwarded = true;
-            eprintln!(
-                "{}: no new runs; asking the {} running job(s) to stop after their epoch",
-                signals::name(sig),
-                running.len()
-            );
-            for (c, _, _) in &running {
-                // SAFETY: sending a signal to our own child process.
-                unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
-            }
+            let r = self.todo[self.next];
+            self.next += 1;
+            let child = spawn(self.sweep_file, r, self.dir, self.threads)?;
+            eprintln!("  started {} ({})", r.id, r.point.label());
+            self.running.push((child, r, Instant::now()));
         }
-        std::thread::sleep(Duration::from_millis(100));
+        Ok(())
+    }
+
+    /// Passes the stop signal `sig` on to the running jobs (SIGTERM: stop after the epoch).
+    fn forward_stop(&self, sig: i32) {
+        eprintln!(
+            "{}: no new runs; asking the {} running job(s) to stop after their epoch",
+            signals::name(sig),
+            self.running.len()
+        );
+        for (c, _, _) in &self.running {
+            // SAFETY: sending a signal to our own child process.
+            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+        }
+    }
+
+    /// Collects the jobs that ended, reporting each with the progress and the ETA.
+    fn reap(&mut self) -> Result<()> {
+        let running = std::mem::take(&mut self.running);
         let mut still = Vec::with_capacity(running.len());
         for (mut child, r, started) in running {
             match child.try_wait().context("waiting for a job")? {
                 None => still.push((child, r, started)),
                 Some(status) => {
-                    let e = ended(status, r, dir);
+                    let e = ended(status, r, self.dir);
                     let secs = started.elapsed().as_secs_f64();
                     if e == Ended::Finished {
-                        durations.push(secs);
+                        self.durations.push(secs);
                     }
-                    results.push((r, e.clone()));
-                    let done = results.len();
-                    let left = todo.len() - done;
-                    let eta = match durations.is_empty() {
-                        true => "unknown".to_string(),
-                        false => {
-                            let mean = durations.iter().sum::<f64>() / durations.len() as f64;
-                            hms(mean * left as f64 / jobs as f64)
-                        }
-                    };
-                    let what = match &e {
-                        Ended::Finished => "finished".to_string(),
-                        Ended::Stopped => "stopped (checkpoint written)".to_string(),
-                        Ended::Failed(why) => format!("FAILED: {why}"),
-                    };
-                    eprintln!(
-                        "[{done}/{}] {what}: {} in {}; ETA {eta}",
-                        todo.len(),
-                        r.id,
-                        hms(secs)
-                    );
+                    self.results.push((r, e.clone()));
+                    self.report_ended(r, &e, secs);
                 }
             }
         }
-        running = still;
+        self.running = still;
+        Ok(())
     }
+
+    /// `[done/total] how: run in h:mm:ss; ETA …` (the ETA from the mean finished run).
+    fn report_ended(&self, r: &PlannedRun, e: &Ended, secs: f64) {
+        let done = self.results.len();
+        let left = self.todo.len() - done;
+        let eta = match self.durations.is_empty() {
+            true => "unknown".to_string(),
+            false => {
+                let mean = self.durations.iter().sum::<f64>() / self.durations.len() as f64;
+                hms(mean * left as f64 / self.jobs as f64)
+            }
+        };
+        let what = match e {
+            Ended::Finished => "finished".to_string(),
+            Ended::Stopped => "stopped (checkpoint written)".to_string(),
+            Ended::Failed(why) => format!("FAILED: {why}"),
+        };
+        eprintln!("[{done}/{}] {what}: {} in {}; ETA {eta}", self.todo.len(), r.id, hms(secs));
+    }
+}
+
+/// The closing summary and the exit: the failures listed, 128 + the signal after a stop, an
+/// error when a run failed.
+fn summarise(
+    dir: &Path,
+    to_train: usize,
+    results: &[(&PlannedRun, Ended)],
+    t0: Instant,
+) -> Result<()> {
     let count = |f: fn(&Ended) -> bool| results.iter().filter(|(_, e)| f(e)).count();
     let n_fin = count(|e| *e == Ended::Finished);
     let n_stop = count(|e| *e == Ended::Stopped);
@@ -208,7 +273,7 @@ pub fn run(plan: &SweepPlan, jobs: usize, threads: usize) -> Result<()> {
          ({} of wall time)",
         dir.display(),
         failed.len(),
-        todo.len() - results.len(),
+        to_train - results.len(),
         hours(t0.elapsed().as_secs_f64())
     );
     for (r, why) in &failed {
