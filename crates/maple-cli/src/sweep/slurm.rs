@@ -155,24 +155,7 @@ pub fn submit(a: &SubmitArgs) -> Result<()> {
         println!("# (dry run: written to {}, not submitted)", script_path.display());
         return Ok(());
     }
-    let out = Command::new("sbatch")
-        .arg("--parsable")
-        .arg(&script_path)
-        .output()
-        .context("running sbatch (is Slurm installed and on PATH?)")?;
-    if !out.status.success() {
-        bail!(
-            "sbatch {} failed ({}): {}",
-            script_path.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        );
-    }
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let job = stdout.trim().split(';').next().unwrap_or("").to_string();
-    if job.is_empty() || !job.chars().all(|c| c.is_ascii_digit()) {
-        bail!("sbatch printed {stdout:?}, not a job id");
-    }
+    let job = sbatch(&script_path)?;
     let mut jobs = read_jobs(&sweep.dir)?;
     jobs.push(Submitted {
         job: job.clone(),
@@ -190,6 +173,29 @@ pub fn submit(a: &SubmitArgs) -> Result<()> {
         a.file.display()
     );
     Ok(())
+}
+
+/// Submits the batch script with `sbatch --parsable`; the array's job id.
+fn sbatch(script_path: &Path) -> Result<String> {
+    let out = Command::new("sbatch")
+        .arg("--parsable")
+        .arg(script_path)
+        .output()
+        .context("running sbatch (is Slurm installed and on PATH?)")?;
+    if !out.status.success() {
+        bail!(
+            "sbatch {} failed ({}): {}",
+            script_path.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let job = stdout.trim().split(';').next().unwrap_or("").to_string();
+    if job.is_empty() || !job.chars().all(|c| c.is_ascii_digit()) {
+        bail!("sbatch printed {stdout:?}, not a job id");
+    }
+    Ok(job)
 }
 
 /// Queue states of the tasks of array `job`: task index → state (`squeue -h -t all`).
