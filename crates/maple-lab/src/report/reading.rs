@@ -85,47 +85,10 @@ pub fn reading(c: &Collected) -> String {
             None => out.push_str(" (behaviour data's score not known here):\n"),
         }
         for s in &standings {
-            let _ = write!(out, "  - {}", s.text());
-            let mut parts = Vec::new();
-            if let Some(d) = data_score {
-                parts.push(format!("{} the data", if s.mean > d { "above" } else { "below" }));
-            }
-            for o in standings.iter().filter(|o| o.label != s.label) {
-                let side = if s.mean > o.mean { "above" } else { "below" };
-                let at = if o.epochs.1 != s.epochs.1 {
-                    format!(" (at {})", o.epochs_text())
-                } else {
-                    String::new()
-                };
-                parts.push(format!("{side} {}{at}", o.label));
-            }
-            if !parts.is_empty() {
-                let _ = write!(out, ": {}", parts.join(", "));
-            }
-            let short = s.updates.filter(|&u| u < PAPER_UPDATES);
-            if let (true, Some(u)) = (data_score.is_some_and(|d| s.mean <= d), short) {
-                let _ = write!(
-                    out,
-                    " — after {u:.0} updates, {:.2} % of the paper's 1000 epochs × 1000; a \
-                     reduced budget (`--reduced`, few epochs) shows the pipeline working, not \
-                     the method's score",
-                    100.0 * u / PAPER_UPDATES
-                );
-            }
-            out.push_str(".\n");
+            standing_line(&mut out, s, &standings, data_score);
         }
-        let present: BTreeSet<&str> = groups.iter().map(|(a, _)| *a).collect();
-        if present.contains("maple") {
-            let missing: Vec<&str> = EXPECTED
-                .iter()
-                .filter(|(a, _)| {
-                    !present.iter().any(|p| p == a || p.starts_with(&format!("{a} [")))
-                })
-                .map(|(_, name)| *name)
-                .collect();
-            if !missing.is_empty() {
-                let _ = writeln!(out, "  - not reported yet: {}.", missing.join(", "));
-            }
+        if let Some(line) = not_reported(&groups) {
+            out.push_str(&line);
         }
     }
     out.push_str(
@@ -133,6 +96,53 @@ pub fn reading(c: &Collected) -> String {
          over seeds; \"above\"/\"below\" compare those means only (no test of significance).\n",
     );
     out
+}
+
+/// One algorithm's line of a panel: its standing against the data and every other algorithm,
+/// and, below the data, how far its budget is from the paper's.
+fn standing_line(out: &mut String, s: &Standing, standings: &[Standing], data_score: Option<f64>) {
+    let _ = write!(out, "  - {}", s.text());
+    let mut parts = Vec::new();
+    if let Some(d) = data_score {
+        parts.push(format!("{} the data", if s.mean > d { "above" } else { "below" }));
+    }
+    for o in standings.iter().filter(|o| o.label != s.label) {
+        let side = if s.mean > o.mean { "above" } else { "below" };
+        let at = if o.epochs.1 != s.epochs.1 {
+            format!(" (at {})", o.epochs_text())
+        } else {
+            String::new()
+        };
+        parts.push(format!("{side} {}{at}", o.label));
+    }
+    if !parts.is_empty() {
+        let _ = write!(out, ": {}", parts.join(", "));
+    }
+    let short = s.updates.filter(|&u| u < PAPER_UPDATES);
+    if let (true, Some(u)) = (data_score.is_some_and(|d| s.mean <= d), short) {
+        let _ = write!(
+            out,
+            " — after {u:.0} updates, {:.2} % of the paper's 1000 epochs × 1000; a \
+             reduced budget (`--reduced`, few epochs) shows the pipeline working, not \
+             the method's score",
+            100.0 * u / PAPER_UPDATES
+        );
+    }
+    out.push_str(".\n");
+}
+
+/// Which of MAPLE's usual comparisons a panel with MAPLE lacks, as a line.
+fn not_reported(groups: &[(&str, &[RunCurve])]) -> Option<String> {
+    let present: BTreeSet<&str> = groups.iter().map(|(a, _)| *a).collect();
+    if !present.contains("maple") {
+        return None;
+    }
+    let missing: Vec<&str> = EXPECTED
+        .iter()
+        .filter(|(a, _)| !present.iter().any(|p| p == a || p.starts_with(&format!("{a} ["))))
+        .map(|(_, name)| *name)
+        .collect();
+    (!missing.is_empty()).then(|| format!("  - not reported yet: {}.\n", missing.join(", ")))
 }
 
 /// The ensembles beside the report's runs (`ensembles/m<K>/` in a run's folder, the one above it,
@@ -159,49 +169,54 @@ pub fn ensembles(c: &Collected, given: &[PathBuf]) -> Option<String> {
             rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
         dirs.sort();
         for d in dirs {
-            let json = |f: &str| -> Option<serde_json::Value> {
-                serde_json::from_str(&std::fs::read_to_string(d.join(f)).ok()?).ok()
-            };
-            let name =
-                d.strip_prefix(root.parent().unwrap_or(&root)).unwrap_or(&d).display().to_string();
-            let report = std::fs::read_to_string(d.join(maple_dynamics::REPORT_FILE))
-                .ok()
-                .and_then(|t| serde_json::from_str::<maple_dynamics::FitReport>(&t).ok());
-            let row = if let Some(r) = report {
-                let stop = serde_json::to_value(r.stop)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_string))
-                    .unwrap_or_default();
-                let mse = super::elite_holdout_mse(&r).map_or("–".into(), |m| format!("{m:.3}"));
-                format!(
-                    "| `{name}` | fitted ({stop}) | {} | {:.2} | {mse} |",
-                    r.epochs,
-                    r.wall_secs / 3600.0
-                )
-            } else if let Some(v) = json("fit_state.json") {
-                let epoch = v["epoch"].as_u64().unwrap_or(0);
-                let secs = v["wall_secs"].as_f64().unwrap_or(f64::NAN);
-                let best: Vec<u64> = v["best_epoch"]
-                    .as_array()
-                    .map(|a| a.iter().filter_map(serde_json::Value::as_u64).collect())
-                    .unwrap_or_default();
-                // `best_epoch` is 0-based, `epoch` counts the epochs done.
-                let improved = best.iter().filter(|&&b| b + 1 == epoch).count();
-                format!(
-                    "| `{name}` | fitting (unfinished; {improved} of {} members improved in its \
-                     last epoch) | {epoch} | {:.2} | – |",
-                    best.len(),
-                    secs / 3600.0
-                )
-            } else {
-                continue;
-            };
+            let Some(row) = ensemble_row(&root, &d) else { continue };
             any = true;
             t.push_str(&row);
             t.push('\n');
         }
     }
     any.then_some(t)
+}
+
+/// The table row of the ensemble folder `d` under `root`: fitted (its fit report) or fitting
+/// (its fit state); `None` for a folder holding neither.
+fn ensemble_row(root: &Path, d: &Path) -> Option<String> {
+    let json = |f: &str| -> Option<serde_json::Value> {
+        serde_json::from_str(&std::fs::read_to_string(d.join(f)).ok()?).ok()
+    };
+    let name = d.strip_prefix(root.parent().unwrap_or(root)).unwrap_or(d).display().to_string();
+    let report = std::fs::read_to_string(d.join(maple_dynamics::REPORT_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str::<maple_dynamics::FitReport>(&t).ok());
+    if let Some(r) = report {
+        let stop = serde_json::to_value(r.stop)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        let mse = super::elite_holdout_mse(&r).map_or("–".into(), |m| format!("{m:.3}"));
+        Some(format!(
+            "| `{name}` | fitted ({stop}) | {} | {:.2} | {mse} |",
+            r.epochs,
+            r.wall_secs / 3600.0
+        ))
+    } else if let Some(v) = json("fit_state.json") {
+        let epoch = v["epoch"].as_u64().unwrap_or(0);
+        let secs = v["wall_secs"].as_f64().unwrap_or(f64::NAN);
+        let best: Vec<u64> = v["best_epoch"]
+            .as_array()
+            .map(|a| a.iter().filter_map(serde_json::Value::as_u64).collect())
+            .unwrap_or_default();
+        // `best_epoch` is 0-based, `epoch` counts the epochs done.
+        let improved = best.iter().filter(|&&b| b + 1 == epoch).count();
+        Some(format!(
+            "| `{name}` | fitting (unfinished; {improved} of {} members improved in its \
+             last epoch) | {epoch} | {:.2} | – |",
+            best.len(),
+            secs / 3600.0
+        ))
+    } else {
+        None
+    }
 }
 
 /// `target` as a path relative to the folder holding `file` (both relative to the current

@@ -125,6 +125,36 @@ fn mean_epoch_secs(run_dir: &Path) -> Option<f64> {
     read_metrics(run_dir).ok()?.mean("time/epoch_secs")
 }
 
+/// Where the run `id` in `dir` stands: its directory (new, partial, finished, diverged), a
+/// failure note of the sweep's (for a run that still wants training), a live lock.
+fn run_state(
+    file: &SweepFile,
+    id: &str,
+    dir: &Path,
+    request: &RunRequest,
+) -> Result<State, RunError> {
+    let mut state = match run_id::inspect(dir, request) {
+        Ok(Existing::Fresh) => State::New,
+        Ok(Existing::Resume { epochs_done }) => State::Partial { epochs_done },
+        Ok(Existing::Finished { .. }) => State::Finished,
+        Err(RunError::DivergedBefore { epochs_done, .. }) => State::Diverged { epochs_done },
+        Err(cause) => return Err(cause),
+    };
+    let note = failure_note(&file.dir, id);
+    if state.wants_training()
+        && let Ok(text) = std::fs::read_to_string(&note)
+    {
+        let why = text.lines().next().unwrap_or("unknown error").to_string();
+        state = State::Failed { epochs_done: run_id::epochs_done(dir), why };
+    }
+    if state != State::Finished
+        && let Some(holder) = RunLock::holder(dir)
+    {
+        state = State::Running { holder };
+    }
+    Ok(state)
+}
+
 /// Resolves every point of `file` to its run and reads its state.
 pub fn plan(file: &SweepFile) -> Result<SweepPlan, LabError> {
     let mut runs: Vec<PlannedRun> = Vec::new();
@@ -154,26 +184,9 @@ pub fn plan(file: &SweepFile) -> Result<SweepPlan, LabError> {
             missing_data.push(request.dataset.clone());
         }
         let dir = file.dir.join(&id);
-        let mut state = match run_id::inspect(&dir, &request) {
-            Ok(Existing::Fresh) => State::New,
-            Ok(Existing::Resume { epochs_done }) => State::Partial { epochs_done },
-            Ok(Existing::Finished { .. }) => State::Finished,
-            Err(RunError::DivergedBefore { epochs_done, .. }) => State::Diverged { epochs_done },
-            Err(cause) => return Err(LabError::Run { what: what(), cause }),
-        };
+        let state = run_state(file, &id, &dir, &request)
+            .map_err(|cause| LabError::Run { what: what(), cause })?;
         let epochs_done = run_id::epochs_done(&dir);
-        let note = failure_note(&file.dir, &id);
-        if state.wants_training()
-            && let Ok(text) = std::fs::read_to_string(&note)
-        {
-            let why = text.lines().next().unwrap_or("unknown error").to_string();
-            state = State::Failed { epochs_done, why };
-        }
-        if state != State::Finished
-            && let Some(holder) = RunLock::holder(&dir)
-        {
-            state = State::Running { holder };
-        }
         runs.push(PlannedRun {
             algo: request.algo.name(),
             epochs: request.settings.schedule.epochs,
