@@ -57,13 +57,12 @@ impl ReportArgs {
 /// The learning-curve figure: one panel per `(task, dataset)`, one curve per algorithm, and the
 /// anchor curve (if any) up to the last epoch the panel's runs reached.
 pub fn figure(c: &Collected, anchor: Option<&Anchor>) -> Figure {
-    let algos: Vec<&String> = {
-        let mut v: Vec<&String> = c.groups.keys().map(|k| &k.2).collect();
-        v.sort();
-        v.dedup();
-        v
-    };
-    let mut panels: BTreeMap<(String, String), Vec<Series>> = BTreeMap::new();
+    let mut panels = algorithm_curves(c);
+    if let Some(a) = anchor {
+        for series in panels.values_mut() {
+            series.push(anchor_curve(a, series));
+        }
+    }
     let data_line = |data: &String| -> Vec<RefLine> {
         c.data_scores
             .get(data)
@@ -73,28 +72,6 @@ pub fn figure(c: &Collected, anchor: Option<&Anchor>) -> Figure {
             .into_iter()
             .collect()
     };
-    for ((task, data, algo), runs) in &c.groups {
-        let pts = curve(runs);
-        let color = PALETTE[algos.iter().position(|a| *a == algo).unwrap_or(0) % PALETTE.len()];
-        let mut s = Series::line(
-            format!("{algo} ({} seed{})", runs.len(), if runs.len() == 1 { "" } else { "s" }),
-            pts.iter().map(|p| (p.0, p.1)).collect(),
-            color,
-        );
-        s.band = Some(pts.iter().map(|p| (p.1 - p.2, p.1 + p.2)).collect());
-        s.markers = pts.len() < 30;
-        panels.entry((task.clone(), data.clone())).or_default().push(s);
-    }
-    if let Some(a) = anchor {
-        for series in panels.values_mut() {
-            let last = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(0.0, f64::max);
-            let points: Vec<(f64, f64)> =
-                a.points.iter().copied().filter(|p| p.0 <= last.max(1.0)).collect();
-            let mut s = Series::line(a.label.clone(), points, crate::plot::TAB10[7]);
-            s.style = crate::plot::Style::Dashed;
-            series.push(s);
-        }
-    }
     let n = panels.len();
     Figure {
         title: "normalised score vs epoch (mean ± std over seeds)".into(),
@@ -116,6 +93,42 @@ pub fn figure(c: &Collected, anchor: Option<&Anchor>) -> Figure {
             })
             .collect(),
     }
+}
+
+/// Per `(task, dataset)`, one curve per algorithm (mean ± std band over its seeds), coloured by
+/// the algorithm's place among all the report's algorithms.
+fn algorithm_curves(c: &Collected) -> BTreeMap<(String, String), Vec<Series>> {
+    let algos: Vec<&String> = {
+        let mut v: Vec<&String> = c.groups.keys().map(|k| &k.2).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let mut panels: BTreeMap<(String, String), Vec<Series>> = BTreeMap::new();
+    for ((task, data, algo), runs) in &c.groups {
+        let pts = curve(runs);
+        let color = PALETTE[algos.iter().position(|a| *a == algo).unwrap_or(0) % PALETTE.len()];
+        let mut s = Series::line(
+            format!("{algo} ({} seed{})", runs.len(), if runs.len() == 1 { "" } else { "s" }),
+            pts.iter().map(|p| (p.0, p.1)).collect(),
+            color,
+        );
+        s.band = Some(pts.iter().map(|p| (p.1 - p.2, p.1 + p.2)).collect());
+        s.markers = pts.len() < 30;
+        panels.entry((task.clone(), data.clone())).or_default().push(s);
+    }
+    panels
+}
+
+/// The anchor's dashed curve for a panel of `series`, up to the last epoch they reach (at
+/// least epoch 1).
+fn anchor_curve(a: &Anchor, series: &[Series]) -> Series {
+    let last = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).fold(0.0, f64::max);
+    let points: Vec<(f64, f64)> =
+        a.points.iter().copied().filter(|p| p.0 <= last.max(1.0)).collect();
+    let mut s = Series::line(a.label.clone(), points, crate::plot::TAB10[7]);
+    s.style = crate::plot::Style::Dashed;
+    s
 }
 
 /// The name of the results section a report into `out` writes: `out`'s last component.
