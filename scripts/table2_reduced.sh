@@ -3,8 +3,8 @@
 # the table — OSI-MAPLE (`maple`), VariBAD-MAPLE, VariBAD, SAC (`sac-offline`), MOPO — on
 # walker2d-medium-replay (Table 2's "mixed"; the D4RL-protocol file of scripts/collect_d4rl.sh,
 # which the campaign installs from ../shared/datasets/ into campaign/data/), the same 7-member
-# ensemble for every model-based one (the campaign's `maple dynamics fit --models 7 --seed 0`,
-# copied into each run; fitted by the first run when absent), a reduced budget (GRU 64 /
+# ensemble for every model-based one (fitted once by the first of them into ROOT/ensembles,
+# `maple train --ensemble-store`, and linked into the others), a reduced budget (GRU 64 /
 # [64, 64], 20 epochs x 250 updates, 5,000 rollouts of H = 10 per epoch into a 50,000-window
 # pool, 5 evaluation episodes per epoch), then `maple report`, whose table prints the paper's
 # Table 2 cells beside ours.
@@ -13,8 +13,7 @@
 # 5,000 x 10, and a pool of 10,000 windows of 50 holds as many steps as their 50,000 of 10.
 # Idempotent: finished runs are skipped, interrupted ones resume from their checkpoints.
 #   scripts/table2_reduced.sh [ROOT] [SEEDS...]   (default runs/t2, seed 0; M = binary,
-#   THREADS = engine threads, default 1; DATA = the dataset, ENS = a fitted 7-member ensemble
-#   folder to copy)
+#   THREADS = engine threads, default 1; DATA = the dataset)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=${1:-runs/t2}
@@ -24,7 +23,6 @@ M=${M:-./target/release/maple}
 T=${THREADS:-1}
 camp=${MAPLE_CAMPAIGN:-campaign}
 data=${DATA:-$camp/data/walker2d-medium-replay.hdf5}
-ens=${ENS:-$camp/ens/walker2d-medium-replay-m7/dynamics}
 [[ -f $data ]] || {
   echo "table2_reduced: $data missing: scripts/long_jobs.sh installs it from ../shared/datasets/," \
        "scripts/collect_d4rl.sh makes it" >&2
@@ -33,20 +31,11 @@ ens=${ENS:-$camp/ens/walker2d-medium-replay-m7/dynamics}
 mkdir -p "$ROOT"
 common=(--dataset "$data" --env walker2d --kind medium-replay --models 7 --dynamics-seed 0
         --epochs 20 --updates 250 --eval-episodes 5 --checkpoint-every 5 --quiet
-        --set rnn_hidden=64 --set "mlp_hidden=[64, 64]")
+        --set rnn_hidden=64 --set "mlp_hidden=[64, 64]" --ensemble-store "$ROOT/ensembles")
 for seed in $SEEDS; do
   for algo in maple varibad-maple varibad mopo sac-offline; do
     run=$ROOT/$algo-s$seed
     [[ -f $run/checkpoints/agent.safetensors ]] && continue
-    # One ensemble for all: the campaign's when it is finished, else the first run's fit.
-    if [[ $algo != sac-offline && ! -d $run/dynamics ]]; then
-      for src in "$ens" "$ROOT/maple-s0/dynamics"; do
-        if [[ -f $src/ensemble.safetensors ]]; then
-          mkdir -p "$run" && cp -r "$src" "$run/dynamics"
-          break
-        fi
-      done
-    fi
     case $algo in
       varibad) budget=(--rollout-batch 50 --set model_pool_rows=10000) ;;
       sac-offline) budget=() ;;
