@@ -143,24 +143,39 @@ impl ContextSac {
 
     /// Both GRUs over the window from the stored start states, the extra step, the
     /// embeddings now and next of the valid entries (the two extractors in parallel). Fills
-    /// `x`, `mask`, `lens`, `vidx`, `y_*`, `yc_*`, `hnc_*`, `zp`, `zv`, `zpn`, `zvn` and the
+    /// `x`, `mask`, `lens`, `vidx`, `win`, `yc_*`, `zp`, `zv`, `zpn`, `zvn` and the
     /// valid entries' batch data and noise (`*_c`).
     fn run_extractors(&mut self, batch: &SequenceBatch) {
-        let (s, a, hd, e) =
-            (self.cfg.obs_dim, self.cfg.act_dim, self.cfg.rnn_hidden, self.cfg.embed_dim);
-        let (b, t) = (batch.rows, batch.dims.horizon);
-        let n = b * t;
-        let inw = self.cfg.extractor_in();
-        let reward_input = self.cfg.reward_input;
-        if reward_input {
+        self.extractor_inputs(batch);
+        self.mark_valid_entries(batch);
+        self.gather_valid_entries(batch);
+        if self.cfg.context {
+            self.run_sides(batch);
+        }
+    }
+
+    /// The GRU input rows `x[N, extractor_in]`: `concat(s_t, a_{t−1})`, then `r_{t−1}` with
+    /// [`reward_input`](super::ContextSacConfig::reward_input).
+    fn extractor_inputs(&mut self, batch: &SequenceBatch) {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let n = batch.rows * batch.dims.horizon;
+        if self.cfg.reward_input {
             let parts =
                 [(&batch.observations[..], s), (&batch.last_actions, a), (&batch.last_rewards, 1)];
             concat_parts(&parts, n, &mut self.sc.x);
         } else {
             concat_parts(&[(&batch.observations, s), (&batch.last_actions, a)], n, &mut self.sc.x);
         }
+    }
+
+    /// Each row's valid prefix (`lens`, `n_valid`, `vidx`), the input of its extra step
+    /// `(s_{t+1}, a_t(, r_t))` at its last valid column (`win.x_extra`), and the 0/1 `mask`.
+    fn mark_valid_entries(&mut self, batch: &SequenceBatch) {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let (b, t) = (batch.rows, batch.dims.horizon);
+        let n = b * t;
+        let inw = self.cfg.extractor_in();
         let sc = &mut self.sc;
-        let ca = &mut self.caches;
         sc.n_valid = 0;
         sc.vidx.clear();
         for r in 0..b {
@@ -170,18 +185,24 @@ impl ContextSac {
             sc.vidx.extend(r * t..r * t + l);
             let c = l.max(1) - 1;
             let o = r * t + c;
-            sc.x_extra[r * inw..r * inw + s]
+            sc.win.x_extra[r * inw..r * inw + s]
                 .copy_from_slice(&batch.next_observations[o * s..(o + 1) * s]);
-            sc.x_extra[r * inw + s..r * inw + s + a]
+            sc.win.x_extra[r * inw + s..r * inw + s + a]
                 .copy_from_slice(&batch.actions[o * a..(o + 1) * a]);
-            if reward_input {
+            if self.cfg.reward_input {
                 // The extra step reads this column's reward as its previous reward.
-                sc.x_extra[r * inw + s + a] = batch.rewards[o];
+                sc.win.x_extra[r * inw + s + a] = batch.rewards[o];
             }
         }
         for (m, &v) in sc.mask[..n].iter_mut().zip(&batch.valid[..n]) {
             *m = if v > 0.0 { 1.0 } else { 0.0 };
         }
+    }
+
+    /// The valid entries' batch data and noise, gathered into the dense `*_c` buffers.
+    fn gather_valid_entries(&mut self, batch: &SequenceBatch) {
+        let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let sc = &mut self.sc;
         let vidx = &sc.vidx;
         gather_rows(&batch.observations, vidx, s, &mut sc.obs_c);
         gather_rows(&batch.actions, vidx, a, &mut sc.act_c);
@@ -190,19 +211,27 @@ impl ContextSac {
         gather_rows(&batch.terminals, vidx, 1, &mut sc.term_c);
         gather_rows(&sc.eps_next, vidx, a, &mut sc.eps_next_c);
         gather_rows(&sc.eps_pi, vidx, a, &mut sc.eps_pi_c);
+    }
+
+    /// Both extractors ([`run_side`]) in parallel on the inputs and valid entries marked
+    /// before: the outputs, next-step states and embeddings of the valid entries.
+    fn run_sides(&mut self, batch: &SequenceBatch) {
+        let (hd, e) = (self.cfg.rnn_hidden, self.cfg.embed_dim);
+        let (b, t) = (batch.rows, batch.dims.horizon);
+        let (n, inw) = (b * t, self.cfg.extractor_in());
+        let (sc, ca) = (&mut self.sc, &mut self.caches);
         // With a context built from the posterior, the embeddings go to `mu_*` first.
-        let post = sc.post;
-        let (zp, zpn, zv, zvn) = if post {
-            (&mut sc.mu_p, &mut sc.mun_p, &mut sc.mu_v, &mut sc.mun_v)
+        let (zp, zpn, zv, zvn) = if sc.post {
+            (&mut sc.mu_p, &mut sc.win.mun_p, &mut sc.mu_v, &mut sc.win.mun_v)
         } else {
             (&mut sc.zp, &mut sc.zpn, &mut sc.zv, &mut sc.zvn)
         };
         let shared = Shared {
             x: &sc.x[..n * inw],
-            x_extra: &sc.x_extra,
+            x_extra: &sc.win.x_extra,
             mask: &sc.mask[..n],
             lens: &sc.lens,
-            vidx,
+            vidx: &sc.vidx,
             rows: b,
             steps: t,
             hd,
@@ -217,10 +246,10 @@ impl ContextSac {
             step: &mut ca.step,
             ec: &mut ca.p_emb,
             enc: &mut ca.emb_next,
-            y: &mut sc.y_p,
-            h_extra: &mut sc.h_extra,
+            y: &mut sc.win.y_p,
+            h_extra: &mut sc.win.h_extra,
             yc: &mut sc.yc_p,
-            hnc: &mut sc.hnc_p,
+            hnc: &mut sc.win.hnc_p,
             z: zp,
             zn: zpn,
         };
@@ -233,17 +262,15 @@ impl ContextSac {
             step: &mut ca.step_v,
             ec: &mut ca.v_emb,
             enc: &mut ca.emb_next_v,
-            y: &mut sc.y_v,
-            h_extra: &mut sc.h_extra_v,
+            y: &mut sc.win.y_v,
+            h_extra: &mut sc.win.h_extra_v,
             yc: &mut sc.yc_v,
-            hnc: &mut sc.hnc_v,
+            hnc: &mut sc.win.hnc_v,
             z: zv,
             zn: zvn,
         };
         let sh = &shared;
-        if self.cfg.context {
-            maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
-        }
+        maple_nn::parallel::join(|| run_side(policy, sh), || run_side(value, sh));
     }
 
     /// VariBAD-MAPLE: the contexts the actor and the critics read, from each side's posterior
@@ -254,9 +281,9 @@ impl ContextSac {
         v.policy.read_contexts(
             &ReadInputs {
                 h: &sc.yc_p,
-                hn: &sc.hnc_p,
+                hn: &sc.win.hnc_p,
                 mu: &sc.mu_p,
-                mun: &sc.mun_p,
+                mun: &sc.win.mun_p,
                 vidx: &sc.vidx,
                 steps,
                 lens: &sc.lens,
@@ -267,9 +294,9 @@ impl ContextSac {
         v.value.read_contexts(
             &ReadInputs {
                 h: &sc.yc_v,
-                hn: &sc.hnc_v,
+                hn: &sc.win.hnc_v,
                 mu: &sc.mu_v,
-                mun: &sc.mun_v,
+                mun: &sc.win.mun_v,
                 vidx: &sc.vidx,
                 steps,
                 lens: &sc.lens,

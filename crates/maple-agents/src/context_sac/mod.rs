@@ -52,8 +52,9 @@
 //! **Files.** `config.rs` the hyper-parameters; `act.rs` acting, the refresh encoder and the
 //! ONNX step; `extractors.rs` step 1; `critic.rs` steps 2–3; `actor.rs` step 5 (and the
 //! actor's forward of step 1); `update.rs` the update in order (checks, noise, steps 4 and 6);
-//! `scratch.rs` the buffers; `profile.rs` the optional clock of the parts; `io.rs` checkpoints
-//! and training states; `vae.rs` VariBAD-MAPLE's auxiliary task.
+//! `scratch.rs` the networks' layout, the buffers and caches; `profile.rs` the optional clock
+//! of the parts; `io.rs` checkpoints and training states; `vae.rs` VariBAD-MAPLE's auxiliary
+//! task.
 //!
 //! ```
 //! use maple_agents::context_sac::{ContextSac, ContextSacConfig};
@@ -80,9 +81,7 @@
 
 use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;
-use maple_nn::{
-    Activation, Adam, AdamConfig, GaussianCache, Gru, Init, Mlp, ParamArena, TanhGaussian,
-};
+use maple_nn::{Adam, AdamConfig, ParamArena, TanhGaussian};
 
 pub mod vae;
 use vae::VaeHead;
@@ -171,6 +170,18 @@ struct Vaes {
     last_value: VaeLosses,
 }
 
+impl Vaes {
+    /// Both heads for `cfg`'s extractors (policy, then value: each at its side's learning
+    /// rate, drawn from `rng` in that order), with buffers for the batch's entries.
+    fn new(v: &VaeConfig, cfg: &ContextSacConfig, rng: &mut Rng) -> Self {
+        let dims = (cfg.obs_dim, cfg.act_dim, cfg.rnn_hidden, cfg.embed_dim);
+        let n = cfg.batch_rows * cfg.horizon;
+        let policy = VaeHead::new(v, dims, n, cfg.actor_lr, rng);
+        let value = VaeHead::new(v, dims, n, cfg.critic_lr, rng);
+        Vaes { policy, value, last_policy: VaeLosses::default(), last_value: VaeLosses::default() }
+    }
+}
+
 impl std::fmt::Debug for ContextSac {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ContextSac")
@@ -193,87 +204,17 @@ pub(super) fn bits_eq(x: &[f32], y: &[f32]) -> bool {
     x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits())
 }
 
-/// `m` with every slot shifted down by `start` (its parameters seen as a slice from `start`).
-fn localise(m: &Mlp, start: usize) -> Mlp {
-    let mut m = m.clone();
-    for l in &mut m.layers {
-        l.weight.offset -= start;
-        l.bias.offset -= start;
-    }
-    m
-}
-
 impl ContextSac {
     /// Validates `cfg`, builds and initialises the networks (targets = critics), and allocates
     /// every buffer an update needs.
     pub fn new(cfg: ContextSacConfig, rng: &mut Rng) -> Result<Self, ContextSacError> {
         cfg.validate()?;
-        let (s, a, hd, e) = (cfg.obs_dim, cfg.act_dim, cfg.rnn_hidden, cfg.embed_dim);
-        let (b, t) = (cfg.batch_rows, cfg.horizon);
-        let n = b * t;
-        let mut policy = ParamArena::new();
-        let p_gru = Gru::new(&mut policy, "policy_gru", cfg.extractor_in(), hd);
-        let p_emb =
-            Mlp::new(&mut policy, "policy_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
-        let actor_start = policy.len();
-        let mut sizes = cfg.actor_hidden.clone();
-        sizes.push(2 * a);
-        // The width of the context the actor and critics read (0 with the context off).
-        let ew = cfg.context_width();
-        let actor =
-            Mlp::new(&mut policy, "actor", ew + s, &sizes, Activation::Relu, Activation::Identity);
-        let mut value = ParamArena::new();
-        let v_gru = Gru::new(&mut value, "value_gru", cfg.extractor_in(), hd);
-        let v_emb =
-            Mlp::new(&mut value, "value_embed", hd, &[e], Activation::Tanh, Activation::Tanh);
-        let critic_start = value.len();
-        let mut csizes = cfg.critic_hidden.clone();
-        csizes.push(1);
-        let mk = |arena: &mut ParamArena, name: &str| {
-            Mlp::new(arena, name, ew + s + a, &csizes, Activation::Relu, Activation::Identity)
-        };
-        let q1_start = value.len();
-        let q1 = mk(&mut value, "q1");
-        let q2_start = value.len();
-        let q2 = mk(&mut value, "q2");
-        let q = [q1, q2];
-        let q_range = [q1_start..q2_start, q2_start..value.len()];
-        // Initialisation order: policy GRU, policy embedding, actor, value GRU, value embedding,
-        // Q1, Q2 — each from the caller's generator.
-        p_gru.init_torch_default(&mut policy.data, rng);
-        p_emb.init(&mut policy.data, Init::TorchLinear, rng);
-        actor.init(&mut policy.data, Init::TorchLinear, rng);
-        v_gru.init_torch_default(&mut value.data, rng);
-        v_emb.init(&mut value.data, Init::TorchLinear, rng);
-        for qj in &q {
-            qj.init(&mut value.data, Init::TorchLinear, rng);
-        }
+        let (nets, mut policy, mut value) = Nets::new(&cfg);
+        nets.init(&mut policy, &mut value, rng);
         let target = value.clone();
         // Drawn after every MAPLE parameter, so the networks both share start the same.
-        let vae = cfg.vae.as_ref().map(|v| {
-            let policy = VaeHead::new(v, (s, a, hd, e), n, cfg.actor_lr, rng);
-            let value = VaeHead::new(v, (s, a, hd, e), n, cfg.critic_lr, rng);
-            Vaes {
-                policy,
-                value,
-                last_policy: VaeLosses::default(),
-                last_value: VaeLosses::default(),
-            }
-        });
-        let caches = Caches {
-            p_gru: p_gru.cache(b, t),
-            v_gru: v_gru.cache(b, t),
-            step: p_gru.cache(b, 1),
-            step_v: v_gru.cache(b, 1),
-            p_emb: p_emb.cache(n),
-            v_emb: v_emb.cache(n),
-            emb_next: p_emb.cache(n),
-            emb_next_v: v_emb.cache(n),
-            actor: actor.cache(n),
-            actor_next: actor.cache(n),
-            q: [q[0].cache(n), q[1].cache(n)],
-            head: GaussianCache::new(n, a),
-        };
+        let vae = cfg.vae.as_ref().map(|v| Vaes::new(v, &cfg, rng));
+        let actor_start = nets.actor_start;
         Ok(ContextSac {
             extractor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor_start),
             actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), policy.len() - actor_start),
@@ -283,22 +224,11 @@ impl ContextSac {
             log_alpha: cfg.init_alpha.ln(),
             updates: 0,
             sc: Scratch::new(&cfg),
-            nets: Nets {
-                q_local: [localise(&q[0], q_range[0].start), localise(&q[1], q_range[1].start)],
-                q_range,
-                p_gru,
-                p_emb,
-                actor,
-                v_gru,
-                v_emb,
-                q,
-                actor_start,
-                critic_start,
-            },
+            caches: Caches::new(&nets, &cfg),
+            nets,
             policy,
             value,
             target,
-            caches,
             vae,
             profiler: Profiler::default(),
             cfg,

@@ -8,7 +8,7 @@ use super::*;
 use crate::sac_core::UpdateOrder;
 use maple_data::{Extractor, PoolDims, SequenceBatch, SequenceEncoder};
 use maple_nn::rows::{concat_parts, split_halves};
-use maple_nn::{GaussianHeadConfig, check_gradient};
+use maple_nn::{GaussianCache, GaussianHeadConfig, check_gradient};
 
 const S: usize = 2;
 const A: usize = 1;
@@ -567,8 +567,8 @@ fn acting_matches_training_and_encoder(reward_input: bool) {
         ag.act(&b.observations[..S], &b.last_actions[..A], &[9.0], &[0.0; 3], 1, true, &mut rng);
     assert_eq!(h1_other != h1, reward_input);
     let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
-    assert!(near(&h1, &ag.sc.y_p[..hd]), "{h1:?} vs {:?}", &ag.sc.y_p[..hd]);
-    assert!(near(&h2, &ag.sc.y_p[hd..2 * hd]));
+    assert!(near(&h1, &ag.sc.win.y_p[..hd]), "{h1:?} vs {:?}", &ag.sc.win.y_p[..hd]);
+    assert!(near(&h2, &ag.sc.win.y_p[hd..2 * hd]));
     let x: Vec<f32> = (0..2)
         .flat_map(|t| {
             b.observations[t * S..(t + 1) * S]
@@ -1308,12 +1308,12 @@ mod vae_tests {
             let v = sc.vidx.len();
             assert_eq!(v, 3); // row 0: both columns; row 1: its first
             let mu = ag.policy_context(&sc.yc_p[..v * hd], v);
-            let mun = ag.policy_context(&sc.hnc_p[..v * hd], v);
+            let mun = ag.policy_context(&sc.win.hnc_p[..v * hd], v);
             assert_eq!(mu, sc.mu_p[..v * e]);
             let head = &ag.vae.as_ref().unwrap().policy;
             let mut cache = head.log_std_cache(v);
             let ls = head.log_std_forward(&sc.yc_p[..v * hd], v, &mut cache).to_vec();
-            let lsn = head.log_std_forward(&sc.hnc_p[..v * hd], v, &mut cache).to_vec();
+            let lsn = head.log_std_forward(&sc.win.hnc_p[..v * hd], v, &mut cache).to_vec();
             for i in 0..v {
                 let o = sc.vidx[i];
                 let (r, k) = (o / t, o % t);
