@@ -32,7 +32,7 @@ use maple_dynamics::Ensemble;
 use maple_env::termination::Variant;
 use maple_train::context::{
     DisturbKind, Disturbance, MeanTrace, Mode, ModelExperiment, ModelExperimentSettings, Statistic,
-    dataset_starts, deployment_episodes, fresh_starts, mean_trace, model_experiment,
+    TraceSettings, dataset_starts, deployment_episodes, fresh_starts, mean_trace, model_experiment,
     recovery_steps,
 };
 use maple_train::eval::{Agent, parse_perturbation, perturbation_label, reference_perturbations};
@@ -273,16 +273,8 @@ fn run_deployment(
     let fork = rng.fork(3);
     let curve = |env_cfg: &maple_train::env::EnvConfig, d: &Disturbance, label: &str| {
         let mut env = env_cfg.capped(a.steps).build(1)?;
-        let traces = deployment_episodes(
-            agent,
-            env.as_mut(),
-            a.steps,
-            d,
-            statistic,
-            label,
-            episodes,
-            &fork,
-        )?;
+        let settings = TraceSettings { steps: a.steps, disturb: d, statistic, label };
+        let traces = deployment_episodes(agent, env.as_mut(), &settings, episodes, &fork)?;
         anyhow::Ok(mean_trace(&traces, label))
     };
     let none = Disturbance::default();

@@ -87,18 +87,30 @@ pub struct Trace {
     pub terminated: bool,
 }
 
+/// What a deployment trace runs and records.
+#[derive(Clone, Copy, Debug)]
+pub struct TraceSettings<'a> {
+    /// Steps at most.
+    pub steps: usize,
+    /// The hidden-state disturbances.
+    pub disturb: &'a Disturbance,
+    /// The statistic `y` of the context per step.
+    pub statistic: Statistic,
+    /// What the episode runs in ([`Trace::label`]).
+    pub label: &'a str,
+}
+
 /// Runs one deterministic episode of `agent` in `env` (its environment 0, reset from
-/// `rng.fork(0)`; noise for [`DisturbKind::Random`] from `rng.fork(1)`), at most `steps` steps,
-/// recording the context and reward per step and applying `disturb`.
+/// `rng.fork(0)`; noise for [`DisturbKind::Random`] from `rng.fork(1)`), at most
+/// `settings.steps` steps, recording the context and reward per step and applying the
+/// disturbances.
 pub fn deployment_trace(
     agent: &ContextSac,
     env: &mut dyn EvalEnvs,
-    steps: usize,
-    disturb: &Disturbance,
-    statistic: Statistic,
-    label: &str,
+    settings: &TraceSettings,
     rng: &Rng,
 ) -> Result<Trace, ContextError> {
+    let TraceSettings { steps, disturb, statistic, label } = *settings;
     let c = agent.config();
     let (s, a, hd, e) = (c.obs_dim, c.act_dim, c.rnn_hidden, c.embed_dim);
     if env.is_empty() || env.dims() != (s, a) {
@@ -126,11 +138,7 @@ pub fn deployment_trace(
     let mut unused = Rng::new(0); // deterministic acting draws nothing
     for t in 0..steps {
         if disturb.at.contains(&t) {
-            replace_hidden(disturb.kind, &mut h, &scale, &mut noise);
-            if disturb.zero_last_action {
-                last.fill(0.0);
-                last_r[0] = 0.0;
-            }
+            disturb_at(disturb, (&mut h, &mut last, &mut last_r), &scale, &mut noise);
             trace.disturbed_at.push(t);
         }
         let lr = &last_r;
@@ -154,18 +162,29 @@ pub fn deployment_trace(
     Ok(trace)
 }
 
+/// A disturbance: the hidden state replaced, and the previous action and reward zeroed when
+/// `disturb` says so.
+fn disturb_at(
+    disturb: &Disturbance,
+    (h, last, last_r): (&mut [f32], &mut [f32], &mut [f32]),
+    scale: &HiddenScale,
+    noise: &mut Rng,
+) {
+    replace_hidden(disturb.kind, h, scale, noise);
+    if disturb.zero_last_action {
+        last.fill(0.0);
+        last_r[0] = 0.0;
+    }
+}
+
 /// `episodes` runs of [`deployment_trace`] with the same settings: episode 0 from `rng` itself
 /// (so one episode is exactly [`deployment_trace`]), episode `e ≥ 1` from `rng.fork(e + 1)`
 /// (streams the episodes' own `fork(0)`, `fork(1)` do not meet). Episode `e` of two calls
 /// with the same `rng` starts from the same state, disturbed or not.
-#[allow(clippy::too_many_arguments)]
 pub fn deployment_episodes(
     agent: &ContextSac,
     env: &mut dyn EvalEnvs,
-    steps: usize,
-    disturb: &Disturbance,
-    statistic: Statistic,
-    label: &str,
+    settings: &TraceSettings,
     episodes: usize,
     rng: &Rng,
 ) -> Result<Vec<Trace>, ContextError> {
@@ -179,7 +198,7 @@ pub fn deployment_episodes(
     (0..episodes)
         .map(|ep| {
             let r = if ep == 0 { rng.clone() } else { rng.fork(ep as u64 + 1) };
-            deployment_trace(agent, env, steps, disturb, statistic, label, &r)
+            deployment_trace(agent, env, settings, &r)
         })
         .collect()
 }

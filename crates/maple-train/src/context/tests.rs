@@ -240,7 +240,9 @@ fn a_constant_disturbance_sets_every_unit_and_the_reference_zeroes_the_last_acti
     // previous action too changes step 10's context again.
     let (agent, mut env, rng) = (agent(), drift(30), Rng::new(2));
     let mut trace = |d: &Disturbance| {
-        deployment_trace(&agent, env.as_mut(), 30, d, Statistic::L1, "x", &rng).unwrap().y
+        deployment_trace(&agent, env.as_mut(), &trace_settings(30, d, Statistic::L1, "x"), &rng)
+            .unwrap()
+            .y
     };
     let clean = trace(&Disturbance::default());
     let minus4 =
@@ -258,10 +260,13 @@ fn the_mean_of_episodes_is_the_mean_of_single_traces_over_the_live_ones() {
     let (agent, mut env, rng) = (agent(), drift(25), Rng::new(3));
     let none = Disturbance::default();
     let l1 = Statistic::L1;
-    let eps = deployment_episodes(&agent, env.as_mut(), 25, &none, l1, "n", 20, &rng).unwrap();
+    let eps =
+        deployment_episodes(&agent, env.as_mut(), &trace_settings(25, &none, l1, "n"), 20, &rng)
+            .unwrap();
     assert_eq!(eps.len(), 20);
     // Episode 0 is the single trace of `rng`, episode e ≥ 1 that of `rng.fork(e + 1)`.
-    let mut single = |r: &Rng| deployment_trace(&agent, env.as_mut(), 25, &none, l1, "n", r);
+    let mut single =
+        |r: &Rng| deployment_trace(&agent, env.as_mut(), &trace_settings(25, &none, l1, "n"), r);
     assert_eq!(eps[0], single(&rng).unwrap());
     assert_eq!(eps[7], single(&rng.fork(8)).unwrap());
     assert_ne!(eps[0].y, eps[1].y, "each episode resets from its own stream");
@@ -293,7 +298,7 @@ fn the_mean_of_episodes_is_the_mean_of_single_traces_over_the_live_ones() {
     );
     assert_eq!((m.live, m.lengths, m.returns), (vec![2, 1, 1], vec![3, 1], vec![12.0, 10.0]));
     assert_eq!((m.terminated, m.disturbed_at), (1, vec![1]));
-    let e = deployment_episodes(&agent, env.as_mut(), 25, &none, l1, "n", 0, &rng);
+    let e = deployment_episodes(&agent, env.as_mut(), &trace_settings(25, &none, l1, "n"), 0, &rng);
     assert!(matches!(e, Err(ContextError::Setting { field: "episodes", .. })));
 }
 
@@ -373,4 +378,13 @@ fn recovery_counts_steps_back_beside_the_undisturbed_episode() {
     let mut d = drift.clone();
     d[6] = 0.0;
     assert_eq!(recovery_steps(&d, &drift, 6, 6, 3, None), Some(1));
+}
+
+fn trace_settings<'a>(
+    steps: usize,
+    disturb: &'a Disturbance,
+    statistic: Statistic,
+    label: &'a str,
+) -> TraceSettings<'a> {
+    TraceSettings { steps, disturb, statistic, label }
 }
