@@ -214,8 +214,8 @@ pub fn mean_expected_return(ac: &ActorCritic, env: &TreasureConfig) -> f64 {
     Dynamics::ALL.iter().map(|&d| expected_return(ac, env, d)).sum::<f64>() / 3.0
 }
 
-/// Collects `n` whole episodes with the sampling policy, dynamics drawn by `draw`.
-#[allow(clippy::too_many_arguments)]
+/// Collects `n` whole episodes with the sampling policy, dynamics drawn by `draw`, with their
+/// advantages and returns; and the mean undiscounted return.
 fn collect(
     ac: &ActorCritic,
     env_cfg: &TreasureConfig,
@@ -225,6 +225,21 @@ fn collect(
     ppo_cfg: &PpoConfig,
     rng: &mut Rng,
 ) -> Result<(EpisodeBatch, f64), TrainError> {
+    let (mut b, rewards, total) = roll_episodes(ac, env_cfg, draw, n, reward_scale, rng)?;
+    fill_advantages(&mut b, &rewards, ppo_cfg)?;
+    Ok((b, total / n as f64))
+}
+
+/// The episodes' steps (observations, actions, log-probabilities, values), the scaled rewards
+/// `[n, H]` and the sum of the unscaled ones.
+fn roll_episodes(
+    ac: &ActorCritic,
+    env_cfg: &TreasureConfig,
+    draw: DynamicsDraw,
+    n: usize,
+    reward_scale: f32,
+    rng: &mut Rng,
+) -> Result<(EpisodeBatch, Vec<f32>, f64), TrainError> {
     let (h, o) = (env_cfg.horizon, OBS_DIM);
     let mut envs: Vec<TreasureExplorer> =
         (0..n).map(|_| TreasureExplorer::new(*env_cfg, draw)).collect();
@@ -259,6 +274,16 @@ fn collect(
             obs[i * o..(i + 1) * o].copy_from_slice(&s.obs);
         }
     }
+    Ok((b, rewards, total))
+}
+
+/// GAE per episode of `b` from its values and `rewards`.
+fn fill_advantages(
+    b: &mut EpisodeBatch,
+    rewards: &[f32],
+    ppo_cfg: &PpoConfig,
+) -> Result<(), TrainError> {
+    let (n, h) = (b.batch, b.steps);
     // GAE per episode: V' is the next step's value; the horizon's end is terminal.
     for i in 0..n {
         let rows = i * h..(i + 1) * h;
@@ -277,7 +302,7 @@ fn collect(
         b.advantages[rows.clone()].copy_from_slice(&adv);
         b.returns[rows].copy_from_slice(&ret);
     }
-    Ok((b, total / n as f64))
+    Ok(())
 }
 
 /// Trains one policy with PPO. `on_iteration` is called after every iteration (progress bars).
