@@ -3,6 +3,7 @@
 //! `super::…` path (in a `use` or inline); a module's own submodules and its parent are not
 //! counted (a parent declares and re-exports its children, a child may use its parent's items).
 //! Test files (`tests.rs`, `tests/`) and inline `#[cfg(test)] mod tests` blocks are left out.
+//! And one layout for a module with submodules: `a.rs` beside `a/`, never `a/mod.rs`.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -172,6 +173,31 @@ fn no_two_source_files_of_a_crate_depend_on_each_other_in_a_loop() {
         }
     }
     assert!(found.is_empty(), "dependency loops between source files:\n{}", found.join("\n"));
+}
+
+#[test]
+fn a_module_with_submodules_is_a_file_beside_its_folder() {
+    let crates = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(&crates).unwrap().flatten() {
+        let src = e.path().join("src");
+        if !src.is_dir() {
+            continue;
+        }
+        let mut files = Vec::new();
+        source_files(&src, &mut files);
+        for f in files {
+            if f.file_name().is_some_and(|n| n == "mod.rs") {
+                found.push(f.strip_prefix(&crates).unwrap().display().to_string());
+            }
+        }
+    }
+    found.sort();
+    assert!(
+        found.is_empty(),
+        "move these to `<folder>.rs` beside the folder:\n{}",
+        found.join("\n")
+    );
 }
 
 #[test]
