@@ -272,12 +272,4 @@ pub(crate) fn save_final(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn checkpoint_folders_sort_by_name() {
-        assert_eq!(checkpoint_name(12), "epoch-0012");
-        assert!(checkpoint_name(9) < checkpoint_name(10));
-    }
-}
+mod tests;
