@@ -1,4 +1,3 @@
-
 use super::*;
 use crate::cmd_train::parse_train_args;
 use crate::{cmd_collect, cmd_report, cmd_train};
