@@ -155,21 +155,29 @@ fn loops(src: &Path) -> Vec<Vec<Module>> {
     out
 }
 
+/// The workspace's crates folder and each crate's `(name, src/)`.
+fn crate_sources() -> (PathBuf, Vec<(String, PathBuf)>) {
+    let crates = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut out: Vec<(String, PathBuf)> = std::fs::read_dir(&crates)
+        .unwrap()
+        .flatten()
+        .map(|e| (e.file_name().to_string_lossy().into_owned(), e.path().join("src")))
+        .filter(|(_, src)| src.is_dir())
+        .collect();
+    out.sort();
+    (crates, out)
+}
+
 #[test]
 fn no_two_source_files_of_a_crate_depend_on_each_other_in_a_loop() {
-    let crates = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let mut found = Vec::new();
-    for e in std::fs::read_dir(&crates).unwrap().flatten() {
-        let src = e.path().join("src");
-        if !src.is_dir() {
-            continue;
-        }
+    for (name, src) in crate_sources().1 {
         for comp in loops(&src) {
             let names: Vec<String> = comp
                 .iter()
                 .map(|m| if m.is_empty() { "(root)".into() } else { m.join("::") })
                 .collect();
-            found.push(format!("{}: {}", e.file_name().to_string_lossy(), names.join(" ↔ ")));
+            found.push(format!("{name}: {}", names.join(" ↔ ")));
         }
     }
     assert!(found.is_empty(), "dependency loops between source files:\n{}", found.join("\n"));
@@ -177,13 +185,9 @@ fn no_two_source_files_of_a_crate_depend_on_each_other_in_a_loop() {
 
 #[test]
 fn a_module_with_submodules_is_a_file_beside_its_folder() {
-    let crates = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (crates, sources) = crate_sources();
     let mut found = Vec::new();
-    for e in std::fs::read_dir(&crates).unwrap().flatten() {
-        let src = e.path().join("src");
-        if !src.is_dir() {
-            continue;
-        }
+    for (_, src) in sources {
         let mut files = Vec::new();
         source_files(&src, &mut files);
         for f in files {

@@ -218,15 +218,7 @@ fn read_step_columns(h5: &H5, arrays: &mut Vec<ArrayInfo>) -> Result<(usize, Col
     let (terminals, shape, _) = h5.read_bool("terminals", "every D4RL file has `terminals` [N]")?;
     vector_rows(p, "terminals", &shape, Some(n))?;
     arrays.push(h5.array_info("terminals")?);
-    let cols = Columns {
-        obs_dim,
-        act_dim,
-        observations,
-        actions,
-        rewards,
-        terminals,
-        ..Columns::default()
-    };
+    let cols = Columns::of_steps((obs_dim, act_dim), observations, actions, rewards, terminals);
     Ok((n, cols))
 }
 

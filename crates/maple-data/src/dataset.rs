@@ -263,6 +263,28 @@ pub struct Columns {
     pub metadata: Vec<MetaEntry>,
 }
 
+impl Columns {
+    /// The step columns a reader takes first (`[N, S]`, `[N, A]`, `[N]`, `[N]`); timeouts,
+    /// next observations, infos and metadata empty.
+    pub(crate) fn of_steps(
+        (obs_dim, act_dim): (usize, usize),
+        observations: Vec<f32>,
+        actions: Vec<f32>,
+        rewards: Vec<f32>,
+        terminals: Vec<bool>,
+    ) -> Self {
+        Columns {
+            obs_dim,
+            act_dim,
+            observations,
+            actions,
+            rewards,
+            terminals,
+            ..Columns::default()
+        }
+    }
+}
+
 /// An offline RL dataset: N row-aligned transitions in flat typed columns, plus provenance.
 ///
 /// Rows are stored exactly as in the file (no row is dropped or reordered on read). Use

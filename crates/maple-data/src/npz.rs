@@ -292,15 +292,7 @@ impl Npz {
         vector_rows(&p, &keys.rewards, &info.shape, Some(n))?;
         arrays.push(info);
         let terminals = self.vector_flags(&keys.terminals, "terminals [N]", n, arrays)?;
-        let cols = Columns {
-            obs_dim,
-            act_dim,
-            observations,
-            actions,
-            rewards,
-            terminals,
-            ..Columns::default()
-        };
+        let cols = Columns::of_steps((obs_dim, act_dim), observations, actions, rewards, terminals);
         Ok((n, cols))
     }
 
