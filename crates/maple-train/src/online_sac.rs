@@ -312,7 +312,7 @@ pub fn train(
         observer.on_event(Event::Resumed { step });
     }
     let saving = checkpointing.map(|c| session::Saving { checkpointing: c, identity: &identity });
-    let mut session = Session::open(run, env_cfg, cfg, sac_cfg.batch_size)?;
+    let mut session = Session::open(run, env_cfg, cfg)?;
     let stopped = session.run(&eval_root, saving.as_ref(), observer)?;
     session.close(saving.as_ref(), stopped, observer, resumed_at)
 }

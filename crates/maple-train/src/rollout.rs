@@ -367,7 +367,7 @@ pub fn rollout(
         rows.advance();
     }
     if nw > 1 {
-        pad_last_windows(out, n, h, nw, &rows.obs, &rows.last, &rows.last_r);
+        pad_last_windows(out, layout, h, &rows);
         out.rows = keep_started_windows(out, n * nw);
     }
     let v = st.valid_steps.max(1) as f64;

@@ -32,7 +32,6 @@ impl Saving<'_> {
 pub(super) struct Session<'a> {
     cfg: &'a OnlineSacConfig,
     task: maple_env::Task,
-    batch_size: usize,
     agent: Sac,
     buf: ReplayBuffer,
     log: Option<TransitionLog>,
@@ -60,7 +59,6 @@ impl<'a> Session<'a> {
         run: Resumed,
         env_cfg: &MujocoConfig,
         cfg: &'a OnlineSacConfig,
-        batch_size: usize,
     ) -> Result<Self, OnlineSacError> {
         let started = Instant::now();
         let mut env = MujocoEnv::new(env_cfg.clone())?;
@@ -72,7 +70,6 @@ impl<'a> Session<'a> {
         Ok(Session {
             cfg,
             task: env_cfg.task,
-            batch_size,
             agent,
             buf,
             log,
@@ -82,7 +79,7 @@ impl<'a> Session<'a> {
             progress,
             env,
             venv,
-            batch: Batch::new(batch_size, s, a),
+            batch: Batch::new(cfg.sac.batch_size, s, a),
             obs,
             episode_return: 0.0,
             started,
@@ -171,7 +168,7 @@ impl<'a> Session<'a> {
         let (step, cfg) = (self.progress.step, self.cfg);
         if step > cfg.start_steps && step % cfg.update_every.max(1) == 0 {
             for _ in 0..cfg.updates_per_step {
-                self.buf.sample(self.batch_size, &mut self.rng, &mut self.batch);
+                self.buf.sample(self.cfg.sac.batch_size, &mut self.rng, &mut self.batch);
                 self.progress.metrics = Some(self.agent.update(&self.batch, &mut self.rng));
             }
         }

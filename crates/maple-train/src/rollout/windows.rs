@@ -72,17 +72,15 @@ pub(super) fn store_step(
 /// columns are (its last state as `s` and `s′`, action 0, reward 0, `valid = 0`).
 pub(super) fn pad_last_windows(
     out: &mut SequenceBatch,
-    n: usize,
+    layout: WindowLayout,
     h: usize,
-    nw: usize,
-    obs: &[f32],
-    last: &[f32],
-    last_r: &[f32],
+    rows: &Rows,
 ) {
-    let (w, s, a) = (out.dims.horizon, out.dims.obs_dim, out.dims.act_dim);
-    for r in 0..n {
-        for i in h..nw * w {
-            let col = (r * nw + i / w) * w + i % w;
+    let (s, a) = (out.dims.obs_dim, out.dims.act_dim);
+    let (obs, last, last_r) = (&rows.obs, &rows.last, &rows.last_r);
+    for r in 0..layout.n {
+        for i in h..layout.nw * layout.w {
+            let col = layout.column(r, i);
             out.observations[col * s..(col + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
             out.next_observations[col * s..(col + 1) * s].copy_from_slice(&obs[r * s..(r + 1) * s]);
             out.actions[col * a..(col + 1) * a].fill(0.0);
