@@ -21,7 +21,7 @@
 # it). A stage marked `!` is a barrier: until all its cells are done, a slot does not go past it
 # but comes back to the start of the queue. After every stage a slot copies the small files of
 # every run to docs/campaign/ and commits that folder alone (scripts/campaign_snapshot.sh).
-#   walker2d-medium-replay  MAPLE, MOPO × seeds 0-2 to epoch 20, 50, 100 !
+#   walker2d-medium-replay  MAPLE, MOPO × seeds 0-2 to epoch 20, 50, 100
 #                           MOPO-loose, offline SAC × 3 to 100 !
 #                           MOPO, offline SAC × 3 to 1000 (the paper's budget)
 #   halfcheetah-medium-replay, hopper-medium-replay: MAPLE, MOPO to 20, 50, 100 !
@@ -34,7 +34,7 @@ mkdir -p "$root/logs"
 queue=(
   "20 walker2d-medium-replay maple mopo"
   "50 walker2d-medium-replay maple mopo"
-  "100! walker2d-medium-replay maple mopo"
+  "100 walker2d-medium-replay maple mopo"
   "100! walker2d-medium-replay mopo-loose sac-offline"
   "1000 walker2d-medium-replay mopo sac-offline"
   "20 halfcheetah-medium-replay maple mopo"
