@@ -6,6 +6,7 @@
 //! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints and training states |
 //! | [`context_sac`] | MAPLE's context-aware SAC: GRU context extractors, twin critics and a tanh-Gaussian actor on `H`-step windows ([`ContextSac`]) |
 //! | [`sac_core`] | the SAC math both share: Bellman target with optional clip, twin-critic min and the actor's gradient routing, the α step, Polyak, [`sac_core::UpdateOrder`] |
+//! | [`MemorylessPolicy`] | what evaluation and export need of a policy without recurrent state (SAC, CQL, COMBO, MOBILE, TD3+BC, IQL) |
 //! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
 //!
 //! Policies keep no hidden state of their own: the recurrent state is an explicit
@@ -31,6 +32,7 @@
 
 pub mod context_sac;
 mod error;
+mod memoryless;
 mod policy;
 pub mod ppo;
 pub mod sac;
@@ -39,4 +41,5 @@ mod state;
 
 pub use context_sac::{ContextSac, ContextSacConfig, ContextSacError, ContextSacMetrics};
 pub use error::AgentError;
+pub use memoryless::MemorylessPolicy;
 pub use policy::{ActScratch, ActorCritic, ActorCriticConfig, Arch, RecurrentState, SeqWorkspace};
