@@ -13,6 +13,17 @@
 //! Steps 3 and 4 swap with [`SacConfig::update_order`] = [`UpdateOrder::CriticAlphaActor`]
 //! (the actor then uses the new α). The shared formulas live in [`crate::sac_core`].
 //!
+//! The offline baselines' options, each off by default (plain SAC, bit for bit):
+//! [`SacConfig::backup_entropy`] = `false` drops `−α log π(a′|s′)` from step 1 (CQL, COMBO,
+//! MOBILE); [`SacConfig::conservative`] adds CQL(H)'s importance-sampled conservative term
+//! to each critic's loss in step 2 (CQL, COMBO: `sac/conservative.rs`, with
+//! [`Sac::update_mixed`] telling real rows from model rows), and in its Lagrange form a
+//! `log α′` step right after the critics'; [`SacConfig::actor_lr_decay_updates`] anneals the
+//! actor's learning rate (cosine) before step 3; [`SacConfig::alpha_max`] clamps α after
+//! step 4 (MOBILE). [`Sac::target_min_q`] gives MOBILE's penalty `min_k Q̄_k(s, ã)` at many
+//! states. The step order stays critic → actor → α → Polyak; JCQL and KIT's CQL, COMBO and
+//! MOBILE step the actor and α *before* the critics (on the critics of the previous update).
+//!
 //! Defaults ([`SacConfig::new`]) are the references' (docs/REFERENCES.md
 //! R2.7, and the SAC paper's Table 1): γ 0.99, τ 0.005, Adam lr 3e-4 everywhere, batch 256,
 //! [256, 256] ReLU networks, target entropy −|A|, α initialised to 1.
@@ -39,12 +50,19 @@
 //! ```
 //!
 //! The replay buffer and its batches are [`ReplayBuffer`], [`Batch`] and [`sample_mixed`]
-//! (`sac/replay.rs`); saving and loading, [`Sac::save`], [`Sac::save_state`] (`sac/io.rs`).
+//! (`sac/replay.rs`); saving and loading, [`Sac::save`], [`Sac::save_state`] (`sac/io.rs`);
+//! the configuration, [`SacConfig`] (`sac/config.rs`).
 
+mod config;
+mod conservative;
 mod io;
 mod replay;
+mod target_q;
 
+pub use config::{ConservativeConfig, ConservativeStates, CqlLagrange, SacConfig};
+pub use conservative::{alpha_prime_step, conservative_term};
 pub use replay::{Batch, ReplayBuffer, sample_mixed};
+pub use target_q::QScratch;
 
 use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;
@@ -56,6 +74,7 @@ use maple_nn::{
 };
 
 use crate::sac_core::{self, UpdateOrder};
+use conservative::{Conservative, ConservativeMetrics};
 
 /// What can go wrong building, saving or loading a [`Sac`].
 #[derive(Debug, thiserror::Error)]
@@ -82,109 +101,6 @@ pub const STATE_KIND: &str = "sac_state";
 /// The [`maple_core::tensor_file::KIND_KEY`] of [`ReplayBuffer::save`] files.
 pub const REPLAY_BUFFER_KIND: &str = "replay_buffer";
 
-/// SAC's hyper-parameters. Every field is validated by [`SacConfig::validate`] before any
-/// network is built.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SacConfig {
-    /// Observation dimension `S`.
-    pub obs_dim: usize,
-    /// Action dimension `A` (actions live in `[−1, 1]^A`).
-    pub act_dim: usize,
-    /// Hidden layer widths of the actor and of each critic (ReLU). Reference: `[256, 256]`.
-    pub hidden: Vec<usize>,
-    /// Discount γ. Reference: 0.99.
-    pub gamma: f32,
-    /// Polyak coefficient τ of the target critics, applied after every update. Reference: 0.005.
-    pub tau: f32,
-    /// Actor Adam learning rate. Reference: 3e-4.
-    pub actor_lr: f32,
-    /// Critic Adam learning rate (each critic has its own Adam). Reference: 3e-4.
-    pub critic_lr: f32,
-    /// Adam learning rate on `log α`. Reference: 3e-4.
-    pub alpha_lr: f32,
-    /// Minibatch size of one update. Reference: 256.
-    pub batch_size: usize,
-    /// Initial temperature α. Reference: 1 (`log α = 0`).
-    pub init_alpha: f32,
-    /// Tune α towards the target entropy (`true`, the reference) or keep `init_alpha` fixed.
-    pub auto_alpha: bool,
-    /// Target entropy H̄; `None` = `−A` (the SAC paper / polixir; the official MAPLE uses −3).
-    pub target_entropy: Option<f32>,
-    /// Lower clamp of the actor's log standard deviation. Reference (rlkit, the D4RL behaviour
-    /// policies' code): −20.
-    pub log_std_min: f32,
-    /// Upper clamp of the actor's log standard deviation. Reference: 2.
-    pub log_std_max: f32,
-    /// Clip of the Bellman target `y` to `[lo, hi]` (MAPLE's bounds, docs/REFERENCES.md R2.7,
-    /// [`crate::context_sac::q_target_bounds`]); `None` (the default, and what configs written
-    /// before the field existed read as) = no clip.
-    #[serde(default)]
-    pub q_target_bounds: Option<(f32, f32)>,
-    /// Whether the actor or the temperature is updated first after the critics. Default (also
-    /// for configs written before the field existed): [`UpdateOrder::CriticActorAlpha`].
-    #[serde(default = "UpdateOrder::sac_default")]
-    pub update_order: UpdateOrder,
-}
-
-impl SacConfig {
-    /// The reference defaults for an `obs_dim`-dimensional observation and `act_dim` actions.
-    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
-        SacConfig {
-            obs_dim,
-            act_dim,
-            hidden: vec![256, 256],
-            gamma: 0.99,
-            tau: 0.005,
-            actor_lr: 3e-4,
-            critic_lr: 3e-4,
-            alpha_lr: 3e-4,
-            batch_size: 256,
-            init_alpha: 1.0,
-            auto_alpha: true,
-            target_entropy: None,
-            log_std_min: -20.0,
-            log_std_max: 2.0,
-            q_target_bounds: None,
-            update_order: UpdateOrder::sac_default(),
-        }
-    }
-
-    /// The target entropy actually used.
-    pub fn target_entropy(&self) -> f32 {
-        self.target_entropy.unwrap_or(-(self.act_dim as f32))
-    }
-
-    /// Checks every field; the message says what to change.
-    pub fn validate(&self) -> Result<(), SacError> {
-        let bad = |field: &'static str, reason: String| Err(SacError::Config { field, reason });
-        if self.obs_dim == 0 || self.act_dim == 0 {
-            return bad("obs_dim/act_dim", "dimensions must be positive".into());
-        }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad("hidden", format!("{:?}: need at least one positive width", self.hidden));
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return bad("gamma", format!("{} is outside [0, 1]", self.gamma));
-        }
-        let rates = [self.actor_lr, self.critic_lr, self.alpha_lr, self.init_alpha];
-        if let Err((f, why)) = crate::sac_core::check_rates(self.tau, rates) {
-            return bad(f, why);
-        }
-        if self.batch_size == 0 {
-            return bad("batch_size", "must be positive".into());
-        }
-        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
-            return bad("log_std_min", "must be below log_std_max".into());
-        }
-        if let Some((lo, hi)) = self.q_target_bounds
-            && lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less)
-        {
-            return bad("q_target_bounds", format!("({lo}, {hi}): need lo < hi"));
-        }
-        Ok(())
-    }
-}
-
 /// What one update measured (CleanRL's metric names in the comments).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SacMetrics {
@@ -202,7 +118,15 @@ pub struct SacMetrics {
     pub alpha_loss: f32,
     /// Mean `−log π(ã|s)` of the fresh actions (an entropy estimate).
     pub entropy: f32,
+    /// The conservative term's `(diff_1 + diff_2)/2`, `diff_k = mean_down[T · logsumexp] −
+    /// mean_up Q_k(s, a)` before the critic step (0 without [`SacConfig::conservative`]).
+    pub cql_diff: f32,
+    /// CQL's Lagrange multiplier `α′` after its step (0 without [`CqlLagrange`]).
+    pub alpha_prime: f32,
 }
+
+/// Each critic's `(loss, mean Q)` of a critic step.
+type TwinStats = ((f32, f32), (f32, f32));
 
 struct Critic {
     arena: ParamArena,
@@ -226,6 +150,8 @@ pub struct Sac {
     alpha_opt: Adam,
     updates: u64,
     scratch: Scratch,
+    /// The conservative term's `log α′` and candidate scratch (with [`SacConfig::conservative`]).
+    conservative: Option<Box<Conservative>>,
 }
 
 struct Scratch {
@@ -306,6 +232,8 @@ impl Sac {
             }
         };
         let critics = [mk(rng), mk(rng)];
+        let conservative =
+            cfg.conservative.as_ref().map(|c| Box::new(Conservative::new(c, &critic_net, b, s, a)));
         let head = TanhGaussian(GaussianHeadConfig {
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
@@ -324,6 +252,7 @@ impl Sac {
             alpha_opt: Adam::new(AdamConfig::torch_adam(cfg.alpha_lr), 1),
             updates: 0,
             scratch: Scratch::new(b, s, a),
+            conservative,
             cfg,
         })
     }
@@ -418,18 +347,30 @@ impl Sac {
         );
     }
 
-    /// One SAC update on `batch` (at most `batch_size` rows); see the module docs for the order.
+    /// One SAC update on `batch` (at most `batch_size` rows, all real data); see the module
+    /// docs for the order. Equals [`Sac::update_mixed`]`(batch, batch.len, rng)`.
     pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> SacMetrics {
+        self.update_mixed(batch, batch.len, rng)
+    }
+
+    /// One update on a batch whose first `n_real` rows are real data and the rest model rows
+    /// (how [`sample_mixed`] fills a [`Batch`]); the split matters only to the conservative
+    /// term ([`ConservativeStates`], the push-up over the real rows).
+    pub fn update_mixed(&mut self, batch: &Batch, n_real: usize, rng: &mut Rng) -> SacMetrics {
         let b = batch.len;
         assert!(
-            b > 0 && b <= self.cfg.batch_size,
-            "batch of {b} rows, capacity {}",
+            b > 0 && b <= self.cfg.batch_size && n_real <= b,
+            "batch of {b} rows ({n_real} real), capacity {}",
             self.cfg.batch_size
         );
         // 1. Bellman target y = r + γ(1 − d)(min_j Q̄_j(s′, a′) − α log π(a′|s′)), stop-gradient.
         self.bellman_target(batch, rng);
-        // 2. Critic regression on (s, a), the two critics in parallel, one Adam each.
-        let ((qf1_loss, q1_mean), (qf2_loss, _)) = self.critic_step(batch);
+        // 2. Critic regression on (s, a), the two critics in parallel, one Adam each (with the
+        //    conservative term: its candidates first, then `log α′`'s step after the critics').
+        let (((qf1_loss, q1_mean), (qf2_loss, _)), cql) = match self.conservative {
+            None => (self.critic_step(batch), ConservativeMetrics::default()),
+            Some(_) => self.conservative_critic_step(batch, n_real, rng),
+        };
         // 3./4. Actor and temperature on one fresh sample ã ~ π(·|s), in the configured order.
         self.policy_sample(&batch.obs, b, rng);
         let inv_b = 1.0 / b as f32;
@@ -455,6 +396,8 @@ impl Sac {
             alpha: self.log_alpha.exp(),
             alpha_loss,
             entropy: -mean_logp,
+            cql_diff: cql.cql_diff,
+            alpha_prime: cql.alpha_prime,
         }
     }
 
@@ -462,7 +405,8 @@ impl Sac {
     /// at `(s′, a′)` and the (clipped) Bellman target into `scratch.y`.
     fn bellman_target(&mut self, batch: &Batch, rng: &mut Rng) {
         let (s, a, b) = (self.cfg.obs_dim, self.cfg.act_dim, batch.len);
-        let alpha = self.log_alpha.exp();
+        // Without the entropy backup, α = 0 drops the `−α log π(a′|s′)` term.
+        let alpha = if self.cfg.backup_entropy { self.log_alpha.exp() } else { 0.0 };
         self.policy_sample(&batch.next_obs, b, rng);
         let sc = &mut self.scratch;
         concat_rows(&batch.next_obs, s, &sc.a_pi, a, b, &mut sc.sa);
@@ -483,7 +427,7 @@ impl Sac {
 
     /// Step 2: each critic regressed on `scratch.y` at `(s, a)`, in parallel. Returns each
     /// critic's `(loss, mean Q)`.
-    fn critic_step(&mut self, batch: &Batch) -> ((f32, f32), (f32, f32)) {
+    fn critic_step(&mut self, batch: &Batch) -> TwinStats {
         let (s, a, b) = (self.cfg.obs_dim, self.cfg.act_dim, batch.len);
         let sc = &mut self.scratch;
         concat_rows(&batch.obs, s, &batch.act, a, b, &mut sc.sa);
@@ -508,6 +452,9 @@ impl Sac {
     /// and critics. Returns the actor loss.
     fn actor_step(&mut self, obs: &[f32], b: usize) -> f32 {
         let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
+        if self.cfg.actor_lr_decay_updates.is_some() {
+            self.actor_opt.cfg.lr = self.cfg.actor_lr_at(self.updates);
+        }
         let alpha = self.log_alpha.exp();
         let net = &self.critic_net;
         let sc = &mut self.scratch;
@@ -556,17 +503,22 @@ impl Sac {
         actor_loss
     }
 
-    /// The temperature step (`f32` batch mean `mean_logp` of the fresh actions' log π). Returns
-    /// the α loss.
+    /// The temperature step (`f32` batch mean `mean_logp` of the fresh actions' log π), then
+    /// the clamp `log α ≤ ln(alpha_max)` when [`SacConfig::alpha_max`] is set. Returns the α
+    /// loss.
     fn temperature_step(&mut self, mean_logp: f32) -> f32 {
         let h_bar = self.cfg.target_entropy();
-        sac_core::temperature_step(
+        let loss = sac_core::temperature_step(
             &mut self.log_alpha,
             &mut self.alpha_opt,
             mean_logp,
             h_bar,
             self.cfg.auto_alpha,
-        )
+        );
+        if let Some(max) = self.cfg.alpha_max {
+            self.log_alpha = self.log_alpha.min(max.ln());
+        }
+        loss
     }
 }
 
@@ -596,3 +548,6 @@ fn regress_critic(c: &mut Critic, net: &Mlp, sa: &[f32], y: &[f32], dq: &mut [f3
     c.opt.step(data, grad);
     (l, q_mean)
 }
+
+#[cfg(test)]
+mod tests;

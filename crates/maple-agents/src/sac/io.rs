@@ -9,8 +9,15 @@ use maple_nn::Checkpoint;
 use super::{STATE_KIND, Sac, SacConfig, SacError};
 
 impl Sac {
+    /// `log α′` of CQL's Lagrange form, when [`SacConfig::conservative`] has one.
+    fn lagrange_log_alpha_prime(&self) -> Option<f32> {
+        let lagrange = self.cfg.conservative.as_ref().is_some_and(|c| c.lagrange.is_some());
+        self.conservative.as_ref().filter(|_| lagrange).map(|c| c.log_alpha_prime)
+    }
+
     /// Everything needed to act and to resume training's networks: actor, critics, targets,
-    /// `log_alpha`, and the config as JSON metadata (`sac_config`). Adam moments are not saved.
+    /// `log_alpha` (and `log_alpha_prime` with CQL's Lagrange form), and the config as JSON
+    /// metadata (`sac_config`). Adam moments are not saved.
     pub fn checkpoint(&self) -> Checkpoint {
         let mut ck = Checkpoint::new();
         ck.insert_arena("", &self.actor);
@@ -19,6 +26,9 @@ impl Sac {
             ck.insert_arena(&format!("target{}.", j + 1), &c.target);
         }
         ck.insert("log_alpha", &[1], &[self.log_alpha]);
+        if let Some(log_alpha_prime) = self.lagrange_log_alpha_prime() {
+            ck.insert("log_alpha_prime", &[1], &[log_alpha_prime]);
+        }
         ck.metadata
             .insert("sac_config".into(), serde_json::to_string(&self.cfg).unwrap_or_default());
         ck.metadata.insert("updates".into(), self.updates.to_string());
@@ -49,6 +59,11 @@ impl Sac {
         if let Some((_, v)) = ck.tensors.get("log_alpha") {
             sac.log_alpha = v[0];
         }
+        if let (Some((_, v)), Some(c)) = (ck.tensors.get("log_alpha_prime"), &mut sac.conservative)
+            && sac.cfg.conservative.as_ref().is_some_and(|c| c.lagrange.is_some())
+        {
+            c.log_alpha_prime = v[0];
+        }
         sac.updates = ck.metadata.get("updates").and_then(|u| u.parse().ok()).unwrap_or(0);
         Ok(sac)
     }
@@ -57,8 +72,9 @@ impl Sac {
     /// (atomically; [`maple_core::tensor_file`], kind [`STATE_KIND`]): the actor (`actor.*`),
     /// both critics and their targets (`critic{1,2}.*`, `target{1,2}.*`), `log_alpha`, the four
     /// Adam optimisers with moments, step counts and hyper-parameters (`opt.actor.*`,
-    /// `opt.critic{1,2}.*`, `opt.alpha.*`), the update count (`updates`) and the config
-    /// (`sac_config`, JSON). [`Sac::load_state`] then continues bitwise. The caller's generator
+    /// `opt.critic{1,2}.*`, `opt.alpha.*`), with CQL's Lagrange form `log_alpha_prime` and its
+    /// Adam (`opt.alpha_prime.*`), the update count (`updates`) and the config (`sac_config`,
+    /// JSON). [`Sac::load_state`] then continues bitwise. The caller's generator
     /// is not part of the agent: save its state separately.
     pub fn save_state(&self, path: &Path) -> Result<(), SacError> {
         let mut w = TensorFileWriter::new(STATE_KIND);
@@ -71,6 +87,10 @@ impl Sac {
         }
         w.tensor("log_alpha", &[1], std::slice::from_ref(&self.log_alpha));
         crate::state::put_adam(&mut w, "opt.alpha.", &self.alpha_opt);
+        if let (Some(_), Some(c)) = (self.lagrange_log_alpha_prime(), &self.conservative) {
+            w.tensor("log_alpha_prime", &[1], std::slice::from_ref(&c.log_alpha_prime));
+            crate::state::put_adam(&mut w, "opt.alpha_prime.", &c.alpha_prime_opt);
+        }
         crate::state::put_config(&mut w, "sac_config", &self.cfg)
             .map_err(|e| SacError::Config { field: "sac_config", reason: e.to_string() })?;
         w.meta("updates", self.updates.to_string());
@@ -94,6 +114,11 @@ impl Sac {
         }
         f.read_into("log_alpha", &[1], std::slice::from_mut(&mut sac.log_alpha))?;
         crate::state::get_adam(&mut f, "opt.alpha.", &mut sac.alpha_opt)?;
+        let lagrange = sac.lagrange_log_alpha_prime().is_some();
+        if let (true, Some(c)) = (lagrange, &mut sac.conservative) {
+            f.read_into("log_alpha_prime", &[1], std::slice::from_mut(&mut c.log_alpha_prime))?;
+            crate::state::get_adam(&mut f, "opt.alpha_prime.", &mut c.alpha_prime_opt)?;
+        }
         sac.updates = f.parse("updates")?;
         Ok(sac)
     }
