@@ -6,6 +6,7 @@
 //! | [`sac`] | SAC: twin critics with Polyak targets, automatic entropy tuning, tanh-Gaussian actor ([`sac::Sac`]), replay buffer, checkpoints and training states |
 //! | [`context_sac`] | MAPLE's context-aware SAC: GRU context extractors, twin critics and a tanh-Gaussian actor on `H`-step windows ([`ContextSac`]) |
 //! | [`sac_core`] | the SAC math both share: Bellman target with optional clip, twin-critic min and the actor's gradient routing, the α step, Polyak, [`sac_core::UpdateOrder`] |
+//! | [`iql`] | IQL: expectile value regression, twin critics on `r + γ(1 − d)V(s′)`, advantage-weighted Gaussian actor with a cosine-decayed rate ([`iql::Iql`]) |
 //! | [`MemorylessPolicy`] | what evaluation and export need of a policy without recurrent state (SAC, CQL, COMBO, MOBILE, TD3+BC, IQL) |
 //! | [`ActorCritic`] | a categorical actor and a value critic, either MLPs ([`Arch::Mlp`], the *conservative* policy of Appendix B) or GRU context extractors feeding MLPs ([`Arch::Gru`], the *adaptable* policy) |
 //!
@@ -32,6 +33,7 @@
 
 pub mod context_sac;
 mod error;
+pub mod iql;
 mod memoryless;
 mod policy;
 pub mod ppo;
