@@ -57,9 +57,13 @@ read -r -a fit_extra <<< "${FIT_EXTRA:-}"
 # a fit in progress continues under it).
 fit_max_epochs=${FIT_MAX_EPOCHS:-310}
 mkdir -p "$root/locks" "$root/logs" "$root/ens" "$root/runs"
-bin="$root/bin/campaign/maple"
+# The comparison suite (td3bc, iql, cql, combo, mobile) came after the pinned binary: its cells
+# run on a second pin, bin/suite/, built the same way at its first use.
+pin=campaign
+[[ " $algos " =~ \ (td3bc|iql|cql|combo|mobile)\  ]] && pin=suite
+bin="$root/bin/$pin/maple"
 if [[ ! -x "$bin" ]]; then
-  exec 9>"$root/locks/bin.lock"
+  exec 9>"$root/locks/bin-$pin.lock"
   flock 9
   if [[ ! -x "$bin" ]]; then
     scripts/setup_mujoco.sh
@@ -97,7 +101,8 @@ cell() {
   local ds=$1 algo=$2 seed=$3
   local env=${ds%%-*} out="$root/runs/$ds/$algo-s$seed" k=$maple_models fit_args=()
   [[ $algo == mopo ]] && k=$mopo_models
-  if [[ $algo != sac-offline ]]; then
+  # The model-free ones fit nothing; COMBO and MOBILE roll out MAPLE's ensemble.
+  if [[ ! $algo =~ ^(sac-offline|td3bc|iql|cql)$ ]]; then
     local fit=0
     ensure_ensemble "$ds" "$k" || fit=$?
     if [[ $fit == 75 ]]; then

@@ -22,7 +22,9 @@
 # but comes back to the start of the queue. After every stage a slot copies the small files of
 # every run to docs/campaign/ and commits that folder alone (scripts/campaign_snapshot.sh).
 #   walker2d-medium-replay  MAPLE, MOPO × seeds 0-2 to epoch 20, 50, 100
+#                           the comparison suite (TD3+BC, IQL, CQL, COMBO, MOBILE) × 3 to 20
 #                           MOPO-loose, offline SAC × 3 to 100 !
+#                           the comparison suite × 3 to 100 !
 #                           MOPO, offline SAC × 3 to 1000 (the paper's budget)
 #   halfcheetah-medium-replay, hopper-medium-replay: MAPLE, MOPO to 20, 50, 100 !
 # Pause both slots for benchmarks with `kill -STOP` / `kill -CONT` on their processes.
@@ -35,7 +37,9 @@ queue=(
   "20 walker2d-medium-replay maple mopo"
   "50 walker2d-medium-replay maple mopo"
   "100 walker2d-medium-replay maple mopo"
+  "20 walker2d-medium-replay td3bc iql cql combo mobile"
   "100! walker2d-medium-replay mopo-loose sac-offline"
+  "100! walker2d-medium-replay td3bc iql cql combo mobile"
   "1000 walker2d-medium-replay mopo sac-offline"
   "20 halfcheetah-medium-replay maple mopo"
   "50 halfcheetah-medium-replay maple mopo"
