@@ -139,10 +139,11 @@ fn the_agent_applies_the_cosine_rate_at_each_update() {
     assert_eq!(seen[0], 3e-4);
     assert!((seen[1] - 1.5e-4).abs() < 1e-10, "{seen:?}");
     assert_eq!(seen[2], 0.0);
-    // At lr 0 the actor does not move.
-    let before = iql.actor.data.clone();
+    // At lr 0 the actor does not move; and the update draws nothing from `rng`.
+    let (before, state) = (iql.actor.data.clone(), rng.state());
     iql.update(&b, &mut rng);
     assert_eq!(bits(&before), bits(&iql.actor.data));
+    assert_eq!(rng.state(), state);
 }
 
 // ------------------------------------------------------------------ the actor loss
