@@ -104,9 +104,10 @@ pub const REPLAY_BUFFER_KIND: &str = "replay_buffer";
 /// What one update measured (CleanRL's metric names in the comments).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SacMetrics {
-    /// `losses/qf1_loss`.
+    /// `losses/qf1_loss`: the TD part `mean (Q1(s, a) − y)²` (the conservative term, when on,
+    /// is reported through [`SacMetrics::cql_diff`]).
     pub qf1_loss: f32,
-    /// `losses/qf2_loss`.
+    /// `losses/qf2_loss` (TD part, as `qf1_loss`).
     pub qf2_loss: f32,
     /// `losses/qf1_values`: mean Q1(s, a) on the batch.
     pub q1_mean: f32,
