@@ -22,6 +22,18 @@ Extra workloads (only with --only NAME):
                    N timed, extrapolated to the epoch's 1,000
   maple_refresh    both extractors' hidden states over the whole env pool
   maple_epoch      the three above in one process
+Offline baselines (only with --only NAME), at sac_update's shapes (obs 17, act 6,
+batch 256, [256, 256] unless noted), the formulas of docs' baselines spec (section):
+  td3bc_update     TD3+BC (2): TWO updates per step, one policy_freq cycle (critics
+                   only, then critics + actor + all targets)
+  iql_update       IQL (3): value, AWR actor, critics on V(s'), Polyak
+  cql_update       CQL(H) (4): SAC without the entropy backup + the importance-
+                   sampled conservative term, N = 10 (3N = 30 candidates per state)
+  combo_update     COMBO (5): the same on 128 real + 128 model rows, push-down over
+                   the model rows, push-up over the real rows, 3 x 256 networks
+  mobile_update    MOBILE (6): the penalty Std_i(mean_j min_k Q_t(s'_ij, a'_ij)) on
+                   the 244 model rows (5 elites of a 4 x 200 ensemble, N = 10), then
+                   SAC without the entropy backup, target clamped at 0, alpha <= 1
 
 Timing: W warm-up steps, then K steps each timed with time.perf_counter; the
 median (and min) milliseconds per step are reported.
@@ -59,11 +71,18 @@ DEFAULT_STEPS = {
     "maple_updates": (1, 0),
     "maple_refresh": (1, 0),
     "maple_epoch": (1, 0),
+    "td3bc_update": (100, 10),
+    "iql_update": (200, 20),
+    "cql_update": (50, 5),
+    "combo_update": (50, 5),
+    "mobile_update": (50, 5),
 }
 MAIN_WORKLOADS = ["sac_update", "gru_bptt", "ensemble_train", "ensemble_infer"]
 EXTRA_WORKLOADS = ["ensemble20_infer", "ensemble20_epoch", "context_sac_update"]
 MAPLE_WORKLOADS = ["maple_rollout", "maple_updates", "maple_refresh", "maple_epoch"]
-ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS + MAPLE_WORKLOADS
+BASELINE_WORKLOADS = ["td3bc_update", "iql_update", "cql_update", "combo_update",
+                      "mobile_update"]
+ALL_WORKLOADS = MAIN_WORKLOADS + EXTRA_WORKLOADS + MAPLE_WORKLOADS + BASELINE_WORKLOADS
 
 
 def make_adam(params, lr, impl):
@@ -79,39 +98,73 @@ def make_adam(params, lr, impl):
 # ---------------------------------------------------------------------------
 # 1. SAC update
 # ---------------------------------------------------------------------------
+def _relu_trunk(inp, hidden, layers):
+    """`layers` x (Linear(., hidden), ReLU)."""
+    mods = []
+    for i in range(layers):
+        mods += [nn.Linear(inp if i == 0 else hidden, hidden), nn.ReLU()]
+    return mods
+
+
+def _tanh_gaussian(mean, log_std):
+    """Reparameterised tanh-Gaussian sample and its log-prob (last dim summed, kept)."""
+    std = log_std.exp()
+    eps = torch.randn_like(mean)
+    u = mean + std * eps
+    a = torch.tanh(u)
+    # Normal(mean, std).log_prob(u) with (u - mean) / std == eps.
+    logp_u = -0.5 * eps.pow(2) - log_std - HALF_LOG_2PI
+    # log |d tanh(u)/du| = 2 * (log 2 - u - softplus(-2u)).
+    corr = 2.0 * (LOG2 - u - F.softplus(-2.0 * u))
+    logp = (logp_u - corr).sum(-1, keepdim=True)
+    return a, logp
+
+
 class Actor(nn.Module):
-    def __init__(self, obs_dim, act_dim, hidden=256):
+    def __init__(self, obs_dim, act_dim, hidden=256, layers=2):
         super().__init__()
-        self.trunk = nn.Sequential(
-            nn.Linear(obs_dim, hidden), nn.ReLU(),
-            nn.Linear(hidden, hidden), nn.ReLU(),
-        )
+        self.trunk = nn.Sequential(*_relu_trunk(obs_dim, hidden, layers))
         self.mean = nn.Linear(hidden, act_dim)
         self.log_std = nn.Linear(hidden, act_dim)
 
+    def _head(self, obs):
+        h = self.trunk(obs)
+        return self.mean(h), self.log_std(h).clamp(-5.0, 2.0)
+
     def sample(self, obs):
         """Reparameterised tanh-Gaussian sample and its log-prob ([B,1])."""
-        h = self.trunk(obs)
-        mean = self.mean(h)
-        log_std = self.log_std(h).clamp(-5.0, 2.0)
-        std = log_std.exp()
-        eps = torch.randn_like(mean)
-        u = mean + std * eps
-        a = torch.tanh(u)
-        # Normal(mean, std).log_prob(u) with (u - mean) / std == eps.
-        logp_u = -0.5 * eps.pow(2) - log_std - HALF_LOG_2PI
-        # log |d tanh(u)/du| = 2 * (log 2 - u - softplus(-2u)).
-        corr = 2.0 * (LOG2 - u - F.softplus(-2.0 * u))
-        logp = (logp_u - corr).sum(-1, keepdim=True)
-        return a, logp
+        mean, log_std = self._head(obs)
+        return _tanh_gaussian(mean, log_std)
+
+    def sample_n(self, obs, n):
+        """n samples per row ([B,n,A]) and their log-probs ([B,n]): one network pass on
+        the B rows, the Gaussian head repeated n times."""
+        mean, log_std = self._head(obs)
+        rep = (obs.shape[0], n, mean.shape[-1])
+        a, logp = _tanh_gaussian(mean.unsqueeze(1).expand(rep), log_std.unsqueeze(1).expand(rep))
+        return a, logp.squeeze(-1)
 
 
-def make_critic(obs_dim, act_dim, hidden=256):
-    return nn.Sequential(
-        nn.Linear(obs_dim + act_dim, hidden), nn.ReLU(),
-        nn.Linear(hidden, hidden), nn.ReLU(),
-        nn.Linear(hidden, 1),
-    )
+def make_critic(obs_dim, act_dim, hidden=256, layers=2):
+    return nn.Sequential(*_relu_trunk(obs_dim + act_dim, hidden, layers), nn.Linear(hidden, 1))
+
+
+def fixed_batch(seed, obs_dim=17, act_dim=6, batch=256):
+    """The fixed random batch (s, a, r, d, s') every update workload reuses."""
+    g = torch.Generator().manual_seed(seed + 1)
+    obs = torch.randn(batch, obs_dim, generator=g)
+    act = torch.rand(batch, act_dim, generator=g) * 2.0 - 1.0
+    rew = torch.randn(batch, 1, generator=g)
+    done = (torch.rand(batch, 1, generator=g) < 0.05).to(DTYPE)
+    next_obs = torch.randn(batch, obs_dim, generator=g)
+    return obs, act, rew, done, next_obs
+
+
+def polyak_(targets, sources, tau):
+    """targets <- (1 - tau) targets + tau sources (foreach, no grad)."""
+    with torch.no_grad():
+        torch._foreach_mul_(targets, 1.0 - tau)
+        torch._foreach_add_(targets, sources, alpha=tau)
 
 
 class SacWorkload:
@@ -128,16 +181,16 @@ class SacWorkload:
     """
 
     def __init__(self, adam_impl="default", actor_critic_grads="freeze",
-                 polyak="foreach", seed=0):
+                 polyak="foreach", seed=0, layers=2):
         torch.manual_seed(seed)
-        obs_dim, act_dim, batch = 17, 6, 256
+        obs_dim, act_dim = 17, 6
         self.gamma, self.tau = 0.99, 0.005
         self.target_entropy = -float(act_dim)
-        self.actor = Actor(obs_dim, act_dim)
-        self.q1 = make_critic(obs_dim, act_dim)
-        self.q2 = make_critic(obs_dim, act_dim)
-        self.q1_t = make_critic(obs_dim, act_dim)
-        self.q2_t = make_critic(obs_dim, act_dim)
+        self.actor = Actor(obs_dim, act_dim, layers=layers)
+        self.q1 = make_critic(obs_dim, act_dim, layers=layers)
+        self.q2 = make_critic(obs_dim, act_dim, layers=layers)
+        self.q1_t = make_critic(obs_dim, act_dim, layers=layers)
+        self.q2_t = make_critic(obs_dim, act_dim, layers=layers)
         self.q1_t.load_state_dict(self.q1.state_dict())
         self.q2_t.load_state_dict(self.q2.state_dict())
         for p in list(self.q1_t.parameters()) + list(self.q2_t.parameters()):
@@ -151,12 +204,7 @@ class SacWorkload:
         self.actor_critic_grads = actor_critic_grads
         self.polyak_mode = polyak
 
-        g = torch.Generator().manual_seed(seed + 1)
-        self.obs = torch.randn(batch, obs_dim, generator=g)
-        self.act = torch.rand(batch, act_dim, generator=g) * 2.0 - 1.0
-        self.rew = torch.randn(batch, 1, generator=g)
-        self.done = (torch.rand(batch, 1, generator=g) < 0.05).to(DTYPE)
-        self.next_obs = torch.randn(batch, obs_dim, generator=g)
+        self.obs, self.act, self.rew, self.done, self.next_obs = fixed_batch(seed)
         self.obs_act = torch.cat([self.obs, self.act], dim=-1)
 
     def _set_critic_requires_grad(self, flag):
@@ -186,6 +234,15 @@ class SacWorkload:
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
+        actor_loss = self._actor_alpha_polyak(alpha)
+        return {
+            "critic_loss": critic_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "alpha": alpha.item(),
+        } if self._want_losses else None
+
+    def _actor_alpha_polyak(self, alpha):
+        """Steps (c)-(e); returns the actor loss."""
         # (c) actor
         freeze = self.actor_critic_grads == "freeze"
         if freeze:
@@ -206,15 +263,15 @@ class SacWorkload:
         self.alpha_opt.zero_grad(set_to_none=True)
         alpha_loss.backward()
         self.alpha_opt.step()
+        if self.log_alpha_max is not None:  # MOBILE: alpha <= 1
+            with torch.no_grad():
+                self.log_alpha.clamp_(max=self.log_alpha_max)
         # (e) Polyak
         self._polyak()
-        return {
-            "critic_loss": critic_loss.item(),
-            "actor_loss": actor_loss.item(),
-            "alpha": alpha.item(),
-        } if self._want_losses else None
+        return actor_loss
 
     _want_losses = False
+    log_alpha_max = None
 
 
 # ---------------------------------------------------------------------------
@@ -801,6 +858,256 @@ def run_maple(name, args):
 
 
 # ---------------------------------------------------------------------------
+# Offline baselines at sac_update's shapes (/work/shared/spec/baselines.md
+# sections 2-6), each doing the same network passes as the shipped Rust update
+# (maple_agents::td3bc / iql / sac with the conservative term,
+# maple_train::algos::mobile::BellmanPenalty).
+# ---------------------------------------------------------------------------
+B_S, B_A = 17, 6
+
+
+class Td3BcWorkload:
+    """TD3+BC (section 2). One step = one policy_freq cycle = TWO updates: each
+    normalises s and s' ((s - mu)/sigma over the batch, sigma + 1e-3), target
+    policy smoothing (sigma 0.2, clip 0.5), y = r + 0.99(1-d) min Q_t(s', a~'),
+    both critics' MSEs summed, one Adam; the second update also steps the actor,
+    L = -lambda mean Q_1(s, pi(s)) + mse(pi(s), a), lambda = 2.5 / mean|Q_1|
+    detached, through critic 1 frozen, then Polyak 0.005 on both target critics
+    and the target actor."""
+
+    def __init__(self, adam_impl="default", seed=0):
+        torch.manual_seed(seed)
+        self.gamma, self.tau, self.alpha = 0.99, 0.005, 2.5
+        self.policy_noise, self.noise_clip, self.policy_freq = 0.2, 0.5, 2
+        self.actor = nn.Sequential(*_relu_trunk(B_S, 256, 2), nn.Linear(256, B_A), nn.Tanh())
+        self.actor_t = nn.Sequential(*_relu_trunk(B_S, 256, 2), nn.Linear(256, B_A), nn.Tanh())
+        self.actor_t.load_state_dict(self.actor.state_dict())
+        self.q1, self.q2 = make_critic(B_S, B_A), make_critic(B_S, B_A)
+        self.q1_t, self.q2_t = make_critic(B_S, B_A), make_critic(B_S, B_A)
+        self.q1_t.load_state_dict(self.q1.state_dict())
+        self.q2_t.load_state_dict(self.q2.state_dict())
+        for p in list(self.q1_t.parameters()) + list(self.q2_t.parameters()) + \
+                list(self.actor_t.parameters()):
+            p.requires_grad_(False)
+        self.critic_params = list(self.q1.parameters()) + list(self.q2.parameters())
+        self.target_params = list(self.q1_t.parameters()) + list(self.q2_t.parameters()) + \
+            list(self.actor_t.parameters())
+        self.source_params = self.critic_params + list(self.actor.parameters())
+        self.critic_opt = make_adam(self.critic_params, 3e-4, adam_impl)
+        self.actor_opt = make_adam(self.actor.parameters(), 3e-4, adam_impl)
+        self.obs, self.act, self.rew, self.done, self.next_obs = fixed_batch(seed)
+        self.mu = self.obs.mean(0, keepdim=True)
+        self.sigma = self.obs.std(0, keepdim=True) + 1e-3
+        self.total_it = 0
+
+    def _update(self):
+        self.total_it += 1
+        s = (self.obs - self.mu) / self.sigma
+        s2 = (self.next_obs - self.mu) / self.sigma
+        with torch.no_grad():
+            noise = (torch.randn_like(self.act) * self.policy_noise).clamp(
+                -self.noise_clip, self.noise_clip)
+            a2 = (self.actor_t(s2) + noise).clamp(-1.0, 1.0)
+            sa2 = torch.cat([s2, a2], dim=-1)
+            y = self.rew + self.gamma * (1.0 - self.done) * torch.min(self.q1_t(sa2), self.q2_t(sa2))
+        sa = torch.cat([s, self.act], dim=-1)
+        critic_loss = F.mse_loss(self.q1(sa), y) + F.mse_loss(self.q2(sa), y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        if self.total_it % self.policy_freq == 0:
+            for p in self.q1.parameters():
+                p.requires_grad_(False)
+            pi = self.actor(s)
+            q = self.q1(torch.cat([s, pi], dim=-1))
+            lmbda = self.alpha / q.abs().mean().detach()
+            actor_loss = -lmbda * q.mean() + F.mse_loss(pi, self.act)
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            for p in self.q1.parameters():
+                p.requires_grad_(True)
+            polyak_(self.target_params, self.source_params, self.tau)
+
+    def step(self):
+        for _ in range(self.policy_freq):
+            self._update()
+        return None
+
+
+class IqlWorkload:
+    """IQL (section 3), in the reference order: (1) V towards the 0.7-expectile of
+    min Q_t(s, a), one Adam; (2) the actor by advantage-weighted regression with the
+    new V, w = min(exp(3 (min Q_t - V)), 100), Gaussian N(tanh(mu(s)), sigma^2) with a
+    state-independent log sigma clamped to [-5, 2], Adam at the cosine-decayed rate
+    (1e6 updates); (3) critics on y = r + 0.99(1-d) V(s') (new V), MSEs summed, one
+    Adam; (4) Polyak 0.005 on the target critics."""
+
+    def __init__(self, adam_impl="default", seed=0):
+        torch.manual_seed(seed)
+        self.gamma, self.tau, self.expectile, self.beta = 0.99, 0.005, 0.7, 3.0
+        self.lr, self.decay_updates, self.t = 3e-4, 1_000_000, 0
+        self.actor = nn.Sequential(*_relu_trunk(B_S, 256, 2), nn.Linear(256, B_A))
+        self.log_std = nn.Parameter(torch.zeros(B_A))
+        self.value = nn.Sequential(*_relu_trunk(B_S, 256, 2), nn.Linear(256, 1))
+        self.q1, self.q2 = make_critic(B_S, B_A), make_critic(B_S, B_A)
+        self.q1_t, self.q2_t = make_critic(B_S, B_A), make_critic(B_S, B_A)
+        self.q1_t.load_state_dict(self.q1.state_dict())
+        self.q2_t.load_state_dict(self.q2.state_dict())
+        for p in list(self.q1_t.parameters()) + list(self.q2_t.parameters()):
+            p.requires_grad_(False)
+        self.critic_params = list(self.q1.parameters()) + list(self.q2.parameters())
+        self.target_params = list(self.q1_t.parameters()) + list(self.q2_t.parameters())
+        self.value_opt = make_adam(self.value.parameters(), 3e-4, adam_impl)
+        self.actor_opt = make_adam(list(self.actor.parameters()) + [self.log_std], self.lr,
+                                   adam_impl)
+        self.critic_opt = make_adam(self.critic_params, 3e-4, adam_impl)
+        self.obs, self.act, self.rew, self.done, self.next_obs = fixed_batch(seed)
+        self.obs_act = torch.cat([self.obs, self.act], dim=-1)
+
+    def step(self):
+        with torch.no_grad():
+            q_t = torch.min(self.q1_t(self.obs_act), self.q2_t(self.obs_act))
+        # (1) value
+        u = q_t - self.value(self.obs)
+        value_loss = ((self.expectile - (u < 0).to(DTYPE)).abs() * u.pow(2)).mean()
+        self.value_opt.zero_grad(set_to_none=True)
+        value_loss.backward()
+        self.value_opt.step()
+        # (2) actor, with the new V
+        with torch.no_grad():
+            w = torch.exp(self.beta * (q_t - self.value(self.obs))).clamp(max=100.0)
+        mean = torch.tanh(self.actor(self.obs))
+        log_std = self.log_std.clamp(-5.0, 2.0)
+        z = (self.act - mean) * torch.exp(-log_std)
+        logp = (-0.5 * z.pow(2) - log_std - HALF_LOG_2PI).sum(-1, keepdim=True)
+        actor_loss = -(w * logp).mean()
+        frac = min(self.t, self.decay_updates) / self.decay_updates
+        self.actor_opt.param_groups[0]["lr"] = self.lr * 0.5 * (1.0 + math.cos(math.pi * frac))
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        # (3) critics on the new V(s')
+        with torch.no_grad():
+            y = self.rew + self.gamma * (1.0 - self.done) * self.value(self.next_obs)
+        critic_loss = F.mse_loss(self.q1(self.obs_act), y) + F.mse_loss(self.q2(self.obs_act), y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        # (4) Polyak
+        polyak_(self.target_params, self.critic_params, self.tau)
+        self.t += 1
+        return None
+
+
+class ConservativeSacWorkload(SacWorkload):
+    """CQL(H) with importance sampling (section 4) and COMBO (section 5) in the
+    shipped order: (a) y = r + 0.99(1-d) min Q_t(s', a'), no entropy term; (b) for
+    each push-down state s (all rows, or COMBO's model rows) 3N candidates at s:
+    N uniform (minus log 0.5^|A|), N from pi(.|s), N from pi(.|s') (minus their
+    detached log-probs; one actor pass per state set, the head sampled N times);
+    per critic L_TD + w (mean_s logsumexp(candidates) - mean_real Q(s, a)), one
+    Adam over both; then (c)-(e) as sac_update."""
+
+    def __init__(self, adam_impl="default", seed=0, layers=2, n_real=256,
+                 push_down="all", weight=5.0, samples=10):
+        super().__init__(adam_impl, "freeze", "foreach", seed, layers=layers)
+        self.n_real, self.push_down = n_real, push_down
+        self.weight, self.samples = weight, samples
+
+    def _candidates(self):
+        """The push-down rows' (s, candidate) inputs [m*3N, S+A] and log-densities [m, 3N]."""
+        b, n = self.obs.shape[0], self.samples
+        lo = self.n_real if self.push_down == "model" and self.n_real < b else 0
+        s, s2 = self.obs[lo:], self.next_obs[lo:]
+        m = b - lo
+        uniform = torch.rand(m, n, B_A) * 2.0 - 1.0
+        a_here, logp_here = self.actor.sample_n(s, n)
+        a_next, logp_next = self.actor.sample_n(s2, n)
+        cand = torch.cat([uniform, a_here, a_next], dim=1)
+        log_w = torch.cat([torch.full((m, n), -B_A * LOG2), logp_here, logp_next], dim=1)
+        sa = torch.cat([s.unsqueeze(1).expand(m, 3 * n, B_S), cand], dim=-1)
+        return sa.reshape(m * 3 * n, B_S + B_A), log_w
+
+    def _conservative_critic_step(self, y):
+        with torch.no_grad():
+            cand_sa, log_w = self._candidates()
+        up = self.n_real if self.n_real > 0 else self.obs.shape[0]
+        loss = 0.0
+        for q in (self.q1, self.q2):
+            q_data = q(self.obs_act)
+            q_cand = q(cand_sa).view(log_w.shape) - log_w
+            diff = torch.logsumexp(q_cand, dim=1).mean() - q_data[:up].mean()
+            loss = loss + F.mse_loss(q_data, y) + self.weight * diff
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        return loss
+
+    def _deterministic_backup(self, rew):
+        with torch.no_grad():
+            a2, _ = self.actor.sample(self.next_obs)
+            sa2 = torch.cat([self.next_obs, a2], dim=-1)
+            return rew + self.gamma * (1.0 - self.done) * torch.min(self.q1_t(sa2), self.q2_t(sa2))
+
+    def step(self):
+        alpha = self.log_alpha.detach().exp()
+        y = self._deterministic_backup(self.rew)
+        self._conservative_critic_step(y)
+        self._actor_alpha_polyak(alpha)
+        return None
+
+
+class MobileWorkload(SacWorkload):
+    """MOBILE (section 6): the penalty on the 244 model rows of a 256 batch (real
+    ratio 0.05, 12 real rows): the 5 elites of a 4 x 200 swish ensemble (a 5-member
+    `Ensemble`; the Rust side predicts only the elites of its 7) predict each row's
+    next state, N = 10 samples s'_ij = mu_i + sigma_i eps each, a'_ij ~ pi(.|s'_ij),
+    q_ij = min_k Q_t(s'_ij, a'_ij), u = Std_i(mean_j q_ij) (Bessel), r <- r - 1.0 u;
+    then SAC without the entropy backup, target clamped at 0, alpha clamped to <= 1,
+    critics' MSEs summed, one Adam."""
+
+    def __init__(self, adam_impl="default", seed=0, elites=5, samples=10, beta=1.0):
+        super().__init__(adam_impl, "freeze", "foreach", seed)
+        self.ensemble = Ensemble(elites, B_S + B_A, 1 + B_S)
+        for p in self.ensemble.parameters():
+            p.requires_grad_(False)
+        self.n_real = int(self.obs.shape[0] * 0.05)
+        self.elites, self.samples, self.beta = elites, samples, beta
+        self.log_alpha_max = 0.0
+
+    def _penalised_rewards(self):
+        e, n, lo = self.elites, self.samples, self.n_real
+        m = self.obs.shape[0] - lo
+        with torch.no_grad():
+            x = self.obs_act[lo:].unsqueeze(0).expand(e, m, B_S + B_A)
+            mu, lv = self.ensemble(x)
+            mu, std = mu[..., 1:].unsqueeze(2), (0.5 * lv[..., 1:]).exp().unsqueeze(2)
+            s2 = (mu + std * torch.randn(e, m, n, B_S)).reshape(e * m * n, B_S)
+            a2, _ = self.actor.sample(s2)
+            sa2 = torch.cat([s2, a2], dim=-1)
+            q = torch.min(self.q1_t(sa2), self.q2_t(sa2)).view(e, m, n).mean(2)
+            rew = self.rew.clone()
+            rew[lo:] -= self.beta * q.std(0).unsqueeze(1)
+        return rew
+
+    def step(self):
+        rew = self._penalised_rewards()
+        alpha = self.log_alpha.detach().exp()
+        with torch.no_grad():
+            a2, _ = self.actor.sample(self.next_obs)
+            sa2 = torch.cat([self.next_obs, a2], dim=-1)
+            q_t = torch.min(self.q1_t(sa2), self.q2_t(sa2))
+            y = (rew + self.gamma * (1.0 - self.done) * q_t).clamp(min=0.0)
+        critic_loss = F.mse_loss(self.q1(self.obs_act), y) + F.mse_loss(self.q2(self.obs_act), y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        self._actor_alpha_polyak(alpha)
+        return None
+
+
+# ---------------------------------------------------------------------------
 # Driver
 # ---------------------------------------------------------------------------
 def build(name, args):
@@ -818,6 +1125,17 @@ def build(name, args):
         return EnsembleEpochWorkload(args.adam, args.seed)
     if name == "context_sac_update":
         return ContextSacUpdateWorkload(args.seed)
+    if name == "td3bc_update":
+        return Td3BcWorkload(args.adam, args.seed)
+    if name == "iql_update":
+        return IqlWorkload(args.adam, args.seed)
+    if name == "cql_update":
+        return ConservativeSacWorkload(args.adam, args.seed)
+    if name == "combo_update":
+        return ConservativeSacWorkload(args.adam, args.seed, layers=3, n_real=128,
+                                       push_down="model")
+    if name == "mobile_update":
+        return MobileWorkload(args.adam, args.seed)
     raise ValueError(name)
 
 

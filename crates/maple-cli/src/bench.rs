@@ -3,7 +3,11 @@
 //! shipped code (`maple_agents::sac::Sac::update`, `maple_agents::ContextSac::update`,
 //! `maple_dynamics::EnsembleTrainer::step`, `maple_dynamics::Ensemble::predict_into`); the GRU
 //! BPTT is built from `maple-nn` primitives. `bench/pytorch_reference.py` runs the same
-//! four steps in PyTorch; `maple bench --pytorch PYTHON` runs both side by side.
+//! four steps in PyTorch; `maple bench --pytorch PYTHON` runs both side by side. The offline
+//! baselines' updates at `sac_update`'s shapes (TD3+BC, IQL, CQL, COMBO, MOBILE) are in
+//! `bench/baselines.rs`.
+
+mod baselines;
 
 use maple_agents::context_sac::{ContextSac, ContextSacConfig};
 use maple_agents::sac::{Batch, Sac, SacConfig};
@@ -49,14 +53,22 @@ impl SacUpdate {
         // `bench/pytorch_reference.py` clamps log σ to [−5, 2].
         cfg.log_std_min = -5.0;
         let agent = Sac::new(cfg, &mut rng).expect("the reference SAC config is valid");
-        let mut batch = Batch::new(b, s, a);
-        batch.obs = randn(&mut rng, b * s, 1.0);
-        batch.act = (0..b * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
-        batch.rew = randn(&mut rng, b, 1.0);
-        batch.done = (0..b).map(|_| if rng.uniform() < 0.05 { 1.0 } else { 0.0 }).collect();
-        batch.next_obs = randn(&mut rng, b * s, 1.0);
+        let batch = random_batch(&mut rng, b, s, a);
         SacUpdate { agent, batch, rng }
     }
+}
+
+/// A fixed random batch of `b` rows: standard normal observations, next observations and
+/// rewards, uniform actions in [−1, 1], 5 % terminal (drawn in the order obs, act, rew, done,
+/// next obs).
+fn random_batch(rng: &mut Rng, b: usize, s: usize, a: usize) -> Batch {
+    let mut batch = Batch::new(b, s, a);
+    batch.obs = randn(rng, b * s, 1.0);
+    batch.act = (0..b * a).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+    batch.rew = randn(rng, b, 1.0);
+    batch.done = (0..b).map(|_| if rng.uniform() < 0.05 { 1.0 } else { 0.0 }).collect();
+    batch.next_obs = randn(rng, b * s, 1.0);
+    batch
 }
 
 impl Workload for SacUpdate {
@@ -351,8 +363,9 @@ impl Workload for Ensemble20Epoch {
     }
 }
 
-/// Every workload by name, in the order of docs/REFERENCES.md R8, then the two extra ones.
-pub const NAMES: [&str; 7] = [
+/// Every workload by name, in the order of docs/REFERENCES.md R8 (the default four), then the
+/// extra ones, then the offline baselines' updates (`bench/baselines.rs`).
+pub const NAMES: [&str; 12] = [
     "sac_update",
     "gru_bptt",
     "ensemble_train",
@@ -360,6 +373,11 @@ pub const NAMES: [&str; 7] = [
     "ensemble20_infer",
     "ensemble20_epoch",
     "context_sac_update",
+    "td3bc_update",
+    "iql_update",
+    "cql_update",
+    "combo_update",
+    "mobile_update",
 ];
 
 /// Builds a workload by name.
@@ -372,6 +390,11 @@ pub fn make(name: &str, seed: u64) -> Option<Box<dyn Workload>> {
         "ensemble20_infer" => Box::new(EnsemblePredict::new(20, 11, 3, 50_000, seed)),
         "ensemble20_epoch" => Box::new(Ensemble20Epoch::new(seed)),
         "context_sac_update" => Box::new(ContextSacUpdate::new(seed)),
+        "td3bc_update" => Box::new(baselines::Td3BcUpdate::new(seed)),
+        "iql_update" => Box::new(baselines::IqlUpdate::new(seed)),
+        "cql_update" => Box::new(baselines::ConservativeUpdate::cql(seed)),
+        "combo_update" => Box::new(baselines::ConservativeUpdate::combo(seed)),
+        "mobile_update" => Box::new(baselines::MobileUpdate::new(seed)),
         _ => return None,
     })
 }

@@ -20,6 +20,9 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 5)]
     warmup: usize,
     /// Run only these workloads (repeatable). Default: the four of docs/REFERENCES.md R8.
+    /// Offline baselines at `sac_update`'s shapes: `iql_update`, `cql_update`, `combo_update`,
+    /// `mobile_update` time one update each; `td3bc_update` times one policy_freq cycle, i.e.
+    /// TWO updates (critics only, then critics + actor + targets).
     #[arg(long)]
     only: Vec<String>,
     /// A Python interpreter with torch installed (e.g. bench/.venv/bin/python): also run
