@@ -81,11 +81,13 @@ pub struct Td3BcConfig {
     pub obs_dim: usize,
     /// Action dimension `A` (actions in `[−1, 1]^A`, `max_action` = 1, baselines.md §1).
     pub act_dim: usize,
-    /// Hidden widths of the actor and of each critic (ReLU). Reference `[256, 256]` (§2: TD3BC `Actor`, `Critic`).
+    /// Hidden widths of the actor and of each critic (ReLU). Reference `[256, 256]`
+    /// (baselines.md §2: TD3BC `Actor`, `Critic`).
     pub hidden: Vec<usize>,
     /// Discount γ. Reference 0.99 (§2: TD3BC `main.py` argparse).
     pub gamma: f32,
-    /// Polyak rate τ of the target critics and target actor. Reference 0.005 (§2: TD3BC `main.py` argparse).
+    /// Polyak rate τ of the target critics and the target actor. Reference 0.005 (§2: TD3BC
+    /// `main.py` argparse).
     pub tau: f32,
     /// Actor Adam learning rate. Reference 3e-4 (§2: TD3BC `TD3_BC.__init__`).
     pub actor_lr: f32,
@@ -93,13 +95,17 @@ pub struct Td3BcConfig {
     pub critic_lr: f32,
     /// Minibatch size of one update. Reference 256 (§2: TD3BC `main.py` argparse).
     pub batch_size: usize,
-    /// Standard deviation σ of the target policy smoothing noise. Reference 0.2 (§2: TD3BC `main.py` argparse, × max_action).
+    /// Standard deviation σ of the target policy smoothing noise. Reference 0.2 (§2: TD3BC
+    /// `main.py` argparse, × max_action = 1).
     pub policy_noise: f32,
-    /// Clip c of the target policy smoothing noise. Reference 0.5 (§2: TD3BC `main.py` argparse, × max_action).
+    /// Clip c of the target policy smoothing noise. Reference 0.5 (§2: TD3BC `main.py` argparse,
+    /// × max_action = 1).
     pub noise_clip: f32,
-    /// The actor and the targets update on every `policy_freq`-th update. Reference 2 (§2: TD3BC `main.py` argparse).
+    /// The actor and the targets update on every `policy_freq`-th update. Reference 2 (§2:
+    /// TD3BC `main.py` argparse).
     pub policy_freq: u32,
-    /// BC weight α of `λ = α / mean|Q|`. Reference 2.5 on all tasks (§2: TD3BC argparse; CORL `td3_bc` yamls).
+    /// BC weight α of `λ = α / mean|Q|`. Reference 2.5 on all tasks (§2: TD3BC argparse; CORL
+    /// `td3_bc` yamls).
     pub alpha: f32,
 }
 
@@ -315,18 +321,19 @@ impl Td3Bc {
         &self.actor
     }
 
-    /// The deterministic actions `tanh(actor((s − μ)/σ))` `[n, A]` for raw `obs[n, S]`.
-    /// Allocates per call; meant for acting, not for updates.
-    pub fn act(&self, obs: &[f32], n: usize) -> Vec<f32> {
+    /// The deterministic actions `tanh(actor((s − μ)/σ))` `[n, A]` for raw `obs[n, S]` (what
+    /// [`crate::MemorylessPolicy::act`] returns either way). Allocates per call; meant for
+    /// acting, not for updates.
+    pub fn deterministic_action(&self, obs: &[f32], n: usize) -> Vec<f32> {
         let mut x = vec![0.0; n * self.cfg.obs_dim];
         self.normalizer.apply(&obs[..n * self.cfg.obs_dim], &mut x);
         let mut cache = self.actor_net.cache(n);
         self.actor_net.forward(&self.actor.data, &x, n, &mut cache).to_vec()
     }
 
-    /// [`Td3Bc::act`] as an ONNX graph: input `observation [batch, S]` (raw), then
-    /// `(observation − μ)/σ` as `Sub` and `Div` nodes against stored `μ`, `σ`, the actor MLP
-    /// and its `Tanh`; output `action [batch, A]`.
+    /// [`Td3Bc::deterministic_action`] as an ONNX graph: input `observation [batch, S]` (raw),
+    /// then `(observation − μ)/σ` as `Sub` and `Div` nodes against stored `μ`, `σ`, the actor
+    /// MLP and its `Tanh`; output `action [batch, A]`.
     pub fn onnx_policy(&self) -> OnnxGraph {
         let (s, a) = (self.cfg.obs_dim, self.cfg.act_dim);
         let mut g = OnnxGraph::new();
@@ -509,7 +516,7 @@ impl crate::MemorylessPolicy for Td3Bc {
 
     /// The deterministic action whatever `deterministic` says (TD3+BC evaluates it; no noise).
     fn act(&self, obs: &[f32], n: usize, _deterministic: bool, _rng: &mut Rng) -> Vec<f32> {
-        Td3Bc::act(self, obs, n)
+        self.deterministic_action(obs, n)
     }
 
     fn onnx_policy(&self) -> OnnxGraph {

@@ -105,7 +105,7 @@ fn lambda_on_the_agent_with_a_constant_critic() {
     last.weight.of_mut(&mut ag.critics[0].arena.data).fill(0.0);
     last.bias.of_mut(&mut ag.critics[0].arena.data).fill(-2.0);
     let b = batch(&cfg, 5, 2);
-    let pi = ag.act(&b.obs, 5);
+    let pi = ag.deterministic_action(&b.obs, 5);
     let bc = pi.iter().zip(&b.act).map(|(p, a)| ((p - a) as f64).powi(2)).sum::<f64>() / 10.0;
     ag.normalise_batch(&b);
     let o = ag.actor_gradient(&b.act, 5);
@@ -210,7 +210,8 @@ fn actor_and_targets_change_only_on_every_policy_freq_th_update() {
             let after = fingerprint(&ag);
             let actor_step = k % u64::from(freq) == 0; // total_it counted from 1
             assert_eq!(m.actor_updated, actor_step, "update {k}, policy_freq {freq}");
-            // [0] actor, [1] actor target, [5] critic 1, [6] its target, [10] critic 2, [11] target 2.
+            // [0] actor, [1] actor target, [5] critic 1, [6] its target, [10] critic 2,
+            // [11] its target.
             for i in [0, 1, 6, 11] {
                 assert_eq!(before[i] != after[i], actor_step, "update {k}: part {i}");
             }
@@ -238,7 +239,7 @@ fn the_agent_reads_raw_observations_through_its_normaliser() {
         skewed(3).apply(&b.obs, &mut n.obs);
         skewed(3).apply(&b.next_obs, &mut n.next_obs);
         assert_eq!(raw.update(&b, &mut r1), pre.update(&n, &mut r2));
-        assert_eq!(raw.act(&b.obs, 5), pre.act(&n.obs, 5));
+        assert_eq!(raw.deterministic_action(&b.obs, 5), pre.deterministic_action(&n.obs, 5));
         assert_eq!(raw.q_values(&b.obs, &b.act, 5), pre.q_values(&n.obs, &b.act, 5));
     }
     assert_eq!(fingerprint(&raw), fingerprint(&pre));
@@ -286,7 +287,7 @@ fn checkpoint_round_trip_acts_and_values_the_same() {
     let back = Td3Bc::load(&path).unwrap();
     let b = batch(&cfg, 5, 50);
     assert_eq!((back.config(), back.normalizer(), back.updates()), (&cfg, &skewed(3), 4));
-    assert_eq!(back.act(&b.obs, 5), ag.act(&b.obs, 5));
+    assert_eq!(back.deterministic_action(&b.obs, 5), ag.deterministic_action(&b.obs, 5));
     assert_eq!(back.q_values(&b.obs, &b.act, 5), ag.q_values(&b.obs, &b.act, 5));
     assert_eq!(bits(&back.actor_target.data), bits(&ag.actor_target.data));
     assert_eq!(bits(&back.critics[1].target.data), bits(&ag.critics[1].target.data));
@@ -322,7 +323,7 @@ fn memoryless_act_is_the_deterministic_action_either_way() {
     let mut rng = Rng::new(0);
     let (det, sampled) = (p.act(&b.obs, 4, true, &mut rng), p.act(&b.obs, 4, false, &mut rng));
     assert_eq!(det, sampled);
-    assert_eq!(det, ag.act(&b.obs, 4));
+    assert_eq!(det, ag.deterministic_action(&b.obs, 4));
     assert!(det.iter().all(|a| a.abs() < 1.0));
     assert_eq!((p.obs_dim(), p.act_dim(), p.updates()), (3, 2, 0));
 }
@@ -354,7 +355,7 @@ fn probe_one_step_bandit_learns_the_best_action_against_the_data_mean() {
         ag.update(&b, &mut rng);
     }
     let probe: Vec<f32> = (0..16).map(|i| 4.0 + (i as f32 + 0.5) / 8.0).collect();
-    let act = ag.act(&probe, 16);
+    let act = ag.deterministic_action(&probe, 16);
     assert!(act.iter().all(|a| (a - 0.3).abs() < 0.1), "actions {act:?}, want 0.3 ± 0.1");
     let mean = act.iter().sum::<f32>() / 16.0;
     assert!(mean > 0.2, "mean action {mean}: the Q term did not pull away from the data's 0.1");
