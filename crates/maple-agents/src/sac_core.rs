@@ -189,5 +189,19 @@ pub fn check_rates(tau: f32, rates: [f32; 4]) -> Result<(), (&'static str, Strin
     Ok(())
 }
 
+/// The actor's learning rate at update `t` (counted from 0): `base·(1 + cos(π·min(t, T)/T))/2`
+/// for `decay_updates = Some(T)`, in `f64` (IQLo `cosine_decay_schedule(−lr, max_steps)`; CORL
+/// `CosineAnnealingLR(T_max = max_steps)`; COMBO's and MOBILE's actor, per update), `base` for `None`. `T` must be positive
+/// (each config's `validate`).
+pub fn cosine_lr(base: f32, t: u64, decay_updates: Option<u64>) -> f32 {
+    match decay_updates {
+        None => base,
+        Some(big_t) => {
+            let frac = t.min(big_t) as f64 / big_t.max(1) as f64;
+            (base as f64 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())) as f32
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -348,9 +348,10 @@ pub fn dataset_kind(a: &TrainArgs) -> Result<DatasetKind> {
             let d = a.dataset.clone().unwrap_or_default();
             DatasetKind::from_file_name(&d).with_context(|| {
                 format!(
-                    "--algo mopo needs MOPO's per-task row, but the kind of {} is not recognised \
+                    "--algo {} needs its per-task row, but the kind of {} is not recognised \
                      from its name (random, medium, medium-replay/mixed, medium-expert): pass \
                      --kind",
+                    a.algo.name(),
                     d.display()
                 )
             })
@@ -373,7 +374,7 @@ pub fn spec(a: &TrainArgs, task: Task) -> Result<TrainSpec> {
     // The kind picks the per-task rows: MAPLE's table needs it only for halfcheetah (a name
     // it does not recognise is then left to the table's error), MOPO's always.
     let kind = match a.algo {
-        Algo::Mopo => Some(dataset_kind(a)?),
+        algo if algo.needs_kind() => Some(dataset_kind(a)?),
         _ => match &a.kind {
             Some(k) => Some(DatasetKind::parse(k).with_context(|| {
                 format!(

@@ -2,12 +2,13 @@
 //! `maple_train::eval::evaluate` acts: for MAPLE's recurrent policy, a GRU state `h` and the
 //! previous action `a_{t−1}` per environment (and the previous reward `r_{t−1}`, given by the
 //! caller, for extractors that read it: `varibad`), all zero at an episode start and carried
-//! from step to step ([`ContextSac::act_into`]); for plain SAC, nothing ([`Sac::act`]). The raw
-//! observations go in (the evaluation normalises nothing). Sampled actions draw their normal
+//! from step to step ([`ContextSac::act_into`]); for the memoryless policies (SAC, CQL, COMBO,
+//! MOBILE, TD3+BC, IQL), nothing ([`MemorylessPolicy::act`]). The raw observations go in (a
+//! policy that normalises them, TD3+BC, does so itself). Sampled actions draw their normal
 //! noise from one [`Rng`], seeded explicitly.
 
+use maple_agents::MemorylessPolicy;
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
-use maple_agents::sac::Sac;
 use maple_core::Rng;
 use maple_train::eval::{Agent, Policy};
 
@@ -72,7 +73,7 @@ struct Recurrent {
 /// The agent and, for MAPLE, its per-environment state.
 enum Kind {
     Context(Box<ContextSac>, Recurrent),
-    Plain(Box<Sac>),
+    Plain(Box<dyn MemorylessPolicy>),
 }
 
 /// A loaded agent acting in `n` environments.
@@ -102,7 +103,7 @@ impl Actor {
     pub fn policy(&self) -> Policy<'_> {
         match &self.kind {
             Kind::Context(p, _) => Policy::Context(p),
-            Kind::Plain(p) => Policy::Plain(p),
+            Kind::Plain(p) => Policy::Plain(p.as_ref()),
         }
     }
 
@@ -221,7 +222,7 @@ impl Actor {
             }
             Kind::Plain(p) => {
                 self.n = rows;
-                Ok(p.act(obs, rows, deterministic, &mut self.rng).0)
+                Ok(p.act(obs, rows, deterministic, &mut self.rng))
             }
         }
     }

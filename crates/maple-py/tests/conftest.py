@@ -88,3 +88,14 @@ def sac_run(tmp_path_factory, hopper_data):
     out = tmp_path_factory.mktemp("runs") / "sac"
     maple_rs.train("sac-offline", str(hopper_data), "hopper", str(out), epochs=2, seed=1, **TINY)
     return out
+
+
+@pytest.fixture(scope="session", params=["td3bc", "iql", "cql", "combo", "mobile"])
+def suite_run(request, tmp_path_factory, hopper_data):
+    """A run of 2 tiny epochs of each comparison algorithm (memoryless policies; COMBO and
+    MOBILE fit the tiny ensemble)."""
+    out = tmp_path_factory.mktemp("runs") / request.param
+    got = maple_rs.train(request.param, str(hopper_data), "hopper", str(out), epochs=2, seed=1,
+                         **TINY)
+    assert got == str(out)
+    return out

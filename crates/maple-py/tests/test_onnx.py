@@ -109,3 +109,22 @@ def test_exported_sac_policy_matches_over_1000_steps(sac_run, tmp_path):
         if term or trunc:
             obs, _ = env.reset()
     env.close()
+
+
+def test_exported_comparison_suite_policies_match_the_rust_policies(suite_run, tmp_path):
+    """TD3+BC (observation normalisation inside the graph), IQL (Gaussian mean), CQL, COMBO and
+    MOBILE (tanh-Gaussian SAC actors): the ONNX model acts as `maple_rs.load_policy` does on
+    batches of 8 raw observations."""
+    path, model = export(suite_run, tmp_path)
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert meta["algo"] == suite_run.name and meta["hidden_dim"] == "0"
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == ["observation"]
+    policy = maple_rs.load_policy(str(suite_run), n=8)
+    rng = np.random.default_rng(2)
+    for step in range(100):
+        o = rng.normal(0.0, 2.0, (8, 11)).astype(np.float32)
+        (a_onnx,) = sess.run(None, {"observation": o})
+        a_rust = policy.act(o)
+        assert a_onnx.shape == (8, 3)
+        assert np.abs(a_onnx - a_rust).max() <= TOL, (suite_run.name, step)

@@ -1,5 +1,6 @@
-//! The offline algorithms on the run driver: [`maple`] (the context-aware SAC of Algorithm 1)
-//! and [`sac`] (plain SAC: `mopo`, `mopo-loose`, `sac-offline`). This module is the only place
+//! The offline algorithms on the run driver: [`maple`] (the context-aware SAC of Algorithm 1),
+//! [`sac`] (plain SAC: `mopo`, `mopo-loose`, `sac-offline`; with CQL's term `cql` and `combo`;
+//! with [`mobile`]'s penalty `mobile`) and [`model_free`] ([`td3bc`], [`iql`]). This module is the only place
 //! that turns an [`Algo`] into code: [`resolve`] picks each algorithm's agent settings,
 //! [`build`] its [`Algorithm`], and [`train`] runs resolve → build → [`run::drive`]. (The
 //! per-task table an algorithm starts from is configuration: [`crate::config::resolve_loop`].)
@@ -11,20 +12,25 @@ use maple_data::Trajectories;
 use maple_dynamics::{DynamicsConfig, Ensemble};
 use maple_env::Task;
 
-use crate::config::{Algo, DatasetKind, RunConfig, check_data_dims, check_dims};
+use crate::config::{AgentKind, Algo, DatasetKind, RunConfig, check_data_dims, check_dims};
 use crate::env::EnvConfig;
 use crate::error::RunError;
 use crate::rollout::RolloutBounds;
 use crate::run::{self, AgentConfig, Algorithm, Observer, ResolvedConfig, RunOptions, RunOutcome};
 
+pub mod iql;
 pub mod maple;
+pub mod mobile;
+pub mod model_free;
 pub mod sac;
+pub mod td3bc;
 
 /// What an algorithm is built from besides its settings.
 pub struct RunInputs<'a> {
     /// The segmented real trajectories.
     pub traj: &'a Trajectories,
-    /// The fitted ensemble on the same data (required unless `sac-offline`).
+    /// The fitted ensemble on the same data (required unless the algorithm is model-free:
+    /// `sac-offline`, `td3bc`, `iql`, `cql`).
     pub ensemble: Option<&'a Ensemble>,
     /// The task (its widths, the per-task constants already in the settings, the D4RL scores).
     pub task: Task,
@@ -79,13 +85,11 @@ pub fn resolve(
     if !cfg.model.state_clip {
         bounds = RolloutBounds::unbounded(task.obs_dim(), bounds.reward_min, bounds.reward_max);
     }
-    let agent = match algo {
-        Algo::Maple | Algo::VaribadMaple | Algo::Varibad => {
-            AgentConfig::Context(maple::agent_config(cfg, task, &bounds))
-        }
-        Algo::Mopo | Algo::MopoLoose | Algo::SacOffline => {
-            AgentConfig::Plain(sac::agent_config(cfg, task))
-        }
+    let agent = match algo.agent() {
+        AgentKind::Context => AgentConfig::Context(maple::agent_config(cfg, task, &bounds)),
+        AgentKind::Sac => AgentConfig::Plain(sac::agent_config(cfg, task)),
+        AgentKind::Td3Bc => AgentConfig::Td3Bc(td3bc::agent_config(cfg, task)?),
+        AgentKind::Iql => AgentConfig::Iql(iql::agent_config(cfg, task)?),
     };
     Ok(ResolvedConfig {
         algo,
@@ -131,7 +135,7 @@ pub fn build<'a>(
                 &mut rng_init,
             )?)
         }
-        (Algo::Mopo | Algo::MopoLoose, AgentConfig::Plain(a)) => {
+        (Algo::Mopo | Algo::MopoLoose | Algo::Combo | Algo::Mobile, AgentConfig::Plain(a)) => {
             let ensemble = inputs.ensemble.ok_or_else(no_ensemble)?;
             Box::new(sac::SacAlgorithm::new(
                 cfg,
@@ -142,7 +146,7 @@ pub fn build<'a>(
                 &mut rng_init,
             )?)
         }
-        (Algo::SacOffline, AgentConfig::Plain(a)) => Box::new(sac::SacAlgorithm::new(
+        (Algo::SacOffline | Algo::Cql, AgentConfig::Plain(a)) => Box::new(sac::SacAlgorithm::new(
             cfg,
             a.clone(),
             None,
@@ -150,6 +154,12 @@ pub fn build<'a>(
             inputs.traj,
             &mut rng_init,
         )?),
+        (Algo::Td3Bc, AgentConfig::Td3Bc(a)) => {
+            Box::new(td3bc::build(cfg, a.clone(), inputs.traj, &mut rng_init)?)
+        }
+        (Algo::Iql, AgentConfig::Iql(a)) => {
+            Box::new(iql::build(cfg, a.clone(), inputs.traj, &mut rng_init)?)
+        }
         (algo, _) => {
             return Err(RunError::Config {
                 field: "agent",

@@ -6,18 +6,24 @@
 //! | [`settings`] | [`RunConfig`] in its typed parts ([`Schedule`], [`ModelRollouts`], [`SacSettings`], [`ContextSettings`]) and the two [`Preset`]s |
 //! | [`algo`] | [`Algo`]: the offline algorithms by name |
 //! | [`kind`] | [`DatasetKind`]: the D4RL dataset kinds that pick a table row |
+//! | [`baselines`] | the comparison suite's settings ([`BaselineSettings`]) and tables ([`combo_row`], [`mobile_row`], [`baseline_config`]) |
 //! | [`tables`] | MAPLE's per-task table ([`task_row`], [`Scale`]) and MOPO's ([`mopo_row`], [`mopo_config`]) |
 //! | [`resolve`] | [`resolve_loop`]: preset → task row → reduced → file → flags → seed → overrides |
 //! | [`dims`] | the data's and the ensemble's dimensions against the task |
 
 pub mod algo;
+pub mod baselines;
 pub mod dims;
 pub mod kind;
 pub mod resolve;
 pub mod settings;
 pub mod tables;
 
-pub use algo::Algo;
+pub use algo::{AgentKind, Algo};
+pub use baselines::{
+    BaselineSettings, CqlSettings, IqlSettings, MobileSettings, Td3BcSettings, baseline_config,
+    combo_row, mobile_row,
+};
 pub use dims::{check_data_dims, check_dims};
 pub use kind::DatasetKind;
 pub use resolve::{

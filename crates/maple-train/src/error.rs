@@ -97,6 +97,12 @@ pub enum RunError {
     /// The plain SAC agent refused its config.
     #[error(transparent)]
     Sac(#[from] maple_agents::sac::SacError),
+    /// The TD3+BC agent refused its config or a file.
+    #[error(transparent)]
+    Td3Bc(#[from] maple_agents::td3bc::Td3BcError),
+    /// The IQL agent refused its config or a file.
+    #[error(transparent)]
+    Iql(#[from] maple_agents::iql::IqlError),
     /// A rollout failed.
     #[error(transparent)]
     Rollout(#[from] crate::rollout::RolloutError),

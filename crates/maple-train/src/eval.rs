@@ -18,14 +18,17 @@
 use maple_core::stats::mean_std;
 use std::path::{Path, PathBuf};
 
+use maple_agents::MemorylessPolicy;
 use maple_agents::context_sac::{ContextActScratch, ContextSac};
+use maple_agents::iql::Iql;
 use maple_agents::sac::Sac;
+use maple_agents::td3bc::Td3Bc;
 use maple_core::Rng;
 use maple_data::normalized_score;
 use maple_env::{EnvError, Perturbation, StepResult, Task};
 use serde::{Deserialize, Serialize};
 
-use crate::config::Algo;
+use crate::config::{AgentKind, Algo};
 use crate::env::{EnvBuildError, EnvConfig, EvalEnvs};
 
 /// What can go wrong evaluating a policy or reading a run directory.
@@ -101,8 +104,9 @@ pub enum EvalError {
 pub enum Policy<'a> {
     /// MAPLE's context-aware SAC (policy GRU over `(s_t, a_{t−1})`).
     Context(&'a ContextSac),
-    /// Plain SAC (MOPO, MOPO-loose, offline SAC).
-    Plain(&'a Sac),
+    /// A policy of the current observation (SAC: MOPO, MOPO-loose, offline SAC, CQL, COMBO,
+    /// MOBILE; TD3+BC; IQL).
+    Plain(&'a dyn MemorylessPolicy),
 }
 
 impl<'a> From<&'a ContextSac> for Policy<'a> {
@@ -117,12 +121,18 @@ impl<'a> From<&'a Sac> for Policy<'a> {
     }
 }
 
+impl<'a> From<&'a dyn MemorylessPolicy> for Policy<'a> {
+    fn from(a: &'a dyn MemorylessPolicy) -> Self {
+        Policy::Plain(a)
+    }
+}
+
 impl Policy<'_> {
     /// `(S, A)` of the policy.
     pub fn dims(&self) -> (usize, usize) {
         match self {
             Policy::Context(p) => (p.config().obs_dim, p.config().act_dim),
-            Policy::Plain(p) => (p.config().obs_dim, p.config().act_dim),
+            Policy::Plain(p) => (p.obs_dim(), p.act_dim()),
         }
     }
 
@@ -140,8 +150,8 @@ impl Policy<'_> {
 pub enum Agent {
     /// MAPLE's context-aware SAC.
     Context(Box<ContextSac>),
-    /// Plain SAC.
-    Plain(Box<Sac>),
+    /// A memoryless policy (SAC, TD3+BC, IQL).
+    Plain(Box<dyn MemorylessPolicy>),
 }
 
 impl Agent {
@@ -149,7 +159,7 @@ impl Agent {
     pub fn policy(&self) -> Policy<'_> {
         match self {
             Agent::Context(a) => Policy::Context(a),
-            Agent::Plain(a) => Policy::Plain(a),
+            Agent::Plain(a) => Policy::Plain(a.as_ref()),
         }
     }
 
@@ -161,19 +171,27 @@ impl Agent {
         }
     }
 
-    /// Loads `path` as the agent `algo` trains (`maple`: [`ContextSac`], the others: [`Sac`]).
+    /// Loads `path` as the agent `algo` trains ([`Algo::agent`]: [`ContextSac`], [`Sac`],
+    /// [`Td3Bc`], [`Iql`]).
     pub fn load(algo: Algo, path: &Path) -> Result<Agent, EvalError> {
         let bad = |why: String| EvalError::Checkpoint { path: path.to_path_buf(), why };
         if !path.is_file() {
             return Err(bad("not found (the run has not finished, or was moved)".into()));
         }
-        if algo.context_agent() {
-            ContextSac::load(path)
-                .map(|a| Agent::Context(Box::new(a)))
-                .map_err(|e| bad(e.to_string()))
-        } else {
-            Sac::load(path).map(|a| Agent::Plain(Box::new(a))).map_err(|e| bad(e.to_string()))
+        fn plain<A: MemorylessPolicy + 'static, E: ToString>(
+            r: Result<A, E>,
+        ) -> Result<Agent, String> {
+            r.map(|a| Agent::Plain(Box::new(a))).map_err(|e| e.to_string())
         }
+        match algo.agent() {
+            AgentKind::Context => ContextSac::load(path)
+                .map(|a| Agent::Context(Box::new(a)))
+                .map_err(|e| e.to_string()),
+            AgentKind::Sac => plain(Sac::load(path)),
+            AgentKind::Td3Bc => plain(Td3Bc::load(path)),
+            AgentKind::Iql => plain(Iql::load(path)),
+        }
+        .map_err(bad)
     }
 }
 
@@ -205,7 +223,7 @@ struct Actor<'a> {
 /// The two kinds of agent, the context one with its scratch.
 enum ActorKind<'a> {
     Context(&'a ContextSac, Box<ContextActScratch>),
-    Plain(&'a Sac),
+    Plain(&'a dyn MemorylessPolicy),
 }
 
 impl<'a> Actor<'a> {
@@ -259,7 +277,7 @@ impl<'a> Actor<'a> {
                 );
             }
             ActorKind::Plain(p) => {
-                let (out, _) = p.act(&self.obs, m, true, &mut self.noise);
+                let out = p.act(&self.obs, m, true, &mut self.noise);
                 self.action[..m * a].copy_from_slice(&out);
             }
         }

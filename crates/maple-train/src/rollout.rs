@@ -414,4 +414,4 @@ fn check_inputs(
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -1,5 +1,6 @@
-//! The conformance harness of the run driver: every algorithm (`maple`, `mopo`, `mopo-loose`,
-//! `sac-offline`) on a tiny synthetic Hopper-shaped dataset with a tiny fitted ensemble and an
+//! The conformance harness of the run driver: every algorithm ([`Algo::ALL`]: MAPLE, its
+//! ablations and baselines, the VariBAD pair, and the comparison suite TD3+BC, IQL, CQL,
+//! COMBO, MOBILE) on a tiny synthetic Hopper-shaped dataset with a tiny fitted ensemble and an
 //! evaluation of one short episode in the Hopper-shaped drift probe, whose dynamics are the
 //! dataset's (`maple_env::probe::Drift`: no simulator, so the harness runs without the feature
 //! `mujoco`; one test evaluates in MuJoCo's Hopper where the build has it):
@@ -15,7 +16,9 @@
 use std::path::{Path, PathBuf};
 
 use maple_agents::context_sac::{ContextSac, VaeConfig};
+use maple_agents::iql::Iql;
 use maple_agents::sac::Sac;
+use maple_agents::td3bc::Td3Bc;
 use maple_core::Rng;
 use maple_data::{SegmentOptions, Trajectories, Transitions, segment};
 use maple_dynamics::{DynamicsConfig, Ensemble, Silent, TrainingData, fit};
@@ -23,7 +26,10 @@ use maple_env::Task;
 use maple_nn::Checkpoint;
 use maple_train::RunError;
 use maple_train::algos::{self, RunInputs};
-use maple_train::config::{Algo, DatasetKind, RunConfig, mopo_config, without_maple_constraints};
+use maple_train::config::{
+    AgentKind, Algo, DatasetKind, RunConfig, baseline_config, mopo_config,
+    without_maple_constraints,
+};
 use maple_train::env::EnvConfig;
 use maple_train::run::{
     Control, EpochMetrics, METRIC_COLUMNS, Observer, Quiet, RunOptions, RunOutcome, Status,
@@ -103,6 +109,18 @@ fn tiny(algo: Algo, epochs: usize) -> RunConfig {
         Algo::Mopo => mopo_config(&base, Task::Hopper, DatasetKind::Medium),
         // H = 1000 over ⌈40·4/1000⌉ = 1 rollout per epoch, 20 windows of 50 in a 32-window pool.
         Algo::Varibad => without_maple_constraints(base),
+        // The suite's own tables; the networks stay tiny and CQL's term samples 3 actions.
+        Algo::Td3Bc | Algo::Iql | Algo::Cql | Algo::Combo | Algo::Mobile => {
+            let mut c = baseline_config(algo, &base, Task::Hopper, Some(DatasetKind::Medium));
+            c.sac.mlp_hidden = vec![16];
+            if let Some(q) = c.baselines.cql.as_mut() {
+                q.samples = 3;
+            }
+            if let Some(m) = c.baselines.mobile.as_mut() {
+                m.samples = 3;
+            }
+            c
+        }
         _ => base,
     }
 }
@@ -181,15 +199,36 @@ fn same_params(a: &Checkpoint, b: &Checkpoint) -> bool {
 
 /// Deterministic actions of an agent loaded from `path` (inference checkpoint or state).
 fn actions(algo: Algo, path: &Path, state: bool, obs: &[f32], n: usize) -> Vec<f32> {
+    use maple_agents::MemorylessPolicy;
     let mut noise = Rng::new(0);
-    if algo.context_agent() {
-        let a = if state { ContextSac::load_state(path) } else { ContextSac::load(path) }.unwrap();
-        let last = vec![0.0; n * A];
-        let hid = a.initial_hidden(n);
-        a.act(obs, &last, &vec![0.0; n], &hid, n, true, &mut noise).0
-    } else {
-        let a = if state { Sac::load_state(path) } else { Sac::load(path) }.unwrap();
-        a.act(obs, n, true, &mut noise).0
+    let plain: Box<dyn MemorylessPolicy> = match algo.agent() {
+        AgentKind::Context => {
+            let a =
+                if state { ContextSac::load_state(path) } else { ContextSac::load(path) }.unwrap();
+            let last = vec![0.0; n * A];
+            let hid = a.initial_hidden(n);
+            return a.act(obs, &last, &vec![0.0; n], &hid, n, true, &mut noise).0;
+        }
+        AgentKind::Sac => {
+            Box::new(if state { Sac::load_state(path) } else { Sac::load(path) }.unwrap())
+        }
+        AgentKind::Td3Bc => {
+            Box::new(if state { Td3Bc::load_state(path) } else { Td3Bc::load(path) }.unwrap())
+        }
+        AgentKind::Iql => {
+            Box::new(if state { Iql::load_state(path) } else { Iql::load(path) }.unwrap())
+        }
+    };
+    plain.act(obs, n, true, &mut noise)
+}
+
+/// The parameters of the inference checkpoint at `path`, loaded as `algo`'s agent.
+fn loaded_params(algo: Algo, path: &Path) -> Checkpoint {
+    match algo.agent() {
+        AgentKind::Context => ContextSac::load(path).unwrap().checkpoint(),
+        AgentKind::Sac => Sac::load(path).unwrap().checkpoint(),
+        AgentKind::Td3Bc => Td3Bc::load(path).unwrap().checkpoint(),
+        AgentKind::Iql => Iql::load(path).unwrap().checkpoint(),
     }
 }
 
@@ -238,7 +277,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
             _ if algo.context_agent() => {
                 assert_eq!(m1.model_pool_rows, 2 * cfg.model.rollout_batch)
             }
-            Algo::SacOffline => assert_eq!(m1.model_pool_rows, 0),
+            _ if !algo.uses_model() => assert_eq!(m1.model_pool_rows, 0),
             _ => assert!(m1.model_pool_rows > 0 && m1.model_pool_rows <= 80 * cfg.model.horizon),
         }
         // The run directory.
@@ -260,11 +299,7 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
         assert_eq!(a1.len(), 5 * A);
         assert!(a1.iter().all(|x| x.is_finite() && x.abs() <= 1.0));
         assert_eq!(a1, a2, "{}", algo.name());
-        let loaded = if algo.context_agent() {
-            ContextSac::load(&inference).unwrap().checkpoint()
-        } else {
-            Sac::load(&inference).unwrap().checkpoint()
-        };
+        let loaded = loaded_params(algo, &inference);
         assert!(same_params(&loaded, &o.final_params), "{}", algo.name());
         // One seed, one run.
         let again = tmp(&format!("shape-{}-again", algo.name()));

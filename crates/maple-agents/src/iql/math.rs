@@ -84,16 +84,4 @@ pub fn gaussian_log_prob_backward(
     }
 }
 
-/// The actor's learning rate at update `t` (counted from 0): `base·(1 + cos(π·min(t, T)/T))/2`
-/// for `decay_updates = Some(T)` (IQLo `cosine_decay_schedule(−lr, max_steps)`; CORL
-/// `CosineAnnealingLR(T_max = max_steps)`), `base` for `None`. `T` must be positive
-/// ([`super::IqlConfig::validate`]).
-pub fn cosine_lr(base: f32, t: u64, decay_updates: Option<u64>) -> f32 {
-    match decay_updates {
-        None => base,
-        Some(big_t) => {
-            let frac = t.min(big_t) as f64 / big_t.max(1) as f64;
-            (base as f64 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())) as f32
-        }
-    }
-}
+pub use crate::sac_core::cosine_lr;

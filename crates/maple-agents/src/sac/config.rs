@@ -55,27 +55,33 @@ pub struct SacConfig {
     /// default also for configs written before the field existed); `false` = the deterministic
     /// backup of CQL, COMBO and MOBILE (CQLo `deterministic_backup`, JCQL `backup_entropy`,
     /// KIT/MOB `deterministic_backup=True`).
-    #[serde(default = "backup_entropy_default")]
+    #[serde(default = "backup_entropy_default", skip_serializing_if = "is_true")]
     pub backup_entropy: bool,
     /// CQL(H)'s conservative term added to each critic's loss (CQL; COMBO on mixed batches);
     /// `None` (the default) = plain SAC critics.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub conservative: Option<ConservativeConfig>,
     /// Upper bound on α, applied after every temperature step by clamping
     /// `log α ≤ ln(alpha_max)`: MOBILE's `α ∈ [0, 1]` (MOB `policies/mobile.py::learn`, which
     /// clamps the α it uses rather than `log α`). `None` (the default) = no bound.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha_max: Option<f32>,
     /// `Some(T)`: cosine decay of the actor's learning rate over `T` updates, `lr_t = actor_lr ·
     /// (1 + cos(π · min(t, T)/T)) / 2` before update `t` (0-based) — COMBO and MOBILE anneal it
     /// to 0 over training (KIT `run_combo.py`, MOB `default.py` `lr_scheduler`, per epoch there,
     /// per update here). `None` (the default) = constant `actor_lr`.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub actor_lr_decay_updates: Option<u64>,
 }
 
 fn backup_entropy_default() -> bool {
     true
+}
+
+/// The new fields are left out of a written config at their defaults, so the `config.toml` of
+/// the algorithms that do not use them reads as before they existed.
+fn is_true(v: &bool) -> bool {
+    *v
 }
 
 /// The conservative critic term of CQL(H) with importance sampling (Kumar et al. 2020): for each
@@ -217,13 +223,7 @@ impl SacConfig {
     /// decay `actor_lr · (1 + cos(π · min(t, T)/T)) / 2` with
     /// [`SacConfig::actor_lr_decay_updates`] = `Some(T)` (computed in `f64`).
     pub fn actor_lr_at(&self, t: u64) -> f32 {
-        match self.actor_lr_decay_updates {
-            None => self.actor_lr,
-            Some(horizon) => {
-                let frac = t.min(horizon) as f64 / horizon as f64;
-                (self.actor_lr as f64 * (1.0 + (std::f64::consts::PI * frac).cos()) / 2.0) as f32
-            }
-        }
+        crate::sac_core::cosine_lr(self.actor_lr, t, self.actor_lr_decay_updates)
     }
 
     /// Checks every field; the message says what to change.

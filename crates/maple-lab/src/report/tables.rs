@@ -18,7 +18,7 @@ fn pm(v: &[f64]) -> String {
 pub fn table(c: &Collected) -> String {
     let mut t = String::from(
         "| task | dataset | algo | seeds | epochs | last epoch | last 10 % of epochs | maple eval \
-         | data | paper (Table 2) |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+         | data | published |\n|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for ((task, data, algo), runs) in &c.groups {
         let last: Vec<f64> = runs.iter().map(RunCurve::last).collect();
@@ -31,7 +31,7 @@ pub fn table(c: &Collected) -> String {
         let own =
             c.data_scores.get(data).copied().flatten().map_or("–".into(), |v| format!("{v:.1}"));
         let label = dataset_label(data);
-        let theirs = paper::table_2(task, &label, algo).unwrap_or("–");
+        let theirs = paper::published(task, &label, algo).unwrap_or("–");
         let _ = writeln!(
             t,
             "| {task} | {label} | {algo} | {} | {epochs} | {} | {} | {eval} | {own} | {theirs} |",
@@ -150,9 +150,10 @@ pub fn body(c: &Collected, figure: &Path, anchor: Option<&str>, given: &[PathBuf
     let _ = writeln!(
         md,
         "\n`data` is the behaviour data's own score (mean normalised episode return of the \
-         dataset, also the dashed line of the curves); `paper (Table 2)` is the appendix's \
-         OSI-MAPLE, VariBAD-MAPLE, VariBAD, MOPO or SAC number for the same task and dataset kind (\"mixed\" = \
-         medium-replay).\n\n![learning curves]({})\n\nLearning curves (mean ± std over seeds; \
+         dataset, also the dashed line of the curves); `published` is the MAPLE appendix's \
+         Table 2 (OSI-MAPLE, VariBAD-MAPLE, VariBAD, MOPO or SAC) for the same task and dataset \
+         kind (\"mixed\" = medium-replay), and for TD3+BC, IQL, CQL, COMBO and MOBILE the \
+         D4RL-v2 score of each method's paper (docs/ALGORITHM.md, \"Comparison suite\").\n\n![learning curves]({})\n\nLearning curves (mean ± std over seeds; \
          the behaviour data dashed{}): `{}` and its SVG.\n",
         figure.display(),
         anchor.map_or(String::new(), |a| format!("; the reference curve \"{a}\" dashed grey")),

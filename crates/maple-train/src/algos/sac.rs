@@ -17,15 +17,18 @@
 
 use std::path::Path;
 
-use maple_agents::sac::{Batch, ReplayBuffer, Sac, SacConfig, sample_mixed};
+use maple_agents::sac::{
+    Batch, ConservativeConfig, CqlLagrange, ReplayBuffer, Sac, SacConfig, sample_mixed,
+};
 use maple_core::Rng;
 use maple_data::Trajectories;
-use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch};
+use maple_data::pools::{EnvPool, PoolDims, RolloutStarts, SequenceBatch, real_rows};
 use maple_dynamics::Ensemble;
 use maple_env::Task;
 use maple_nn::Checkpoint;
 
 use crate::algos::maple::{AGENT_STATE, MODEL_POOL};
+use crate::algos::mobile::BellmanPenalty;
 use crate::config::RunConfig;
 use crate::error::RunError;
 use crate::rollout::{
@@ -51,7 +54,9 @@ impl RolloutPolicy for SacPolicy<'_> {
 }
 
 /// The plain SAC agent's settings for `task`: `mlp_hidden`, `batch_rows`, `target_entropy`,
-/// `lr`.
+/// `lr` (`actor_lr`, `alpha_lr` where set, the actor's annealed over the run with
+/// `actor_lr_cosine`); with `[settings.cql]` CQL's conservative term and with
+/// `[settings.mobile]` MOBILE's target (both: no entropy in the backup).
 pub fn agent_config(cfg: &RunConfig, task: Task) -> SacConfig {
     let a = &cfg.sac;
     let mut c = SacConfig::new(task.obs_dim(), task.act_dim());
@@ -59,6 +64,33 @@ pub fn agent_config(cfg: &RunConfig, task: Task) -> SacConfig {
     c.batch_size = a.batch_rows;
     c.target_entropy = Some(a.target_entropy);
     (c.actor_lr, c.critic_lr, c.alpha_lr) = (a.lr, a.lr, a.lr);
+    c.actor_lr = a.actor_lr.unwrap_or(c.actor_lr);
+    c.alpha_lr = a.alpha_lr.unwrap_or(c.alpha_lr);
+    if a.actor_lr_cosine {
+        let total = cfg.schedule.epochs * cfg.schedule.updates_per_epoch;
+        c.actor_lr_decay_updates = Some(total.max(1) as u64);
+    }
+    if let Some(q) = &cfg.baselines.cql {
+        c.backup_entropy = false;
+        c.conservative = Some(ConservativeConfig {
+            weight: q.weight,
+            samples: q.samples,
+            temperature: q.temperature,
+            lagrange: q.lagrange.then(|| CqlLagrange {
+                target_gap: q.target_gap,
+                lr: a.lr,
+                ..CqlLagrange::default()
+            }),
+            states: q.states,
+        });
+    }
+    if let Some(m) = &cfg.baselines.mobile {
+        // MOB `policies/mobile.py`: deterministic backup, target clamped at 0, α ≤ 1.
+        c.backup_entropy = false;
+        c.q_target_bounds = Some((0.0, f32::MAX));
+        c.alpha_max = Some(1.0);
+        (c.auto_alpha, c.init_alpha) = (m.auto_alpha, m.alpha);
+    }
     c
 }
 
@@ -68,6 +100,8 @@ struct Model<'a> {
     env_pool: EnvPool,
     starts: RolloutStarts,
     windows: SequenceBatch,
+    /// MOBILE's penalty of the model rows (`[settings.mobile]`).
+    penalty: Option<BellmanPenalty>,
 }
 
 /// `mopo`, `mopo-loose` (with a model) and `sac-offline` (without) inside the run driver.
@@ -101,30 +135,25 @@ impl<'a> SacAlgorithm<'a> {
         traj: &Trajectories,
         rng_init: &mut Rng,
     ) -> Result<Self, RunError> {
-        let t = &traj.transitions;
         let (s, a) = (scfg.obs_dim, scfg.act_dim);
         let agent = Sac::new(scfg, rng_init)?;
-        let mut real = ReplayBuffer::new(t.len().max(1), s, a);
-        for i in 0..t.len() {
-            real.push(
-                &t.observations[i * s..(i + 1) * s],
-                &t.actions[i * a..(i + 1) * a],
-                t.rewards[i],
-                &t.next_observations[i * s..(i + 1) * s],
-                t.terminals[i],
-            );
-        }
+        let real = crate::algos::model_free::real_buffer(&traj.transitions, (s, a), |r| r, None);
         let model = match model {
             Some((ensemble, rcfg)) => {
                 crate::config::check_dims(rcfg.task, traj, ensemble)?;
                 let dims = PoolDims { hidden: 1, ..PoolDims::new(s, a, rcfg.window()) };
                 let windows = cfg.model.rollout_batch * rcfg.windows_per_rollout();
+                let penalty = cfg.baselines.mobile.as_ref().map(|m| {
+                    let elites = ensemble.elites().len();
+                    BellmanPenalty::new(&agent, m.beta, m.samples, elites, cfg.sac.batch_rows)
+                });
                 Some(Model {
                     ensemble,
                     rcfg,
                     env_pool: EnvPool::new(traj, dims)?,
                     starts: RolloutStarts::new(dims, cfg.model.rollout_batch),
                     windows: SequenceBatch::new(dims, windows),
+                    penalty,
                 })
             }
             None => None,
@@ -169,10 +198,17 @@ impl Algorithm for SacAlgorithm<'_> {
 
     fn updates(&mut self, n: usize, rngs: &mut RunRngs) -> Result<UpdateMeans, RunError> {
         let (rows, ratio) = (self.cfg.sac.batch_rows, self.cfg.sac.real_ratio);
+        // The batch's real rows, as `sample_mixed` draws them.
+        let n_real = if self.imagined.is_empty() { rows } else { real_rows(rows, ratio) };
         let mut sum = UpdateMeans::default();
         for _ in 0..n {
             sample_mixed(&self.real, &self.imagined, rows, ratio, &mut rngs.batch, &mut self.batch);
-            let m = self.agent.update(&self.batch, &mut rngs.update);
+            if let Some(m) = self.model.as_mut()
+                && let Some(p) = m.penalty.as_mut()
+            {
+                p.apply(&self.agent, m.ensemble, &mut self.batch, n_real, &mut rngs.update)?;
+            }
+            let m = self.agent.update_mixed(&self.batch, n_real, &mut rngs.update);
             sum.add(&UpdateMeans::from(&m));
         }
         sum.scale(n);

@@ -22,6 +22,21 @@ pub enum Algo {
     /// MAPLE's penalty (λ = 0) and truncated horizon (`H` = [`crate::config::VARIBAD_HORIZON`],
     /// back-propagated in windows of [`crate::config::VARIBAD_BPTT_WINDOW`]).
     Varibad,
+    /// TD3+BC (Fujimoto & Gu 2021): TD3 with a normalised behaviour-cloning term, model-free.
+    #[serde(rename = "td3bc")]
+    Td3Bc,
+    /// IQL (Kostrikov et al. 2022): expectile value regression and advantage-weighted policy
+    /// extraction, model-free.
+    Iql,
+    /// CQL(H) (Kumar et al. 2020): SAC with the conservative importance-sampled logsumexp term,
+    /// model-free.
+    Cql,
+    /// COMBO (Yu et al. 2021): CQL's term on the mixture of real rows and rollouts of the
+    /// fitted ensemble.
+    Combo,
+    /// MOBILE (Sun et al. 2023): SAC on rollouts of the fitted ensemble with the
+    /// model-Bellman-inconsistency penalty.
+    Mobile,
 }
 
 impl std::fmt::Display for Algo {
@@ -31,14 +46,19 @@ impl std::fmt::Display for Algo {
 }
 
 impl Algo {
-    /// All six.
-    pub const ALL: [Algo; 6] = [
+    /// All eleven: MAPLE, its ablations and baselines of the paper, then the comparison suite.
+    pub const ALL: [Algo; 11] = [
         Algo::Maple,
         Algo::Mopo,
         Algo::MopoLoose,
         Algo::SacOffline,
         Algo::VaribadMaple,
         Algo::Varibad,
+        Algo::Td3Bc,
+        Algo::Iql,
+        Algo::Cql,
+        Algo::Combo,
+        Algo::Mobile,
     ];
 
     /// The name in `config.toml` and on the command line.
@@ -50,6 +70,11 @@ impl Algo {
             Algo::SacOffline => "sac-offline",
             Algo::VaribadMaple => "varibad-maple",
             Algo::Varibad => "varibad",
+            Algo::Td3Bc => "td3bc",
+            Algo::Iql => "iql",
+            Algo::Cql => "cql",
+            Algo::Combo => "combo",
+            Algo::Mobile => "mobile",
         }
     }
 
@@ -74,20 +99,54 @@ impl Algo {
                  (λ = 0) and truncation (whole 1000-step rollouts, back-propagated in windows \
                  of 50), its encoder reading (s, a, r)"
             }
+            Algo::Td3Bc => {
+                "TD3+BC: TD3 plus the normalised behaviour-cloning term (α = 2.5), no model"
+            }
+            Algo::Iql => {
+                "IQL: expectile value regression (τ = 0.7) and advantage-weighted policy \
+                 extraction (β = 3), no model"
+            }
+            Algo::Cql => {
+                "CQL(H): SAC with the conservative logsumexp term over random and policy actions \
+                 (α = 5), no model"
+            }
+            Algo::Combo => {
+                "COMBO: CQL's term pushed down on model-rollout states of MAPLE's ensemble, real \
+                 ratio 0.5, per-task H and β"
+            }
+            Algo::Mobile => {
+                "MOBILE: SAC on rollouts of MAPLE's ensemble, rewards penalised by the std of \
+                 the members' Bellman estimates (per-task H and β)"
+            }
         }
     }
 
     /// The algorithm of a name (`maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple`,
-    /// `varibad`).
+    /// `varibad`, `td3bc`, `iql`, `cql`, `combo`, `mobile`).
     pub fn from_name(name: &str) -> Option<Algo> {
         Algo::ALL.into_iter().find(|a| a.name() == name)
     }
 
     /// Whether its agent is MAPLE's context-aware SAC (`maple_agents::ContextSac`, with the
-    /// auxiliary task for the VariBAD pair); the others train plain SAC
-    /// (`maple_agents::sac::Sac`).
+    /// auxiliary task for the VariBAD pair); the others' policies are memoryless
+    /// ([`Algo::agent`]).
     pub fn context_agent(self) -> bool {
-        matches!(self, Algo::Maple | Algo::VaribadMaple | Algo::Varibad)
+        self.agent() == AgentKind::Context
+    }
+
+    /// The agent the algorithm trains.
+    pub fn agent(self) -> AgentKind {
+        match self {
+            Algo::Maple | Algo::VaribadMaple | Algo::Varibad => AgentKind::Context,
+            Algo::Mopo
+            | Algo::MopoLoose
+            | Algo::SacOffline
+            | Algo::Cql
+            | Algo::Combo
+            | Algo::Mobile => AgentKind::Sac,
+            Algo::Td3Bc => AgentKind::Td3Bc,
+            Algo::Iql => AgentKind::Iql,
+        }
     }
 
     /// Whether it trains VariBAD's auxiliary task (`varibad-maple`, `varibad`).
@@ -97,6 +156,25 @@ impl Algo {
 
     /// Whether the algorithm rolls out a dynamics ensemble.
     pub fn uses_model(self) -> bool {
-        self != Algo::SacOffline
+        !matches!(self, Algo::SacOffline | Algo::Td3Bc | Algo::Iql | Algo::Cql)
     }
+
+    /// Whether its per-task settings depend on the dataset kind everywhere (MOPO's, COMBO's and
+    /// MOBILE's tables), so the kind must be known.
+    pub fn needs_kind(self) -> bool {
+        matches!(self, Algo::Mopo | Algo::Combo | Algo::Mobile)
+    }
+}
+
+/// The agents the algorithms train.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AgentKind {
+    /// MAPLE's context-aware SAC ([`maple_agents::ContextSac`]).
+    Context,
+    /// Plain SAC, with CQL's term or MOBILE's options where set ([`maple_agents::sac::Sac`]).
+    Sac,
+    /// TD3+BC ([`maple_agents::td3bc::Td3Bc`]).
+    Td3Bc,
+    /// IQL ([`maple_agents::iql::Iql`]).
+    Iql,
 }

@@ -3,7 +3,8 @@
 //!
 //! 1. the preset ([`RunConfig::from_preset`]: `paper` or `official`);
 //! 2. the task's row of MAPLE's table ([`task_row`]) for `maple` and `mopo-loose`, or MOPO's own
-//!    row ([`mopo_config`]) for `mopo`, picked by the dataset kind;
+//!    row ([`mopo_config`]) for `mopo`, picked by the dataset kind; the comparison suite's
+//!    settings and rows ([`baseline_config`]) for `td3bc`, `iql`, `cql`, `combo`, `mobile`;
 //! 3. the reduced budget ([`RunConfig::reduced`]) when asked for;
 //! 4. settings from a file (the `[settings]` keys of a `config.toml`), then the caller's flags
 //!    ([`LoopFlags`]), then the seed, then one-off overrides (`--set key=value`), each a
@@ -25,7 +26,9 @@ use maple_agents::context_sac::VaeConfig;
 use maple_env::Task;
 
 use crate::config::settings::SKIPPED_AT_DEFAULT;
-use crate::config::{Algo, DatasetKind, Preset, RunConfig, Scale, mopo_config, task_row};
+use crate::config::{
+    Algo, DatasetKind, Preset, RunConfig, Scale, baseline_config, mopo_config, task_row,
+};
 use crate::error::RunError;
 
 /// The caller's explicit loop flags (`maple train --epochs` …), applied after the file.
@@ -135,6 +138,16 @@ pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, Run
             })?;
             cfg = mopo_config(&cfg, task, kind);
         }
+        Algo::Combo | Algo::Mobile => {
+            let kind = l.kind.ok_or(RunError::Config {
+                field: "dataset kind",
+                value: "unknown".into(),
+                why: "COMBO's and MOBILE's per-task rows need the dataset kind (random, medium, \
+                      medium-replay or medium-expert)",
+            })?;
+            cfg = baseline_config(algo, &cfg, task, Some(kind));
+        }
+        Algo::Td3Bc | Algo::Iql | Algo::Cql => cfg = baseline_config(algo, &cfg, task, None),
         Algo::SacOffline => {}
     }
     // VariBAD-MAPLE: the official code's auxiliary task; VariBAD: VariBAD's own.

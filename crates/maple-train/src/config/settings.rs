@@ -39,6 +39,9 @@ pub struct RunConfig {
     /// MAPLE's context extractors (unused by the plain-SAC algorithms).
     #[serde(flatten)]
     pub context: ContextSettings,
+    /// The comparison suite's tables (each present for its own algorithm only).
+    #[serde(flatten)]
+    pub baselines: crate::config::baselines::BaselineSettings,
 }
 
 /// The epoch loop's schedule.
@@ -128,6 +131,16 @@ pub struct SacSettings {
     /// Adam learning rate of the actor, the critics and α. Reference: 3e-4.
     #[serde(default = "default_lr")]
     pub lr: f32,
+    /// The actor's own learning rate (COMBO, MOBILE: 1e-4); unset = `lr`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actor_lr: Option<f32>,
+    /// α's own learning rate (COMBO, MOBILE: 1e-4); unset = `lr`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha_lr: Option<f32>,
+    /// Anneal the actor's learning rate to 0 over the run's updates by a cosine (COMBO, MOBILE,
+    /// IQL). Default off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub actor_lr_cosine: bool,
 }
 
 /// MAPLE's context extractors.
@@ -237,6 +250,9 @@ impl RunConfig {
                 mlp_hidden: vec![256, 256],
                 target_entropy: -3.0,
                 lr: default_lr(),
+                actor_lr: None,
+                alpha_lr: None,
+                actor_lr_cosine: false,
             },
             context: ContextSettings {
                 rnn_hidden: 128,
@@ -246,6 +262,7 @@ impl RunConfig {
                 reward_input: false,
                 vae: None,
             },
+            baselines: Default::default(),
         }
     }
 
@@ -359,8 +376,13 @@ impl RunConfig {
     fn check_rates(&self) -> Result<(), RunError> {
         let bad = |field, value: String, why| Err(RunError::Config { field, value, why });
         let (s, a, c) = (&self.schedule, &self.sac, &self.context);
-        if !(a.lr.is_finite() && a.lr > 0.0) {
-            return bad("lr", a.lr.to_string(), "must be finite and > 0");
+        for (field, lr) in [("lr", Some(a.lr)), ("actor_lr", a.actor_lr), ("alpha_lr", a.alpha_lr)]
+        {
+            if let Some(lr) = lr
+                && !(lr.is_finite() && lr > 0.0)
+            {
+                return bad(field, lr.to_string(), "must be finite and > 0");
+            }
         }
         if s.q_abs_limit.is_nan() || s.q_abs_limit <= 0.0 {
             return bad("q_abs_limit", s.q_abs_limit.to_string(), "must be positive");

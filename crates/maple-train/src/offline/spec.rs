@@ -89,8 +89,17 @@ impl TrainSpec {
         self.dataset_kind().ok_or_else(|| RunError::Config {
             field: "kind",
             value: self.dataset.display().to_string(),
-            why: "mopo needs MOPO's per-task row, but the dataset kind is not recognised from \
-                  the file name (random, medium, medium-replay/mixed, medium-expert): name it",
+            why: match self.algo {
+                Algo::Combo | Algo::Mobile => {
+                    "combo and mobile need their per-task rows, but the dataset kind is not \
+                     recognised from the file name (random, medium, medium-replay/mixed, \
+                     medium-expert): name it"
+                }
+                _ => {
+                    "mopo needs MOPO's per-task row, but the dataset kind is not recognised from \
+                     the file name (random, medium, medium-replay/mixed, medium-expert): name it"
+                }
+            },
         })
     }
 
@@ -114,7 +123,7 @@ impl TrainSpec {
     /// flags → seed → overrides).
     pub fn resolve(&self) -> Result<RunConfig, RunError> {
         let kind = match self.algo {
-            Algo::Mopo => Some(self.mopo_kind()?),
+            a if a.needs_kind() => Some(self.mopo_kind()?),
             _ => self.dataset_kind(),
         };
         let layers = Layers {

@@ -263,6 +263,8 @@ fn metrics_from(v: &[f32; 7]) -> SacMetrics {
         alpha: v[4],
         alpha_loss: v[5],
         entropy: v[6],
+        // Online SAC has no conservative term.
+        ..SacMetrics::default()
     }
 }
 

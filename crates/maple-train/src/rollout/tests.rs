@@ -369,7 +369,9 @@ fn same_seed_same_windows_and_bad_inputs_refused() {
 }
 
 /// A tiny fitted 3-member ensemble (2 elites) on `S = 2`, `A = 1` and its data.
-fn tiny_ensemble() -> (Transitions, Ensemble) {
+/// A 3-member (2 elites) ensemble fitted for 2 epochs on 300 transitions of a linear 2-D
+/// system with one action, and those transitions.
+pub(crate) fn tiny_ensemble() -> (Transitions, Ensemble) {
     use maple_dynamics::{DynamicsConfig, Silent, TrainingData, fit};
     let (s, a, n) = (2usize, 1usize, 300usize);
     let mut rng = Rng::new(0);

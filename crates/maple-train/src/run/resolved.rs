@@ -15,8 +15,12 @@ use crate::rollout::{RolloutBounds, RolloutConfig};
 pub enum AgentConfig {
     /// MAPLE's agent.
     Context(maple_agents::context_sac::ContextSacConfig),
-    /// Plain SAC.
+    /// Plain SAC (with CQL's term or MOBILE's target where set).
     Plain(maple_agents::sac::SacConfig),
+    /// TD3+BC.
+    Td3Bc(maple_agents::td3bc::Td3BcConfig),
+    /// IQL.
+    Iql(maple_agents::iql::IqlConfig),
 }
 
 /// What `config.toml` holds: everything the run was started with, resolved. `algo`, `task`,

@@ -156,3 +156,35 @@ fn no_axes_is_one_run() {
     assert_eq!(f.points().len(), 1);
     assert_eq!(f.points()[0].label(), "");
 }
+
+/// The comparison suite sweeps like any algorithm: `algo` as an axis, its own table's keys as
+/// `set.` axes, each point resolving to its algorithm's settings.
+#[test]
+fn the_comparison_suite_sweeps_by_algorithm_and_by_its_own_keys() {
+    let text = r#"
+[base]
+env = "walker2d"
+dataset = "walker2d-medium-replay.hdf5"
+reduced = true
+[axes]
+algo = ["td3bc", "iql", "cql", "combo", "mobile"]
+"#;
+    let f = parse(text).unwrap();
+    let algos: Vec<Algo> = f.points().iter().map(|p| p.spec().unwrap().algo).collect();
+    assert_eq!(algos, [Algo::Td3Bc, Algo::Iql, Algo::Cql, Algo::Combo, Algo::Mobile]);
+    for p in f.points() {
+        let cfg = p.spec().unwrap().resolve().unwrap();
+        let b = &cfg.baselines;
+        let tables = [b.td3bc.is_some(), b.iql.is_some(), b.cql.is_some(), b.mobile.is_some()];
+        assert_eq!(tables.iter().filter(|&&t| t).count(), 1, "{}", p.label());
+    }
+    let text = "[base]\nalgo = \"cql\"\nenv = \"hopper\"\ndataset = \"d.hdf5\"\n\
+                [axes]\n\"set.cql.weight\" = [1.0, 5.0]\n";
+    let f = parse(text).unwrap();
+    let weights: Vec<f32> = f
+        .points()
+        .iter()
+        .map(|p| p.spec().unwrap().resolve().unwrap().baselines.cql.unwrap().weight)
+        .collect();
+    assert_eq!(weights, [1.0, 5.0]);
+}
