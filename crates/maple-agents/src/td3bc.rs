@@ -529,4 +529,6 @@ impl crate::MemorylessPolicy for Td3Bc {
 }
 
 #[cfg(test)]
+mod onnx_eval;
+#[cfg(test)]
 mod tests;

@@ -315,6 +315,30 @@ fn onnx_graph_normalises_then_runs_the_actor() {
 }
 
 #[test]
+fn onnx_graph_computes_the_engines_action() {
+    // The exported bytes, decoded and run in f64 on raw observations, give the engine's
+    // deterministic action (within f32 rounding and the engine's fast tanh).
+    let cfg = tiny();
+    let mut ag = Td3Bc::new(cfg.clone(), skewed(3), &mut Rng::new(22)).unwrap();
+    let mut rng = Rng::new(23);
+    for k in 0..4 {
+        ag.update(&batch(&cfg, 5, 60 + k), &mut rng);
+    }
+    let b = batch(&cfg, 5, 70);
+    let bytes = ag.onnx_policy().to_model("td3bc", ("maple-rs", "0"), &[]);
+    let got = super::onnx_eval::run(&bytes, "observation", &b.obs, 5, "action");
+    let want = ag.deterministic_action(&b.obs, 5);
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert!((g - *w as f64).abs() < 1e-5, "graph {g}, engine {w}");
+    }
+    // Without the normalisation the answer would differ: the test can see a missing Sub/Div.
+    let unnormalised = Td3Bc { normalizer: ObsNormalizer::identity(3), ..ag };
+    let plain = unnormalised.deterministic_action(&b.obs, 5);
+    assert!(plain.iter().zip(&want).any(|(p, w)| (p - w).abs() > 1e-2));
+}
+
+#[test]
 fn memoryless_act_is_the_deterministic_action_either_way() {
     let cfg = tiny();
     let ag = Td3Bc::new(cfg.clone(), skewed(3), &mut Rng::new(18)).unwrap();
