@@ -24,10 +24,11 @@ fn batch(seed: u64) -> Batch {
 
 #[test]
 fn configs_without_the_baseline_options_read_as_the_defaults() {
-    let mut v = serde_json::to_value(SacConfig::new(3, 2)).unwrap();
-    let m = v.as_object_mut().unwrap();
+    // At their defaults the options are left out of a written config (so the config.toml of
+    // every earlier algorithm reads as before), and a config without them reads as the defaults.
+    let v = serde_json::to_value(SacConfig::new(3, 2)).unwrap();
     for k in ["backup_entropy", "conservative", "alpha_max", "actor_lr_decay_updates"] {
-        assert!(m.remove(k).is_some(), "{k} is serialised");
+        assert!(v.get(k).is_none(), "{k} is serialised at its default");
     }
     let old: SacConfig = serde_json::from_value(v).unwrap();
     assert_eq!(old, SacConfig::new(3, 2));
