@@ -53,12 +53,11 @@ pub use math::{
 use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;
 use maple_nn::rows::concat_rows;
-use maple_nn::{
-    Activation, Adam, AdamConfig, Init, Mlp, MlpCache, ParamArena, Slot, loss, parallel,
-};
+use maple_nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, ParamArena, Slot, parallel};
 
 use crate::sac::Batch;
 use crate::sac_core;
+use crate::twin::{Critic, regress_critic, twin_critics};
 
 /// What can go wrong building, saving or loading an [`Iql`].
 #[derive(Debug, thiserror::Error)]
@@ -205,13 +204,6 @@ pub struct IqlMetrics {
     pub adv_mean: f32,
 }
 
-struct Critic {
-    arena: ParamArena,
-    target: ParamArena,
-    opt: Adam,
-    cache: MlpCache,
-}
-
 /// The IQL agent: value network, twin critics and their targets, the Gaussian actor, their
 /// optimisers, and preallocated scratch.
 pub struct Iql {
@@ -298,19 +290,7 @@ impl Iql {
         let mut value = ParamArena::new();
         let value_net = mlp(&mut value, "value", s, 1, Activation::Identity);
         value_net.init(&mut value.data, Init::TorchLinear, rng);
-        let mut proto = ParamArena::new();
-        let critic_net = mlp(&mut proto, "q", s + a, 1, Activation::Identity);
-        let critic = |rng: &mut Rng| {
-            let mut arena = proto.clone();
-            critic_net.init(&mut arena.data, Init::TorchLinear, rng);
-            Critic {
-                target: arena.clone(),
-                opt: Adam::new(AdamConfig::torch_adam(cfg.critic_lr), arena.len()),
-                cache: critic_net.cache(b),
-                arena,
-            }
-        };
-        let critics = [critic(rng), critic(rng)];
+        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
         Ok(Iql {
             actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor.len()),
             actor_cache: actor_net.cache(b),
@@ -488,26 +468,12 @@ impl Iql {
         let (net, sa, y) = (&self.critic_net, &sc.sa[..b * (s + a)], &sc.y[..b]);
         let [c1, c2] = &mut self.critics;
         let [d1, d2] = &mut sc.dq;
-        let (l1, l2) = parallel::join(
+        let ((l1, _), (l2, _)) = parallel::join(
             || regress_critic(c1, net, sa, y, &mut d1[..b]),
             || regress_critic(c2, net, sa, y, &mut d2[..b]),
         );
         l1 + l2
     }
-}
-
-/// One critic's regression step on `y` at `sa` (its gradient in `dq`, one Adam step). Returns
-/// the mean squared error before the step.
-fn regress_critic(c: &mut Critic, net: &Mlp, sa: &[f32], y: &[f32], dq: &mut [f32]) -> f32 {
-    let b = y.len();
-    c.arena.zero_grad();
-    let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
-    let l = loss::mse(q, y, None, dq);
-    let (p, g) = c.arena.split();
-    net.backward(p, g, sa, dq, &mut c.cache, None);
-    let ParamArena { data, grad, .. } = &mut c.arena;
-    c.opt.step(data, grad);
-    l
 }
 
 #[cfg(test)]

@@ -44,6 +44,7 @@ pub mod sac;
 pub mod sac_core;
 mod state;
 pub mod td3bc;
+mod twin;
 
 pub use context_sac::{ContextSac, ContextSacConfig, ContextSacError, ContextSacMetrics};
 pub use error::AgentError;

@@ -70,10 +70,11 @@ use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::{concat_rows, split_halves};
 use maple_nn::{
     Activation, Adam, AdamConfig, GaussianCache, GaussianHeadConfig, Init, Mlp, MlpCache,
-    ParamArena, TanhGaussian, loss, parallel,
+    ParamArena, TanhGaussian, parallel,
 };
 
 use crate::sac_core::{self, UpdateOrder};
+use crate::twin::{Critic, regress_critic, twin_critics};
 use conservative::{Conservative, ConservativeMetrics};
 
 /// What can go wrong building, saving or loading a [`Sac`].
@@ -128,13 +129,6 @@ pub struct SacMetrics {
 
 /// Each critic's `(loss, mean Q)` of a critic step.
 type TwinStats = ((f32, f32), (f32, f32));
-
-struct Critic {
-    arena: ParamArena,
-    target: ParamArena,
-    opt: Adam,
-    cache: MlpCache,
-}
 
 /// The SAC agent: actor, twin critics and their targets, temperature, optimisers, scratch.
 pub struct Sac {
@@ -217,22 +211,7 @@ impl Sac {
         let actor_net =
             Mlp::new(&mut actor, "actor", s, &sizes, Activation::Relu, Activation::Identity);
         actor_net.init(&mut actor.data, Init::TorchLinear, rng);
-        let mut csizes = cfg.hidden.clone();
-        csizes.push(1);
-        let mut proto = ParamArena::new();
-        let critic_net =
-            Mlp::new(&mut proto, "q", s + a, &csizes, Activation::Relu, Activation::Identity);
-        let mk = |rng: &mut Rng| {
-            let mut arena = proto.clone();
-            critic_net.init(&mut arena.data, Init::TorchLinear, rng);
-            Critic {
-                target: arena.clone(),
-                opt: Adam::new(AdamConfig::torch_adam(cfg.critic_lr), arena.len()),
-                cache: critic_net.cache(b),
-                arena,
-            }
-        };
-        let critics = [mk(rng), mk(rng)];
+        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
         let conservative =
             cfg.conservative.as_ref().map(|c| Box::new(Conservative::new(c, &critic_net, b, s, a)));
         let head = TanhGaussian(GaussianHeadConfig {
@@ -533,21 +512,6 @@ fn twin_q(net: &Mlp, params: [(&ParamArena, &mut MlpCache); 2], sc: &mut Scratch
         || q1[..b].copy_from_slice(net.forward(&p1.data, sa, b, c1)),
         || q2[..b].copy_from_slice(net.forward(&p2.data, sa, b, c2)),
     );
-}
-
-/// One critic's regression step on `y` at `sa` (its gradient in `dq`, one Adam step).
-/// Returns `(loss, mean Q)`.
-fn regress_critic(c: &mut Critic, net: &Mlp, sa: &[f32], y: &[f32], dq: &mut [f32]) -> (f32, f32) {
-    let b = y.len();
-    c.arena.zero_grad();
-    let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
-    let q_mean = q.iter().sum::<f32>() / b as f32;
-    let l = loss::mse(q, y, None, dq);
-    let (p, g) = c.arena.split();
-    net.backward(p, g, sa, dq, &mut c.cache, None);
-    let ParamArena { data, grad, .. } = &mut c.arena;
-    c.opt.step(data, grad);
-    (l, q_mean)
 }
 
 #[cfg(test)]

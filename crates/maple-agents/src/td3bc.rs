@@ -46,10 +46,11 @@ use maple_core::Rng;
 use maple_core::tensor_file::TensorFileError;
 use maple_nn::onnx::OnnxGraph;
 use maple_nn::rows::concat_rows;
-use maple_nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, ParamArena, loss, parallel};
+use maple_nn::{Activation, Adam, AdamConfig, Init, Mlp, MlpCache, ParamArena, parallel};
 
 use crate::sac::Batch;
 use crate::sac_core;
+use crate::twin::{Critic, regress_critic, twin_critics};
 
 /// What can go wrong building, saving or loading a [`Td3Bc`].
 #[derive(Debug, thiserror::Error)]
@@ -185,13 +186,6 @@ pub struct Td3BcMetrics {
     pub actor_updated: bool,
 }
 
-struct Critic {
-    arena: ParamArena,
-    target: ParamArena,
-    opt: Adam,
-    cache: MlpCache,
-}
-
 /// The TD3+BC agent: deterministic tanh actor and its target, twin critics and their targets,
 /// the observation normaliser, optimisers and scratch.
 pub struct Td3Bc {
@@ -270,22 +264,7 @@ impl Td3Bc {
         let actor_net =
             Mlp::new(&mut actor, "actor", s, &sizes, Activation::Relu, Activation::Tanh);
         actor_net.init(&mut actor.data, Init::TorchLinear, rng);
-        let mut csizes = cfg.hidden.clone();
-        csizes.push(1);
-        let mut proto = ParamArena::new();
-        let critic_net =
-            Mlp::new(&mut proto, "q", s + a, &csizes, Activation::Relu, Activation::Identity);
-        let mk = |rng: &mut Rng| {
-            let mut arena = proto.clone();
-            critic_net.init(&mut arena.data, Init::TorchLinear, rng);
-            Critic {
-                target: arena.clone(),
-                opt: Adam::new(AdamConfig::torch_adam(cfg.critic_lr), arena.len()),
-                cache: critic_net.cache(b),
-                arena,
-            }
-        };
-        let critics = [mk(rng), mk(rng)];
+        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
         Ok(Td3Bc {
             actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor.len()),
             actor_cache: actor_net.cache(b),
@@ -488,21 +467,6 @@ impl Td3Bc {
         }
         sac_core::polyak_targets(&mut self.actor_target.data, &self.actor.data, self.cfg.tau);
     }
-}
-
-/// One critic's regression step on `y` at `sa` (its gradient in `dq`, one Adam step).
-/// Returns `(loss, mean Q)` (the mean before the step).
-fn regress_critic(c: &mut Critic, net: &Mlp, sa: &[f32], y: &[f32], dq: &mut [f32]) -> (f32, f32) {
-    let b = y.len();
-    c.arena.zero_grad();
-    let q = net.forward(&c.arena.data, sa, b, &mut c.cache);
-    let q_mean = q.iter().sum::<f32>() / b as f32;
-    let l = loss::mse(q, y, None, dq);
-    let (p, g) = c.arena.split();
-    net.backward(p, g, sa, dq, &mut c.cache, None);
-    let ParamArena { data, grad, .. } = &mut c.arena;
-    c.opt.step(data, grad);
-    (l, q_mean)
 }
 
 impl crate::MemorylessPolicy for Td3Bc {
