@@ -5,16 +5,13 @@
 //! `actor_lr` when set, annealed over the run's updates with `actor_lr_cosine`), `batch_rows`,
 //! and `[settings.iql]`.
 
-use std::path::Path;
-
 use maple_agents::iql::{Iql, IqlConfig};
 use maple_agents::sac::Batch;
 use maple_core::Rng;
 use maple_data::Trajectories;
 use maple_env::Task;
-use maple_nn::Checkpoint;
 
-use crate::algos::model_free::{BatchLearner, ModelFree, real_buffer};
+use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer};
 use crate::config::{IqlSettings, RunConfig};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
@@ -82,23 +79,5 @@ impl BatchLearner for Iql {
         }
     }
 
-    fn params(&self) -> Checkpoint {
-        self.checkpoint()
-    }
-
-    fn save_inference(&self, path: &Path) -> Result<(), RunError> {
-        Ok(self.save(path)?)
-    }
-
-    fn save_training(&self, path: &Path) -> Result<(), RunError> {
-        Ok(self.save_state(path)?)
-    }
-
-    fn load_training(&self, path: &Path) -> Result<Self, RunError> {
-        let agent = Iql::load_state(path)?;
-        if agent.config() != self.config() {
-            return Err(RunError::CheckpointMismatch { dir: path.to_path_buf() });
-        }
-        Ok(agent)
-    }
+    agent_files!(Iql);
 }

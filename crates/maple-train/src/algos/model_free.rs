@@ -31,6 +31,34 @@ pub trait BatchLearner: MemorylessPolicy + Sized {
     fn load_training(&self, path: &Path) -> Result<Self, RunError>;
 }
 
+/// The four file methods of a [`BatchLearner`] whose agent type `$agent` has `checkpoint`,
+/// `save`, `save_state`, `load_state` and `config` of the usual shapes (TD3+BC, IQL): a resumed
+/// state of other settings is [`RunError::CheckpointMismatch`].
+macro_rules! agent_files {
+    ($agent:ty) => {
+        fn params(&self) -> maple_nn::Checkpoint {
+            self.checkpoint()
+        }
+
+        fn save_inference(&self, path: &std::path::Path) -> Result<(), RunError> {
+            Ok(self.save(path)?)
+        }
+
+        fn save_training(&self, path: &std::path::Path) -> Result<(), RunError> {
+            Ok(self.save_state(path)?)
+        }
+
+        fn load_training(&self, path: &std::path::Path) -> Result<Self, RunError> {
+            let agent = <$agent>::load_state(path)?;
+            if agent.config() != self.config() {
+                return Err(RunError::CheckpointMismatch { dir: path.to_path_buf() });
+            }
+            Ok(agent)
+        }
+    };
+}
+pub(crate) use agent_files;
+
 /// The real transitions as a replay buffer, each reward through `reward` and each action
 /// clipped to `±action_clip` (`None`: as stored).
 pub fn real_buffer(

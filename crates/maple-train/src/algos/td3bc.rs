@@ -2,16 +2,13 @@
 //! ([`crate::algos::model_free::ModelFree`]). Settings read from [`RunConfig`]: the schedule,
 //! `mlp_hidden`, `lr` (actor: `actor_lr` when set), `batch_rows`, and `[settings.td3bc]`.
 
-use std::path::Path;
-
 use maple_agents::sac::Batch;
 use maple_agents::td3bc::{ObsNormalizer, Td3Bc, Td3BcConfig};
 use maple_core::Rng;
 use maple_data::Trajectories;
 use maple_env::Task;
-use maple_nn::Checkpoint;
 
-use crate::algos::model_free::{BatchLearner, ModelFree, real_buffer};
+use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer};
 use crate::config::{RunConfig, Td3BcSettings};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
@@ -68,23 +65,5 @@ impl BatchLearner for Td3Bc {
         }
     }
 
-    fn params(&self) -> Checkpoint {
-        self.checkpoint()
-    }
-
-    fn save_inference(&self, path: &Path) -> Result<(), RunError> {
-        Ok(self.save(path)?)
-    }
-
-    fn save_training(&self, path: &Path) -> Result<(), RunError> {
-        Ok(self.save_state(path)?)
-    }
-
-    fn load_training(&self, path: &Path) -> Result<Self, RunError> {
-        let agent = Td3Bc::load_state(path)?;
-        if agent.config() != self.config() {
-            return Err(RunError::CheckpointMismatch { dir: path.to_path_buf() });
-        }
-        Ok(agent)
-    }
+    agent_files!(Td3Bc);
 }
