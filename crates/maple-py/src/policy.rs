@@ -17,8 +17,9 @@ use crate::run::load_run;
 /// For MAPLE and the VariBAD pair (`algo` = `maple`, `varibad-maple`, `varibad`) the policy is
 /// recurrent: a GRU state and the previous action per environment, both zero after `reset`,
 /// carried from one `act` to the next. For the SAC baselines (`mopo`, `mopo-loose`,
-/// `sac-offline`) acting is stateless. Observations are the
-/// environment's raw observations (nothing is normalised). Sampled actions
+/// `sac-offline`) and the comparison suite (`td3bc`, `iql`, `cql`, `combo`, `mobile`) acting
+/// is stateless. Observations are the environment's raw observations (TD3+BC normalises them
+/// inside its policy, with the data's statistics). Sampled actions
 /// (`deterministic=False`) draw from one random stream, seeded by the constructor's or
 /// `reset`'s `seed` (or `act`'s), so they repeat for the same seeds.
 #[pyclass(module = "maple_rs", name = "Policy")]
@@ -155,8 +156,8 @@ impl Policy {
         self.actor.envs()
     }
 
-    /// The run's algorithm: `maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple` or
-    /// `varibad`.
+    /// The run's algorithm: `maple`, `mopo`, `mopo-loose`, `sac-offline`, `varibad-maple`,
+    /// `varibad`, `td3bc`, `iql`, `cql`, `combo` or `mobile`.
     #[getter]
     fn algo(&self) -> &'static str {
         self.algo
