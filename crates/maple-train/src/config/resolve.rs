@@ -119,37 +119,46 @@ pub fn without_maple_constraints(mut cfg: RunConfig) -> RunConfig {
     cfg
 }
 
+/// Layer 2: `cfg` with `algo`'s per-task row (MAPLE's table, MOPO's, or the comparison
+/// suite's settings and rows); an error when the row needs a dataset kind that is unknown.
+fn with_algorithm_row(
+    algo: Algo,
+    task: Task,
+    l: &Layers,
+    cfg: RunConfig,
+) -> Result<RunConfig, RunError> {
+    let needs_kind = |why: &'static str| {
+        l.kind.ok_or(RunError::Config { field: "dataset kind", value: "unknown".into(), why })
+    };
+    Ok(match algo {
+        // MOPO-loose shares MAPLE's constraints, so MAPLE's row; so do the VariBAD pair.
+        Algo::Maple | Algo::MopoLoose | Algo::VaribadMaple | Algo::Varibad => {
+            cfg.with_task_row(task_row(l.preset, l.scale, task, l.kind)?)
+        }
+        Algo::Mopo => {
+            let kind = needs_kind(
+                "MOPO's per-task row needs the dataset kind (random, medium, \
+                 medium-replay or medium-expert)",
+            )?;
+            mopo_config(&cfg, task, kind)
+        }
+        Algo::Combo | Algo::Mobile => {
+            let kind = needs_kind(
+                "COMBO's and MOBILE's per-task rows need the dataset kind (random, medium, \
+                 medium-replay or medium-expert)",
+            )?;
+            baseline_config(algo, &cfg, task, Some(kind))
+        }
+        Algo::Td3Bc | Algo::Iql | Algo::Cql => baseline_config(algo, &cfg, task, None),
+        Algo::SacOffline => cfg,
+    })
+}
+
 /// The resolved loop settings of `algo` on `task` (see the module docs for the order; the
 /// VariBAD pair add their auxiliary task after the row, and `varibad` drops MAPLE's
 /// constraints after the reduced budget: [`without_maple_constraints`]).
 pub fn resolve_loop(algo: Algo, task: Task, l: &Layers) -> Result<RunConfig, RunError> {
-    let mut cfg = RunConfig::from_preset(l.preset);
-    match algo {
-        // MOPO-loose shares MAPLE's constraints, so MAPLE's row; so do the VariBAD pair.
-        Algo::Maple | Algo::MopoLoose | Algo::VaribadMaple | Algo::Varibad => {
-            cfg = cfg.with_task_row(task_row(l.preset, l.scale, task, l.kind)?);
-        }
-        Algo::Mopo => {
-            let kind = l.kind.ok_or(RunError::Config {
-                field: "dataset kind",
-                value: "unknown".into(),
-                why: "MOPO's per-task row needs the dataset kind (random, medium, \
-                      medium-replay or medium-expert)",
-            })?;
-            cfg = mopo_config(&cfg, task, kind);
-        }
-        Algo::Combo | Algo::Mobile => {
-            let kind = l.kind.ok_or(RunError::Config {
-                field: "dataset kind",
-                value: "unknown".into(),
-                why: "COMBO's and MOBILE's per-task rows need the dataset kind (random, medium, \
-                      medium-replay or medium-expert)",
-            })?;
-            cfg = baseline_config(algo, &cfg, task, Some(kind));
-        }
-        Algo::Td3Bc | Algo::Iql | Algo::Cql => cfg = baseline_config(algo, &cfg, task, None),
-        Algo::SacOffline => {}
-    }
+    let mut cfg = with_algorithm_row(algo, task, l, RunConfig::from_preset(l.preset))?;
     // VariBAD-MAPLE: the official code's auxiliary task; VariBAD: VariBAD's own.
     match algo {
         Algo::VaribadMaple => cfg.context.vae = Some(VaeConfig::default()),
