@@ -11,18 +11,18 @@ use maple_core::Rng;
 use maple_data::Trajectories;
 use maple_env::Task;
 
-use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer};
+use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer, required_table};
 use crate::config::{IqlSettings, RunConfig};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
 
 /// The `[settings.iql]` table, or an error saying it is missing.
 fn settings(cfg: &RunConfig) -> Result<&IqlSettings, RunError> {
-    cfg.baselines.iql.as_ref().ok_or(RunError::Config {
-        field: "iql",
-        value: "absent".into(),
-        why: "iql needs its [settings.iql] table (config::resolve_loop adds the defaults)",
-    })
+    required_table(
+        &cfg.baselines.iql,
+        "iql",
+        "iql needs its [settings.iql] table (config::resolve_loop adds the defaults)",
+    )
 }
 
 /// IQL's agent settings for `task`.
@@ -31,11 +31,9 @@ pub fn agent_config(cfg: &RunConfig, task: Task) -> Result<IqlConfig, RunError> 
     let mut c = IqlConfig::new(task.obs_dim(), task.act_dim());
     c.hidden = cfg.sac.mlp_hidden.clone();
     c.batch_size = cfg.sac.batch_rows;
-    (c.actor_lr, c.critic_lr, c.value_lr) =
-        (cfg.sac.actor_lr.unwrap_or(cfg.sac.lr), cfg.sac.lr, cfg.sac.lr);
+    (c.actor_lr, c.critic_lr, c.value_lr) = (cfg.sac.actor_rate(), cfg.sac.lr, cfg.sac.lr);
     (c.expectile, c.beta, c.max_weight) = (t.expectile, t.beta, t.max_weight);
-    let total = (cfg.schedule.epochs * cfg.schedule.updates_per_epoch) as u64;
-    c.actor_lr_decay_updates = cfg.sac.actor_lr_cosine.then_some(total.max(1));
+    c.actor_lr_decay_updates = cfg.sac.actor_decay(&cfg.schedule);
     Ok(c)
 }
 

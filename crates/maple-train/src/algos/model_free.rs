@@ -59,6 +59,15 @@ macro_rules! agent_files {
 }
 pub(crate) use agent_files;
 
+/// An algorithm's own settings table, or an error naming it (`why` says which is missing).
+pub fn required_table<'a, T>(
+    table: &'a Option<T>,
+    field: &'static str,
+    why: &'static str,
+) -> Result<&'a T, RunError> {
+    table.as_ref().ok_or(RunError::Config { field, value: "absent".into(), why })
+}
+
 /// The real transitions as a replay buffer, each reward through `reward` and each action
 /// clipped to `±action_clip` (`None`: as stored).
 pub fn real_buffer(

@@ -63,13 +63,8 @@ pub fn agent_config(cfg: &RunConfig, task: Task) -> SacConfig {
     c.hidden = a.mlp_hidden.clone();
     c.batch_size = a.batch_rows;
     c.target_entropy = Some(a.target_entropy);
-    (c.actor_lr, c.critic_lr, c.alpha_lr) = (a.lr, a.lr, a.lr);
-    c.actor_lr = a.actor_lr.unwrap_or(c.actor_lr);
-    c.alpha_lr = a.alpha_lr.unwrap_or(c.alpha_lr);
-    if a.actor_lr_cosine {
-        let total = cfg.schedule.epochs * cfg.schedule.updates_per_epoch;
-        c.actor_lr_decay_updates = Some(total.max(1) as u64);
-    }
+    (c.actor_lr, c.critic_lr, c.alpha_lr) = (a.actor_rate(), a.lr, a.alpha_lr.unwrap_or(a.lr));
+    c.actor_lr_decay_updates = a.actor_decay(&cfg.schedule);
     if let Some(q) = &cfg.baselines.cql {
         c.backup_entropy = false;
         c.conservative = Some(ConservativeConfig {

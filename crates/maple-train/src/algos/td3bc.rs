@@ -8,18 +8,18 @@ use maple_core::Rng;
 use maple_data::Trajectories;
 use maple_env::Task;
 
-use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer};
+use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer, required_table};
 use crate::config::{RunConfig, Td3BcSettings};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
 
 /// The `[settings.td3bc]` table, or an error saying it is missing.
 fn settings(cfg: &RunConfig) -> Result<&Td3BcSettings, RunError> {
-    cfg.baselines.td3bc.as_ref().ok_or(RunError::Config {
-        field: "td3bc",
-        value: "absent".into(),
-        why: "td3bc needs its [settings.td3bc] table (config::resolve_loop adds the defaults)",
-    })
+    required_table(
+        &cfg.baselines.td3bc,
+        "td3bc",
+        "td3bc needs its [settings.td3bc] table (config::resolve_loop adds the defaults)",
+    )
 }
 
 /// TD3+BC's agent settings for `task`.
@@ -28,7 +28,7 @@ pub fn agent_config(cfg: &RunConfig, task: Task) -> Result<Td3BcConfig, RunError
     let mut c = Td3BcConfig::new(task.obs_dim(), task.act_dim());
     c.hidden = cfg.sac.mlp_hidden.clone();
     c.batch_size = cfg.sac.batch_rows;
-    (c.actor_lr, c.critic_lr) = (cfg.sac.actor_lr.unwrap_or(cfg.sac.lr), cfg.sac.lr);
+    (c.actor_lr, c.critic_lr) = (cfg.sac.actor_rate(), cfg.sac.lr);
     (c.alpha, c.policy_noise, c.noise_clip, c.policy_freq) =
         (t.alpha, t.policy_noise, t.noise_clip, t.policy_freq);
     Ok(c)

@@ -105,6 +105,26 @@ pub struct ModelRollouts {
     pub state_clip: bool,
 }
 
+impl Schedule {
+    /// The run's updates: `epochs · updates_per_epoch` (the length of the cosine schedules).
+    pub fn total_updates(&self) -> u64 {
+        (self.epochs * self.updates_per_epoch) as u64
+    }
+}
+
+impl SacSettings {
+    /// The actor's learning rate: `actor_lr`, else `lr`.
+    pub fn actor_rate(&self) -> f32 {
+        self.actor_lr.unwrap_or(self.lr)
+    }
+
+    /// The cosine schedule's length for the actor (`Some(total updates)` with
+    /// `actor_lr_cosine`, at least 1), or `None`.
+    pub fn actor_decay(&self, schedule: &Schedule) -> Option<u64> {
+        self.actor_lr_cosine.then(|| schedule.total_updates().max(1))
+    }
+}
+
 impl ModelRollouts {
     /// The pools' window length: [`ModelRollouts::bptt_window`], or `H` when unset.
     pub fn window(&self) -> usize {
