@@ -151,7 +151,9 @@ for ds in "$@"; do
     cp "$early" "$root/data/.$ds.tmp" && mv "$root/data/.$ds.tmp" "$root/data/$ds.hdf5"
   fi
   [[ -f "$root/data/$ds.hdf5" ]] || { echo "campaign: $root/data/$ds.hdf5 missing (scripts/collect_d4rl.sh)"; continue; }
-  for algo in $algos; do for seed in $seeds; do cell "$ds" "$algo" "$seed"; done; done
+  # Seed-major: every algorithm gets its seed 0 before any gets seed 1, so a stage cut short
+  # still gives one run of each.
+  for seed in $seeds; do for algo in $algos; do cell "$ds" "$algo" "$seed"; done; done
 done
 if [[ $failed == 1 ]]; then
   echo "campaign: stage $stage for $* ($algos): some cell FAILED ($(date -u +%H:%M:%S))"

@@ -48,7 +48,7 @@ pub mod reading;
 pub mod tables;
 
 pub use maple_core::stats::mean_std;
-pub use tables::{body, diagnostics_table, markdown, robustness_table, table};
+pub use tables::{body, diagnostics_table, markdown, robustness_table, suite_terms_table, table};
 
 /// The metrics column the report reads.
 pub const SCORE_COLUMN: &str = "eval/normalized_score";

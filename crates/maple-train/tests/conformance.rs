@@ -263,6 +263,23 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
             }
             assert_eq!(m.train.target_q_mean.is_some(), algo.context_agent());
             assert_eq!(m.train.vae.is_some(), algo.varibad());
+            // Each comparison algorithm reports its own terms, and only those.
+            let present: Vec<&str> = m
+                .train
+                .terms
+                .columns()
+                .iter()
+                .filter(|(_, t)| t.value().is_some())
+                .map(|(c, _)| *c)
+                .collect();
+            let expected: &[&str] = match algo {
+                Algo::Cql | Algo::Combo => &["train/cql_gap"],
+                Algo::Td3Bc => &["train/bc_lambda", "train/bc_loss"],
+                Algo::Iql => &["train/value_loss", "train/v_mean", "train/adv_weight_mean"],
+                Algo::Mobile => &["train/bellman_penalty"],
+                _ => &[],
+            };
+            assert_eq!(present, expected, "{}", algo.name());
             assert!(m.eval_return_mean.is_finite() && m.eval_normalized_score.is_finite());
             assert!(m.eval_length_mean >= 1.0 && m.eval_length_mean <= 15.0);
             let rows = if algo.uses_model() { cfg.model.rollout_batch } else { 0 };
@@ -322,6 +339,20 @@ fn every_algorithm_shapes_finite_metrics_checkpoints_and_determinism() {
             std::fs::remove_dir_all(d).unwrap();
         }
     }
+}
+
+/// CQL's Lagrange form reports its multiplier α′ beside the gap; the fixed form does not.
+#[test]
+fn the_lagrange_form_of_cql_reports_its_multiplier() {
+    let fx = Fixture::new();
+    let cfg = with(&tiny(Algo::Cql, 1), |c| c.baselines.cql.as_mut().unwrap().lagrange = true);
+    let dir = tmp("cql-lagrange");
+    let o = fx.run(Algo::Cql, &cfg, &dir, &mut Quiet, &RunOptions::default()).unwrap();
+    let t = &o.epochs[0].train.terms;
+    let alpha_prime = t.cql_alpha_prime.value().unwrap();
+    assert!(alpha_prime > 0.0 && alpha_prime.is_finite(), "{alpha_prime}");
+    assert!(t.cql_gap.value().unwrap().is_finite());
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

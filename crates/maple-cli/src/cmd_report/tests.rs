@@ -1,7 +1,7 @@
 use super::*;
 use maple_dynamics::StopReason;
 use maple_lab::fixtures::{fake_run, fit_report_json};
-use maple_lab::report::{diagnostics_table, markdown, table};
+use maple_lab::report::{diagnostics_table, markdown, suite_terms_table, table};
 
 /// The whole command: files written, the out folder not mistaken for a run, runs without
 /// scores listed as left out; nothing to report is an error that says why.
@@ -79,6 +79,42 @@ fn report_shows_the_data_level_the_paper_and_diagnostics() {
         })
         .sum();
     assert_eq!(lines, 1, "one dashed data line: hopper's file exists, walker2d's does not");
+    std::fs::remove_dir_all(&root).ok();
+}
+
+/// The comparison suite's terms: a line per group that has any (CQL with its gap and α′, IQL
+/// with its three), none for MAPLE's, and no table at all for a report of MAPLE alone.
+#[test]
+fn suite_terms_are_tabled_for_the_groups_that_have_them() {
+    let root = std::env::temp_dir().join(format!("maple-report-suite-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let run = |name: &str, algo: &str, header: &str, rows: &[&str]| {
+        let dir = root.join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = format!(
+            "algo = \"{algo}\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n[settings]\nseed = 0\n"
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        let csv = format!("epoch,{header},eval/normalized_score\n{}\n", rows.join("\n"));
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    };
+    run("maple", "maple", "train/cql_gap", &["0,NaN,10", "1,NaN,20"]);
+    let c = collect(&[root.join("maple")]);
+    assert!(suite_terms_table(&c).is_none());
+    assert!(!markdown(&c, Path::new("c.png")).contains("CQL gap"));
+    run("cql", "cql", "train/cql_gap,train/cql_alpha_prime", &["0,9,1,5", "1,4.5,2,6"]);
+    run("iql", "iql", "train/value_loss,train/v_mean,train/adv_weight_mean", &["0,0.5,30,1.5,7"]);
+    let c = collect(&[root.join("maple"), root.join("cql"), root.join("iql")]);
+    let t = suite_terms_table(&c).unwrap();
+    let line =
+        |algo: &str| t.lines().find(|l| l.contains(&format!("| {algo} |"))).map(str::to_string);
+    assert!(line("maple").is_none(), "{t}");
+    assert!(line("cql").unwrap().ends_with("| 4.500 | 2.000 | – | – | – | – | – | – |"), "{t}");
+    assert!(
+        line("iql").unwrap().ends_with("| – | – | – | – | 0.500 | 30.000 | 1.500 | – |"),
+        "{t}"
+    );
+    assert!(markdown(&c, Path::new("c.png")).contains("| task | dataset | algo | CQL gap | α′ |"));
     std::fs::remove_dir_all(&root).ok();
 }
 

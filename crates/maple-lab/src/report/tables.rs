@@ -67,12 +67,7 @@ pub fn diagnostics_table(c: &Collected) -> String {
     t.push_str(&"---:|".repeat(DIAGNOSTICS.len() + 1));
     t.push('\n');
     let mean = |v: Vec<f64>| -> String {
-        let v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
-        if v.is_empty() {
-            return "–".into();
-        }
-        let m = v.iter().sum::<f64>() / v.len() as f64;
-        if m != 0.0 && m.abs() < 0.01 { format!("{m:.2e}") } else { format!("{m:.3}") }
+        short_mean(&v.into_iter().filter(|x| x.is_finite()).collect::<Vec<_>>())
     };
     for ((task, data, algo), runs) in &c.groups {
         let _ = write!(t, "| {task} | {} | {algo} |", dataset_label(data));
@@ -162,16 +157,7 @@ pub fn body(c: &Collected, figure: &Path, anchor: Option<&str>, given: &[PathBuf
     md.push_str("\n## Reading\n\n");
     md.push_str(&reading::reading(c));
     md.push('\n');
-    md.push_str(
-        "## Diagnostics (last epoch)\n\nFrom each run's last `metrics.csv` row, mean over the \
-         group's runs: mean rollout length (of H), mean clipped penalty, share of rollouts ended \
-         by the ±100 state bound, mean Q1 on the batches, shares of Bellman targets clipped up to \
-         the lower and down to the upper Q bound (context agents only), α, the VariBAD pair's \
-         reconstruction error of Δs and KL to N(0, I) (mean of both extractors); and the mean \
-         final holdout MSE of the ensemble's elites.\n\n",
-    );
-    md.push_str(&diagnostics_table(c));
-    md.push('\n');
+    md.push_str(&diagnostics_part(c));
     md.push_str(&ensembles_part(c, given));
     if let Some(t) = robustness_table(c) {
         md.push_str(
@@ -203,6 +189,87 @@ pub fn body(c: &Collected, figure: &Path, anchor: Option<&str>, given: &[PathBuf
         }
     }
     md
+}
+
+/// The diagnostics part of the report: the common table, then the comparison suite's terms
+/// where a group has them.
+pub fn diagnostics_part(c: &Collected) -> String {
+    let mut md = String::from(
+        "## Diagnostics (last epoch)\n\nFrom each run's last `metrics.csv` row, mean over the \
+         group's runs: mean rollout length (of H), mean clipped penalty, share of rollouts ended \
+         by the ±100 state bound, mean Q1 on the batches, shares of Bellman targets clipped up to \
+         the lower and down to the upper Q bound (context agents only), α, the VariBAD pair's \
+         reconstruction error of Δs and KL to N(0, I) (mean of both extractors); and the mean \
+         final holdout MSE of the ensemble's elites.\n\n",
+    );
+    md.push_str(&diagnostics_table(c));
+    md.push('\n');
+    if let Some(t) = suite_terms_table(c) {
+        md.push_str(
+            "The comparison suite's own terms, the same way: CQL's and COMBO's gap (pushed-down \
+             `logsumexp Q` over the pushed-up `Q(s, a)`; the Lagrange form holds it near its \
+             target) and α′ (Lagrange form only); TD3+BC's λ = α / mean|Q| and its \
+             behaviour-cloning term (over the actor steps); IQL's expectile loss, mean V and mean \
+             advantage weight (1 = the data's actions kept as they are, the clip is 100); \
+             MOBILE's mean Bellman-inconsistency penalty u on the model rows.\n\n",
+        );
+        md.push_str(&t);
+        md.push('\n');
+    }
+    md
+}
+
+/// The comparison suite's term columns: `(metrics.csv column, header)`.
+const SUITE_TERMS: [(&str, &str); 8] = [
+    ("train/cql_gap", "CQL gap"),
+    ("train/cql_alpha_prime", "α′"),
+    ("train/bc_lambda", "TD3+BC λ"),
+    ("train/bc_loss", "BC term"),
+    ("train/value_loss", "IQL V loss"),
+    ("train/v_mean", "IQL V"),
+    ("train/adv_weight_mean", "IQL weight"),
+    ("train/bellman_penalty", "MOBILE u"),
+];
+
+/// The table of the suite's terms at the last epoch, one line per group that has any (`None`
+/// when no group has one, as in a report of MAPLE runs alone or of files from before them).
+pub fn suite_terms_table(c: &Collected) -> Option<String> {
+    let value = |runs: &[RunCurve], col: &str| -> Vec<f64> {
+        runs.iter().filter_map(|r| r.last_row.get(col).copied()).filter(|x| x.is_finite()).collect()
+    };
+    let mut rows = String::new();
+    for ((task, data, algo), runs) in &c.groups {
+        let cells: Vec<Vec<f64>> = SUITE_TERMS.iter().map(|(col, _)| value(runs, col)).collect();
+        if cells.iter().all(Vec::is_empty) {
+            continue;
+        }
+        let _ = write!(rows, "| {task} | {} | {algo} |", dataset_label(data));
+        for v in cells {
+            let _ = write!(rows, " {} |", short_mean(&v));
+        }
+        rows.push('\n');
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let mut t = String::from("| task | dataset | algo |");
+    for (_, h) in SUITE_TERMS {
+        let _ = write!(t, " {h} |");
+    }
+    t.push_str("\n|---|---|---|");
+    t.push_str(&"---:|".repeat(SUITE_TERMS.len()));
+    t.push('\n');
+    t.push_str(&rows);
+    Some(t)
+}
+
+/// The mean of `v` to 3 decimals (scientific below 0.01), `–` when empty.
+fn short_mean(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "–".into();
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    if m != 0.0 && m.abs() < 0.01 { format!("{m:.2e}") } else { format!("{m:.3}") }
 }
 
 /// The ensembles' part of the report (empty when there are none).

@@ -15,6 +15,7 @@ use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer
 use crate::config::{IqlSettings, RunConfig};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
+use crate::run::metrics::{PartialMean, SuiteTerms};
 
 /// The `[settings.iql]` table, or an error saying it is missing.
 fn settings(cfg: &RunConfig) -> Result<&IqlSettings, RunError> {
@@ -73,6 +74,12 @@ impl BatchLearner for Iql {
             qf2_loss: m.critic_loss as f64,
             q1_mean: m.q_mean as f64,
             actor_loss: m.actor_loss as f64,
+            terms: SuiteTerms {
+                value_loss: PartialMean::of(m.value_loss as f64),
+                v_mean: PartialMean::of(m.v_mean as f64),
+                adv_weight_mean: PartialMean::of(m.weight_mean as f64),
+                ..SuiteTerms::default()
+            },
             ..UpdateMeans::default()
         }
     }

@@ -34,6 +34,7 @@ use crate::error::RunError;
 use crate::rollout::{
     EnsembleModel, RolloutBounds, RolloutConfig, RolloutPolicy, RolloutStats, StepInput, rollout,
 };
+use crate::run::metrics::{PartialMean, SuiteTerms};
 use crate::run::{Algorithm, RunRngs, UpdateMeans};
 /// [`RolloutPolicy`] for plain SAC: sampled actions from [`Sac::act`]; the recurrent state is
 /// passed through unchanged (it is unused).
@@ -195,16 +196,29 @@ impl Algorithm for SacAlgorithm<'_> {
         let (rows, ratio) = (self.cfg.sac.batch_rows, self.cfg.sac.real_ratio);
         // The batch's real rows, as `sample_mixed` draws them.
         let n_real = if self.imagined.is_empty() { rows } else { real_rows(rows, ratio) };
+        let conservative = self.agent.config().conservative.as_ref();
+        let (cql, lagrange) =
+            (conservative.is_some(), conservative.is_some_and(|c| c.lagrange.is_some()));
         let mut sum = UpdateMeans::default();
         for _ in 0..n {
             sample_mixed(&self.real, &self.imagined, rows, ratio, &mut rngs.batch, &mut self.batch);
+            let mut terms = SuiteTerms::default();
             if let Some(m) = self.model.as_mut()
                 && let Some(p) = m.penalty.as_mut()
+                && n_real < rows
             {
-                p.apply(&self.agent, m.ensemble, &mut self.batch, n_real, &mut rngs.update)?;
+                let u =
+                    p.apply(&self.agent, m.ensemble, &mut self.batch, n_real, &mut rngs.update)?;
+                terms.bellman_penalty = PartialMean::of(u as f64);
             }
             let m = self.agent.update_mixed(&self.batch, n_real, &mut rngs.update);
-            sum.add(&UpdateMeans::from(&m));
+            if cql {
+                terms.cql_gap = PartialMean::of(m.cql_diff as f64);
+            }
+            if lagrange {
+                terms.cql_alpha_prime = PartialMean::of(m.alpha_prime as f64);
+            }
+            sum.add(&UpdateMeans { terms, ..UpdateMeans::from(&m) });
         }
         sum.scale(n);
         Ok(sum)

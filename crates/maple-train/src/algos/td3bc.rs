@@ -12,6 +12,7 @@ use crate::algos::model_free::{BatchLearner, ModelFree, agent_files, real_buffer
 use crate::config::{RunConfig, Td3BcSettings};
 use crate::error::RunError;
 use crate::run::UpdateMeans;
+use crate::run::metrics::{PartialMean, SuiteTerms};
 
 /// The `[settings.td3bc]` table, or an error saying it is missing.
 fn settings(cfg: &RunConfig) -> Result<&Td3BcSettings, RunError> {
@@ -61,6 +62,15 @@ impl BatchLearner for Td3Bc {
             qf2_loss: m.critic_loss as f64,
             q1_mean: m.q1_mean as f64,
             actor_loss: m.actor_loss as f64,
+            terms: if m.actor_updated {
+                SuiteTerms {
+                    bc_lambda: PartialMean::of(m.lambda as f64),
+                    bc_loss: PartialMean::of(m.bc_loss as f64),
+                    ..SuiteTerms::default()
+                }
+            } else {
+                SuiteTerms::default()
+            },
             ..UpdateMeans::default()
         }
     }

@@ -32,6 +32,90 @@ pub struct UpdateMeans {
     /// `train/vae_state`, `train/vae_reward`, `train/vae_kl`: the VariBAD auxiliary task's
     /// unweighted terms, mean of both extractors (`varibad-maple`, `varibad`; NaN otherwise).
     pub vae: Option<[f64; 3]>,
+    /// The comparison suite's own terms (`train/cql_gap` … `train/bellman_penalty`).
+    #[serde(default)]
+    pub terms: SuiteTerms,
+}
+
+/// A mean over only the updates that computed the value (a term of some algorithms only, or of
+/// some updates only, as TD3+BC's delayed actor step): absent when none did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PartialMean {
+    sum: f64,
+    count: u64,
+}
+
+impl PartialMean {
+    /// One update's value.
+    pub fn of(x: f64) -> Self {
+        PartialMean { sum: x, count: 1 }
+    }
+
+    /// Adds `other`'s updates.
+    pub fn add(&mut self, other: &PartialMean) {
+        self.sum += other.sum;
+        self.count += other.count;
+    }
+
+    /// The mean over the updates that computed it (`None` when none did).
+    pub fn value(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.sum / self.count as f64)
+    }
+}
+
+/// The comparison suite's own diagnostics: the terms each of its papers reads, NaN in the CSV
+/// for the algorithms without them. Each is the mean over the epoch's updates that computed it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SuiteTerms {
+    /// `train/cql_gap`: CQL's and COMBO's `(diff_1 + diff_2)/2`, the pushed-down
+    /// `T·logsumexp Q` over the pushed-up `Q(s, a)` (before the critic step).
+    pub cql_gap: PartialMean,
+    /// `train/cql_alpha_prime`: the Lagrange multiplier α′ after its step (Lagrange form only).
+    pub cql_alpha_prime: PartialMean,
+    /// `train/bc_lambda`: TD3+BC's `λ = α / mean|Q(s, π(s))|` (actor steps only).
+    pub bc_lambda: PartialMean,
+    /// `train/bc_loss`: TD3+BC's behaviour-cloning term `mean (π(s) − a)²` (actor steps only).
+    pub bc_loss: PartialMean,
+    /// `train/value_loss`: IQL's expectile loss `L_V` (before the value step).
+    pub value_loss: PartialMean,
+    /// `train/v_mean`: IQL's mean `V(s)` on the batch (before the value step).
+    pub v_mean: PartialMean,
+    /// `train/adv_weight_mean`: IQL's mean advantage weight `min(exp(β·A), 100)`.
+    pub adv_weight_mean: PartialMean,
+    /// `train/bellman_penalty`: MOBILE's mean penalty `u` over the batch's model rows.
+    pub bellman_penalty: PartialMean,
+}
+
+impl SuiteTerms {
+    /// `(column, mean)` of every term, in [`METRIC_COLUMNS`] order.
+    pub fn columns(&self) -> [(&'static str, PartialMean); 8] {
+        [
+            ("train/cql_gap", self.cql_gap),
+            ("train/cql_alpha_prime", self.cql_alpha_prime),
+            ("train/bc_lambda", self.bc_lambda),
+            ("train/bc_loss", self.bc_loss),
+            ("train/value_loss", self.value_loss),
+            ("train/v_mean", self.v_mean),
+            ("train/adv_weight_mean", self.adv_weight_mean),
+            ("train/bellman_penalty", self.bellman_penalty),
+        ]
+    }
+
+    /// Adds `other`'s updates to every term.
+    pub fn add(&mut self, other: &SuiteTerms) {
+        for (a, b) in [
+            (&mut self.cql_gap, &other.cql_gap),
+            (&mut self.cql_alpha_prime, &other.cql_alpha_prime),
+            (&mut self.bc_lambda, &other.bc_lambda),
+            (&mut self.bc_loss, &other.bc_loss),
+            (&mut self.value_loss, &other.value_loss),
+            (&mut self.v_mean, &other.v_mean),
+            (&mut self.adv_weight_mean, &other.adv_weight_mean),
+            (&mut self.bellman_penalty, &other.bellman_penalty),
+        ] {
+            a.add(b);
+        }
+    }
 }
 
 impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
@@ -48,6 +132,7 @@ impl From<&maple_agents::context_sac::ContextSacMetrics> for UpdateMeans {
             target_clipped_low: Some(m.target_clipped_low as f64),
             target_clipped_high: Some(m.target_clipped_high as f64),
             vae: m.vae.map(|v| [v.state as f64, v.reward as f64, v.kl as f64]),
+            terms: SuiteTerms::default(),
         }
     }
 }
@@ -66,6 +151,7 @@ impl From<&maple_agents::sac::SacMetrics> for UpdateMeans {
             target_clipped_low: None,
             target_clipped_high: None,
             vae: None,
+            terms: SuiteTerms::default(),
         }
     }
 }
@@ -105,6 +191,7 @@ impl UpdateMeans {
         if let Some([st, rw, kl]) = self.vae {
             v.extend([("train/vae_state", st), ("train/vae_reward", rw), ("train/vae_kl", kl)]);
         }
+        v.extend(self.terms.columns().iter().filter_map(|&(c, m)| m.value().map(|x| (c, x))));
         v
     }
 
@@ -124,9 +211,10 @@ impl UpdateMeans {
         self.alpha += x.alpha;
         self.alpha_loss += x.alpha_loss;
         self.entropy += x.entropy;
+        self.terms.add(&x.terms);
     }
 
-    /// Divides every sum by `n`.
+    /// Divides every sum by `n` (the [`SuiteTerms`] keep their own counts).
     pub fn scale(&mut self, n: usize) {
         let k = 1.0 / n.max(1) as f64;
         for x in [
@@ -155,7 +243,7 @@ impl UpdateMeans {
 
 /// `metrics.csv`'s header, one entry per column; the order never changes (new columns are only
 /// ever appended to a group). `time/*` are wall seconds (they differ between identical runs).
-pub const METRIC_COLUMNS: [&str; 35] = [
+pub const METRIC_COLUMNS: [&str; 43] = [
     "epoch",
     "updates",
     "time/epoch_secs",
@@ -186,6 +274,14 @@ pub const METRIC_COLUMNS: [&str; 35] = [
     "train/vae_state",
     "train/vae_reward",
     "train/vae_kl",
+    "train/cql_gap",
+    "train/cql_alpha_prime",
+    "train/bc_lambda",
+    "train/bc_loss",
+    "train/value_loss",
+    "train/v_mean",
+    "train/adv_weight_mean",
+    "train/bellman_penalty",
     "eval/return_mean",
     "eval/return_std",
     "eval/length_mean",
@@ -232,7 +328,7 @@ impl EpochMetrics {
         let r = &self.rollout;
         let rows = r.rows.max(1) as f64;
         let t = &self.train;
-        let v: Vec<String> = vec![
+        let mut v: Vec<String> = vec![
             self.epoch.to_string(),
             self.updates.to_string(),
             format!("{:.3}", self.epoch_secs),
@@ -263,12 +359,15 @@ impl EpochMetrics {
             t.vae.map_or(f64::NAN, |v| v[0]).to_string(),
             t.vae.map_or(f64::NAN, |v| v[1]).to_string(),
             t.vae.map_or(f64::NAN, |v| v[2]).to_string(),
+        ];
+        v.extend(t.terms.columns().iter().map(|(_, m)| m.value().unwrap_or(f64::NAN).to_string()));
+        v.extend([
             self.eval_return_mean.to_string(),
             self.eval_return_std.to_string(),
             self.eval_length_mean.to_string(),
             self.eval_normalized_score.to_string(),
             u8::from(self.refreshed).to_string(),
-        ];
+        ]);
         debug_assert_eq!(v.len(), METRIC_COLUMNS.len());
         v.join(",")
     }
