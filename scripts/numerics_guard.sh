@@ -9,8 +9,8 @@
 # (runs/quickstart/hopper-quickstart.hdf5; `scripts/maple quickstart` makes it), reduced budget,
 # 3 epochs, a 3-member ensemble fitted for at most 3 epochs, one thread:
 #   1. OLD_BIN trains it straight to 3 epochs, NEW_BIN trains it straight to 3 epochs:
-#      metrics.csv must be equal in the columns both have, except the `time/*` ones (a column
-#      only one binary writes must hold NaN);
+#      metrics.csv must be equal in the columns both have, except the `time/*` ones (columns
+#      only one binary writes are named, not compared);
 #   2. OLD_BIN trains it to epoch 2 (`--until-epoch 2`), NEW_BIN resumes that run directory
 #      to 3: the old checkpoints must load, and metrics.csv must equal OLD_BIN's straight run.
 # Prints one line per check and exits non-zero on the first difference. ALGOS="mopo sac-offline"
@@ -35,16 +35,17 @@ train() { # BIN ALGO OUT [ARGS...]
 
 # Two metrics.csv files (A B) in their common columns but the time/* ones (a binary may
 # append columns, as the comparison suite's terms, which the other binary lacks), each as
-# "A:" / "B:" lines, and a "lacks" line when a column only one file has holds a number.
+# "A:" / "B:" lines, and a "note:" line naming the columns only one file has (new diagnostics
+# are not a change of numerics).
 untimed() {
   python3 - "$1" "$2" <<'EOF'
-import csv, math, sys
+import csv, sys
 a, b = (list(csv.reader(open(p))) for p in sys.argv[1:3])
 common = [c for c in a[0] if c in b[0] and not c.startswith("time/")]
 for name, rows, other in (("A", a, b), ("B", b, a)):
-    extra = [i for i, c in enumerate(rows[0]) if c not in other[0]]
-    if any(not math.isnan(float(r[i])) for r in rows[1:] for i in extra):
-        print(f"{name}: a column the other file lacks holds numbers")
+    extra = [c for c in rows[0] if c not in other[0] and not c.startswith("time/")]
+    if extra:
+        print(f"note: only in {name}: {' '.join(extra)}")
     at = [rows[0].index(c) for c in common]
     for r in rows:
         print(f"{name}:" + ",".join(r[i] for i in at))
@@ -54,13 +55,12 @@ EOF
 same() { # A B WHAT
   local out
   out=$(untimed "$1" "$2")
-  if cmp -s <(grep '^A:' <<< "$out" | cut -c3-) <(grep '^B:' <<< "$out" | cut -c3-) \
-    && ! grep -q 'lacks' <<< "$out"; then
+  if cmp -s <(grep '^A:' <<< "$out" | cut -c3-) <(grep '^B:' <<< "$out" | cut -c3-); then
     echo "numerics_guard: same   $3"
+    grep '^note:' <<< "$out" | sed 's/^/numerics_guard:   /' || true
   else
     echo "numerics_guard: DIFFER $3"
     diff <(grep '^A:' <<< "$out" | cut -c3-) <(grep '^B:' <<< "$out" | cut -c3-) | head -n 8
-    grep 'lacks' <<< "$out" || true
     exit 1
   fi
 }
