@@ -14,7 +14,7 @@
 #
 # A run that restarted from the shared inputs after a lost machine must reproduce the committed
 # epochs bit for bit: before a metrics.csv is replaced, every committed row is compared with the
-# live file's row of the same epoch, all columns but the wall times (`time/*`). A difference is
+# live file's row of the same epoch, in the columns both have but the wall times (`time/*`). A difference is
 # reported (exit 3) and that run's committed files are left as they are. A live file with fewer
 # rows than the committed one (a restarted run still catching up) is checked on its rows and not
 # copied, so the committed evidence never shrinks.
@@ -28,10 +28,13 @@ bin="$root/bin/campaign/maple"
 [[ -x $bin ]] || bin=target/release/maple
 export MAPLE_MUJOCO_ASSETS="${MAPLE_MUJOCO_ASSETS:-$root/third_party/mujoco/assets}"
 
-# strip FILE: metrics.csv without its time/* columns.
+# strip FILE OTHER: metrics.csv FILE in the columns OTHER's header has too, without the time/*
+# ones (a later binary may append columns, as the comparison suite's terms: the epochs before
+# them compare in the columns both files have).
 strip() {
-  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) keep[i] = ($i !~ /^time\//) }
-    { o = ""; for (i = 1; i <= NF; i++) if (keep[i]) o = o (o == "" ? "" : ",") $i; print o }' "$1"
+  awk -F, 'NR == FNR { if (FNR == 1) for (i = 1; i <= NF; i++) other[$i] = 1; next }
+    FNR == 1 { for (i = 1; i <= NF; i++) keep[i] = ($i !~ /^time\//) && ($i in other) }
+    { o = ""; for (i = 1; i <= NF; i++) if (keep[i]) o = o (o == "" ? "" : ",") $i; print o }' "$2" "$1"
 }
 
 # copy_small SRC DST FILE...: each FILE that exists in SRC, atomically, if it changed.
@@ -78,8 +81,8 @@ for ds in $datasets; do
     name=$(basename "$run")
     out="$dest/$ds/$name"
     if [[ -f $out/metrics.csv && -f $run/metrics.csv ]]; then
-      committed=$(strip "$out/metrics.csv")
-      live=$(strip "$run/metrics.csv")
+      committed=$(strip "$out/metrics.csv" "$run/metrics.csv")
+      live=$(strip "$run/metrics.csv" "$out/metrics.csv")
       nc=$(wc -l <<< "$committed")
       nl=$(wc -l <<< "$live")
       n=$((nc < nl ? nc : nl))
