@@ -17,9 +17,9 @@
 //!    (Adam is element-wise);
 //! 4. Polyak averaging `Q̄ ← τ Q + (1 − τ) Q̄`.
 //!
-//! Deviation from the reference: IQLo initialises every dense layer orthogonally with gain √2;
-//! `maple_nn` has no orthogonal initialiser, so every network here uses [`Init::TorchLinear`]
-//! (PyTorch's `nn.Linear` default). `log σ` starts at 0 as in IQLo.
+//! Every dense layer is initialised by [`IqlConfig::init`]: IQLo's orthogonal matrices with gain
+//! √2 and zero biases by default ([`Init::Orthogonal`]), PyTorch's `nn.Linear` default
+//! ([`Init::TorchLinear`]) as the option CORL's IQL takes. `log σ` starts at 0 as in IQLo.
 //!
 //! The driver transforms rewards and clips dataset actions (baselines.md §3, "rewards", "data")
 //! before the batches reach [`Iql::update`]. Acting, the value functions and ONNX export live
@@ -117,6 +117,16 @@ pub struct IqlConfig {
     /// Updates `T` of the actor lr's cosine decay to 0 ([`cosine_lr`]); `None` = constant lr.
     /// §3: `Some(1_000_000)`, the run's steps (IQLo `cosine_decay_schedule(−lr, max_steps)`).
     pub actor_lr_decay_updates: Option<u64>,
+    /// The initialiser of every dense layer (actor, V, Q1, Q2; biases too). §3: orthogonal
+    /// with gain √2, zero biases (IQLo `common.py::default_init`). A state written before the
+    /// setting reads as [`Init::TorchLinear`], the initialiser it was built with.
+    #[serde(default = "torch_linear")]
+    pub init: Init,
+}
+
+/// The initialiser of IQL configurations written before [`IqlConfig::init`].
+fn torch_linear() -> Init {
+    Init::TorchLinear
 }
 
 impl IqlConfig {
@@ -139,6 +149,7 @@ impl IqlConfig {
             log_std_min: -5.0,
             log_std_max: 2.0,
             actor_lr_decay_updates: Some(1_000_000),
+            init: Init::Orthogonal { gain: std::f32::consts::SQRT_2 },
         }
     }
 
@@ -274,8 +285,8 @@ impl std::fmt::Debug for Iql {
 }
 
 impl Iql {
-    /// Validates `cfg` and builds the networks ([`Init::TorchLinear`], drawn in the order
-    /// actor, V, Q1, Q2 from `rng`), `log σ = 0`, targets equal to the critics.
+    /// Validates `cfg` and builds the networks ([`IqlConfig::init`], drawn in the order actor,
+    /// V, Q1, Q2 from `rng`), `log σ = 0`, targets equal to the critics.
     pub fn new(cfg: IqlConfig, rng: &mut Rng) -> Result<Self, IqlError> {
         cfg.validate()?;
         let (s, a, b) = (cfg.obs_dim, cfg.act_dim, cfg.batch_size);
@@ -286,11 +297,12 @@ impl Iql {
         let mut actor = ParamArena::new();
         let actor_net = mlp(&mut actor, "actor", s, a, Activation::Tanh);
         let log_std = actor.alloc("actor.log_std", &[a]);
-        actor_net.init(&mut actor.data, Init::TorchLinear, rng);
+        actor_net.init(&mut actor.data, cfg.init, rng);
         let mut value = ParamArena::new();
         let value_net = mlp(&mut value, "value", s, 1, Activation::Identity);
-        value_net.init(&mut value.data, Init::TorchLinear, rng);
-        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
+        value_net.init(&mut value.data, cfg.init, rng);
+        let (critic_net, critics) =
+            twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, cfg.init, rng);
         Ok(Iql {
             actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor.len()),
             actor_cache: actor_net.cache(b),

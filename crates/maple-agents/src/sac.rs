@@ -211,7 +211,8 @@ impl Sac {
         let actor_net =
             Mlp::new(&mut actor, "actor", s, &sizes, Activation::Relu, Activation::Identity);
         actor_net.init(&mut actor.data, Init::TorchLinear, rng);
-        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
+        let (critic_net, critics) =
+            twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, Init::TorchLinear, rng);
         let conservative =
             cfg.conservative.as_ref().map(|c| Box::new(Conservative::new(c, &critic_net, b, s, a)));
         let head = TanhGaussian(GaussianHeadConfig {

@@ -264,7 +264,8 @@ impl Td3Bc {
         let actor_net =
             Mlp::new(&mut actor, "actor", s, &sizes, Activation::Relu, Activation::Tanh);
         actor_net.init(&mut actor.data, Init::TorchLinear, rng);
-        let (critic_net, critics) = twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, rng);
+        let (critic_net, critics) =
+            twin_critics(&cfg.hidden, s + a, cfg.critic_lr, b, Init::TorchLinear, rng);
         Ok(Td3Bc {
             actor_opt: Adam::new(AdamConfig::torch_adam(cfg.actor_lr), actor.len()),
             actor_cache: actor_net.cache(b),

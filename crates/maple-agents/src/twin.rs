@@ -18,13 +18,14 @@ pub(crate) struct Critic {
 }
 
 /// The shared critic network (`hidden` ReLU layers then one linear output on `in_dim`
-/// inputs, parameter names `q.*`) and two critics initialised from `rng` in order (PyTorch's
-/// `nn.Linear` default), targets equal to them, Adam at `lr`, caches for `batch` rows.
+/// inputs, parameter names `q.*`) and two critics initialised by `init` from `rng` in order,
+/// targets equal to them, Adam at `lr`, caches for `batch` rows.
 pub(crate) fn twin_critics(
     hidden: &[usize],
     in_dim: usize,
     lr: f32,
     batch: usize,
+    init: Init,
     rng: &mut Rng,
 ) -> (Mlp, [Critic; 2]) {
     let mut sizes = hidden.to_vec();
@@ -33,7 +34,7 @@ pub(crate) fn twin_critics(
     let net = Mlp::new(&mut proto, "q", in_dim, &sizes, Activation::Relu, Activation::Identity);
     let mut critic = || {
         let mut arena = proto.clone();
-        net.init(&mut arena.data, Init::TorchLinear, rng);
+        net.init(&mut arena.data, init, rng);
         Critic {
             target: arena.clone(),
             opt: Adam::new(AdamConfig::torch_adam(lr), arena.len()),

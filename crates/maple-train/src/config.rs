@@ -21,8 +21,8 @@ pub mod tables;
 
 pub use algo::{AgentKind, Algo};
 pub use baselines::{
-    BaselineSettings, CqlSettings, IqlSettings, MobileSettings, Td3BcSettings, baseline_config,
-    combo_row, mobile_row,
+    BaselineSettings, CqlSettings, IqlInit, IqlSettings, MobileSettings, Td3BcSettings,
+    baseline_config, combo_row, mobile_row,
 };
 pub use dims::{check_data_dims, check_dims};
 pub use kind::DatasetKind;

@@ -405,5 +405,44 @@ fn defaults_are_the_reference_values() {
     assert_eq!((c.actor_lr, c.critic_lr, c.value_lr), (3e-4, 3e-4, 3e-4));
     assert_eq!((c.log_std_min, c.log_std_max), (-5.0, 2.0));
     assert_eq!(c.actor_lr_decay_updates, Some(1_000_000));
+    assert_eq!(c.init, Init::Orthogonal { gain: std::f32::consts::SQRT_2 });
     c.validate().unwrap();
+}
+
+/// By default every dense weight is orthogonal with gain √2 (`Wᵀ W = 2 I` for the tall first
+/// layers, `W Wᵀ = 2 I` for the wide heads) and every bias zero; a config written before the
+/// setting (no `init` key) reads as the PyTorch initialiser it was built with.
+#[test]
+fn networks_start_orthogonal_and_older_configs_read_torch_linear() {
+    let iql =
+        Iql::new(IqlConfig { hidden: vec![16, 16], ..IqlConfig::new(3, 2) }, &mut Rng::new(1))
+            .unwrap();
+    let ck = iql.checkpoint();
+    let mut weights = 0;
+    for (name, (shape, v)) in &ck.tensors {
+        if name.ends_with(".bias") {
+            assert!(v.iter().all(|&x| x == 0.0), "{name}");
+            continue;
+        }
+        if shape.len() != 2 {
+            continue;
+        }
+        weights += 1;
+        let (rows, cols) = (shape[0], shape[1]);
+        let (k, n) = (rows.min(cols), rows.max(cols));
+        let at = |i: usize, t: usize| if rows <= cols { v[i * cols + t] } else { v[t * cols + i] };
+        for i in 0..k {
+            for j in 0..k {
+                let dot: f32 = (0..n).map(|t| at(i, t) * at(j, t)).sum();
+                let want = if i == j { 2.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-4, "{name} ({i}, {j}): {dot}");
+            }
+        }
+    }
+    assert!(weights >= 6, "actor, V and two critics, 3 layers each: {weights} weights");
+    let json = serde_json::to_string(&IqlConfig::new(3, 2)).unwrap();
+    let mut older: serde_json::Value = serde_json::from_str(&json).unwrap();
+    older.as_object_mut().unwrap().remove("init");
+    let older: IqlConfig = serde_json::from_value(older).unwrap();
+    assert_eq!(older.init, Init::TorchLinear);
 }

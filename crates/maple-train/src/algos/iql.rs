@@ -35,6 +35,7 @@ pub fn agent_config(cfg: &RunConfig, task: Task) -> Result<IqlConfig, RunError> 
     (c.actor_lr, c.critic_lr, c.value_lr) = (cfg.sac.actor_rate(), cfg.sac.lr, cfg.sac.lr);
     (c.expectile, c.beta, c.max_weight) = (t.expectile, t.beta, t.max_weight);
     c.actor_lr_decay_updates = cfg.sac.actor_decay(&cfg.schedule);
+    c.init = t.init.init();
     Ok(c)
 }
 

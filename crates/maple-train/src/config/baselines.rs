@@ -71,6 +71,11 @@ pub struct IqlSettings {
     pub normalize_rewards: bool,
     /// Clip the data's actions to `±(1 − ε)`; ε. Reference: 1e-5.
     pub action_clip_eps: f32,
+    /// The networks' initialiser. Reference: `orthogonal` (gain √2, zero biases; IQLo
+    /// `common.py::default_init`); `torch_linear` is PyTorch's `nn.Linear` default (CORL). A
+    /// table written before the setting reads as `torch_linear`, what it was trained with.
+    #[serde(default = "IqlInit::before_the_setting")]
+    pub init: IqlInit,
 }
 
 impl Default for IqlSettings {
@@ -81,6 +86,32 @@ impl Default for IqlSettings {
             max_weight: 100.0,
             normalize_rewards: true,
             action_clip_eps: 1e-5,
+            init: IqlInit::Orthogonal,
+        }
+    }
+}
+
+/// IQL's network initialiser (`[settings.iql] init`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IqlInit {
+    /// Orthogonal matrices with gain √2, zero biases (IQLo; [`maple_nn::Init::Orthogonal`]).
+    Orthogonal,
+    /// PyTorch's `nn.Linear` default ([`maple_nn::Init::TorchLinear`]; CORL).
+    TorchLinear,
+}
+
+impl IqlInit {
+    /// What a `[settings.iql]` table without `init` was trained with.
+    fn before_the_setting() -> Self {
+        IqlInit::TorchLinear
+    }
+
+    /// The initialiser of every network.
+    pub fn init(self) -> maple_nn::Init {
+        match self {
+            IqlInit::Orthogonal => maple_nn::Init::Orthogonal { gain: std::f32::consts::SQRT_2 },
+            IqlInit::TorchLinear => maple_nn::Init::TorchLinear,
         }
     }
 }

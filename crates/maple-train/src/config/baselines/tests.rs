@@ -94,3 +94,23 @@ fn the_other_algorithms_settings_text_is_unchanged() {
     let back: RunConfig = toml::from_str(&toml::to_string(&combo).unwrap()).unwrap();
     assert_eq!(back, combo);
 }
+
+/// IQL's initialiser: orthogonal by default and written out; a table without the key (written
+/// before the setting) reads as `torch_linear`, what those runs were trained with; `--set`
+/// chooses either.
+#[test]
+fn iql_init_defaults_to_orthogonal_and_older_tables_read_torch_linear() {
+    let cfg = resolved(Algo::Iql, Task::Hopper, DatasetKind::Medium);
+    assert_eq!(cfg.baselines.iql.as_ref().unwrap().init, IqlInit::Orthogonal);
+    let text = toml::to_string(&cfg).unwrap();
+    assert!(text.contains("init = \"orthogonal\""), "{text}");
+    let older: RunConfig = toml::from_str(&text.replace("init = \"orthogonal\"\n", "")).unwrap();
+    assert_eq!(older.baselines.iql.unwrap().init, IqlInit::TorchLinear);
+    let layers = Layers {
+        overrides: vec![("iql.init".into(), toml::Value::String("torch_linear".into()))],
+        ..Layers::default()
+    };
+    let cfg = resolve_loop(Algo::Iql, Task::Hopper, &layers).unwrap();
+    assert_eq!(cfg.baselines.iql.unwrap().init, IqlInit::TorchLinear);
+    assert_eq!(IqlInit::TorchLinear.init(), maple_nn::Init::TorchLinear);
+}
