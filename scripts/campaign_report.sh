@@ -29,7 +29,7 @@ anchor=docs/campaign/anchors/official-maple200-walker2d-medium-expert.csv
 for ds in "$@"; do
   extra=()
   if [[ $ds == walker2d-* && -f $anchor ]]; then
-    extra=(--anchor "$anchor" --anchor-label "official MAPLE-200, D4RL walker2d-medium-expert (another dataset; mean of 3 logged seeds)")
+    extra=(--anchor "$anchor" --anchor-label "official MAPLE-200 on D4RL walker2d-medium-expert (other data; 3 seeds)")
   fi
   "$bin" report "docs/campaign/$ds" --out "docs/img/campaign-$ds" --section docs/RESULTS.md \
     "${extra[@]}" > /dev/null

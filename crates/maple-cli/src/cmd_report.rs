@@ -76,7 +76,8 @@ pub fn figure(c: &Collected, anchor: Option<&Anchor>) -> Figure {
     Figure {
         title: "normalised score vs epoch (mean ± std over seeds)".into(),
         cols: n.clamp(1, 2),
-        panel_size: (640, 420),
+        // A lone panel gets room for a long legend beside its curves.
+        panel_size: if n == 1 { (960, 480) } else { (640, 420) },
         panels: panels
             .into_iter()
             .map(|((task, data), series)| {

@@ -118,6 +118,33 @@ fn suite_terms_are_tabled_for_the_groups_that_have_them() {
     std::fs::remove_dir_all(&root).ok();
 }
 
+/// A model-free run's zero rollout columns and a temperature-free algorithm's α = 0 are shown
+/// as not measured (`–`), a model-based run's as measured.
+#[test]
+fn diagnostics_leave_out_what_an_algorithm_does_not_measure() {
+    let root = std::env::temp_dir().join(format!("maple-report-diag-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let run = |algo: &str, row: &str| {
+        let dir = root.join(algo);
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = format!(
+            "algo = \"{algo}\"\ntask = \"hopper\"\ndataset = \"/d/hopper-medium.hdf5\"\n[settings]\nseed = 0\n"
+        );
+        std::fs::write(dir.join("config.toml"), cfg).unwrap();
+        let csv = format!(
+            "epoch,rollout/rows,rollout/mean_length,train/alpha,eval/normalized_score\n{row}\n"
+        );
+        std::fs::write(dir.join("metrics.csv"), csv).unwrap();
+    };
+    run("td3bc", "0,0,0,0,10");
+    run("mopo", "0,50,4.5,0.25,10");
+    let d = diagnostics_table(&collect(&[root.join("td3bc"), root.join("mopo")]));
+    let line = |algo: &str| d.lines().find(|l| l.contains(&format!("| {algo} |"))).unwrap();
+    assert!(line("td3bc").contains("| td3bc | – | – | – | – | – | – | – |"), "{d}");
+    assert!(line("mopo").contains("| mopo | 4.500 |") && line("mopo").contains("| 0.250 |"), "{d}");
+    std::fs::remove_dir_all(&root).ok();
+}
+
 /// The committed-files path of the campaign: run folders holding only their small files
 /// (the dataset file absent, its score in the folder's `dataset.json`), ensembles beside
 /// them, an anchor curve, and the report written into a results document's section —

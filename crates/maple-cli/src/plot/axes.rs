@@ -74,7 +74,7 @@ pub(super) fn draw_legend_box<'a, DB: DrawingBackend + 'a>(
         .configure_series_labels()
         .position(pos.clone())
         .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
+        .background_style(WHITE.mix(0.7))
         .border_style(BLACK.mix(0.4))
         .draw()
         .map_err(super::err)?;

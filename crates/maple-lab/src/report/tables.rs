@@ -56,8 +56,18 @@ const DIAGNOSTICS: [(&str, &str); 9] = [
     ("train/vae_kl", "VAE KL"),
 ];
 
+/// Whether a run of `algo` whose last row is `row` measures the diagnostic `col`: a rollout
+/// column needs rollouts (`rollout/rows` > 0; the model-free algorithms write zeros), α a
+/// temperature (TD3+BC and IQL write 0).
+fn measured(col: &str, algo: &str, row: &std::collections::BTreeMap<String, f64>) -> bool {
+    if col.starts_with("rollout/") {
+        return row.get("rollout/rows").is_none_or(|&n| n > 0.0);
+    }
+    !(col == "train/alpha" && matches!(algo, "td3bc" | "iql"))
+}
+
 /// Mean over the group's runs of each diagnostic at the last epoch, and the ensemble's holdout
-/// MSE (`–` where no run has the value, or it is not finite).
+/// MSE (`–` where no run has the value, it is not finite or the run does not measure it).
 pub fn diagnostics_table(c: &Collected) -> String {
     let mut t = String::from("| task | dataset | algo |");
     for (_, h) in DIAGNOSTICS {
@@ -72,7 +82,11 @@ pub fn diagnostics_table(c: &Collected) -> String {
     for ((task, data, algo), runs) in &c.groups {
         let _ = write!(t, "| {task} | {} | {algo} |", dataset_label(data));
         for (col, _) in DIAGNOSTICS {
-            let v = runs.iter().filter_map(|r| r.last_row.get(col).copied()).collect();
+            let v = runs
+                .iter()
+                .filter(|r| measured(col, algo, &r.last_row))
+                .filter_map(|r| r.last_row.get(col).copied())
+                .collect();
             let _ = write!(t, " {} |", mean(v));
         }
         let _ = writeln!(t, " {} |", mean(runs.iter().filter_map(|r| r.holdout_mse).collect()));
