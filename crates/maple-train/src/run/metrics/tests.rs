@@ -6,7 +6,13 @@ fn metric_columns_are_unique_and_rows_fit_them() {
     c.sort();
     c.dedup();
     assert_eq!(c.len(), METRIC_COLUMNS.len());
-    let m = EpochMetrics {
+    let m = epoch_row(UpdateMeans::default(), f64::NAN);
+    assert_eq!(m.csv_row().split(',').count(), METRIC_COLUMNS.len());
+}
+
+/// Epoch 0's record with these update means and every evaluation field `eval`.
+fn epoch_row(train: UpdateMeans, eval: f64) -> EpochMetrics {
+    EpochMetrics {
         epoch: 0,
         updates: 1,
         epoch_secs: 0.0,
@@ -15,14 +21,13 @@ fn metric_columns_are_unique_and_rows_fit_them() {
         eval_secs: 0.0,
         rollout: RolloutStats::default(),
         model_pool_rows: 0,
-        train: UpdateMeans::default(),
-        eval_return_mean: f64::NAN,
-        eval_return_std: f64::NAN,
-        eval_length_mean: f64::NAN,
-        eval_normalized_score: f64::NAN,
+        train,
+        eval_return_mean: eval,
+        eval_return_std: eval,
+        eval_length_mean: eval,
+        eval_normalized_score: eval,
         refreshed: true,
-    };
-    assert_eq!(m.csv_row().split(',').count(), METRIC_COLUMNS.len());
+    }
 }
 
 /// Whether `c` is one of the comparison suite's term columns.
@@ -84,22 +89,7 @@ fn suite_terms_average_over_the_updates_that_computed_them() {
     let at = METRIC_COLUMNS.iter().position(|c| *c == "train/vae_kl").unwrap() + 1;
     let terms: Vec<&str> = sum.terms.columns().iter().map(|(c, _)| *c).collect();
     assert_eq!(&METRIC_COLUMNS[at..at + terms.len()], &terms[..]);
-    let m = EpochMetrics {
-        epoch: 0,
-        updates: 4,
-        epoch_secs: 0.0,
-        rollout_secs: 0.0,
-        update_secs: 0.0,
-        eval_secs: 0.0,
-        rollout: RolloutStats::default(),
-        model_pool_rows: 0,
-        train: sum,
-        eval_return_mean: 1.0,
-        eval_return_std: 0.0,
-        eval_length_mean: 1.0,
-        eval_normalized_score: 1.0,
-        refreshed: false,
-    };
+    let m = epoch_row(sum, 1.0);
     let row = m.csv_row();
     let cells: Vec<&str> = row.split(',').collect();
     let cell = |c: &str| cells[METRIC_COLUMNS.iter().position(|x| *x == c).unwrap()];
