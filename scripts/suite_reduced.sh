@@ -10,7 +10,8 @@
 # whose `published` column prints each paper's D4RL-v2 number. Idempotent: finished runs are
 # skipped, interrupted ones resume from their checkpoints.
 #   scripts/suite_reduced.sh [ROOT] [SEEDS...]   (default runs/suite, seed 0; M = binary,
-#   THREADS = engine threads, default 1; DATA = the dataset; ALGOS = the algorithms;
+#   THREADS = engine threads, default 1; DATA = the dataset; ALGOS = the algorithms; SET = one
+#   more `--set key=value` for every run, e.g. SET=iql.init=torch_linear;
 #   ENSEMBLE = a fitted ensemble's folder of the same data and settings, e.g. the dynamics/ of
 #   a table2_reduced.sh run, linked into each model-based run instead of fitting one)
 set -euo pipefail
@@ -46,6 +47,7 @@ for seed in $SEEDS; do
       ln "$ENSEMBLE"/{config.json,fit_report.json,ensemble.safetensors} "$out/dynamics/"
     fi
     echo "$(date -u +%H:%M:%S) $algo seed $seed"
+    [[ -n ${SET:-} ]] && extra+=(--set "$SET")
     "$M" --threads "$T" train --algo "$algo" "${shared[@]}" "${extra[@]}" --seed "$seed" --out "$out"
   done
 done
