@@ -122,9 +122,8 @@ fn standing_line(out: &mut String, s: &Standing, standings: &[Standing], data_sc
     if let (true, Some(u)) = (data_score.is_some_and(|d| s.mean <= d), short) {
         let _ = write!(
             out,
-            " — after {u:.0} updates, {:.2} % of the paper's 1000 epochs × 1000; a \
-             reduced budget (`--reduced`, few epochs) shows the pipeline working, not \
-             the method's score",
+            " — after {u:.0} updates, {:.2} % of the paper's 1000 epochs × 1000: a budget \
+             this short shows the pipeline working, not the method's score",
             100.0 * u / PAPER_UPDATES
         );
     }
