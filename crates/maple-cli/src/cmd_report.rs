@@ -24,7 +24,7 @@ use maple_lab::report::{
     Anchor, Collected, body, collect, curve, dataset_label, discover, reading,
 };
 
-use crate::plot::{Figure, LegendPos, LinePlot, Panel, RefLine, Series, TAB10};
+use crate::plot::{CURVES, Figure, LegendPos, LinePlot, Panel, RefLine, Series};
 
 /// Arguments of `maple report`.
 #[derive(clap::Args, Clone, Debug)]
@@ -108,9 +108,9 @@ fn algorithm_curves(c: &Collected) -> BTreeMap<(String, String), Vec<Series>> {
     let mut panels: BTreeMap<(String, String), Vec<Series>> = BTreeMap::new();
     for ((task, data, algo), runs) in &c.groups {
         let pts = curve(runs);
-        // Ten distinct colours (the first six are the few-curve palette's), so the eleven
-        // algorithms repeat a colour only when all of them are in one report.
-        let color = TAB10[algos.iter().position(|a| *a == algo).unwrap_or(0) % TAB10.len()];
+        // Nine distinct colours, none the grey of the data line and the anchor curve (the first
+        // six are the few-curve palette's): a colour repeats only past nine algorithms.
+        let color = CURVES[algos.iter().position(|a| *a == algo).unwrap_or(0) % CURVES.len()];
         let mut s = Series::line(
             format!("{algo} ({} seed{})", runs.len(), if runs.len() == 1 { "" } else { "s" }),
             pts.iter().map(|p| (p.0, p.1)).collect(),

@@ -43,6 +43,11 @@ pub const TAB10: [Rgb; 10] = [
     RGBColor(23, 190, 207),
 ];
 
+/// Its nine colours but grey, for curves drawn beside grey reference lines (the data level, an
+/// anchor curve).
+pub const CURVES: [Rgb; 9] =
+    [TAB10[0], TAB10[1], TAB10[2], TAB10[3], TAB10[4], TAB10[5], TAB10[6], TAB10[8], TAB10[9]];
+
 /// Its first six colours: the palette of the plots with a few curves.
 pub const PALETTE: [Rgb; 6] = [TAB10[0], TAB10[1], TAB10[2], TAB10[3], TAB10[4], TAB10[5]];
 
