@@ -124,6 +124,10 @@ pub struct IqlConfig {
     pub init: Init,
 }
 
+/// IQLo's initialiser of every dense layer: orthogonal with gain √2, zero biases
+/// (`common.py::default_init`), the default of [`IqlConfig::init`].
+pub const REFERENCE_INIT: Init = Init::Orthogonal { gain: std::f32::consts::SQRT_2 };
+
 /// The initialiser of IQL configurations written before [`IqlConfig::init`].
 fn torch_linear() -> Init {
     Init::TorchLinear
@@ -149,7 +153,7 @@ impl IqlConfig {
             log_std_min: -5.0,
             log_std_max: 2.0,
             actor_lr_decay_updates: Some(1_000_000),
-            init: Init::Orthogonal { gain: std::f32::consts::SQRT_2 },
+            init: REFERENCE_INIT,
         }
     }
 

@@ -69,28 +69,34 @@ fn measured(col: &str, algo: &str, row: &std::collections::BTreeMap<String, f64>
 /// Mean over the group's runs of each diagnostic at the last epoch, and the ensemble's holdout
 /// MSE (`–` where no run has the value, it is not finite or the run does not measure it).
 pub fn diagnostics_table(c: &Collected) -> String {
-    let mut t = String::from("| task | dataset | algo |");
-    for (_, h) in DIAGNOSTICS {
-        let _ = write!(t, " {h} |");
-    }
-    t.push_str(" model holdout MSE |\n|---|---|---|");
-    t.push_str(&"---:|".repeat(DIAGNOSTICS.len() + 1));
-    t.push('\n');
-    let mean = |v: Vec<f64>| -> String {
-        short_mean(&v.into_iter().filter(|x| x.is_finite()).collect::<Vec<_>>())
-    };
+    let headers: Vec<&str> =
+        DIAGNOSTICS.iter().map(|(_, h)| *h).chain(["model holdout MSE"]).collect();
+    let mut t = group_header(&headers);
     for ((task, data, algo), runs) in &c.groups {
         let _ = write!(t, "| {task} | {} | {algo} |", dataset_label(data));
         for (col, _) in DIAGNOSTICS {
-            let v = runs
+            let v: Vec<f64> = runs
                 .iter()
                 .filter(|r| measured(col, algo, &r.last_row))
                 .filter_map(|r| r.last_row.get(col).copied())
                 .collect();
-            let _ = write!(t, " {} |", mean(v));
+            let _ = write!(t, " {} |", short_mean(&v));
         }
-        let _ = writeln!(t, " {} |", mean(runs.iter().filter_map(|r| r.holdout_mse).collect()));
+        let holdout: Vec<f64> = runs.iter().filter_map(|r| r.holdout_mse).collect();
+        let _ = writeln!(t, " {} |", short_mean(&holdout));
     }
+    t
+}
+
+/// A group table's header: `task | dataset | algo` and one right-aligned column per header.
+fn group_header(headers: &[&str]) -> String {
+    let mut t = String::from("| task | dataset | algo |");
+    for h in headers {
+        let _ = write!(t, " {h} |");
+    }
+    t.push_str("\n|---|---|---|");
+    t.push_str(&"---:|".repeat(headers.len()));
+    t.push('\n');
     t
 }
 
@@ -248,6 +254,7 @@ const SUITE_TERMS: [(&str, &str); 8] = [
 /// The table of the suite's terms at the last epoch, one line per group that has any (`None`
 /// when no group has one, as in a report of MAPLE runs alone or of files from before them).
 pub fn suite_terms_table(c: &Collected) -> Option<String> {
+    // Only finite cells, so that a group whose terms are all NaN is left out.
     let value = |runs: &[RunCurve], col: &str| -> Vec<f64> {
         runs.iter().filter_map(|r| r.last_row.get(col).copied()).filter(|x| x.is_finite()).collect()
     };
@@ -266,19 +273,14 @@ pub fn suite_terms_table(c: &Collected) -> Option<String> {
     if rows.is_empty() {
         return None;
     }
-    let mut t = String::from("| task | dataset | algo |");
-    for (_, h) in SUITE_TERMS {
-        let _ = write!(t, " {h} |");
-    }
-    t.push_str("\n|---|---|---|");
-    t.push_str(&"---:|".repeat(SUITE_TERMS.len()));
-    t.push('\n');
-    t.push_str(&rows);
-    Some(t)
+    let headers: Vec<&str> = SUITE_TERMS.iter().map(|(_, h)| *h).collect();
+    Some(group_header(&headers) + &rows)
 }
 
-/// The mean of `v` to 3 decimals (scientific below 0.01), `–` when empty.
+/// The mean of `v`'s finite values to 3 decimals (scientific below 0.01), `–` when there are
+/// none.
 fn short_mean(v: &[f64]) -> String {
+    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return "–".into();
     }

@@ -110,7 +110,7 @@ impl IqlInit {
     /// The initialiser of every network.
     pub fn init(self) -> maple_nn::Init {
         match self {
-            IqlInit::Orthogonal => maple_nn::Init::Orthogonal { gain: std::f32::consts::SQRT_2 },
+            IqlInit::Orthogonal => maple_agents::iql::REFERENCE_INIT,
             IqlInit::TorchLinear => maple_nn::Init::TorchLinear,
         }
     }

@@ -113,4 +113,6 @@ fn iql_init_defaults_to_orthogonal_and_older_tables_read_torch_linear() {
     let cfg = resolve_loop(Algo::Iql, Task::Hopper, &layers).unwrap();
     assert_eq!(cfg.baselines.iql.unwrap().init, IqlInit::TorchLinear);
     assert_eq!(IqlInit::TorchLinear.init(), maple_nn::Init::TorchLinear);
+    let reference = maple_nn::Init::Orthogonal { gain: std::f32::consts::SQRT_2 };
+    assert_eq!(IqlInit::Orthogonal.init(), reference);
 }
